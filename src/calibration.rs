@@ -1,0 +1,1 @@
+//! The self-calibration procedure (SPEC §5, paper §III.A).

@@ -1,0 +1,1 @@
+//! The paper's experiments (SPEC §6): free motion, contact transition, motion in contact.

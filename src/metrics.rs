@@ -1,0 +1,1 @@
+//! How an observer is judged (SPEC §9).

@@ -1,0 +1,1 @@
+//! Motion programs that drive a [`crate::cell::RobotCell`].

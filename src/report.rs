@@ -1,0 +1,1 @@
+//! Figures (PNG, embedded font) and the Markdown report.

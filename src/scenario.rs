@@ -1,0 +1,1 @@
+//! The simulated cell's scenario file (SPEC §7).

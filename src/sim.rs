@@ -1,0 +1,1 @@
+//! The simulated robot cell (SPEC §7), one implementation of [`crate::cell::RobotCell`].
