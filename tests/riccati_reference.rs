@@ -86,3 +86,192 @@ fn dare_matches_scipy_and_has_small_residual() {
     }
     println!("DARE worst residual {:.2e}, worst disagreement {:.2e}", worst.0, worst.1);
 }
+
+#[test]
+fn lqr_gains_match_python_control() {
+    let mut worst = 0.0f64;
+    for c in cases("lqr.json") {
+        let name = c["name"].as_str().unwrap_or("?").to_owned();
+        let (q, r) = (mat(&c["q"]), mat(&c["r"]));
+        let cont = lqr_continuous(&mat(&c["a"]), &mat(&c["b"]), &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let disc = lqr_discrete(&mat(&c["ad"]), &mat(&c["bd"]), &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for (what, got, want) in [
+            ("K", &cont.gain, mat(&c["k"])),
+            ("S", &cont.x, mat(&c["x"])),
+            ("Kd", &disc.gain, mat(&c["kd"])),
+            ("Sd", &disc.x, mat(&c["xd"])),
+        ] {
+            let d = rel_diff(got, &want);
+            worst = worst.max(d);
+            assert!(d <= AGREE, "{name} {what}: relative difference {d:e}");
+        }
+    }
+    println!("LQR worst relative difference {worst:.2e}");
+}
+
+#[test]
+fn kalman_gains_match_python_control() {
+    let mut worst = 0.0f64;
+    for c in cases("kalman.json") {
+        let name = c["name"].as_str().unwrap_or("?").to_owned();
+        let (cm, q, r) = (mat(&c["c"]), mat(&c["q"]), mat(&c["r"]));
+        let cont = kalman_continuous(&mat(&c["a"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let disc = kalman_discrete(&mat(&c["ad"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for (what, got, want) in [
+            ("L", &cont.gain, mat(&c["gain"])),
+            ("P", &cont.covariance, mat(&c["covariance"])),
+            ("Kp", &disc.predictor_gain, mat(&c["predictor_gain"])),
+            ("Kf", &disc.filter_gain, mat(&c["filter_gain"])),
+            ("Pd", &disc.prior_covariance, mat(&c["prior_covariance"])),
+        ] {
+            let d = rel_diff(got, &want);
+            worst = worst.max(d);
+            assert!(d <= AGREE, "{name} {what}: relative difference {d:e}");
+        }
+        // Paper (13)–(14): K = P Cᵀ R⁻¹ and the observer A − K C is stable.
+        let k = &cont.covariance * cm.transpose() * r.clone().try_inverse().expect("R invertible");
+        assert!(rel_diff(&cont.gain, &k) <= 1e-9, "{name}: K ≠ P Cᵀ R⁻¹");
+        assert!(cont.observer_poles.iter().all(|p| p.re < 0.0));
+        assert!(disc.observer_poles.iter().all(|p| p.norm() < 1.0));
+        // Posterior covariance is no larger than the prior (trace) and symmetric.
+        assert!(disc.posterior_covariance.trace() <= disc.prior_covariance.trace() * (1.0 + 1e-12));
+    }
+    println!("Kalman worst relative difference {worst:.2e}");
+}
+
+fn small_problem() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -2.0, -0.5]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    (a, b, DMatrix::identity(2, 2), DMatrix::identity(1, 1))
+}
+
+#[test]
+fn singular_r_is_rejected() {
+    let (a, _, q, _) = small_problem();
+    let b = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+    let r = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+    for result in [solve_care(&a, &b, &q, &r), solve_dare(&a, &b, &q, &r)] {
+        assert!(matches!(result, Err(RiccatiError::NotPositiveDefinite { what: "R", .. })), "{result:?}");
+    }
+    let neg = DMatrix::from_element(1, 1, -1.0);
+    let (_, b1, _, _) = small_problem();
+    assert!(matches!(solve_care(&a, &b1, &q, &neg), Err(RiccatiError::NotPositiveDefinite { .. })));
+}
+
+#[test]
+fn indefinite_or_asymmetric_q_is_rejected() {
+    let (a, b, _, r) = small_problem();
+    let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
+    assert!(matches!(solve_dare(&a, &b, &indefinite, &r), Err(RiccatiError::NotPositiveSemidefinite { what: "Q", .. })));
+    let asym = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]);
+    assert!(matches!(solve_care(&a, &b, &asym, &r), Err(RiccatiError::NotSymmetric { what: "Q" })));
+}
+
+#[test]
+fn non_stabilisable_pair_is_reported() {
+    // Unstable mode (2 in continuous time, 1.5 in discrete) not reached by B.
+    let ac = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, -1.0]);
+    let ad = DMatrix::from_row_slice(2, 2, &[1.5, 0.0, 0.0, 0.5]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let (q, r) = (DMatrix::identity(2, 2), DMatrix::identity(1, 1));
+    match solve_care(&ac, &b, &q, &r) {
+        Err(RiccatiError::NotStabilisable { eigenvalue }) => assert!((eigenvalue.re - 2.0).abs() < 1e-9),
+        other => panic!("CARE: {other:?}"),
+    }
+    match solve_dare(&ad, &b, &q, &r) {
+        Err(RiccatiError::NotStabilisable { eigenvalue }) => assert!((eigenvalue.re - 1.5).abs() < 1e-9),
+        other => panic!("DARE: {other:?}"),
+    }
+    // Kalman dual: an unstable mode invisible to C is not detectable.
+    let c = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
+    assert!(matches!(kalman_discrete(&ad, &c, &q, &r), Err(RiccatiError::NotStabilisable { .. })));
+}
+
+#[test]
+fn unobservable_boundary_mode_is_reported() {
+    // Integrator (s = 0) not penalised by Q and not controllable enough? Controllable, but
+    // unobservable through Q on the imaginary axis: the Hamiltonian has eigenvalues on iℝ.
+    let a = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, -1.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+    let q = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0]);
+    let r = DMatrix::identity(1, 1);
+    let result = solve_care(&a, &b, &q, &r);
+    assert!(matches!(result, Err(RiccatiError::NotDetectable { .. })), "{result:?}");
+}
+
+#[test]
+fn nan_and_shape_errors_are_typed() {
+    let (a, b, q, r) = small_problem();
+    let mut bad = a.clone();
+    bad[(0, 1)] = f64::NAN;
+    assert!(matches!(solve_care(&bad, &b, &q, &r), Err(RiccatiError::NonFinite { what: "A" })));
+    assert!(matches!(solve_dare(&bad, &b, &q, &r), Err(RiccatiError::NonFinite { what: "A" })));
+    let mut qi = q.clone();
+    qi[(1, 1)] = f64::INFINITY;
+    assert!(matches!(kalman_continuous(&a, &b.transpose(), &qi, &r), Err(RiccatiError::NonFinite { what: "Q" })));
+    let r2 = DMatrix::identity(2, 2);
+    assert!(matches!(solve_dare(&a, &b, &q, &r2), Err(RiccatiError::DimensionMismatch { what: "R", .. })));
+    let q3 = DMatrix::identity(3, 3);
+    assert!(matches!(lqr_continuous(&a, &b, &q3, &r), Err(RiccatiError::DimensionMismatch { what: "Q", .. })));
+}
+
+fn random_matrix(rows: usize, cols: usize, seed: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows, cols, |i, j| seed[(i * cols + j) % seed.len()] * (1.0 + 0.1 * (i + 2 * j) as f64).sin())
+}
+
+fn spectral_abscissa(a: &DMatrix<f64>) -> f64 {
+    a.complex_eigenvalues().iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max)
+}
+
+fn spectral_radius(a: &DMatrix<f64>) -> f64 {
+    a.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Random stable systems: both solvers return stabilising solutions with residual ≤ 1e-10
+    /// relative to ‖Q‖. Unstable variants of the same systems: residual at rounding level
+    /// relative to the equation's largest term (‖X‖ can exceed ‖Q‖ by 10⁵ there, so a bound
+    /// relative to ‖Q‖ alone is below double-precision resolution).
+    #[test]
+    fn riccati_residuals_on_random_systems(
+        n in 1usize..7, m in 1usize..4,
+        entries in proptest::collection::vec(-1.0f64..1.0, 64),
+        margin in 0.05f64..2.0,
+        qscale in 0.01f64..10.0,
+    ) {
+        let raw = random_matrix(n, n, &entries) * 2.0;
+        let a = &raw - DMatrix::identity(n, n) * (spectral_abscissa(&raw) + margin);
+        let ad = &raw * (0.95 / spectral_radius(&raw).max(1e-3));
+        let b = random_matrix(n, m, &entries[7..]) + DMatrix::from_fn(n, m, |i, j| if i == j { 1.0 } else { 0.0 });
+        let mq = random_matrix(n, n, &entries[3..]);
+        let q = &mq * mq.transpose() * qscale + DMatrix::identity(n, n) * 0.01;
+        let r = DMatrix::identity(m, m) * (1.0 + entries[0].abs());
+
+        let sol = solve_care(&a, &b, &q, &r);
+        prop_assert!(sol.is_ok(), "CARE: {:?}", sol.err());
+        let sol = sol.unwrap();
+        let res = care_residual(&a, &b, &q, &r, &sol.x);
+        prop_assert!(res <= RESIDUAL, "CARE residual {res:e}, ‖X‖/‖Q‖ {:e}", sol.x.norm() / q.norm());
+        prop_assert!(sol.closed_loop_poles.iter().all(|p| p.re < 0.0));
+
+        let sol = solve_dare(&ad, &b, &q, &r);
+        prop_assert!(sol.is_ok(), "DARE: {:?}", sol.err());
+        let sol = sol.unwrap();
+        let res = dare_residual(&ad, &b, &q, &r, &sol.x);
+        prop_assert!(res <= RESIDUAL, "DARE residual {res:e}, ‖X‖/‖Q‖ {:e}", sol.x.norm() / q.norm());
+        prop_assert!(sol.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
+
+        // Unstable versions (stabilisable: B has full column rank on the identity part).
+        let au = &a + DMatrix::identity(n, n) * (2.0 * margin + 0.5);
+        let adu = &ad * 1.3;
+        for (sol, what) in [(solve_care(&au, &b, &q, &r), "CARE"), (solve_dare(&adu, &b, &q, &r), "DARE")] {
+            match sol {
+                Ok(sol) => prop_assert!(sol.relative_residual <= 1e-12, "{what} unstable: {:e}", sol.relative_residual),
+                // Only a genuinely uncontrollable unstable mode may fail, and it must say so.
+                Err(e) => prop_assert!(matches!(e, RiccatiError::NotStabilisable { .. }), "{what} unstable: {e}"),
+            }
+        }
+    }
+}

@@ -13,6 +13,7 @@ mod matfun;
 mod poly;
 mod tf;
 
+pub(crate) use matfun::norm1;
 pub use matfun::{expm, logm};
 pub use poly::{poly_from_roots, poly_roots};
 pub use tf::TransferFunction;
