@@ -275,3 +275,45 @@ fn sqrtm_denman_beavers(a: &DMatrix<f64>) -> Result<DMatrix<f64>, LtiError> {
         what: "square-root iteration of logm",
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn expm_of_rotation_generator_is_rotation() {
+        // exp([[0, −θ], [θ, 0]]) = [[cos θ, −sin θ], [sin θ, cos θ]] for small and large θ
+        // (large θ exercises scaling and squaring).
+        for theta in [1e-3, 0.5, 3.0, 40.0] {
+            let m = DMatrix::from_row_slice(2, 2, &[0.0, -theta, theta, 0.0]);
+            let e = expm(&m).unwrap();
+            let want = DMatrix::from_row_slice(2, 2, &[theta.cos(), -theta.sin(), theta.sin(), theta.cos()]);
+            assert!((e - want).norm() <= 1e-13 * (1.0 + theta), "θ = {theta}");
+        }
+    }
+
+    #[test]
+    fn expm_of_jordan_block_and_logm_back() {
+        // exp of λI + N (N nilpotent) = e^λ (I + N + N²/2).
+        let lambda = -2.5;
+        let m = DMatrix::from_row_slice(3, 3, &[lambda, 1.0, 0.0, 0.0, lambda, 1.0, 0.0, 0.0, lambda]);
+        let e = expm(&m).unwrap();
+        let el = lambda.exp();
+        let want = DMatrix::from_row_slice(3, 3, &[el, el, el / 2.0, 0.0, el, el, 0.0, 0.0, el]);
+        assert!((&e - want).norm() <= 1e-14);
+        let l = logm(&e).unwrap();
+        assert!((l - m).norm() <= 1e-12);
+    }
+
+    #[test]
+    fn logm_of_scalar_matches_ln() {
+        for x in [1e-6, 0.3, 1.0, 2.0, 1e5] {
+            let l = logm(&DMatrix::from_element(1, 1, x)).unwrap();
+            assert!((l[(0, 0)] - x.ln()).abs() <= 1e-13 * (1.0 + x.ln().abs()), "x = {x}");
+        }
+        assert!(matches!(
+            logm(&DMatrix::from_element(1, 1, -1.0)),
+            Err(LtiError::NoRealLogarithm { .. })
+        ));
+    }
+}

@@ -52,3 +52,36 @@ pub fn poly_from_roots(roots: &[Complex<f64>]) -> Vec<f64> {
     }
     p.into_iter().map(|c| c.re).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roots_of_known_polynomials() {
+        // (z − 1)(z + 2)(z² + 1) = z⁴ + z³ − z² + z − 2
+        let mut r = poly_roots(&[1.0, 1.0, -1.0, 1.0, -2.0]).unwrap();
+        r.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+        let want = [
+            Complex::new(-2.0, 0.0),
+            Complex::new(0.0, -1.0),
+            Complex::new(0.0, 1.0),
+            Complex::new(1.0, 0.0),
+        ];
+        for (g, w) in r.iter().zip(&want) {
+            assert!((g - w).norm() < 1e-12, "{g} vs {w}");
+        }
+        // Leading zeros lower the degree; trailing zeros are roots at 0.
+        let r = poly_roots(&[0.0, 2.0, -4.0, 0.0]).unwrap();
+        assert_eq!(r.len(), 2);
+        assert!(r.iter().any(|z| z.norm() < 1e-15) && r.iter().any(|z| (z.re - 2.0).abs() < 1e-12));
+        assert!(poly_roots(&[3.0]).unwrap().is_empty());
+    }
+
+    #[test]
+    fn expansion_from_conjugate_roots_is_real() {
+        let p = poly_from_roots(&[Complex::new(0.5, 0.5), Complex::new(0.5, -0.5)]);
+        assert_eq!(p.len(), 3);
+        assert!((p[0] - 1.0).abs() < 1e-15 && (p[1] + 1.0).abs() < 1e-15 && (p[2] - 0.5).abs() < 1e-15);
+    }
+}
