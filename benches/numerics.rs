@@ -1,7 +1,70 @@
-//! Criterion benchmarks (see BENCHMARKS.md).
+//! Criterion benchmarks of the numerics (see BENCHMARKS.md): DARE and CARE on the 4-state
+//! observer-sized system of `tests/reference_vectors/bench_system.json` (Kalman dual
+//! `(Aᵀ, Cᵀ, Q, R)`, 2 measurements), ZOH c2d of the 3-state robot axis (+1 input) and d2c back.
+
 use criterion::{Criterion, criterion_group, criterion_main};
+use forcefuse::lti::StateSpace;
+use forcefuse::riccati::{solve_care, solve_dare};
+use nalgebra::DMatrix;
+use std::hint::black_box;
 
-fn placeholder(_c: &mut Criterion) {}
+fn mat(v: &serde_json::Value) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).expect("matrix as list of rows");
+    DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
+}
 
-criterion_group!(benches, placeholder);
+fn numerics(c: &mut Criterion) {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/reference_vectors/bench_system.json"
+    );
+    let text = std::fs::read_to_string(path).expect("bench_system.json");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let (a, ad, cm, q, r) = (
+        mat(&v["a"]),
+        mat(&v["ad"]),
+        mat(&v["c"]),
+        mat(&v["q"]),
+        mat(&v["r"]),
+    );
+    let (at, adt, ct) = (a.transpose(), ad.transpose(), cm.transpose());
+
+    c.bench_function("dare_4x4", |bch| {
+        bch.iter(|| {
+            solve_dare(
+                black_box(&adt),
+                black_box(&ct),
+                black_box(&q),
+                black_box(&r),
+            )
+            .expect("DARE")
+        })
+    });
+    c.bench_function("care_4x4", |bch| {
+        bch.iter(|| {
+            solve_care(black_box(&at), black_box(&ct), black_box(&q), black_box(&r)).expect("CARE")
+        })
+    });
+    let robot = StateSpace::continuous(
+        mat(&v["robot_a"]),
+        mat(&v["robot_b"]),
+        mat(&v["robot_c"]),
+        mat(&v["robot_d"]),
+    )
+    .expect("robot model");
+    let h = v["h"].as_f64().expect("h");
+    c.bench_function("c2d_zoh_3state", |bch| {
+        bch.iter(|| black_box(&robot).c2d_zoh(black_box(h)).expect("c2d"))
+    });
+    let disc = robot.c2d_zoh(h).expect("c2d");
+    c.bench_function("d2c_zoh_3state", |bch| {
+        bch.iter(|| black_box(&disc).d2c_zoh().expect("d2c"))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = numerics
+}
 criterion_main!(benches);

@@ -11,9 +11,9 @@
 //! [`MAX_RELATIVE_RESIDUAL`]. Newton corrections solve the Lyapunov/Stein equation through its
 //! Kronecker form (n² unknowns): intended for the small models of this crate (n ≲ 20).
 //!
-//! Algorithms written from: E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, "A structure-preserving doubling
-//! algorithm for continuous-time algebraic Riccati equations", LAA 396 (2005) and the DARE
-//! variant (Chu, Fan, Lin, Wang, IJC 2004); J. D. Roberts, "Linear model reduction and solution
+//! Algorithms written from: E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, C.-S. Wang, "Structure-preserving
+//! algorithms for periodic discrete-time algebraic Riccati equations", IJC 77 (2004) (SDA);
+//! J. D. Roberts, "Linear model reduction and solution
 //! of the algebraic Riccati equation by use of the sign function", IJC 32 (1980);
 //! D. L. Kleinman (1968) and G. A. Hewer (1971) for the Newton steps.
 
@@ -232,13 +232,12 @@ fn validate(
         min_eigenvalue: r_min,
     })?;
     // G = B R⁻¹ Bᵀ = YᵀY with Y = L⁻¹ Bᵀ: symmetric PSD by construction.
-    let y = chol
-        .l()
-        .solve_lower_triangular(&b.transpose())
-        .ok_or(RiccatiError::NotPositiveDefinite {
+    let y = chol.l().solve_lower_triangular(&b.transpose()).ok_or(
+        RiccatiError::NotPositiveDefinite {
             what: labels.r,
             min_eigenvalue: r_min,
-        })?;
+        },
+    )?;
     let g = y.transpose() * &y;
     Ok(Problem {
         a: a.clone(),
@@ -402,9 +401,12 @@ fn kronecker_correction(
 ) -> Result<DMatrix<f64>, RiccatiError> {
     let n = res.nrows();
     let rhs = DMatrix::from_column_slice(n * n, 1, (-res).as_slice());
-    let sol = op.lu().solve(&rhs).ok_or(RiccatiError::NoStabilisingSolution {
-        reason: "singular Lyapunov operator in Newton refinement",
-    })?;
+    let sol = op
+        .lu()
+        .solve(&rhs)
+        .ok_or(RiccatiError::NoStabilisingSolution {
+            reason: "singular Lyapunov operator in Newton refinement",
+        })?;
     let delta = DMatrix::from_column_slice(n, n, sol.as_slice());
     Ok((&delta + delta.transpose()) * 0.5)
 }
@@ -429,19 +431,18 @@ fn care(p: &Problem) -> Result<RiccatiSolution, RiccatiError> {
         let candidate = &x + delta;
         let (cres, cscale) = care_residual(p, &candidate);
         let crel = relative(&cres, cscale);
-        if !(crel < rel) {
+        if crel.is_nan() || crel >= rel {
             break;
         }
         (x, res, rel) = (candidate, cres, crel);
     }
     // K = R⁻¹BᵀX = L⁻ᵀ (Y X).
-    let gain = p
-        .r_chol_l
-        .tr_solve_lower_triangular(&(&p.y * &x))
-        .ok_or(RiccatiError::NotPositiveDefinite {
+    let gain = p.r_chol_l.tr_solve_lower_triangular(&(&p.y * &x)).ok_or(
+        RiccatiError::NotPositiveDefinite {
             what: "R",
             min_eigenvalue: 0.0,
-        })?;
+        },
+    )?;
     let closed_loop_poles = eig(&(&p.a - &p.b * &gain))?;
     if !closed_loop_poles.iter().all(|z| z.re < 0.0) {
         return Err(diagnose(p, false));
@@ -456,7 +457,7 @@ fn finish(
     relative_residual: f64,
     iterations: usize,
 ) -> Result<RiccatiSolution, RiccatiError> {
-    if !(relative_residual <= MAX_RELATIVE_RESIDUAL) {
+    if relative_residual.is_nan() || relative_residual > MAX_RELATIVE_RESIDUAL {
         return Err(RiccatiError::InaccurateSolution { relative_residual });
     }
     Ok(RiccatiSolution {
@@ -518,7 +519,8 @@ fn care_sign_function(p: &Problem) -> Result<(DMatrix<f64>, usize), IterationFai
     }
     let ident = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::<f64>::zeros(n2, n);
-    lhs.view_mut((0, 0), (n, n)).copy_from(&z.view((0, n), (n, n)));
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&z.view((0, n), (n, n)));
     lhs.view_mut((n, 0), (n, n))
         .copy_from(&(z.view((n, n), (n, n)) + &ident));
     let mut rhs = DMatrix::<f64>::zeros(n2, n);
@@ -528,10 +530,7 @@ fn care_sign_function(p: &Problem) -> Result<(DMatrix<f64>, usize), IterationFai
         .copy_from(&(-z.view((n, 0), (n, n))));
     let qr = lhs.qr();
     let qtb = qr.q().transpose() * rhs;
-    let x = qr
-        .r()
-        .solve_upper_triangular(&qtb)
-        .ok_or(IterationFailed)?;
+    let x = qr.r().solve_upper_triangular(&qtb).ok_or(IterationFailed)?;
     if x.iter().any(|v| !v.is_finite()) {
         return Err(IterationFailed);
     }
@@ -593,7 +592,7 @@ fn dare(p: &Problem) -> Result<RiccatiSolution, RiccatiError> {
         let cgain = dare_gain(p, &candidate)?;
         let (cres, cscale) = dare_residual(p, &candidate, &cgain);
         let crel = relative(&cres, cscale);
-        if !(crel < rel) {
+        if crel.is_nan() || crel >= rel {
             break;
         }
         (x, gain, res, rel) = (candidate, cgain, cres, crel);
@@ -625,7 +624,11 @@ fn diagnose(p: &Problem, discrete: bool) -> RiccatiError {
     };
     let rank_deficient = |lambda: Complex<f64>, other: &DMatrix<f64>, stack_below: bool| {
         let shifted = DMatrix::<Complex<f64>>::from_fn(n, n, |i, j| {
-            let d = if i == j { lambda } else { Complex::new(0.0, 0.0) };
+            let d = if i == j {
+                lambda
+            } else {
+                Complex::new(0.0, 0.0)
+            };
             d - Complex::new(p.a[(i, j)], 0.0)
         });
         let other_c = other.map(|v| Complex::new(v, 0.0));

@@ -2,13 +2,18 @@
 //! `tools/reference/make_vectors.py`): ZOH c2d, d2c round trips, poles, DC gains, tf ↔ ss, the
 //! robot-axis model in `B(q)/F(q)` form; plus property tests and error cases.
 
-use forcefuse::lti::{LtiError, SisoSimulator, StateSpace, TransferFunction, expm, logm, poly_roots};
+use forcefuse::lti::{
+    LtiError, SisoSimulator, StateSpace, TransferFunction, expm, logm, poly_roots,
+};
 use nalgebra::{Complex, DMatrix, DVector};
 use proptest::prelude::*;
 use serde_json::Value;
 
 fn load(name: &str) -> Value {
-    let path = format!("{}/tests/reference_vectors/{name}", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/reference_vectors/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
@@ -34,7 +39,8 @@ fn c2d_cases() -> Vec<Value> {
 }
 
 fn continuous(c: &Value) -> StateSpace {
-    StateSpace::continuous(mat(&c["a"]), mat(&c["b"]), mat(&c["c"]), mat(&c["d"])).expect("valid model")
+    StateSpace::continuous(mat(&c["a"]), mat(&c["b"]), mat(&c["c"]), mat(&c["d"]))
+        .expect("valid model")
 }
 
 /// Largest distance from each expected eigenvalue to the nearest unused computed one.
@@ -78,7 +84,9 @@ fn d2c_round_trips_c2d() {
         let sys = continuous(&c);
         let h = c["h"].as_f64().expect("h");
         // From SciPy's discrete matrices (independent of our expm).
-        let disc = StateSpace::discrete(mat(&c["ad"]), mat(&c["bd"]), mat(&c["c"]), mat(&c["d"]), h).expect("valid");
+        let disc =
+            StateSpace::discrete(mat(&c["ad"]), mat(&c["bd"]), mat(&c["c"]), mat(&c["d"]), h)
+                .expect("valid");
         let back = disc.d2c_zoh().expect("d2c");
         let e = rel_diff(back.a(), sys.a()).max(rel_diff(back.b(), sys.b()));
         worst = worst.max(e);
@@ -96,15 +104,28 @@ fn poles_and_dc_gain_match_numpy() {
         let dp = spectrum_distance(&poles, &vec_f64(&c["poles_re"]), &vec_f64(&c["poles_im"]));
         assert!(dp <= 1e-8, "{}: poles differ by {dp:e}", c["name"]);
         let disc = sys.c2d_zoh(c["h"].as_f64().expect("h")).expect("c2d");
-        let dd = spectrum_distance(&disc.poles().expect("poles"), &vec_f64(&c["dpoles_re"]), &vec_f64(&c["dpoles_im"]));
+        let dd = spectrum_distance(
+            &disc.poles().expect("poles"),
+            &vec_f64(&c["dpoles_re"]),
+            &vec_f64(&c["dpoles_im"]),
+        );
         assert!(dd <= 1e-9, "{}: discrete poles differ by {dd:e}", c["name"]);
         let stable = poles.iter().all(|p| p.re < 0.0);
         assert_eq!(sys.is_stable().expect("stability"), stable);
-        assert_eq!(disc.is_stable().expect("stability"), stable, "{}: ZOH preserves stability", c["name"]);
+        assert_eq!(
+            disc.is_stable().expect("stability"),
+            stable,
+            "{}: ZOH preserves stability",
+            c["name"]
+        );
         let g = rel_diff(&sys.dc_gain().expect("dc gain"), &mat(&c["dc_gain"]));
         assert!(g <= 1e-8, "{}: DC gain differs by {g:e}", c["name"]);
         let gd = rel_diff(&disc.dc_gain().expect("dc gain"), &mat(&c["ddc_gain"]));
-        assert!(gd <= 1e-7, "{}: discrete DC gain differs by {gd:e}", c["name"]);
+        assert!(
+            gd <= 1e-7,
+            "{}: discrete DC gain differs by {gd:e}",
+            c["name"]
+        );
     }
 }
 
@@ -114,28 +135,49 @@ fn ss_to_tf_matches_scipy_and_round_trips() {
     for c in c2d_cases().iter().filter(|c| c.get("tf_b").is_some()) {
         count += 1;
         let h = c["h"].as_f64().expect("h");
-        let disc = StateSpace::discrete(mat(&c["ad"]), mat(&c["bd"]), mat(&c["c"]), mat(&c["d"]), h).expect("valid");
+        let disc =
+            StateSpace::discrete(mat(&c["ad"]), mat(&c["bd"]), mat(&c["c"]), mat(&c["d"]), h)
+                .expect("valid");
         let tf = TransferFunction::from_state_space(&disc).expect("ss → tf");
         let (b, f) = (vec_f64(&c["tf_b"]), vec_f64(&c["tf_f"]));
         let scale_b = b.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for (g, w) in tf.b().iter().zip(&b) {
-            assert!((g - w).abs() <= 1e-9 * scale_b.max(1e-300), "{}: b {g} vs {w}", c["name"]);
+            assert!(
+                (g - w).abs() <= 1e-9 * scale_b.max(1e-300),
+                "{}: b {g} vs {w}",
+                c["name"]
+            );
         }
         for (g, w) in tf.f().iter().zip(&f) {
             assert!((g - w).abs() <= 1e-10, "{}: f {g} vs {w}", c["name"]);
         }
         // tf → ss (controller form) → tf is the identity on the coefficients.
         let again = TransferFunction::from_state_space(&tf.to_state_space()).expect("round trip");
-        for (g, w) in again.b().iter().zip(tf.b()).chain(again.f().iter().zip(tf.f())) {
-            assert!((g - w).abs() <= 1e-10 * (1.0 + w.abs()), "{}: round trip {g} vs {w}", c["name"]);
+        for (g, w) in again
+            .b()
+            .iter()
+            .zip(tf.b())
+            .chain(again.f().iter().zip(tf.f()))
+        {
+            assert!(
+                (g - w).abs() <= 1e-10 * (1.0 + w.abs()),
+                "{}: round trip {g} vs {w}",
+                c["name"]
+            );
         }
         // Same impulse response from both realisations.
         let mut u = vec![0.0; 40];
         u[0] = 1.0;
         let y_tf = tf.simulate(&u).expect("filter");
-        let y_ss = disc.simulate(&DMatrix::from_row_slice(1, u.len(), &u), None).expect("simulate");
+        let y_ss = disc
+            .simulate(&DMatrix::from_row_slice(1, u.len(), &u), None)
+            .expect("simulate");
         for (a, b) in y_tf.iter().zip(y_ss.iter()) {
-            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{}: impulse {a} vs {b}", c["name"]);
+            assert!(
+                (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                "{}: impulse {a} vs {b}",
+                c["name"]
+            );
         }
     }
     assert!(count >= 3, "too few SISO cases: {count}");
@@ -152,11 +194,22 @@ fn robot_axis_zoh_matches_scipy_to_1e12() {
     // denominator is (s²+2ζωn s+ωn²)(τs+1) and its DC gain is 1.
     let cont = &v["continuous"];
     let den = vec_f64(&cont["den"]);
-    let want_den = [tau, 1.0 + 2.0 * zeta * wn * tau, 2.0 * zeta * wn + wn * wn * tau, wn * wn];
+    let want_den = [
+        tau,
+        1.0 + 2.0 * zeta * wn * tau,
+        2.0 * zeta * wn + wn * wn * tau,
+        wn * wn,
+    ];
     for (g, w) in den.iter().zip(&want_den) {
         assert!((g - w).abs() <= 1e-12 * w.abs(), "den {g} vs {w}");
     }
-    let sys = StateSpace::continuous(mat(&cont["a"]), mat(&cont["b"]), mat(&cont["c"]), mat(&cont["d"])).expect("valid");
+    let sys = StateSpace::continuous(
+        mat(&cont["a"]),
+        mat(&cont["b"]),
+        mat(&cont["c"]),
+        mat(&cont["d"]),
+    )
+    .expect("valid");
     assert!((sys.dc_gain().expect("dc")[(0, 0)] - 1.0).abs() < 1e-12);
     let tf = TransferFunction::from_state_space(&sys.c2d_zoh(h).expect("c2d")).expect("tf");
     let (b, f) = (vec_f64(&v["b"]), vec_f64(&v["f"]));
@@ -165,11 +218,19 @@ fn robot_axis_zoh_matches_scipy_to_1e12() {
     assert_eq!(tf.nk(), 1, "b = {:?}", tf.b());
     assert_eq!(tf.b()[0], 0.0);
     for (g, w) in tf.b().iter().zip(&b).chain(tf.f().iter().zip(&f)) {
-        assert!((g - w).abs() <= 1e-12, "{g} vs SciPy {w} (diff {:e})", (g - w).abs());
+        assert!(
+            (g - w).abs() <= 1e-12,
+            "{g} vs SciPy {w} (diff {:e})",
+            (g - w).abs()
+        );
     }
     assert!((tf.dc_gain().expect("dc") - 1.0).abs() < 1e-9);
     assert!(tf.is_stable().expect("stable"));
-    let dp = spectrum_distance(&tf.poles().expect("poles"), &vec_f64(&v["poles_re"]), &vec_f64(&v["poles_im"]));
+    let dp = spectrum_distance(
+        &tf.poles().expect("poles"),
+        &vec_f64(&v["poles_re"]),
+        &vec_f64(&v["poles_im"]),
+    );
     assert!(dp <= 1e-12, "poles differ by {dp:e}");
     // Step response through the allocation-free filter against scipy.signal.dlsim.
     let want = vec_f64(&v["step_response"]);
@@ -179,9 +240,29 @@ fn robot_axis_zoh_matches_scipy_to_1e12() {
     }
     // Another realisation, states (y, ẏ, ÿ), has B = ωn²/τ ≈ 3e5: the same B(q)/F(q) up to
     // that realisation's conditioning (a few 1e-12 absolute on b here).
-    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -den[3] / tau, -den[2] / tau, -den[1] / tau]);
+    let a = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            -den[3] / tau,
+            -den[2] / tau,
+            -den[1] / tau,
+        ],
+    );
     let b_phys = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, wn * wn / tau]);
-    let phys = StateSpace::continuous(a, b_phys, DMatrix::from_row_slice(1, 3, &[1.0, 0.0, 0.0]), DMatrix::zeros(1, 1)).expect("valid");
+    let phys = StateSpace::continuous(
+        a,
+        b_phys,
+        DMatrix::from_row_slice(1, 3, &[1.0, 0.0, 0.0]),
+        DMatrix::zeros(1, 1),
+    )
+    .expect("valid");
     let tf_phys = TransferFunction::from_state_space(&phys.c2d_zoh(h).expect("c2d")).expect("tf");
     for (g, w) in tf_phys.b().iter().zip(&b).chain(tf_phys.f().iter().zip(&f)) {
         assert!((g - w).abs() <= 1e-10, "physical realisation: {g} vs {w}");
@@ -200,21 +281,47 @@ fn d2c_rejects_negative_real_and_zero_poles() {
     let b = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
     let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
     let d = DMatrix::zeros(1, 1);
-    let neg = StateSpace::discrete(DMatrix::from_row_slice(2, 2, &[-0.5, 0.0, 0.1, 0.3]), b.clone(), c.clone(), d.clone(), 0.01).expect("valid");
+    let neg = StateSpace::discrete(
+        DMatrix::from_row_slice(2, 2, &[-0.5, 0.0, 0.1, 0.3]),
+        b.clone(),
+        c.clone(),
+        d.clone(),
+        0.01,
+    )
+    .expect("valid");
     match neg.d2c_zoh() {
-        Err(LtiError::NoRealLogarithm { eigenvalue }) => assert!((eigenvalue.re + 0.5).abs() < 1e-12),
+        Err(LtiError::NoRealLogarithm { eigenvalue }) => {
+            assert!((eigenvalue.re + 0.5).abs() < 1e-12)
+        }
         other => panic!("expected NoRealLogarithm, got {other:?}"),
     }
-    let zero = StateSpace::discrete(DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.5]), b, c, d, 0.01).expect("valid");
-    assert!(matches!(zero.d2c_zoh(), Err(LtiError::NoRealLogarithm { .. })));
+    let zero = StateSpace::discrete(
+        DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.5]),
+        b,
+        c,
+        d,
+        0.01,
+    )
+    .expect("valid");
+    assert!(matches!(
+        zero.d2c_zoh(),
+        Err(LtiError::NoRealLogarithm { .. })
+    ));
 }
 
 #[test]
 fn d2c_handles_repeated_poles_and_integrators() {
     // Double integrator + a repeated real pole: Jordan blocks in the block matrix.
-    let a = DMatrix::from_row_slice(4, 4, &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -3.0, 1.0, 0.0, 0.0, 0.0, -3.0]);
+    let a = DMatrix::from_row_slice(
+        4,
+        4,
+        &[
+            0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -3.0, 1.0, 0.0, 0.0, 0.0, -3.0,
+        ],
+    );
     let b = DMatrix::from_row_slice(4, 2, &[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
-    let sys = StateSpace::continuous(a, b, DMatrix::identity(2, 4), DMatrix::zeros(2, 2)).expect("valid");
+    let sys =
+        StateSpace::continuous(a, b, DMatrix::identity(2, 4), DMatrix::zeros(2, 2)).expect("valid");
     let back = sys.c2d_zoh(0.05).expect("c2d").d2c_zoh().expect("d2c");
     assert!(rel_diff(back.a(), sys.a()) <= 1e-9 && rel_diff(back.b(), sys.b()) <= 1e-9);
     assert!(matches!(sys.dc_gain(), Err(LtiError::InfiniteDcGain)));
@@ -228,34 +335,84 @@ fn invalid_models_are_rejected_with_typed_errors() {
     let d = DMatrix::zeros(1, 1);
     let mut nan = a.clone();
     nan[(1, 0)] = f64::NAN;
-    assert!(matches!(StateSpace::continuous(nan, b.clone(), c.clone(), d.clone()), Err(LtiError::NonFinite { what: "A" })));
-    assert!(matches!(StateSpace::continuous(a.clone(), DMatrix::zeros(3, 1), c.clone(), d.clone()), Err(LtiError::DimensionMismatch { what: "B", .. })));
-    assert!(matches!(StateSpace::discrete(a.clone(), b.clone(), c.clone(), d.clone(), 0.0), Err(LtiError::InvalidSamplePeriod { .. })));
-    assert!(matches!(StateSpace::discrete(a.clone(), b.clone(), c.clone(), d.clone(), f64::NAN), Err(LtiError::InvalidSamplePeriod { .. })));
+    assert!(matches!(
+        StateSpace::continuous(nan, b.clone(), c.clone(), d.clone()),
+        Err(LtiError::NonFinite { what: "A" })
+    ));
+    assert!(matches!(
+        StateSpace::continuous(a.clone(), DMatrix::zeros(3, 1), c.clone(), d.clone()),
+        Err(LtiError::DimensionMismatch { what: "B", .. })
+    ));
+    assert!(matches!(
+        StateSpace::discrete(a.clone(), b.clone(), c.clone(), d.clone(), 0.0),
+        Err(LtiError::InvalidSamplePeriod { .. })
+    ));
+    assert!(matches!(
+        StateSpace::discrete(a.clone(), b.clone(), c.clone(), d.clone(), f64::NAN),
+        Err(LtiError::InvalidSamplePeriod { .. })
+    ));
     let cont = StateSpace::continuous(a.clone(), b.clone(), c.clone(), d.clone()).expect("valid");
     assert!(matches!(cont.d2c_zoh(), Err(LtiError::WrongDomain { .. })));
-    assert!(matches!(cont.simulate(&DMatrix::zeros(1, 3), None), Err(LtiError::WrongDomain { .. })));
+    assert!(matches!(
+        cont.simulate(&DMatrix::zeros(1, 3), None),
+        Err(LtiError::WrongDomain { .. })
+    ));
     let disc = cont.c2d_zoh(0.1).expect("c2d");
-    assert!(matches!(disc.c2d_zoh(0.1), Err(LtiError::WrongDomain { .. })));
-    assert!(matches!(disc.simulate(&DMatrix::from_element(1, 3, f64::INFINITY), None), Err(LtiError::NonFinite { .. })));
-    assert!(matches!(disc.simulate(&DMatrix::zeros(2, 3), None), Err(LtiError::DimensionMismatch { .. })));
-    assert!(matches!(disc.simulate(&DMatrix::zeros(1, 3), Some(&DVector::zeros(3))), Err(LtiError::LengthMismatch { .. })));
-    assert!(matches!(TransferFunction::new(vec![0.0, 1.0], vec![0.0, 1.0], 0.004), Err(LtiError::ZeroLeadingCoefficient)));
-    assert!(matches!(TransferFunction::new(vec![], vec![1.0], 0.004), Err(LtiError::EmptyPolynomial { .. })));
-    assert!(matches!(TransferFunction::new(vec![f64::NAN], vec![1.0], 0.004), Err(LtiError::NonFinite { .. })));
+    assert!(matches!(
+        disc.c2d_zoh(0.1),
+        Err(LtiError::WrongDomain { .. })
+    ));
+    assert!(matches!(
+        disc.simulate(&DMatrix::from_element(1, 3, f64::INFINITY), None),
+        Err(LtiError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        disc.simulate(&DMatrix::zeros(2, 3), None),
+        Err(LtiError::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        disc.simulate(&DMatrix::zeros(1, 3), Some(&DVector::zeros(3))),
+        Err(LtiError::LengthMismatch { .. })
+    ));
+    assert!(matches!(
+        TransferFunction::new(vec![0.0, 1.0], vec![0.0, 1.0], 0.004),
+        Err(LtiError::ZeroLeadingCoefficient)
+    ));
+    assert!(matches!(
+        TransferFunction::new(vec![], vec![1.0], 0.004),
+        Err(LtiError::EmptyPolynomial { .. })
+    ));
+    assert!(matches!(
+        TransferFunction::new(vec![f64::NAN], vec![1.0], 0.004),
+        Err(LtiError::NonFinite { .. })
+    ));
     let tf = TransferFunction::new(vec![0.0, 1.0], vec![1.0, -1.0], 0.004).expect("integrator");
     assert!(matches!(tf.dc_gain(), Err(LtiError::InfiniteDcGain)));
     let mut y = vec![0.0; 2];
-    assert!(matches!(tf.filter(&[1.0, 2.0, 3.0], &mut y), Err(LtiError::LengthMismatch { .. })));
-    assert!(matches!(poly_roots(&[0.0, 0.0]), Err(LtiError::ZeroPolynomial)));
-    assert!(matches!(expm(&DMatrix::zeros(2, 3)), Err(LtiError::NotSquare { .. })));
-    assert!(matches!(logm(&DMatrix::from_element(1, 1, f64::NAN)), Err(LtiError::NonFinite { .. })));
+    assert!(matches!(
+        tf.filter(&[1.0, 2.0, 3.0], &mut y),
+        Err(LtiError::LengthMismatch { .. })
+    ));
+    assert!(matches!(
+        poly_roots(&[0.0, 0.0]),
+        Err(LtiError::ZeroPolynomial)
+    ));
+    assert!(matches!(
+        expm(&DMatrix::zeros(2, 3)),
+        Err(LtiError::NotSquare { .. })
+    ));
+    assert!(matches!(
+        logm(&DMatrix::from_element(1, 1, f64::NAN)),
+        Err(LtiError::NonFinite { .. })
+    ));
 }
 
 #[test]
 fn mimo_simulation_matches_step_by_step_recursion() {
     let c = &c2d_cases()[17];
-    let disc = continuous(c).c2d_zoh(c["h"].as_f64().expect("h")).expect("c2d");
+    let disc = continuous(c)
+        .c2d_zoh(c["h"].as_f64().expect("h"))
+        .expect("c2d");
     let (m, n) = (disc.n_inputs(), disc.n_states());
     assert!(m > 1 || disc.n_outputs() > 1);
     let u = DMatrix::from_fn(m, 50, |i, k| ((i + 1) as f64 * 0.37 * k as f64).sin());

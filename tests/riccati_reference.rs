@@ -11,7 +11,10 @@ use proptest::prelude::*;
 use serde_json::Value;
 
 fn load(name: &str) -> Value {
-    let path = format!("{}/tests/reference_vectors/{name}", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/reference_vectors/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
@@ -33,23 +36,42 @@ fn rel_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
     (a - b).norm() / b.norm().max(f64::MIN_POSITIVE)
 }
 
-fn care_residual(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, x: &DMatrix<f64>) -> f64 {
+fn care_residual(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+) -> f64 {
     // X B R⁻¹ Bᵀ X = ZᵀZ with Z = L⁻¹ BᵀX, R = LLᵀ: accurate even for ill-conditioned R.
-    let l = nalgebra::Cholesky::new(r.clone()).expect("R positive definite").l();
-    let z = l.solve_lower_triangular(&(b.transpose() * x)).expect("L invertible");
+    let l = nalgebra::Cholesky::new(r.clone())
+        .expect("R positive definite")
+        .l();
+    let z = l
+        .solve_lower_triangular(&(b.transpose() * x))
+        .expect("L invertible");
     let res = a.transpose() * x + x * a - z.transpose() * z + q;
     res.norm() / q.norm()
 }
 
-fn dare_residual(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, x: &DMatrix<f64>) -> f64 {
+fn dare_residual(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+) -> f64 {
     let atxb = a.transpose() * x * b;
-    let s = (r + b.transpose() * x * b).lu().solve(&atxb.transpose()).expect("R + BᵀXB invertible");
+    let s = (r + b.transpose() * x * b)
+        .lu()
+        .solve(&atxb.transpose())
+        .expect("R + BᵀXB invertible");
     let res = a.transpose() * x * a - x - &atxb * s + q;
     res.norm() / q.norm()
 }
 
-/// Agreement tolerance with SciPy: 1e-8 relative, loosened only where SciPy's own solution is
-/// less accurate than that (its residual is recorded in the vectors).
+/// Agreement tolerance with SciPy (relative, Frobenius); SciPy's own residual is recorded in the
+/// vectors and is the larger one on the ill-conditioned cases.
 const AGREE: f64 = 1e-8;
 const RESIDUAL: f64 = 1e-10;
 
@@ -57,34 +79,69 @@ const RESIDUAL: f64 = 1e-10;
 fn care_matches_scipy_and_has_small_residual() {
     let mut worst = (0.0f64, 0.0f64);
     for c in cases("care.json") {
-        let (a, b, q, r, xs) = (mat(&c["a"]), mat(&c["b"]), mat(&c["q"]), mat(&c["r"]), mat(&c["x"]));
+        let (a, b, q, r, xs) = (
+            mat(&c["a"]),
+            mat(&c["b"]),
+            mat(&c["q"]),
+            mat(&c["r"]),
+            mat(&c["x"]),
+        );
         let sol = solve_care(&a, &b, &q, &r).unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
         let res = care_residual(&a, &b, &q, &r, &sol.x);
         let diff = rel_diff(&sol.x, &xs);
-        println!("{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}", c["name"].as_str().unwrap(), c["scipy_relative_residual"].as_f64().unwrap());
+        println!(
+            "{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}",
+            c["name"].as_str().unwrap(),
+            c["scipy_relative_residual"].as_f64().unwrap()
+        );
         worst = (worst.0.max(res), worst.1.max(diff));
         assert!(res <= RESIDUAL, "{}: residual {res:e}", c["name"]);
-        assert!(diff <= AGREE, "{}: differs from SciPy by {diff:e}", c["name"]);
+        assert!(
+            diff <= AGREE,
+            "{}: differs from SciPy by {diff:e}",
+            c["name"]
+        );
         assert!(sol.closed_loop_poles.iter().all(|p| p.re < 0.0));
     }
-    println!("CARE worst residual {:.2e}, worst disagreement {:.2e}", worst.0, worst.1);
+    println!(
+        "CARE worst residual {:.2e}, worst disagreement {:.2e}",
+        worst.0, worst.1
+    );
 }
 
 #[test]
 fn dare_matches_scipy_and_has_small_residual() {
     let mut worst = (0.0f64, 0.0f64);
     for c in cases("dare.json") {
-        let (a, b, q, r, xs) = (mat(&c["a"]), mat(&c["b"]), mat(&c["q"]), mat(&c["r"]), mat(&c["x"]));
+        let (a, b, q, r, xs) = (
+            mat(&c["a"]),
+            mat(&c["b"]),
+            mat(&c["q"]),
+            mat(&c["r"]),
+            mat(&c["x"]),
+        );
         let sol = solve_dare(&a, &b, &q, &r).unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
         let res = dare_residual(&a, &b, &q, &r, &sol.x);
         let diff = rel_diff(&sol.x, &xs);
-        println!("{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}  iters {}", c["name"].as_str().unwrap(), c["scipy_relative_residual"].as_f64().unwrap(), sol.iterations);
+        println!(
+            "{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}  iters {}",
+            c["name"].as_str().unwrap(),
+            c["scipy_relative_residual"].as_f64().unwrap(),
+            sol.iterations
+        );
         worst = (worst.0.max(res), worst.1.max(diff));
         assert!(res <= RESIDUAL, "{}: residual {res:e}", c["name"]);
-        assert!(diff <= AGREE, "{}: differs from SciPy by {diff:e}", c["name"]);
+        assert!(
+            diff <= AGREE,
+            "{}: differs from SciPy by {diff:e}",
+            c["name"]
+        );
         assert!(sol.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
     }
-    println!("DARE worst residual {:.2e}, worst disagreement {:.2e}", worst.0, worst.1);
+    println!(
+        "DARE worst residual {:.2e}, worst disagreement {:.2e}",
+        worst.0, worst.1
+    );
 }
 
 #[test]
@@ -93,8 +150,10 @@ fn lqr_gains_match_python_control() {
     for c in cases("lqr.json") {
         let name = c["name"].as_str().unwrap_or("?").to_owned();
         let (q, r) = (mat(&c["q"]), mat(&c["r"]));
-        let cont = lqr_continuous(&mat(&c["a"]), &mat(&c["b"]), &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let disc = lqr_discrete(&mat(&c["ad"]), &mat(&c["bd"]), &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let cont = lqr_continuous(&mat(&c["a"]), &mat(&c["b"]), &q, &r)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let disc = lqr_discrete(&mat(&c["ad"]), &mat(&c["bd"]), &q, &r)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         for (what, got, want) in [
             ("K", &cont.gain, mat(&c["k"])),
             ("S", &cont.x, mat(&c["x"])),
@@ -115,8 +174,10 @@ fn kalman_gains_match_python_control() {
     for c in cases("kalman.json") {
         let name = c["name"].as_str().unwrap_or("?").to_owned();
         let (cm, q, r) = (mat(&c["c"]), mat(&c["q"]), mat(&c["r"]));
-        let cont = kalman_continuous(&mat(&c["a"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let disc = kalman_discrete(&mat(&c["ad"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let cont =
+            kalman_continuous(&mat(&c["a"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let disc =
+            kalman_discrete(&mat(&c["ad"]), &cm, &q, &r).unwrap_or_else(|e| panic!("{name}: {e}"));
         for (what, got, want) in [
             ("L", &cont.gain, mat(&c["gain"])),
             ("P", &cont.covariance, mat(&c["covariance"])),
@@ -133,8 +194,10 @@ fn kalman_gains_match_python_control() {
         assert!(rel_diff(&cont.gain, &k) <= 1e-9, "{name}: K ≠ P Cᵀ R⁻¹");
         assert!(cont.observer_poles.iter().all(|p| p.re < 0.0));
         assert!(disc.observer_poles.iter().all(|p| p.norm() < 1.0));
-        // Posterior covariance is no larger than the prior (trace) and symmetric.
-        assert!(disc.posterior_covariance.trace() <= disc.prior_covariance.trace() * (1.0 + 1e-12));
+        // Posterior covariance: symmetric, no larger than the prior (trace).
+        let post = &disc.posterior_covariance;
+        assert!((post - post.transpose()).norm() <= 1e-14 * post.norm());
+        assert!(post.trace() <= disc.prior_covariance.trace() * (1.0 + 1e-12));
     }
     println!("Kalman worst relative difference {worst:.2e}");
 }
@@ -151,20 +214,35 @@ fn singular_r_is_rejected() {
     let b = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
     let r = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
     for result in [solve_care(&a, &b, &q, &r), solve_dare(&a, &b, &q, &r)] {
-        assert!(matches!(result, Err(RiccatiError::NotPositiveDefinite { what: "R", .. })), "{result:?}");
+        assert!(
+            matches!(
+                result,
+                Err(RiccatiError::NotPositiveDefinite { what: "R", .. })
+            ),
+            "{result:?}"
+        );
     }
     let neg = DMatrix::from_element(1, 1, -1.0);
     let (_, b1, _, _) = small_problem();
-    assert!(matches!(solve_care(&a, &b1, &q, &neg), Err(RiccatiError::NotPositiveDefinite { .. })));
+    assert!(matches!(
+        solve_care(&a, &b1, &q, &neg),
+        Err(RiccatiError::NotPositiveDefinite { .. })
+    ));
 }
 
 #[test]
 fn indefinite_or_asymmetric_q_is_rejected() {
     let (a, b, _, r) = small_problem();
     let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
-    assert!(matches!(solve_dare(&a, &b, &indefinite, &r), Err(RiccatiError::NotPositiveSemidefinite { what: "Q", .. })));
+    assert!(matches!(
+        solve_dare(&a, &b, &indefinite, &r),
+        Err(RiccatiError::NotPositiveSemidefinite { what: "Q", .. })
+    ));
     let asym = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]);
-    assert!(matches!(solve_care(&a, &b, &asym, &r), Err(RiccatiError::NotSymmetric { what: "Q" })));
+    assert!(matches!(
+        solve_care(&a, &b, &asym, &r),
+        Err(RiccatiError::NotSymmetric { what: "Q" })
+    ));
 }
 
 #[test]
@@ -175,28 +253,38 @@ fn non_stabilisable_pair_is_reported() {
     let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
     let (q, r) = (DMatrix::identity(2, 2), DMatrix::identity(1, 1));
     match solve_care(&ac, &b, &q, &r) {
-        Err(RiccatiError::NotStabilisable { eigenvalue }) => assert!((eigenvalue.re - 2.0).abs() < 1e-9),
+        Err(RiccatiError::NotStabilisable { eigenvalue }) => {
+            assert!((eigenvalue.re - 2.0).abs() < 1e-9)
+        }
         other => panic!("CARE: {other:?}"),
     }
     match solve_dare(&ad, &b, &q, &r) {
-        Err(RiccatiError::NotStabilisable { eigenvalue }) => assert!((eigenvalue.re - 1.5).abs() < 1e-9),
+        Err(RiccatiError::NotStabilisable { eigenvalue }) => {
+            assert!((eigenvalue.re - 1.5).abs() < 1e-9)
+        }
         other => panic!("DARE: {other:?}"),
     }
     // Kalman dual: an unstable mode invisible to C is not detectable.
     let c = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
-    assert!(matches!(kalman_discrete(&ad, &c, &q, &r), Err(RiccatiError::NotStabilisable { .. })));
+    assert!(matches!(
+        kalman_discrete(&ad, &c, &q, &r),
+        Err(RiccatiError::NotStabilisable { .. })
+    ));
 }
 
 #[test]
 fn unobservable_boundary_mode_is_reported() {
-    // Integrator (s = 0) not penalised by Q and not controllable enough? Controllable, but
-    // unobservable through Q on the imaginary axis: the Hamiltonian has eigenvalues on iℝ.
+    // A controllable integrator (s = 0) that Q does not see: unobservable on the imaginary
+    // axis, so the Hamiltonian has eigenvalues on iℝ and no stabilising solution exists.
     let a = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, -1.0]);
     let b = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
     let q = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0]);
     let r = DMatrix::identity(1, 1);
     let result = solve_care(&a, &b, &q, &r);
-    assert!(matches!(result, Err(RiccatiError::NotDetectable { .. })), "{result:?}");
+    assert!(
+        matches!(result, Err(RiccatiError::NotDetectable { .. })),
+        "{result:?}"
+    );
 }
 
 #[test]
@@ -204,27 +292,50 @@ fn nan_and_shape_errors_are_typed() {
     let (a, b, q, r) = small_problem();
     let mut bad = a.clone();
     bad[(0, 1)] = f64::NAN;
-    assert!(matches!(solve_care(&bad, &b, &q, &r), Err(RiccatiError::NonFinite { what: "A" })));
-    assert!(matches!(solve_dare(&bad, &b, &q, &r), Err(RiccatiError::NonFinite { what: "A" })));
+    assert!(matches!(
+        solve_care(&bad, &b, &q, &r),
+        Err(RiccatiError::NonFinite { what: "A" })
+    ));
+    assert!(matches!(
+        solve_dare(&bad, &b, &q, &r),
+        Err(RiccatiError::NonFinite { what: "A" })
+    ));
     let mut qi = q.clone();
     qi[(1, 1)] = f64::INFINITY;
-    assert!(matches!(kalman_continuous(&a, &b.transpose(), &qi, &r), Err(RiccatiError::NonFinite { what: "Q" })));
+    assert!(matches!(
+        kalman_continuous(&a, &b.transpose(), &qi, &r),
+        Err(RiccatiError::NonFinite { what: "Q" })
+    ));
     let r2 = DMatrix::identity(2, 2);
-    assert!(matches!(solve_dare(&a, &b, &q, &r2), Err(RiccatiError::DimensionMismatch { what: "R", .. })));
+    assert!(matches!(
+        solve_dare(&a, &b, &q, &r2),
+        Err(RiccatiError::DimensionMismatch { what: "R", .. })
+    ));
     let q3 = DMatrix::identity(3, 3);
-    assert!(matches!(lqr_continuous(&a, &b, &q3, &r), Err(RiccatiError::DimensionMismatch { what: "Q", .. })));
+    assert!(matches!(
+        lqr_continuous(&a, &b, &q3, &r),
+        Err(RiccatiError::DimensionMismatch { what: "Q", .. })
+    ));
 }
 
 fn random_matrix(rows: usize, cols: usize, seed: &[f64]) -> DMatrix<f64> {
-    DMatrix::from_fn(rows, cols, |i, j| seed[(i * cols + j) % seed.len()] * (1.0 + 0.1 * (i + 2 * j) as f64).sin())
+    DMatrix::from_fn(rows, cols, |i, j| {
+        seed[(i * cols + j) % seed.len()] * (1.0 + 0.1 * (i + 2 * j) as f64).sin()
+    })
 }
 
 fn spectral_abscissa(a: &DMatrix<f64>) -> f64 {
-    a.complex_eigenvalues().iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max)
+    a.complex_eigenvalues()
+        .iter()
+        .map(|l| l.re)
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn spectral_radius(a: &DMatrix<f64>) -> f64 {
-    a.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max)
+    a.complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0, f64::max)
 }
 
 proptest! {

@@ -54,7 +54,7 @@ const PADE13: [f64; 14] = [
 const PADE_LOW: [(f64, &[f64]); 4] = [
     (1.495_585_217_958_292e-2, &[120.0, 60.0, 12.0, 1.0]),
     (
-        2.539_398_330_063_230e-1,
+        2.539_398_330_063_23e-1,
         &[30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0],
     ),
     (
@@ -148,10 +148,9 @@ pub fn expm(m: &DMatrix<f64>) -> Result<DMatrix<f64>, LtiError> {
 
 /// `(V − U)⁻¹ (V + U)`.
 fn pade_ratio(u: &DMatrix<f64>, v: &DMatrix<f64>) -> Result<DMatrix<f64>, LtiError> {
-    (v - u)
-        .lu()
-        .solve(&(v + u))
-        .ok_or(LtiError::Singular { what: "Padé denominator of expm" })
+    (v - u).lu().solve(&(v + u)).ok_or(LtiError::Singular {
+        what: "Padé denominator of expm",
+    })
 }
 
 /// Gauss–Legendre nodes and weights on [0, 1] (8 points) for the Padé approximant
@@ -214,7 +213,9 @@ pub fn logm(m: &DMatrix<f64>) -> Result<DMatrix<f64>, LtiError> {
     let mut square_roots = 0usize;
     while norm1(&(&root - &ident)) > LOG_PADE_THRESHOLD {
         if square_roots == MAX_SQUARE_ROOTS {
-            return Err(LtiError::NoConvergence { what: "logm square roots" });
+            return Err(LtiError::NoConvergence {
+                what: "logm square roots",
+            });
         }
         root = sqrtm_denman_beavers(&root)?;
         square_roots += 1;
@@ -287,7 +288,11 @@ mod tests {
         for theta in [1e-3, 0.5, 3.0, 40.0] {
             let m = DMatrix::from_row_slice(2, 2, &[0.0, -theta, theta, 0.0]);
             let e = expm(&m).unwrap();
-            let want = DMatrix::from_row_slice(2, 2, &[theta.cos(), -theta.sin(), theta.sin(), theta.cos()]);
+            let want = DMatrix::from_row_slice(
+                2,
+                2,
+                &[theta.cos(), -theta.sin(), theta.sin(), theta.cos()],
+            );
             assert!((e - want).norm() <= 1e-13 * (1.0 + theta), "θ = {theta}");
         }
     }
@@ -296,7 +301,11 @@ mod tests {
     fn expm_of_jordan_block_and_logm_back() {
         // exp of λI + N (N nilpotent) = e^λ (I + N + N²/2).
         let lambda = -2.5;
-        let m = DMatrix::from_row_slice(3, 3, &[lambda, 1.0, 0.0, 0.0, lambda, 1.0, 0.0, 0.0, lambda]);
+        let m = DMatrix::from_row_slice(
+            3,
+            3,
+            &[lambda, 1.0, 0.0, 0.0, lambda, 1.0, 0.0, 0.0, lambda],
+        );
         let e = expm(&m).unwrap();
         let el = lambda.exp();
         let want = DMatrix::from_row_slice(3, 3, &[el, el, el / 2.0, 0.0, el, el, 0.0, 0.0, el]);
@@ -309,7 +318,10 @@ mod tests {
     fn logm_of_scalar_matches_ln() {
         for x in [1e-6, 0.3, 1.0, 2.0, 1e5] {
             let l = logm(&DMatrix::from_element(1, 1, x)).unwrap();
-            assert!((l[(0, 0)] - x.ln()).abs() <= 1e-13 * (1.0 + x.ln().abs()), "x = {x}");
+            assert!(
+                (l[(0, 0)] - x.ln()).abs() <= 1e-13 * (1.0 + x.ln().abs()),
+                "x = {x}"
+            );
         }
         assert!(matches!(
             logm(&DMatrix::from_element(1, 1, -1.0)),

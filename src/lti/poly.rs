@@ -82,6 +82,8 @@ mod tests {
     fn expansion_from_conjugate_roots_is_real() {
         let p = poly_from_roots(&[Complex::new(0.5, 0.5), Complex::new(0.5, -0.5)]);
         assert_eq!(p.len(), 3);
-        assert!((p[0] - 1.0).abs() < 1e-15 && (p[1] + 1.0).abs() < 1e-15 && (p[2] - 0.5).abs() < 1e-15);
+        assert!(
+            (p[0] - 1.0).abs() < 1e-15 && (p[1] + 1.0).abs() < 1e-15 && (p[2] - 0.5).abs() < 1e-15
+        );
     }
 }

@@ -225,7 +225,9 @@ impl TransferFunction {
             });
         }
         if u.iter().any(|v| !v.is_finite()) {
-            return Err(LtiError::NonFinite { what: "input signal" });
+            return Err(LtiError::NonFinite {
+                what: "input signal",
+            });
         }
         for k in 0..u.len() {
             let mut acc = 0.0;
