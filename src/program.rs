@@ -1,1 +1,816 @@
 //! Motion programs that drive a [`crate::cell::RobotCell`].
+//!
+//! A program yields, sample by sample, the [`Command`] for the coming period and the index of its
+//! current phase (into [`MotionProgram::phase_names`]). It sees every reading, so it can react to
+//! it (guarded moves stop on a force change). [`run`] is the generic loop.
+//!
+//! Programs here:
+//! - [`Calibration`]: SPEC §5, poses A and B, one reference step per axis, and (optionally) one
+//!   guarded contact per axis against a screen;
+//! - [`FreeContact`]: in pose B, free motion at 300 mm/s toward a screen across one axis, the
+//!   impact, and motion in contact (position controlled).
+//!
+//! Reference trajectories are smooth: translations and reorientations follow a quintic
+//! `σ(x) = 10x³ − 15x⁴ + 6x⁵` (zero velocity and acceleration at both ends), velocity ramps follow
+//! `σ` in velocity. Only the calibration's identification steps are true reference steps.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::cell::{CellError, Command, RobotCell, Sample};
+use crate::frames::{pose_a, pose_b};
+
+/// A screen where a program expects one: a plane in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// A point of the plane, world, m.
+    pub point: Vector3<f64>,
+    /// Normal pointing into free space, world (unit length once given to the simulator).
+    pub normal: Vector3<f64>,
+}
+
+/// A Cartesian axis of the world frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+impl Axis {
+    /// All three, in order.
+    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+
+    /// Index 0, 1, 2.
+    pub fn index(self) -> usize {
+        match self {
+            Axis::X => 0,
+            Axis::Y => 1,
+            Axis::Z => 2,
+        }
+    }
+
+    /// Unit vector along the axis.
+    pub fn unit(self) -> Vector3<f64> {
+        let mut v = Vector3::zeros();
+        v[self.index()] = 1.0;
+        v
+    }
+
+    /// Name `x`, `y` or `z`.
+    pub fn name(self) -> &'static str {
+        ["x", "y", "z"][self.index()]
+    }
+}
+
+impl std::str::FromStr for Axis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "x" | "X" => Ok(Axis::X),
+            "y" | "Y" => Ok(Axis::Y),
+            "z" | "Z" => Ok(Axis::Z),
+            _ => Err(format!("axis must be x, y or z, got `{s}`")),
+        }
+    }
+}
+
+/// Errors a motion program reports.
+#[derive(Debug, thiserror::Error)]
+pub enum ProgramError {
+    /// A program parameter is invalid.
+    #[error("invalid program parameter `{name}`: {reason}")]
+    InvalidParameter { name: &'static str, reason: String },
+    /// A guarded move travelled its whole range without the expected force change.
+    #[error(
+        "phase {phase}: force changed by only {force_change_n:.2} N after {travel_m:.4} m of \
+         travel (threshold {threshold_n} N); is there a screen? (omit contact phases otherwise)"
+    )]
+    NoContact {
+        phase: &'static str,
+        travel_m: f64,
+        force_change_n: f64,
+        threshold_n: f64,
+    },
+    /// The cell returned a non-finite reading.
+    #[error("non-finite reading at t = {t:.4} s")]
+    NonFiniteReading { t: f64 },
+}
+
+/// A motion program.
+pub trait MotionProgram {
+    /// Names of the program's phases; [`MotionProgram::next`] returns indices into this list.
+    fn phase_names(&self) -> &[&'static str];
+    /// Where the program expects screens (world frame). A simulator is given these.
+    fn screens(&self) -> &[Plane];
+    /// The command for the coming period and the current phase index, given the reading at the
+    /// current instant; `None` when the program has finished.
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError>;
+}
+
+/// What [`run`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSummary {
+    /// Number of commands applied (= rows handed to `on_row`).
+    pub rows: usize,
+    /// Robot time of the program, s.
+    pub duration_s: f64,
+}
+
+/// Drive `cell` with `program` until it finishes. Before each step `on_row(cell, sample, command,
+/// phase)` receives the reading at `t_k` and the command applied from `t_k` to `t_k + h` (the log
+/// convention of [`crate::log`]); it may inspect the cell (e.g. a simulator's ground truth).
+pub fn run<C, P, E>(
+    cell: &mut C,
+    program: &mut P,
+    mut on_row: impl FnMut(&C, &Sample, &Command, usize) -> Result<(), E>,
+) -> Result<RunSummary, E>
+where
+    C: RobotCell,
+    P: MotionProgram + ?Sized,
+    E: From<CellError> + From<ProgramError>,
+{
+    let mut sample = Sample::zeros(cell.accelerometer_count());
+    cell.read(&mut sample)?;
+    let mut next_sample = sample.clone();
+    let mut rows = 0usize;
+    while let Some((command, phase)) = program.next(&sample)? {
+        on_row(cell, &sample, &command, phase)?;
+        cell.step(&command, &mut next_sample)?;
+        std::mem::swap(&mut sample, &mut next_sample);
+        rows += 1;
+    }
+    Ok(RunSummary {
+        rows,
+        duration_s: rows as f64 * cell.sample_period(),
+    })
+}
+
+/// Quintic smoothstep `σ(x) = 10x³ − 15x⁴ + 6x⁵` on `[0, 1]`.
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+}
+
+/// `∫₀ˣ σ`, for distance under a velocity ramp shaped by `σ`.
+fn smoothstep_integral(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    let x4 = x * x * x * x;
+    x4 * (2.5 + x * (-3.0 + x))
+}
+
+/// When a constant-speed move ends.
+#[derive(Clone, Copy, Debug)]
+enum Until {
+    /// When the reference has travelled this far since the move began, m.
+    Travel(f64),
+    /// When the force reading has changed from the baseline by at least `threshold` N (norm);
+    /// an error after `max_travel` m without it.
+    ForceChange { threshold: f64, max_travel: f64 },
+}
+
+/// Where a [`Seg::MoveTo`] goes.
+#[derive(Clone, Copy, Debug)]
+enum Target {
+    Absolute(Vector3<f64>),
+    /// The anchor recorded by the last [`Seg::Baseline`].
+    Anchor,
+}
+
+/// One segment of a program.
+#[derive(Clone, Copy, Debug)]
+enum Seg {
+    /// Hold the reference.
+    Hold { samples: usize },
+    /// Hold the reference, record it as the anchor and average the force as the baseline.
+    Baseline { samples: usize },
+    /// Jump the position reference (a true step) and hold it.
+    StepTo {
+        to: Vector3<f64>,
+        hold_samples: usize,
+    },
+    /// Smooth translation of the reference.
+    MoveTo { to: Target, samples: usize },
+    /// Smooth reorientation of the reference (slerp along σ).
+    Reorient {
+        to: UnitQuaternion<f64>,
+        samples: usize,
+    },
+    /// Velocity ramp along `dir` from `v0` to `v1` (m/s).
+    Ramp {
+        dir: Vector3<f64>,
+        v0: f64,
+        v1: f64,
+        samples: usize,
+    },
+    /// Constant speed along `dir` (m/s) until the condition.
+    Constant {
+        dir: Vector3<f64>,
+        speed: f64,
+        until: Until,
+    },
+}
+
+/// The segment sequencer shared by the programs.
+#[derive(Clone, Debug)]
+struct Sequencer {
+    h: f64,
+    segs: Vec<(Seg, usize)>,
+    phase_names: &'static [&'static str],
+    index: usize,
+    /// Samples issued in the current segment.
+    k: usize,
+    entered: bool,
+    /// Reference at the start of the current segment.
+    seg_start_pos: Vector3<f64>,
+    seg_start_q: UnitQuaternion<f64>,
+    pos: Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    anchor: Vector3<f64>,
+    baseline_sum: Vector3<f64>,
+    baseline: Vector3<f64>,
+    started: bool,
+}
+
+fn samples_for(h: f64, seconds: f64) -> usize {
+    (seconds / h).round().max(1.0) as usize
+}
+
+impl Sequencer {
+    fn new(h: f64, phase_names: &'static [&'static str]) -> Result<Self, ProgramError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(ProgramError::InvalidParameter {
+                name: "sample_period",
+                reason: format!("must be finite and > 0, got {h}"),
+            });
+        }
+        Ok(Self {
+            h,
+            segs: Vec::new(),
+            phase_names,
+            index: 0,
+            k: 0,
+            entered: false,
+            seg_start_pos: Vector3::zeros(),
+            seg_start_q: UnitQuaternion::identity(),
+            pos: Vector3::zeros(),
+            q: UnitQuaternion::identity(),
+            anchor: Vector3::zeros(),
+            baseline_sum: Vector3::zeros(),
+            baseline: Vector3::zeros(),
+            started: false,
+        })
+    }
+
+    fn phase(&self, name: &str) -> usize {
+        self.phase_names
+            .iter()
+            .position(|n| *n == name)
+            .unwrap_or_else(|| panic!("phase `{name}` is not in the program's list"))
+    }
+
+    fn push(&mut self, phase: &str, seg: Seg) {
+        let p = self.phase(phase);
+        self.segs.push((seg, p));
+    }
+
+    fn secs(&self, seconds: f64) -> usize {
+        samples_for(self.h, seconds)
+    }
+
+    fn command(&self) -> Command {
+        Command {
+            position_ref: self.pos,
+            orientation_ref: self.q,
+        }
+    }
+
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+        if !(last.force.iter().all(|v| v.is_finite())
+            && last.position.iter().all(|v| v.is_finite()))
+        {
+            return Err(ProgramError::NonFiniteReading { t: last.t });
+        }
+        if !self.started {
+            self.started = true;
+            self.pos = last.position;
+            self.q = last.orientation;
+        }
+        loop {
+            let Some(&(seg, phase)) = self.segs.get(self.index) else {
+                return Ok(None);
+            };
+            if !self.entered {
+                self.entered = true;
+                self.k = 0;
+                self.seg_start_pos = self.pos;
+                self.seg_start_q = self.q;
+                if let Seg::Baseline { .. } = seg {
+                    self.anchor = self.pos;
+                    self.baseline_sum = Vector3::zeros();
+                }
+                if let Seg::StepTo { to, .. } = seg {
+                    self.pos = to;
+                }
+            }
+            let done = match seg {
+                Seg::Hold { samples } => self.k >= samples,
+                Seg::StepTo { hold_samples, .. } => self.k >= hold_samples,
+                Seg::Baseline { samples } => {
+                    if self.k > 0 {
+                        // The reading at the start of sample k reflects the hold so far.
+                        self.baseline_sum += last.force;
+                    }
+                    if self.k >= samples {
+                        self.baseline = self.baseline_sum / samples as f64;
+                        true
+                    } else {
+                        false
+                    }
+                }
+                Seg::MoveTo { to, samples } => {
+                    if self.k >= samples {
+                        true
+                    } else {
+                        let target = match to {
+                            Target::Absolute(p) => p,
+                            Target::Anchor => self.anchor,
+                        };
+                        let s = smoothstep((self.k + 1) as f64 / samples as f64);
+                        self.pos = self.seg_start_pos + (target - self.seg_start_pos) * s;
+                        false
+                    }
+                }
+                Seg::Reorient { to, samples } => {
+                    if self.k >= samples {
+                        true
+                    } else {
+                        let s = smoothstep((self.k + 1) as f64 / samples as f64);
+                        self.q = self.seg_start_q.slerp(&to, s);
+                        false
+                    }
+                }
+                Seg::Ramp {
+                    dir,
+                    v0,
+                    v1,
+                    samples,
+                } => {
+                    if self.k >= samples {
+                        true
+                    } else {
+                        let duration = samples as f64 * self.h;
+                        let x = (self.k + 1) as f64 / samples as f64;
+                        let dist = v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
+                        self.pos = self.seg_start_pos + dir * dist;
+                        false
+                    }
+                }
+                Seg::Constant { dir, until, .. } => {
+                    let travelled = (self.pos - self.seg_start_pos).dot(&dir);
+                    match until {
+                        Until::Travel(distance) => travelled >= distance - 1e-12,
+                        Until::ForceChange {
+                            threshold,
+                            max_travel,
+                        } => {
+                            let change = (last.force - self.baseline).norm();
+                            if change >= threshold {
+                                true
+                            } else if travelled >= max_travel {
+                                return Err(ProgramError::NoContact {
+                                    phase: self.phase_names[phase],
+                                    travel_m: travelled,
+                                    force_change_n: change,
+                                    threshold_n: threshold,
+                                });
+                            } else {
+                                false
+                            }
+                        }
+                    }
+                }
+            };
+            if done {
+                self.index += 1;
+                self.entered = false;
+                continue;
+            }
+            if let Seg::Constant {
+                dir,
+                speed,
+                until: Until::Travel(distance),
+            } = seg
+            {
+                let travelled = (self.pos - self.seg_start_pos).dot(&dir);
+                let step = (speed * self.h).min(distance - travelled);
+                self.pos += dir * step;
+            } else if let Seg::Constant { dir, speed, .. } = seg {
+                self.pos += dir * (speed * self.h);
+            }
+            self.k += 1;
+            return Ok(Some((self.command(), phase)));
+        }
+    }
+}
+
+/// Options of the [`Calibration`] program.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationOptions {
+    /// Include the guarded contact phases (needs screens in the cell).
+    pub contact: bool,
+    /// Contact point of the tool (TCP), tool frame, m: screens are placed relative to it.
+    pub tool_tip: Vector3<f64>,
+    /// Reference step of each identification step, m.
+    pub step_m: f64,
+    /// Distance from the tool tip (in pose B) to each screen, m.
+    pub screen_distance_m: f64,
+    /// Approach speed of the guarded moves, m/s.
+    pub approach_speed_mps: f64,
+    /// Force change that ends a guarded move (contact detected), N.
+    pub contact_threshold_n: f64,
+    /// Force change at which the press stops, N.
+    pub press_force_n: f64,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        Self {
+            contact: true,
+            tool_tip: Vector3::zeros(),
+            step_m: 0.006,
+            screen_distance_m: 0.025,
+            approach_speed_mps: 0.015,
+            contact_threshold_n: 3.0,
+            press_force_n: 30.0,
+        }
+    }
+}
+
+/// Phase names of the [`Calibration`] program.
+pub const CALIBRATION_PHASES: [&str; 12] = [
+    "move_to_a",
+    "settle_a",
+    "pose_a",
+    "move_to_b",
+    "settle_b",
+    "pose_b",
+    "step_x",
+    "step_y",
+    "step_z",
+    "contact_x",
+    "contact_y",
+    "contact_z",
+];
+
+fn positive_param(name: &'static str, v: f64) -> Result<f64, ProgramError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ProgramError::InvalidParameter {
+            name,
+            reason: format!("must be finite and > 0, got {v}"),
+        })
+    }
+}
+
+fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramError> {
+    if !start.position.iter().all(|v| v.is_finite()) {
+        return Err(ProgramError::NonFiniteReading { t: start.t });
+    }
+    if !tool_tip.iter().all(|v| v.is_finite()) {
+        return Err(ProgramError::InvalidParameter {
+            name: "tool_tip",
+            reason: "must be finite".to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The self-calibration motion program (SPEC §5).
+///
+/// From the start pose: reorient to pose A (`move_to_a`, 3 s), settle (`settle_a`, 1 s), hold
+/// (`pose_a`, 3 s); reorient to pose B (`move_to_b`), settle (`settle_b`), hold (`pose_b`); per
+/// world axis a reference step (`step_x`…: 0.5 s hold, `+step_m`, 1.5 s hold, back, 1.5 s hold —
+/// first step to fit, second to validate); then, with contact, per axis (`contact_x`…): 0.2 s
+/// baseline hold, a guarded move toward the screen until the force changes by the threshold, a
+/// slow press until it has changed by `press_force_n`, a 1.5 s hold, a 1 s retreat to the start.
+/// In pose B the tool points down: the z screen is a floor, the x and y screens are walls on the
+/// `+x` and `+y` sides.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    seq: Sequencer,
+    screens: Vec<Plane>,
+}
+
+impl Calibration {
+    /// The program for a cell whose current reading is `start`, sampled at `h` s.
+    pub fn new(start: &Sample, h: f64, options: &CalibrationOptions) -> Result<Self, ProgramError> {
+        check_start(start, &options.tool_tip)?;
+        positive_param("step_m", options.step_m)?;
+        positive_param("screen_distance_m", options.screen_distance_m)?;
+        positive_param("approach_speed_mps", options.approach_speed_mps)?;
+        positive_param("contact_threshold_n", options.contact_threshold_n)?;
+        positive_param("press_force_n", options.press_force_n)?;
+        if options.press_force_n <= options.contact_threshold_n {
+            return Err(ProgramError::InvalidParameter {
+                name: "press_force_n",
+                reason: "must exceed contact_threshold_n".to_string(),
+            });
+        }
+        if options.step_m >= options.screen_distance_m {
+            return Err(ProgramError::InvalidParameter {
+                name: "step_m",
+                reason: "the identification step would reach the screen".to_string(),
+            });
+        }
+        let mut seq = Sequencer::new(h, &CALIBRATION_PHASES)?;
+        let p0 = start.position;
+        let reorient = seq.secs(3.0);
+        let settle = seq.secs(1.0);
+        let hold = seq.secs(3.0);
+        seq.push(
+            "move_to_a",
+            Seg::Reorient {
+                to: pose_a(),
+                samples: reorient,
+            },
+        );
+        seq.push("settle_a", Seg::Hold { samples: settle });
+        seq.push("pose_a", Seg::Hold { samples: hold });
+        seq.push(
+            "move_to_b",
+            Seg::Reorient {
+                to: pose_b(),
+                samples: reorient,
+            },
+        );
+        seq.push("settle_b", Seg::Hold { samples: settle });
+        seq.push("pose_b", Seg::Hold { samples: hold });
+        let step_hold = seq.secs(1.5);
+        for axis in Axis::ALL {
+            let phase = ["step_x", "step_y", "step_z"][axis.index()];
+            let samples = seq.secs(0.5);
+            seq.push(phase, Seg::Hold { samples });
+            let to = p0 + axis.unit() * options.step_m;
+            let hold_samples = step_hold;
+            seq.push(phase, Seg::StepTo { to, hold_samples });
+            seq.push(phase, Seg::StepTo { to: p0, hold_samples });
+        }
+        let mut screens = Vec::new();
+        if options.contact {
+            let tip_b = p0 + pose_b() * options.tool_tip;
+            for axis in Axis::ALL {
+                let phase = ["contact_x", "contact_y", "contact_z"][axis.index()];
+                // Walls on +x and +y, a floor under the tool for z.
+                let dir = if axis == Axis::Z {
+                    -axis.unit()
+                } else {
+                    axis.unit()
+                };
+                screens.push(Plane {
+                    point: tip_b + dir * options.screen_distance_m,
+                    normal: -dir,
+                });
+                let v = options.approach_speed_mps;
+                let samples = seq.secs(0.2);
+                seq.push(phase, Seg::Baseline { samples });
+                seq.push(
+                    phase,
+                    Seg::Ramp {
+                        dir,
+                        v0: 0.0,
+                        v1: v,
+                        samples,
+                    },
+                );
+                let max_travel = 2.0 * options.screen_distance_m;
+                seq.push(
+                    phase,
+                    Seg::Constant {
+                        dir,
+                        speed: v,
+                        until: Until::ForceChange {
+                            threshold: options.contact_threshold_n,
+                            max_travel,
+                        },
+                    },
+                );
+                seq.push(
+                    phase,
+                    Seg::Constant {
+                        dir,
+                        speed: v,
+                        until: Until::ForceChange {
+                            threshold: options.press_force_n,
+                            max_travel,
+                        },
+                    },
+                );
+                seq.push(phase, Seg::Hold { samples: step_hold });
+                let samples = seq.secs(1.0);
+                seq.push(
+                    phase,
+                    Seg::MoveTo {
+                        to: Target::Anchor,
+                        samples,
+                    },
+                );
+            }
+        }
+        Ok(Self { seq, screens })
+    }
+}
+
+impl MotionProgram for Calibration {
+    fn phase_names(&self) -> &[&'static str] {
+        self.seq.phase_names
+    }
+    fn screens(&self) -> &[Plane] {
+        &self.screens
+    }
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+        self.seq.next(last)
+    }
+}
+
+/// Options of the [`FreeContact`] program.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FreeContactOptions {
+    /// Axis the screen is across; the tool moves toward `+x`, `+y` or down (`−z`).
+    pub axis: Axis,
+    /// Contact point of the tool (TCP), tool frame, m.
+    pub tool_tip: Vector3<f64>,
+    /// Cruise speed, m/s.
+    pub speed_mps: f64,
+    /// Duration of the smooth acceleration to cruise speed, s.
+    pub accel_time_s: f64,
+    /// Reference cruise time before the reference reaches the screen, s.
+    pub cruise_time_s: f64,
+    /// How far past the surface the reference stops, m.
+    pub stop_depth_m: f64,
+    /// Tangential slide along the screen (and back), m.
+    pub slide_m: f64,
+}
+
+impl FreeContactOptions {
+    /// The paper's experiment on `axis`: 300 mm/s, 0.5 s acceleration, 1.2 s cruise, reference
+    /// stopping 6 mm past the surface, 40 mm slide.
+    pub fn new(axis: Axis) -> Self {
+        Self {
+            axis,
+            tool_tip: Vector3::zeros(),
+            speed_mps: 0.3,
+            accel_time_s: 0.5,
+            cruise_time_s: 1.2,
+            stop_depth_m: 0.006,
+            slide_m: 0.04,
+        }
+    }
+}
+
+/// Phase names of the [`FreeContact`] program.
+pub const FREE_CONTACT_PHASES: [&str; 10] = [
+    "move_to_b",
+    "settle_b",
+    "accelerate",
+    "cruise",
+    "press",
+    "contact",
+    "slide",
+    "slide_back",
+    "contact_hold",
+    "retreat",
+];
+
+/// Free motion toward a screen, impact, and motion in contact (SPEC §6), position controlled.
+///
+/// In pose B (reoriented first if the start is not pose B): accelerate smoothly to the cruise
+/// speed toward the screen (`accelerate`), cruise until the reference reaches the surface
+/// (`cruise`), decelerate the reference to stop `stop_depth_m` past it (`press`; the robot lags
+/// the reference, so it strikes at close to cruise speed), hold (`contact`, 0.75 s), slide
+/// tangentially by `slide_m` and back (`slide`, `slide_back`, 1 s each), hold (`contact_hold`,
+/// 0.5 s), and retreat 50 mm off the surface (`retreat`, 0.8 s).
+#[derive(Clone, Debug)]
+pub struct FreeContact {
+    seq: Sequencer,
+    screens: Vec<Plane>,
+}
+
+impl FreeContact {
+    /// The program for a cell whose current reading is `start`, sampled at `h` s.
+    pub fn new(start: &Sample, h: f64, options: &FreeContactOptions) -> Result<Self, ProgramError> {
+        check_start(start, &options.tool_tip)?;
+        let v = positive_param("speed_mps", options.speed_mps)?;
+        positive_param("accel_time_s", options.accel_time_s)?;
+        positive_param("cruise_time_s", options.cruise_time_s)?;
+        positive_param("stop_depth_m", options.stop_depth_m)?;
+        positive_param("slide_m", options.slide_m)?;
+        let mut seq = Sequencer::new(h, &FREE_CONTACT_PHASES)?;
+        let p0 = start.position;
+        if start.orientation.angle_to(&pose_b()) > 1e-6 {
+            let samples = seq.secs(3.0);
+            seq.push(
+                "move_to_b",
+                Seg::Reorient {
+                    to: pose_b(),
+                    samples,
+                },
+            );
+        }
+        let samples = seq.secs(0.5);
+        seq.push("settle_b", Seg::Hold { samples });
+
+        let axis = options.axis;
+        let dir = if axis == Axis::Z {
+            -axis.unit()
+        } else {
+            axis.unit()
+        };
+        let tangent = if axis == Axis::X {
+            Vector3::y()
+        } else {
+            Vector3::x()
+        };
+        let accel_samples = seq.secs(options.accel_time_s);
+        let accel_dist = 0.5 * v * accel_samples as f64 * h;
+        let cruise_dist = v * options.cruise_time_s;
+        let surface_dist = accel_dist + cruise_dist;
+        let tip_b = p0 + pose_b() * options.tool_tip;
+        let screen = Plane {
+            point: tip_b + dir * surface_dist,
+            normal: -dir,
+        };
+        seq.push(
+            "accelerate",
+            Seg::Ramp {
+                dir,
+                v0: 0.0,
+                v1: v,
+                samples: accel_samples,
+            },
+        );
+        seq.push(
+            "cruise",
+            Seg::Constant {
+                dir,
+                speed: v,
+                until: Until::Travel(cruise_dist),
+            },
+        );
+        // A σ-shaped stop from speed v covers v·T/2.
+        let stop_samples = seq.secs(2.0 * options.stop_depth_m / v);
+        seq.push(
+            "press",
+            Seg::Ramp {
+                dir,
+                v0: v,
+                v1: 0.0,
+                samples: stop_samples,
+            },
+        );
+        let samples = seq.secs(0.75);
+        seq.push("contact", Seg::Hold { samples });
+        let stop = p0 + dir * (surface_dist + 0.5 * v * stop_samples as f64 * h);
+        let samples = seq.secs(1.0);
+        seq.push(
+            "slide",
+            Seg::MoveTo {
+                to: Target::Absolute(stop + tangent * options.slide_m),
+                samples,
+            },
+        );
+        seq.push(
+            "slide_back",
+            Seg::MoveTo {
+                to: Target::Absolute(stop),
+                samples,
+            },
+        );
+        let samples = seq.secs(0.5);
+        seq.push("contact_hold", Seg::Hold { samples });
+        let samples = seq.secs(0.8);
+        seq.push(
+            "retreat",
+            Seg::MoveTo {
+                to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
+                samples,
+            },
+        );
+        Ok(Self {
+            seq,
+            screens: vec![screen],
+        })
+    }
+}
+
+impl MotionProgram for FreeContact {
+    fn phase_names(&self) -> &[&'static str] {
+        self.seq.phase_names
+    }
+    fn screens(&self) -> &[Plane] {
+        &self.screens
+    }
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+        self.seq.next(last)
+    }
+}
