@@ -113,3 +113,677 @@ impl Truth {
             .map(|(_, v)| v.as_slice())
     }
 }
+
+/// Errors reading, writing or building a log.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The output exists and overwriting was not asked for.
+    #[error("{path} already exists (use --force to overwrite)")]
+    Exists { path: String },
+    /// A required column is absent from the header.
+    #[error("log header: missing column `{column}`{hint}")]
+    MissingColumn { column: String, hint: String },
+    /// A column name appears twice.
+    #[error("log header: duplicate column `{0}`")]
+    DuplicateColumn(String),
+    /// The header is malformed in another way.
+    #[error("log header: {0}")]
+    Header(String),
+    /// A cell cannot be parsed or is not finite.
+    #[error("data row {row}, column `{column}`: {reason}")]
+    Value {
+        row: usize,
+        column: String,
+        reason: String,
+    },
+    /// Time does not strictly increase.
+    #[error("data row {row}: time {t} s does not increase (previous {previous} s)")]
+    NonMonotonicTime { row: usize, t: f64, previous: f64 },
+    /// Consecutive samples are further apart than 1.5 sample periods.
+    #[error("data row {row}: time gap of {gap} s exceeds 1.5 sample periods (h = {h} s)")]
+    Gap { row: usize, gap: f64, h: f64 },
+    /// An orientation quaternion is not of unit norm.
+    #[error("data row {row}: quaternion (qw qx qy qz) has norm {norm}, not 1 within 1e-6")]
+    BadQuaternion { row: usize, norm: f64 },
+    /// The log has a header but no data.
+    #[error("log has no data rows")]
+    Empty,
+    /// The in-memory log is inconsistent (lengths, names, phase indices).
+    #[error("inconsistent log: {0}")]
+    Inconsistent(String),
+    /// The CSV layer failed (row of the wrong length, bad encoding).
+    #[error("csv: {0}")]
+    Csv(String),
+}
+
+/// Tolerance on quaternion norms, as for the reader.
+const QUATERNION_TOLERANCE: f64 = 1e-6;
+/// A time step larger than this many sample periods is a gap.
+const GAP_FACTOR: f64 = 1.5;
+
+const BASE_COLUMNS: [&str; 14] = [
+    "t", "pref_x", "pref_y", "pref_z", "p_x", "p_y", "p_z", "qw", "qx", "qy", "qz", "fx", "fy",
+    "fz",
+];
+const TORQUE_COLUMNS: [&str; 3] = ["tx", "ty", "tz"];
+const CONTACT_TRUTH_COLUMNS: [&str; 3] = ["true_fx", "true_fy", "true_fz"];
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+fn accel_column(j: usize, axis: usize) -> String {
+    format!("acc{}_{}", j + 1, AXES[axis])
+}
+
+/// Parse `acc{j}_{x|y|z}`: `Some(Ok((j − 1, axis)))`, `Some(Err(..))` for a non-canonical
+/// spelling (`acc0_x`, `acc01_x`), `None` when the name is not of that shape.
+fn parse_accel_column(name: &str) -> Option<Result<(usize, usize), LogError>> {
+    let rest = name.strip_prefix("acc")?;
+    let (digits, axis) = rest.split_once('_')?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let axis = AXES.iter().position(|a| *a == axis)?;
+    let bad = || {
+        LogError::Header(format!(
+            "column `{name}`: accelerometers are numbered acc1, acc2, … without leading zeros"
+        ))
+    };
+    match digits.parse::<usize>() {
+        Ok(j) if j >= 1 && !digits.starts_with('0') => Some(Ok((j - 1, axis))),
+        _ => Some(Err(bad())),
+    }
+}
+
+/// A name usable as a phase or column name in CSV without quoting.
+fn plain_token(name: &str) -> bool {
+    !name.is_empty()
+        && name
+            .chars()
+            .all(|c| !c.is_whitespace() && !matches!(c, ',' | '"' | '\''))
+}
+
+fn check_len(what: &str, len: usize, rows: usize) -> Result<(), LogError> {
+    if len == rows {
+        Ok(())
+    } else {
+        Err(LogError::Inconsistent(format!(
+            "{what} has {len} entries for {rows} rows"
+        )))
+    }
+}
+
+fn check_finite(row: usize, column: &str, v: f64) -> Result<(), LogError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(LogError::Value {
+            row: row + 1,
+            column: column.to_string(),
+            reason: format!("non-finite value {v}"),
+        })
+    }
+}
+
+fn check_vectors(names: &[&str], values: &[Vector3<f64>]) -> Result<(), LogError> {
+    for (k, v) in values.iter().enumerate() {
+        for i in 0..3 {
+            check_finite(k, names[i], v[i])?;
+        }
+    }
+    Ok(())
+}
+
+impl Log {
+    /// Check the log: consistent lengths, at least one row and one accelerometer, finite values,
+    /// strictly increasing time without gaps (> 1.5 × the median step), unit quaternions, valid
+    /// phase indices and names. Row numbers in errors count data rows from 1.
+    pub fn validate(&self) -> Result<(), LogError> {
+        let n = self.len();
+        if n == 0 {
+            return Err(LogError::Empty);
+        }
+        check_len("position_ref", self.position_ref.len(), n)?;
+        check_len("position", self.position.len(), n)?;
+        check_len("orientation", self.orientation.len(), n)?;
+        check_len("force", self.force.len(), n)?;
+        if self.accelerometers.is_empty() {
+            return Err(LogError::Inconsistent(
+                "a log needs at least one accelerometer".to_string(),
+            ));
+        }
+        for (j, acc) in self.accelerometers.iter().enumerate() {
+            check_len(&format!("accelerometer {}", j + 1), acc.len(), n)?;
+            let names: Vec<String> = (0..3).map(|i| accel_column(j, i)).collect();
+            let names: Vec<&str> = names.iter().map(String::as_str).collect();
+            check_vectors(&names, acc)?;
+        }
+        if let Some(torque) = &self.torque {
+            check_len("torque", torque.len(), n)?;
+            check_vectors(&TORQUE_COLUMNS, torque)?;
+        }
+        if let Some(phase) = &self.phase {
+            check_len("phase", phase.len(), n)?;
+            if let Some(k) = phase
+                .iter()
+                .position(|&p| p as usize >= self.phase_names.len())
+            {
+                return Err(LogError::Inconsistent(format!(
+                    "row {}: phase index {} out of range",
+                    k + 1,
+                    phase[k]
+                )));
+            }
+        }
+        for name in &self.phase_names {
+            if !plain_token(name) {
+                return Err(LogError::Inconsistent(format!(
+                    "phase name `{name}` is empty or holds a space, comma or quote"
+                )));
+            }
+        }
+        let mut seen: Vec<&str> = Vec::new();
+        for (name, col) in &self.extra {
+            let reserved = BASE_COLUMNS.contains(&name.as_str())
+                || TORQUE_COLUMNS.contains(&name.as_str())
+                || name == "phase"
+                || name.starts_with("true_")
+                || parse_accel_column(name).is_some();
+            if reserved || !plain_token(name) || seen.contains(&name.as_str()) {
+                return Err(LogError::Inconsistent(format!(
+                    "extra column name `{name}` is reserved, repeated or not a plain token"
+                )));
+            }
+            seen.push(name);
+            check_len(&format!("extra column `{name}`"), col.len(), n)?;
+            for (k, &v) in col.iter().enumerate() {
+                check_finite(k, name, v)?;
+            }
+        }
+        for (k, &t) in self.t.iter().enumerate() {
+            check_finite(k, "t", t)?;
+        }
+        check_vectors(&BASE_COLUMNS[1..4], &self.position_ref)?;
+        check_vectors(&BASE_COLUMNS[4..7], &self.position)?;
+        check_vectors(&BASE_COLUMNS[11..14], &self.force)?;
+        for (k, q) in self.orientation.iter().enumerate() {
+            for (i, &v) in [q.w, q.i, q.j, q.k].iter().enumerate() {
+                check_finite(k, BASE_COLUMNS[7 + i], v)?;
+            }
+            let norm = q.as_ref().norm();
+            if (norm - 1.0).abs() > QUATERNION_TOLERANCE {
+                return Err(LogError::BadQuaternion { row: k + 1, norm });
+            }
+        }
+        self.check_time()
+    }
+
+    fn check_time(&self) -> Result<(), LogError> {
+        let mut steps: Vec<f64> = Vec::with_capacity(self.t.len().saturating_sub(1));
+        for k in 1..self.t.len() {
+            let (previous, t) = (self.t[k - 1], self.t[k]);
+            if t <= previous {
+                return Err(LogError::NonMonotonicTime {
+                    row: k + 1,
+                    t,
+                    previous,
+                });
+            }
+            steps.push(t - previous);
+        }
+        if steps.is_empty() {
+            return Ok(());
+        }
+        let mut sorted = steps.clone();
+        sorted.sort_by(f64::total_cmp);
+        let h = sorted[sorted.len() / 2];
+        if let Some(k) = steps.iter().position(|&dt| dt > GAP_FACTOR * h) {
+            return Err(LogError::Gap {
+                row: k + 2,
+                gap: steps[k],
+                h,
+            });
+        }
+        Ok(())
+    }
+
+    /// The column names [`write_log_to`] writes for this log (and `truth`), in order.
+    pub fn column_names(&self, truth: Option<&Truth>) -> Vec<String> {
+        let mut names: Vec<String> = BASE_COLUMNS.iter().map(|s| s.to_string()).collect();
+        if self.torque.is_some() {
+            names.extend(TORQUE_COLUMNS.iter().map(|s| s.to_string()));
+        }
+        for j in 0..self.accelerometers.len() {
+            names.extend((0..3).map(|i| accel_column(j, i)));
+        }
+        names.extend(self.extra.iter().map(|(n, _)| n.clone()));
+        if let Some(truth) = truth {
+            names.extend(CONTACT_TRUTH_COLUMNS.iter().map(|s| s.to_string()));
+            names.extend(truth.columns.iter().map(|(n, _)| n.clone()));
+        }
+        if self.phase.is_some() {
+            names.push("phase".to_string());
+        }
+        names
+    }
+}
+
+impl Truth {
+    /// Check lengths against `rows`, names (`true_…`, no clash with the contact force, no
+    /// repeats) and finiteness.
+    pub fn validate(&self, rows: usize) -> Result<(), LogError> {
+        check_len("true contact force", self.contact_force.len(), rows)?;
+        check_vectors(&CONTACT_TRUTH_COLUMNS, &self.contact_force)?;
+        let mut seen: Vec<&str> = Vec::new();
+        for (name, col) in &self.columns {
+            if !name.starts_with("true_")
+                || CONTACT_TRUTH_COLUMNS.contains(&name.as_str())
+                || !plain_token(name)
+                || seen.contains(&name.as_str())
+            {
+                return Err(LogError::Inconsistent(format!(
+                    "truth column `{name}` must be a unique `true_…` name other than true_f*"
+                )));
+            }
+            seen.push(name);
+            check_len(&format!("truth column `{name}`"), col.len(), rows)?;
+            for (k, &v) in col.iter().enumerate() {
+                check_finite(k, name, v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Builds a [`Log`] row by row from what a motion program drives: the sample at `t_k` and the
+/// command applied from `t_k`.
+#[derive(Clone, Debug)]
+pub struct LogBuilder {
+    log: Log,
+}
+
+impl LogBuilder {
+    /// An empty log for `accelerometer_count` accelerometers, with torque columns when
+    /// `with_torque`, and a `phase` column.
+    pub fn new(accelerometer_count: usize, with_torque: bool) -> Self {
+        Self {
+            log: Log {
+                torque: with_torque.then(Vec::new),
+                accelerometers: vec![Vec::new(); accelerometer_count],
+                phase: Some(Vec::new()),
+                ..Log::default()
+            },
+        }
+    }
+
+    /// Append one row. Errors when the sample does not match the log's layout.
+    pub fn push(
+        &mut self,
+        sample: &crate::cell::Sample,
+        command: &crate::cell::Command,
+        phase: &str,
+    ) -> Result<(), LogError> {
+        let log = &mut self.log;
+        if sample.accelerometers.len() != log.accelerometers.len() {
+            return Err(LogError::Inconsistent(format!(
+                "sample has {} accelerometers, the log {}",
+                sample.accelerometers.len(),
+                log.accelerometers.len()
+            )));
+        }
+        if sample.torque.is_some() != log.torque.is_some() {
+            return Err(LogError::Inconsistent(
+                "sample and log disagree on torque".to_string(),
+            ));
+        }
+        let index = match log.phase_names.iter().position(|n| n == phase) {
+            Some(i) => i,
+            None => {
+                log.phase_names.push(phase.to_string());
+                log.phase_names.len() - 1
+            }
+        };
+        let index = u16::try_from(index)
+            .map_err(|_| LogError::Inconsistent("more than 65535 phase names".to_string()))?;
+        log.t.push(sample.t);
+        log.position_ref.push(command.position_ref);
+        log.position.push(sample.position);
+        log.orientation.push(sample.orientation);
+        log.force.push(sample.force);
+        if let (Some(col), Some(tq)) = (log.torque.as_mut(), sample.torque) {
+            col.push(tq);
+        }
+        for (col, v) in log.accelerometers.iter_mut().zip(&sample.accelerometers) {
+            col.push(*v);
+        }
+        if let Some(p) = log.phase.as_mut() {
+            p.push(index);
+        }
+        Ok(())
+    }
+
+    /// Rows so far.
+    pub fn len(&self) -> usize {
+        self.log.len()
+    }
+
+    /// Whether no row was pushed.
+    pub fn is_empty(&self) -> bool {
+        self.log.is_empty()
+    }
+
+    /// The finished log.
+    pub fn finish(self) -> Log {
+        self.log
+    }
+}
+
+/// Write `log` (and `truth`) as CSV to `out`. Floats use the shortest representation that
+/// round-trips exactly. The log is validated first.
+pub fn write_log_to<W: std::io::Write>(
+    out: W,
+    log: &Log,
+    truth: Option<&Truth>,
+) -> Result<(), LogError> {
+    log.validate()?;
+    if let Some(truth) = truth {
+        truth.validate(log.len())?;
+    }
+    use std::io::Write as _;
+    let io = |source| LogError::Io {
+        path: "<output>".to_string(),
+        source,
+    };
+    let mut w = std::io::BufWriter::new(out);
+    writeln!(w, "{}", log.column_names(truth).join(",")).map_err(io)?;
+    let mut line = String::with_capacity(1024);
+    for k in 0..log.len() {
+        use std::fmt::Write as _;
+        line.clear();
+        let mut put = |v: f64| {
+            // Writing into a String cannot fail.
+            let _ = write!(line, "{v:?},");
+        };
+        put(log.t[k]);
+        log.position_ref[k].iter().for_each(|&v| put(v));
+        log.position[k].iter().for_each(|&v| put(v));
+        let q = &log.orientation[k];
+        [q.w, q.i, q.j, q.k].into_iter().for_each(&mut put);
+        log.force[k].iter().for_each(|&v| put(v));
+        if let Some(tq) = &log.torque {
+            tq[k].iter().for_each(|&v| put(v));
+        }
+        for acc in &log.accelerometers {
+            acc[k].iter().for_each(|&v| put(v));
+        }
+        for (_, col) in &log.extra {
+            put(col[k]);
+        }
+        if let Some(truth) = truth {
+            truth.contact_force[k].iter().for_each(|&v| put(v));
+            for (_, col) in &truth.columns {
+                put(col[k]);
+            }
+        }
+        if let Some(phase) = &log.phase {
+            line.push_str(&log.phase_names[phase[k] as usize]);
+        } else {
+            line.pop();
+        }
+        line.push('\n');
+        w.write_all(line.as_bytes()).map_err(io)?;
+    }
+    w.flush().map_err(io)
+}
+
+/// Write `log` (and `truth`) to the file `path`. An existing file is an error unless `force`.
+pub fn write_log(
+    path: &std::path::Path,
+    log: &Log,
+    truth: Option<&Truth>,
+    force: bool,
+) -> Result<(), LogError> {
+    let display = path.display().to_string();
+    // Validate before touching the file system, so a bad log leaves no file behind.
+    log.validate()?;
+    if let Some(truth) = truth {
+        truth.validate(log.len())?;
+    }
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true);
+    if force {
+        options.create(true).truncate(true);
+    } else {
+        options.create_new(true);
+    }
+    let file = options.open(path).map_err(|source| {
+        if source.kind() == std::io::ErrorKind::AlreadyExists {
+            LogError::Exists {
+                path: display.clone(),
+            }
+        } else {
+            LogError::Io {
+                path: display.clone(),
+                source,
+            }
+        }
+    })?;
+    write_log_to(file, log, truth).map_err(|e| match e {
+        LogError::Io { source, .. } => LogError::Io {
+            path: display,
+            source,
+        },
+        other => other,
+    })
+}
+
+/// Where each column of a header goes.
+#[derive(Clone, Copy, Debug)]
+enum Slot {
+    Base(usize),
+    Torque(usize),
+    Accel(usize, usize),
+    ContactTruth(usize),
+    Truth(usize),
+    Extra(usize),
+    Phase,
+}
+
+/// Read a CSV log. Returns the measured signals and, when the file has `true_` columns, the
+/// ground truth apart. See [`LogError`] for what is rejected.
+pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>), LogError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(input);
+    let header = reader
+        .headers()
+        .map_err(|e| LogError::Csv(e.to_string()))?
+        .clone();
+    let names: Vec<&str> = header.iter().collect();
+    for (i, name) in names.iter().enumerate() {
+        if names[..i].contains(name) {
+            return Err(LogError::DuplicateColumn(name.to_string()));
+        }
+    }
+
+    let mut slots = Vec::with_capacity(names.len());
+    let mut accel_count = 0usize;
+    let mut truth_names: Vec<String> = Vec::new();
+    let mut extra_names: Vec<String> = Vec::new();
+    for name in &names {
+        let slot = if let Some(i) = BASE_COLUMNS.iter().position(|c| c == name) {
+            Slot::Base(i)
+        } else if let Some(i) = TORQUE_COLUMNS.iter().position(|c| c == name) {
+            Slot::Torque(i)
+        } else if let Some(parsed) = parse_accel_column(name) {
+            let (j, axis) = parsed?;
+            accel_count = accel_count.max(j + 1);
+            Slot::Accel(j, axis)
+        } else if let Some(i) = CONTACT_TRUTH_COLUMNS.iter().position(|c| c == name) {
+            Slot::ContactTruth(i)
+        } else if name.starts_with("true_") {
+            truth_names.push(name.to_string());
+            Slot::Truth(truth_names.len() - 1)
+        } else if *name == "phase" {
+            Slot::Phase
+        } else {
+            if name.is_empty() {
+                return Err(LogError::Header("empty column name".to_string()));
+            }
+            extra_names.push(name.to_string());
+            Slot::Extra(extra_names.len() - 1)
+        };
+        slots.push(slot);
+    }
+
+    let hint = if extra_names.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " (unrecognised columns: {})",
+            extra_names
+                .iter()
+                .map(|n| format!("`{n}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    let missing = |column: String| LogError::MissingColumn {
+        column,
+        hint: hint.clone(),
+    };
+    let has = |n: &str| names.contains(&n);
+    for c in BASE_COLUMNS {
+        if !has(c) {
+            return Err(missing(c.to_string()));
+        }
+    }
+    let with_torque = TORQUE_COLUMNS.iter().any(|c| has(c));
+    if with_torque && let Some(c) = TORQUE_COLUMNS.iter().find(|c| !has(c)) {
+        return Err(missing(c.to_string()));
+    }
+    if accel_count == 0 {
+        return Err(missing(accel_column(0, 0)));
+    }
+    for j in 0..accel_count {
+        for i in 0..3 {
+            let c = accel_column(j, i);
+            if !has(&c) {
+                return Err(missing(c));
+            }
+        }
+    }
+    let with_truth = !truth_names.is_empty() || CONTACT_TRUTH_COLUMNS.iter().any(|c| has(c));
+    if with_truth && let Some(c) = CONTACT_TRUTH_COLUMNS.iter().find(|c| !has(c)) {
+        return Err(missing(c.to_string()));
+    }
+
+    let mut base = [0.0f64; 14];
+    let mut torque = [0.0f64; 3];
+    let mut accel = vec![Vector3::zeros(); accel_count];
+    let mut contact = Vector3::zeros();
+    let mut log = Log {
+        torque: with_torque.then(Vec::new),
+        accelerometers: vec![Vec::new(); accel_count],
+        phase: slots
+            .iter()
+            .any(|s| matches!(s, Slot::Phase))
+            .then(Vec::new),
+        extra: extra_names.into_iter().map(|n| (n, Vec::new())).collect(),
+        ..Log::default()
+    };
+    let mut truth = with_truth.then(|| Truth {
+        contact_force: Vec::new(),
+        columns: truth_names.into_iter().map(|n| (n, Vec::new())).collect(),
+    });
+
+    for (k, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| LogError::Csv(format!("data row {}: {e}", k + 1)))?;
+        let mut phase_index = 0u16;
+        for ((field, slot), name) in record.iter().zip(&slots).zip(&names) {
+            if let Slot::Phase = slot {
+                if !plain_token(field) {
+                    return Err(LogError::Value {
+                        row: k + 1,
+                        column: "phase".to_string(),
+                        reason: format!("invalid phase name `{field}`"),
+                    });
+                }
+                let i = match log.phase_names.iter().position(|n| n == field) {
+                    Some(i) => i,
+                    None => {
+                        log.phase_names.push(field.to_string());
+                        log.phase_names.len() - 1
+                    }
+                };
+                phase_index = u16::try_from(i).map_err(|_| {
+                    LogError::Header("more than 65535 distinct phase names".to_string())
+                })?;
+                continue;
+            }
+            let v: f64 = field.parse().map_err(|_| LogError::Value {
+                row: k + 1,
+                column: name.to_string(),
+                reason: format!("not a number: `{field}`"),
+            })?;
+            check_finite(k, name, v)?;
+            match *slot {
+                Slot::Base(i) => base[i] = v,
+                Slot::Torque(i) => torque[i] = v,
+                Slot::Accel(j, i) => accel[j][i] = v,
+                Slot::ContactTruth(i) => contact[i] = v,
+                Slot::Truth(i) => {
+                    if let Some(tr) = truth.as_mut() {
+                        tr.columns[i].1.push(v);
+                    }
+                }
+                Slot::Extra(i) => log.extra[i].1.push(v),
+                Slot::Phase => {}
+            }
+        }
+        let v3 = |i: usize| Vector3::new(base[i], base[i + 1], base[i + 2]);
+        log.t.push(base[0]);
+        log.position_ref.push(v3(1));
+        log.position.push(v3(4));
+        log.orientation
+            .push(UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                base[7], base[8], base[9], base[10],
+            )));
+        log.force.push(v3(11));
+        if let Some(col) = log.torque.as_mut() {
+            col.push(Vector3::from(torque));
+        }
+        for (col, v) in log.accelerometers.iter_mut().zip(&accel) {
+            col.push(*v);
+        }
+        if let Some(p) = log.phase.as_mut() {
+            p.push(phase_index);
+        }
+        if let Some(tr) = truth.as_mut() {
+            tr.contact_force.push(contact);
+        }
+    }
+    log.validate()?;
+    if let Some(tr) = &truth {
+        tr.validate(log.len())?;
+    }
+    Ok((log, truth))
+}
+
+/// Read a CSV log file; see [`read_log_from`].
+pub fn read_log(path: &std::path::Path) -> Result<(Log, Option<Truth>), LogError> {
+    let file = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    read_log_from(file).map_err(|e| match e {
+        LogError::Csv(msg) => LogError::Csv(format!("{}: {msg}", path.display())),
+        other => other,
+    })
+}

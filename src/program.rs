@@ -91,6 +91,12 @@ pub enum ProgramError {
         force_change_n: f64,
         threshold_n: f64,
     },
+    /// The measured position did not follow the reference to a target.
+    #[error(
+        "phase {phase}: the reference leads the measured position by {lead_m:.4} m past the \
+         target; is the robot blocked?"
+    )]
+    TargetNotReached { phase: &'static str, lead_m: f64 },
     /// The cell returned a non-finite reading.
     #[error("non-finite reading at t = {t:.4} s")]
     NonFiniteReading { t: f64 },
@@ -161,11 +167,12 @@ fn smoothstep_integral(x: f64) -> f64 {
 /// When a constant-speed move ends.
 #[derive(Clone, Copy, Debug)]
 enum Until {
-    /// When the reference has travelled this far since the move began, m.
-    Travel(f64),
     /// When the force reading has changed from the baseline by at least `threshold` N (norm);
     /// an error after `max_travel` m without it.
     ForceChange { threshold: f64, max_travel: f64 },
+    /// When the measured position has reached the plane through `point` normal to the move
+    /// direction; an error once the reference leads it by more than `max_lead` m.
+    Reach { point: Vector3<f64>, max_lead: f64 },
 }
 
 /// Where a [`Seg::MoveTo`] goes.
@@ -368,7 +375,6 @@ impl Sequencer {
                 Seg::Constant { dir, until, .. } => {
                     let travelled = (self.pos - self.seg_start_pos).dot(&dir);
                     match until {
-                        Until::Travel(distance) => travelled >= distance - 1e-12,
                         Until::ForceChange {
                             threshold,
                             max_travel,
@@ -387,6 +393,19 @@ impl Sequencer {
                                 false
                             }
                         }
+                        Until::Reach { point, max_lead } => {
+                            let lead = (self.pos - point).dot(&dir);
+                            if (last.position - point).dot(&dir) >= 0.0 {
+                                true
+                            } else if lead > max_lead {
+                                return Err(ProgramError::TargetNotReached {
+                                    phase: self.phase_names[phase],
+                                    lead_m: lead,
+                                });
+                            } else {
+                                false
+                            }
+                        }
                     }
                 }
             };
@@ -395,16 +414,7 @@ impl Sequencer {
                 self.entered = false;
                 continue;
             }
-            if let Seg::Constant {
-                dir,
-                speed,
-                until: Until::Travel(distance),
-            } = seg
-            {
-                let travelled = (self.pos - self.seg_start_pos).dot(&dir);
-                let step = (speed * self.h).min(distance - travelled);
-                self.pos += dir * step;
-            } else if let Seg::Constant { dir, speed, .. } = seg {
+            if let Seg::Constant { dir, speed, .. } = seg {
                 self.pos += dir * (speed * self.h);
             }
             self.k += 1;
@@ -437,7 +447,7 @@ impl Default for CalibrationOptions {
         Self {
             contact: true,
             tool_tip: Vector3::zeros(),
-            step_m: 0.006,
+            step_m: 0.01,
             screen_distance_m: 0.025,
             approach_speed_mps: 0.015,
             contact_threshold_n: 3.0,
@@ -644,7 +654,8 @@ pub struct FreeContactOptions {
     pub speed_mps: f64,
     /// Duration of the smooth acceleration to cruise speed, s.
     pub accel_time_s: f64,
-    /// Reference cruise time before the reference reaches the screen, s.
+    /// Cruise time of the reference before it reaches the screen, s (the robot, lagging, cruises
+    /// a little longer).
     pub cruise_time_s: f64,
     /// How far past the surface the reference stops, m.
     pub stop_depth_m: f64,
@@ -685,9 +696,10 @@ pub const FREE_CONTACT_PHASES: [&str; 10] = [
 /// Free motion toward a screen, impact, and motion in contact (SPEC §6), position controlled.
 ///
 /// In pose B (reoriented first if the start is not pose B): accelerate smoothly to the cruise
-/// speed toward the screen (`accelerate`), cruise until the reference reaches the surface
-/// (`cruise`), decelerate the reference to stop `stop_depth_m` past it (`press`; the robot lags
-/// the reference, so it strikes at close to cruise speed), hold (`contact`, 0.75 s), slide
+/// speed toward the screen (`accelerate`), cruise until the *measured* position reaches the
+/// surface (`cruise`; the robot lags the reference by ~10 mm, so the reference is then past the
+/// surface and the robot strikes at the full cruise speed), stop the reference smoothly and bring
+/// it back to `stop_depth_m` past the surface (`press`, 0.04 s + 0.3 s), hold (`contact`, 0.75 s), slide
 /// tangentially by `slide_m` and back (`slide`, `slide_back`, 1 s each), hold (`contact_hold`,
 /// 0.5 s), and retreat 50 mm off the surface (`retreat`, 0.8 s).
 #[derive(Clone, Debug)]
@@ -754,23 +766,33 @@ impl FreeContact {
             Seg::Constant {
                 dir,
                 speed: v,
-                until: Until::Travel(cruise_dist),
+                until: Until::Reach {
+                    point: p0 + dir * surface_dist,
+                    max_lead: 0.1,
+                },
             },
         );
-        // A σ-shaped stop from speed v covers v·T/2.
-        let stop_samples = seq.secs(2.0 * options.stop_depth_m / v);
+        let samples = seq.secs(0.04);
         seq.push(
             "press",
             Seg::Ramp {
                 dir,
                 v0: v,
                 v1: 0.0,
-                samples: stop_samples,
+                samples,
+            },
+        );
+        let stop = p0 + dir * (surface_dist + options.stop_depth_m);
+        let samples = seq.secs(0.3);
+        seq.push(
+            "press",
+            Seg::MoveTo {
+                to: Target::Absolute(stop),
+                samples,
             },
         );
         let samples = seq.secs(0.75);
         seq.push("contact", Seg::Hold { samples });
-        let stop = p0 + dir * (surface_dist + 0.5 * v * stop_samples as f64 * h);
         let samples = seq.secs(1.0);
         seq.push(
             "slide",

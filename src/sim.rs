@@ -554,3 +554,59 @@ impl RobotCell for Simulator {
         Ok(())
     }
 }
+
+/// A program run on the simulator: the log, its ground truth and what the runner did.
+#[derive(Clone, Debug)]
+pub struct SimulatedRun {
+    /// Measured signals, one row per command.
+    pub log: crate::log::Log,
+    /// Ground truth per row (see [`GroundTruth::COLUMNS`]).
+    pub truth: Truth,
+    /// Rows and robot time.
+    pub summary: crate::program::RunSummary,
+}
+
+/// Errors of [`simulate`].
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Cell(#[from] CellError),
+    #[error(transparent)]
+    Program(#[from] crate::program::ProgramError),
+    #[error(transparent)]
+    Log(#[from] crate::log::LogError),
+}
+
+/// Run a motion program on a fresh simulator of `scenario` and record every row with its ground
+/// truth. `make_program(start, h)` builds the program from the cell's first reading; the
+/// simulator is then given the program's screens.
+pub fn simulate<P, F>(scenario: &Scenario, make_program: F) -> Result<SimulatedRun, SimulateError>
+where
+    P: crate::program::MotionProgram,
+    F: FnOnce(&Sample, f64) -> Result<P, crate::program::ProgramError>,
+{
+    let mut probe = Simulator::new(scenario, &[])?;
+    let mut start = Sample::zeros(probe.accelerometer_count());
+    probe.read(&mut start)?;
+    let mut program = make_program(&start, probe.sample_period())?;
+    let mut sim = Simulator::new(scenario, program.screens())?;
+    let phase_names: Vec<&'static str> = program.phase_names().to_vec();
+    let mut builder =
+        crate::log::LogBuilder::new(sim.accelerometer_count(), scenario.tool.com_offset_m.is_some());
+    let mut truth = GroundTruth::empty_truth();
+    let summary = crate::program::run(&mut sim, &mut program, |cell, sample, command, phase| {
+        let name = phase_names.get(phase).copied().ok_or_else(|| {
+            crate::log::LogError::Inconsistent(format!("program phase index {phase} out of range"))
+        })?;
+        builder.push(sample, command, name)?;
+        cell.truth().push_to(&mut truth);
+        Ok::<(), SimulateError>(())
+    })?;
+    Ok(SimulatedRun {
+        log: builder.finish(),
+        truth,
+        summary,
+    })
+}

@@ -1,5 +1,8 @@
 //! Command-line interface: one file per subcommand.
 
+mod scenario;
+mod simulate;
+
 use clap::{Parser, Subcommand};
 
 /// Self-calibrating 3D contact-force observer.
@@ -11,12 +14,19 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// Run a motion program on the simulated cell and write the log (with ground truth).
+    Simulate(simulate::SimulateArgs),
+    /// Print or check scenario files.
+    Scenario(scenario::ScenarioArgs),
+}
 
 pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
         None => Ok(()),
+        Some(Command::Simulate(args)) => simulate::run(&args),
+        Some(Command::Scenario(args)) => scenario::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,0 +1,167 @@
+//! `forcefuse simulate`: run a motion program on the simulated cell, write the log, print a
+//! per-phase summary.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use forcefuse::log::{Log, Truth, write_log};
+use forcefuse::program::{
+    Axis, Calibration, CalibrationOptions, FreeContact, FreeContactOptions,
+};
+use forcefuse::scenario::Scenario;
+use forcefuse::sim::{SimulatedRun, simulate};
+use nalgebra::Vector3;
+
+/// Which motion program to run.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProgramKind {
+    /// The self-calibration program (SPEC §5).
+    Calibration,
+    /// Free motion at 300 mm/s, impact on a screen, motion in contact.
+    FreeContact,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SimulateArgs {
+    /// Scenario file (default: the embedded paper cell).
+    #[arg(long, value_name = "S.toml")]
+    scenario: Option<PathBuf>,
+    /// Motion program.
+    #[arg(long, value_enum)]
+    program: ProgramKind,
+    /// Axis of the free-contact experiment (x, y or z).
+    #[arg(long)]
+    axis: Option<Axis>,
+    /// Calibration without the contact phases (a cell without screens).
+    #[arg(long)]
+    no_contact: bool,
+    /// Noise seed (overrides the scenario's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Overwrite the output if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Output log (CSV).
+    #[arg(short = 'o', long = "output", value_name = "LOG.csv")]
+    output: PathBuf,
+}
+
+pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    if args.output.exists() && !args.force {
+        bail!(
+            "{} already exists (use --force to overwrite)",
+            args.output.display()
+        );
+    }
+    let mut scenario = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::paper_default(),
+    };
+    if let Some(seed) = args.seed {
+        scenario.seed = seed;
+    }
+    let tool_tip = Vector3::from(scenario.tool.tip_offset_m);
+    let run = match args.program {
+        ProgramKind::Calibration => {
+            if args.axis.is_some() {
+                bail!("--axis applies to --program free-contact only");
+            }
+            let options = CalibrationOptions {
+                contact: !args.no_contact,
+                tool_tip,
+                ..CalibrationOptions::default()
+            };
+            simulate(&scenario, |start, h| Calibration::new(start, h, &options))?
+        }
+        ProgramKind::FreeContact => {
+            if args.no_contact {
+                bail!("--no-contact applies to --program calibration only");
+            }
+            let Some(axis) = args.axis else {
+                bail!("--program free-contact needs --axis x|y|z");
+            };
+            let options = FreeContactOptions {
+                tool_tip,
+                ..FreeContactOptions::new(axis)
+            };
+            simulate(&scenario, |start, h| FreeContact::new(start, h, &options))?
+        }
+    };
+    write_log(&args.output, &run.log, Some(&run.truth), args.force)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    print_summary(&run, &args.output);
+    Ok(())
+}
+
+/// Per-phase statistics for the summary table.
+struct PhaseStats {
+    name: String,
+    start: f64,
+    duration: f64,
+    mean_sensor: f64,
+    mean_contact: f64,
+    peak_contact: f64,
+    peak_accel: f64,
+}
+
+fn vector_column<'a>(truth: &'a Truth, prefix: &str) -> Option<[&'a [f64]; 3]> {
+    Some([
+        truth.column(&format!("{prefix}x"))?,
+        truth.column(&format!("{prefix}y"))?,
+        truth.column(&format!("{prefix}z"))?,
+    ])
+}
+
+fn phase_stats(log: &Log, truth: &Truth, h: f64) -> Vec<PhaseStats> {
+    let accel = vector_column(truth, "true_a");
+    log.segments()
+        .into_iter()
+        .map(|seg| {
+            let rows = seg.start..seg.end;
+            let n = rows.len() as f64;
+            let mean_sensor = rows.clone().map(|k| log.force[k].norm()).sum::<f64>() / n;
+            let contact = rows.clone().map(|k| truth.contact_force[k].norm());
+            let mean_contact = contact.clone().sum::<f64>() / n;
+            let peak_contact = contact.fold(0.0, f64::max);
+            let peak_accel = accel.map_or(f64::NAN, |a| {
+                rows.clone()
+                    .map(|k| Vector3::new(a[0][k], a[1][k], a[2][k]).norm())
+                    .fold(0.0, f64::max)
+            });
+            PhaseStats {
+                name: seg.name,
+                start: log.t[seg.start],
+                duration: n * h,
+                mean_sensor,
+                mean_contact,
+                peak_contact,
+                peak_accel,
+            }
+        })
+        .collect()
+}
+
+fn print_summary(run: &SimulatedRun, output: &std::path::Path) {
+    let s = &run.summary;
+    let h = if s.rows > 0 {
+        s.duration_s / s.rows as f64
+    } else {
+        0.0
+    };
+    println!(
+        "wrote {} ({} rows); program duration {:.3} s of robot time",
+        output.display(),
+        s.rows,
+        s.duration_s
+    );
+    println!(
+        "{:<14} {:>8} {:>8} {:>10} {:>10} {:>10} {:>11}",
+        "phase", "start_s", "dur_s", "mean|u|_N", "mean|F|_N", "peak|F|_N", "peak|a|_m/s2"
+    );
+    for p in phase_stats(&run.log, &run.truth, h) {
+        println!(
+            "{:<14} {:>8.3} {:>8.3} {:>10.2} {:>10.2} {:>10.2} {:>11.3}",
+            p.name, p.start, p.duration, p.mean_sensor, p.mean_contact, p.peak_contact, p.peak_accel
+        );
+    }
+}
