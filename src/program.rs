@@ -367,7 +367,8 @@ impl Sequencer {
                     } else {
                         let duration = samples as f64 * self.h;
                         let x = (self.k + 1) as f64 / samples as f64;
-                        let dist = v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
+                        let dist =
+                            v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
                         self.pos = self.seg_start_pos + dir * dist;
                         false
                     }
@@ -564,7 +565,13 @@ impl Calibration {
             let to = p0 + axis.unit() * options.step_m;
             let hold_samples = step_hold;
             seq.push(phase, Seg::StepTo { to, hold_samples });
-            seq.push(phase, Seg::StepTo { to: p0, hold_samples });
+            seq.push(
+                phase,
+                Seg::StepTo {
+                    to: p0,
+                    hold_samples,
+                },
+            );
         }
         let mut screens = Vec::new();
         if options.contact {

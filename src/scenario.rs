@@ -356,7 +356,10 @@ impl Scenario {
         each("robot.effective_mass_kg", &r.effective_mass_kg, positive)?;
         non_negative("robot.position_noise_std_m", r.position_noise_std_m)?;
         positive("robot.orientation_freq_hz", r.orientation_freq_hz)?;
-        positive("robot.orientation_damping_ratio", r.orientation_damping_ratio)?;
+        positive(
+            "robot.orientation_damping_ratio",
+            r.orientation_damping_ratio,
+        )?;
         each("robot.initial_position_m", &r.initial_position_m, finite)?;
         each(
             "robot.initial_orientation_wxyz",

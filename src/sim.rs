@@ -29,7 +29,7 @@
 //! Every random draw comes from one `ChaCha8Rng` seeded from the scenario: same scenario and seed
 //! ⇒ the same samples, bit for bit.
 
-use nalgebra::{SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -39,6 +39,9 @@ use crate::frames::{gravity_world, rot_x, rot_y, rot_z};
 use crate::log::Truth;
 use crate::program::Plane;
 use crate::scenario::{Scenario, ScenarioError};
+
+/// Rotation error (rad) and angular velocity (rad/s) below which the orientation has settled.
+const SETTLED: f64 = 1e-10;
 
 /// Errors building a simulator.
 #[derive(Debug, thiserror::Error)]
@@ -115,26 +118,37 @@ struct Physics {
 struct AccelModel {
     gain: Vector3<f64>,
     offset: Vector3<f64>,
-    mounting: UnitQuaternion<f64>,
-    omega_c: f64,
+    /// `R_TAᵀ`, or `None` for the identity mounting.
+    mounting_t: Option<Matrix3<f64>>,
+    filter: FirstOrder,
     noise_std: f64,
     /// ADC quantum, V (0: off).
     quantum: f64,
     range: [f64; 2],
 }
 
-/// First-order filter `ẏ = ω (x − y)` advanced over `dt` for an input linear from `x0` to `x1`.
-#[inline]
-fn first_order_foh(
-    y: &mut Vector3<f64>,
-    x0: &Vector3<f64>,
-    x1: &Vector3<f64>,
-    omega: f64,
-    dt: f64,
-) {
-    let a = (-omega * dt).exp();
-    let slope = (x1 - x0) / dt;
-    *y = *y * a + x1 * (1.0 - a) + slope * (a * dt - (1.0 - a) / omega);
+/// First-order filter `ẏ = ω (x − y)`, advanced exactly over one substep `dt` for an input
+/// linear from `x0` to `x1`: `y ← a y + (1 − a) x1 + c (x1 − x0)`, `a = e^{−ω dt}`,
+/// `c = a − (1 − a)/(ω dt)`.
+#[derive(Clone, Copy, Debug)]
+struct FirstOrder {
+    a: f64,
+    c: f64,
+}
+
+impl FirstOrder {
+    fn new(omega: f64, dt: f64) -> Self {
+        let a = (-omega * dt).exp();
+        Self {
+            a,
+            c: a - (1.0 - a) / (omega * dt),
+        }
+    }
+
+    #[inline]
+    fn advance(&self, y: &mut Vector3<f64>, x0: &Vector3<f64>, x1: &Vector3<f64>) {
+        *y = *y * self.a + x1 * (1.0 - self.a) + (x1 - x0) * self.c;
+    }
 }
 
 #[inline]
@@ -154,8 +168,10 @@ pub struct Simulator {
     h_sub: f64,
     stiffness: Vector3<f64>,
     damping: Vector3<f64>,
-    mass_eff: Vector3<f64>,
-    tau: Vector3<f64>,
+    /// `1/M` per axis, 1/kg.
+    inv_mass: Vector3<f64>,
+    /// `1/τ` per axis, 1/s.
+    inv_tau: Vector3<f64>,
     tool_mass: f64,
     tip: Vector3<f64>,
     com: Option<Vector3<f64>>,
@@ -163,7 +179,7 @@ pub struct Simulator {
     force_bias: Vector3<f64>,
     force_noise: f64,
     force_quantum: f64,
-    force_omega_c: f64,
+    force_filter: FirstOrder,
     torque_bias: Vector3<f64>,
     torque_noise: f64,
     torque_quantum: f64,
@@ -178,6 +194,8 @@ pub struct Simulator {
     steps: u64,
     x: State,
     q: UnitQuaternion<f64>,
+    /// `R_WT` as a matrix (kept equal to `q`).
+    rot: Matrix3<f64>,
     omega: Vector3<f64>,
     phys: Physics,
     /// Physical sensor signals at the current substep: force, torque (tool frame) and the specific
@@ -226,6 +244,7 @@ impl Simulator {
         let stiffness = mass_eff.component_mul(&wn.component_mul(&wn));
         let damping = (zeta.component_mul(&wn) * 2.0).component_mul(&mass_eff);
         let fs = &scenario.force_sensor;
+        let h_sub = scenario.sample_period_s / f64::from(scenario.substeps);
         let accels: Vec<AccelModel> = scenario
             .accelerometer
             .iter()
@@ -235,8 +254,13 @@ impl Simulator {
                 AccelModel {
                     gain: Vector3::from(a.sensitivity_v_per_mps2),
                     offset: Vector3::from(a.offset_v),
-                    mounting: rot_z(yaw) * rot_y(pitch) * rot_x(roll),
-                    omega_c: two_pi * a.bandwidth_hz,
+                    mounting_t: (a.mounting_rpy_rad != [0.0; 3]).then(|| {
+                        (rot_z(yaw) * rot_y(pitch) * rot_x(roll))
+                            .to_rotation_matrix()
+                            .into_inner()
+                            .transpose()
+                    }),
+                    filter: FirstOrder::new(two_pi * a.bandwidth_hz, h_sub),
                     noise_std: a.noise_std_v,
                     quantum: if a.adc_bits == 0 {
                         0.0
@@ -248,14 +272,15 @@ impl Simulator {
             })
             .collect();
         let n_a = accels.len();
+        let q0 = scenario.initial_orientation();
         let mut sim = Self {
             h: scenario.sample_period_s,
             substeps: scenario.substeps,
-            h_sub: scenario.sample_period_s / f64::from(scenario.substeps),
+            h_sub,
             stiffness,
             damping,
-            mass_eff,
-            tau: Vector3::from(r.prefilter_tau_s),
+            inv_mass: mass_eff.map(|m| 1.0 / m),
+            inv_tau: Vector3::from(r.prefilter_tau_s).map(|t| 1.0 / t),
             tool_mass: scenario.tool.mass_kg,
             tip: Vector3::from(scenario.tool.tip_offset_m),
             com: scenario.tool.com_offset_m.map(Vector3::from),
@@ -267,7 +292,7 @@ impl Simulator {
             force_bias: Vector3::from(fs.bias_n),
             force_noise: fs.noise_std_n,
             force_quantum: fs.quantum_n,
-            force_omega_c: two_pi * fs.cutoff_hz,
+            force_filter: FirstOrder::new(two_pi * fs.cutoff_hz, h_sub),
             torque_bias: Vector3::from(fs.torque_bias_nm),
             torque_noise: fs.torque_noise_std_nm,
             torque_quantum: fs.torque_quantum_nm,
@@ -280,7 +305,8 @@ impl Simulator {
             accels,
             steps: 0,
             x: State::zeros(),
-            q: scenario.initial_orientation(),
+            q: q0,
+            rot: q0.to_rotation_matrix().into_inner(),
             omega: Vector3::zeros(),
             phys: Physics::default(),
             force_phys: Vector3::zeros(),
@@ -298,7 +324,7 @@ impl Simulator {
         sim.x.fixed_rows_mut::<3>(6).copy_from(&p0);
         if let Some((k_c, _)) = sim.compliance {
             // Static sag of the tool body under its weight along tool x.
-            let e = sim.q * Vector3::x();
+            let e = sim.rot.column(0).into_owned();
             sim.x[9] = sim.tool_mass * gravity_world().dot(&e) / k_c;
         }
         let (_, phys) = sim.derivative(&sim.x, &p0);
@@ -356,23 +382,23 @@ impl Simulator {
         let v = x.fixed_rows::<3>(3).into_owned();
         let rf = x.fixed_rows::<3>(6).into_owned();
         let (slide, slide_rate) = (x[9], x[10]);
-        let e = self.q * Vector3::x();
-        let tip_w = self.q * self.tip;
+        let e = self.rot.column(0).into_owned();
+        let tip_w = self.rot * self.tip;
         let c = p + e * slide + tip_w;
         let vc = v + e * slide_rate + self.omega.cross(&tip_w);
         let contact = self.contact_force(&c, &vc);
         let servo = self.stiffness.component_mul(&(rf - p)) - self.damping.component_mul(&v);
 
         let (accel_flange, slide_accel) = match self.compliance {
-            None => ((servo - contact).component_div(&self.mass_eff), 0.0),
+            None => ((servo - contact).component_mul(&self.inv_mass), 0.0),
             Some((k_c, d_c)) => {
                 // (diag(M) − m e eᵀ) p̈ = S − (I − e eᵀ) F − e (s + m e·g), by Sherman–Morrison.
                 let m = self.tool_mass;
                 let g = gravity_world();
                 let spring = -(k_c * slide + d_c * slide_rate);
                 let rhs = servo - (contact - e * e.dot(&contact)) - e * (spring + m * e.dot(&g));
-                let minv_e = e.component_div(&self.mass_eff);
-                let minv_rhs = rhs.component_div(&self.mass_eff);
+                let minv_e = e.component_mul(&self.inv_mass);
+                let minv_rhs = rhs.component_mul(&self.inv_mass);
                 let a = minv_rhs + minv_e * (m * e.dot(&minv_rhs) / (1.0 - m * e.dot(&minv_e)));
                 let slide_accel = (spring - e.dot(&contact)) / m + e.dot(&g) - e.dot(&a);
                 (a, slide_accel)
@@ -382,7 +408,7 @@ impl Simulator {
         dx.fixed_rows_mut::<3>(0).copy_from(&v);
         dx.fixed_rows_mut::<3>(3).copy_from(&accel_flange);
         dx.fixed_rows_mut::<3>(6)
-            .copy_from(&(r - rf).component_div(&self.tau));
+            .copy_from(&(r - rf).component_mul(&self.inv_tau));
         dx[9] = slide_rate;
         dx[10] = slide_accel;
         (
@@ -397,10 +423,9 @@ impl Simulator {
     /// Recompute the physical sensor signals from `self.phys` and the current state.
     #[inline]
     fn update_physical_signals(&mut self) {
-        let f_tool = self
-            .q
-            .inverse_transform_vector(&(self.phys.accel_tool - gravity_world()));
-        let contact_tool = self.q.inverse_transform_vector(&self.phys.contact_world);
+        let rt = self.rot.transpose();
+        let f_tool = rt * (self.phys.accel_tool - gravity_world());
+        let contact_tool = rt * self.phys.contact_world;
         self.force_phys = f_tool * self.tool_mass + contact_tool + self.force_bias;
         if let Some(com) = self.com {
             let slide = Vector3::new(self.x[9], 0.0, 0.0);
@@ -409,7 +434,10 @@ impl Simulator {
                 + self.torque_bias;
         }
         for (phys, model) in self.accel_phys.iter_mut().zip(&self.accels) {
-            *phys = model.mounting.inverse_transform_vector(&f_tool);
+            *phys = match &model.mounting_t {
+                Some(m) => m * f_tool,
+                None => f_tool,
+            };
         }
     }
 
@@ -453,14 +481,26 @@ impl Simulator {
         }
     }
 
-    /// Advance the orientation servo by one substep (semi-implicit Euler).
+    /// Advance the orientation servo by one substep (semi-implicit Euler). Once the rotation
+    /// error and the angular velocity are both below 1e-10 (rad, rad/s) the orientation snaps to
+    /// the target and stays there while the target holds.
     #[inline]
     fn step_orientation(&mut self, target: &UnitQuaternion<f64>) {
+        if self.q == *target && self.omega == Vector3::zeros() {
+            return;
+        }
         let error = (target * self.q.inverse()).scaled_axis();
+        if error.norm() < SETTLED && self.omega.norm() < SETTLED {
+            self.q = *target;
+            self.rot = self.q.to_rotation_matrix().into_inner();
+            self.omega = Vector3::zeros();
+            return;
+        }
         let w = self.orient_omega;
         let alpha = error * (w * w) - self.omega * (2.0 * self.orient_zeta * w);
         self.omega += alpha * self.h_sub;
         self.q = UnitQuaternion::from_scaled_axis(self.omega * self.h_sub) * self.q;
+        self.rot = self.q.to_rotation_matrix().into_inner();
     }
 
     fn copy_measurement(&self, out: &mut Sample) {
@@ -503,33 +543,27 @@ impl RobotCell for Simulator {
             });
         }
         let hs = self.h_sub;
+        // The first stage of each substep is the state derivative at the end of the previous
+        // one (same state, orientation and angular velocity); only the prefilter term depends
+        // on the reference, which changes at sample boundaries.
+        let mut k1 = self.derivative(&self.x, &r).0;
         for _ in 0..self.substeps {
-            let (k1, _) = self.derivative(&self.x, &r);
             let (k2, _) = self.derivative(&(self.x + k1 * (hs / 2.0)), &r);
             let (k3, _) = self.derivative(&(self.x + k2 * (hs / 2.0)), &r);
             let (k4, _) = self.derivative(&(self.x + k3 * hs), &r);
             self.x += (k1 + (k2 + k3) * 2.0 + k4) * (hs / 6.0);
             self.step_orientation(&q_ref);
-            let (_, phys) = self.derivative(&self.x, &r);
+            let (k_end, phys) = self.derivative(&self.x, &r);
+            k1 = k_end;
             self.phys = phys;
             let (f0, t0) = (self.force_phys, self.torque_phys);
             self.accel_prev.copy_from_slice(&self.accel_phys);
             self.update_physical_signals();
-            first_order_foh(
-                &mut self.force_filt,
-                &f0,
-                &self.force_phys,
-                self.force_omega_c,
-                hs,
-            );
+            self.force_filter
+                .advance(&mut self.force_filt, &f0, &self.force_phys);
             if self.com.is_some() {
-                first_order_foh(
-                    &mut self.torque_filt,
-                    &t0,
-                    &self.torque_phys,
-                    self.force_omega_c,
-                    hs,
-                );
+                self.force_filter
+                    .advance(&mut self.torque_filt, &t0, &self.torque_phys);
             }
             for (((filt, x0), x1), model) in self
                 .accel_filt
@@ -538,10 +572,13 @@ impl RobotCell for Simulator {
                 .zip(&self.accel_phys)
                 .zip(&self.accels)
             {
-                first_order_foh(filt, x0, x1, model.omega_c, hs);
+                model.filter.advance(filt, x0, x1);
             }
         }
-        self.q.renormalize_fast();
+        if self.omega != Vector3::zeros() {
+            self.q.renormalize_fast();
+            self.rot = self.q.to_rotation_matrix().into_inner();
+        }
         self.steps += 1;
         if !self.x.iter().all(|v| v.is_finite()) {
             return Err(CellError::Failure {
@@ -593,8 +630,10 @@ where
     let mut program = make_program(&start, probe.sample_period())?;
     let mut sim = Simulator::new(scenario, program.screens())?;
     let phase_names: Vec<&'static str> = program.phase_names().to_vec();
-    let mut builder =
-        crate::log::LogBuilder::new(sim.accelerometer_count(), scenario.tool.com_offset_m.is_some());
+    let mut builder = crate::log::LogBuilder::new(
+        sim.accelerometer_count(),
+        scenario.tool.com_offset_m.is_some(),
+    );
     let mut truth = GroundTruth::empty_truth();
     let summary = crate::program::run(&mut sim, &mut program, |cell, sample, command, phase| {
         let name = phase_names.get(phase).copied().ok_or_else(|| {

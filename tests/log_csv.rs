@@ -21,12 +21,17 @@ fn sample_log(rows: usize) -> (Log, Truth) {
     for k in 0..rows {
         let x = k as f64;
         log.t.push(x * 0.004);
-        log.position_ref.push(Vector3::new(0.8 + 1e-7 * x, -1.0 / 3.0, 1e-300));
-        log.position.push(Vector3::new(0.1 * x, 2.0f64.sqrt(), -7.25e12));
+        log.position_ref
+            .push(Vector3::new(0.8 + 1e-7 * x, -1.0 / 3.0, 1e-300));
+        log.position
+            .push(Vector3::new(0.1 * x, 2.0f64.sqrt(), -7.25e12));
         log.orientation
             .push(UnitQuaternion::from_euler_angles(0.1 * x, -0.2, 0.3 * x));
         log.force.push(Vector3::new(5.0, -3.0 + x / 7.0, -119.375));
-        log.torque.as_mut().unwrap().push(Vector3::new(0.01, 0.0, -x));
+        log.torque
+            .as_mut()
+            .unwrap()
+            .push(Vector3::new(0.01, 0.0, -x));
         log.accelerometers[0].push(Vector3::new(2.5, 2.47 + x * 1e-5, 1.5));
         log.accelerometers[1].push(Vector3::new(2.0, std::f64::consts::PI, 0.0));
         log.phase.as_mut().unwrap().push(u16::from(k >= rows / 2));
@@ -101,13 +106,20 @@ fn header_errors_name_the_column() {
     let (log, truth) = sample_log(6);
     let text = to_csv(&log, Some(&truth));
     let e = err(&rename(&text, "qz", "q_z"));
-    assert!(e.contains("missing column `qz`") && e.contains("`q_z`"), "{e}");
+    assert!(
+        e.contains("missing column `qz`") && e.contains("`q_z`"),
+        "{e}"
+    );
     let e = err(&rename(&text, "fy", "fx"));
     assert!(e.contains("duplicate column `fx`"), "{e}");
     let e = err(&rename(&text, "acc2_y", "acc2_w"));
     assert!(e.contains("missing column `acc2_y`"), "{e}");
     // Accelerometers are numbered contiguously from 1.
-    let e = err(&rename(&rename(&rename(&text, "acc1_x", "acc3_x"), "acc1_y", "acc3_y"), "acc1_z", "acc3_z"));
+    let e = err(&rename(
+        &rename(&rename(&text, "acc1_x", "acc3_x"), "acc1_y", "acc3_y"),
+        "acc1_z",
+        "acc3_z",
+    ));
     assert!(e.contains("missing column `acc1_x`"), "{e}");
     let e = err(&rename(&text, "acc1_x", "acc01_x"));
     assert!(e.contains("acc01_x"), "{e}");
@@ -137,7 +149,10 @@ fn value_errors_name_row_and_column() {
         assert!(e.contains("data row 3") && e.contains("`fy`"), "{e}");
     }
     let e = err(&set_cell(&text, 2, "acc2_z", "abc"));
-    assert!(e.contains("data row 2") && e.contains("`acc2_z`") && e.contains("abc"), "{e}");
+    assert!(
+        e.contains("data row 2") && e.contains("`acc2_z`") && e.contains("abc"),
+        "{e}"
+    );
     let e = err(&set_cell(&text, 4, "fx_hat", "nan"));
     assert!(e.contains("data row 4") && e.contains("`fx_hat`"), "{e}");
 }
@@ -147,9 +162,15 @@ fn time_must_increase_without_gaps() {
     let (log, truth) = sample_log(8);
     let text = to_csv(&log, Some(&truth));
     let e = err(&set_cell(&text, 4, "t", "0.008"));
-    assert!(e.contains("data row 4") && e.contains("does not increase"), "{e}");
+    assert!(
+        e.contains("data row 4") && e.contains("does not increase"),
+        "{e}"
+    );
     let e = err(&set_cell(&text, 4, "t", "0.003"));
-    assert!(e.contains("data row 4") && e.contains("does not increase"), "{e}");
+    assert!(
+        e.contains("data row 4") && e.contains("does not increase"),
+        "{e}"
+    );
     // Rows 5.. shifted by 0.011 s: a 3.75 h step before row 5, regular after.
     let mut gapped = text.clone();
     for row in 5..=8 {
@@ -171,7 +192,15 @@ fn time_must_increase_without_gaps() {
 fn quaternion_must_be_unit() {
     let (log, truth) = sample_log(6);
     let text = to_csv(&log, Some(&truth));
-    let qw: f64 = text.lines().nth(2).unwrap().split(',').nth(7).unwrap().parse().unwrap();
+    let qw: f64 = text
+        .lines()
+        .nth(2)
+        .unwrap()
+        .split(',')
+        .nth(7)
+        .unwrap()
+        .parse()
+        .unwrap();
     let e = err(&set_cell(&text, 2, "qw", &format!("{:?}", qw + 1e-4)));
     assert!(e.contains("data row 2") && e.contains("quaternion"), "{e}");
     // Within 1e-6 is accepted.
@@ -221,7 +250,8 @@ fn simulated_log_round_trips() {
     let mut s = forcefuse::scenario::Scenario::paper_default();
     s.tool.com_offset_m = Some([0.0, 0.01, 0.1]);
     let options = FreeContactOptions::new(Axis::X);
-    let run = forcefuse::sim::simulate(&s, |start, h| FreeContact::new(start, h, &options)).unwrap();
+    let run =
+        forcefuse::sim::simulate(&s, |start, h| FreeContact::new(start, h, &options)).unwrap();
     let text = to_csv(&run.log, Some(&run.truth));
     let (back, truth) = read(&text).unwrap();
     assert_eq!(back, run.log);

@@ -140,6 +140,9 @@ fn compliant_tool_at_rest_reads_its_weight() {
         * s.tool.mass_kg
         + Vector3::from(s.force_sensor.bias_n);
     for i in 0..3 {
-        assert!(((mean[i] - expected[i]) / se[i]).abs() < 4.5, "axis {i}: {mean} vs {expected}");
+        assert!(
+            ((mean[i] - expected[i]) / se[i]).abs() < 4.5,
+            "axis {i}: {mean} vs {expected}"
+        );
     }
 }

@@ -23,7 +23,11 @@ fn column<'a>(run: &'a SimulatedRun, name: &str) -> &'a [f64] {
 }
 
 fn peak_accel(run: &SimulatedRun) -> f64 {
-    let (ax, ay, az) = (column(run, "true_ax"), column(run, "true_ay"), column(run, "true_az"));
+    let (ax, ay, az) = (
+        column(run, "true_ax"),
+        column(run, "true_ay"),
+        column(run, "true_az"),
+    );
     (0..ax.len())
         .map(|k| (ax[k] * ax[k] + ay[k] * ay[k] + az[k] * az[k]).sqrt())
         .fold(0.0, f64::max)
@@ -43,7 +47,11 @@ fn calibration_program_phases_timing_and_contact() {
     for (j, a) in s.accelerometer.iter().enumerate() {
         for v in &run.log.accelerometers[j] {
             for i in 0..3 {
-                assert!(v[i] > a.range_v[0] && v[i] < a.range_v[1], "acc{} saturated", j + 1);
+                assert!(
+                    v[i] > a.range_v[0] && v[i] < a.range_v[1],
+                    "acc{} saturated",
+                    j + 1
+                );
             }
         }
     }
@@ -53,9 +61,18 @@ fn calibration_program_phases_timing_and_contact() {
             .fold(0.0, f64::max);
         if seg.name.starts_with("contact_") {
             // A gentle press to ~30 N, judged from the force reading.
-            assert!((25.0..40.0).contains(&peak_f), "{}: peak {peak_f} N", seg.name);
+            assert!(
+                (25.0..40.0).contains(&peak_f),
+                "{}: peak {peak_f} N",
+                seg.name
+            );
             // It ends back off the screen.
-            assert_eq!(run.truth.contact_force[seg.end - 1].norm(), 0.0, "{}", seg.name);
+            assert_eq!(
+                run.truth.contact_force[seg.end - 1].norm(),
+                0.0,
+                "{}",
+                seg.name
+            );
         } else {
             assert_eq!(peak_f, 0.0, "{} touches a screen", seg.name);
         }
@@ -90,9 +107,13 @@ fn guarded_move_without_screen_is_an_error() {
     let mut sim = Simulator::new(&s, &[]).unwrap();
     let mut start = Sample::zeros(sim.accelerometer_count());
     sim.read(&mut start).unwrap();
-    let mut prog = Calibration::new(&start, s.sample_period_s, &CalibrationOptions::default())
-        .unwrap();
-    let result = program::run(&mut sim, &mut prog, |_, _, _, _| Ok::<(), SimulateError>(()));
+    let mut prog =
+        Calibration::new(&start, s.sample_period_s, &CalibrationOptions::default()).unwrap();
+    let result = program::run(
+        &mut sim,
+        &mut prog,
+        |_, _, _, _| Ok::<(), SimulateError>(()),
+    );
     match result {
         Err(SimulateError::Program(ProgramError::NoContact { phase, .. })) => {
             assert_eq!(phase, "contact_x")
@@ -112,7 +133,10 @@ fn free_contact_strikes_at_cruise_speed_and_stays_in_contact() {
         let p = column(&run, &format!("true_p{}", axis.name()));
         let first = f.iter().position(|&x| x > 0.0).expect("contact");
         let speed = (p[first] - p[first - 1]).abs() / h;
-        assert!(speed > 0.27 && speed < 0.33, "{axis:?}: impact at {speed} m/s");
+        assert!(
+            speed > 0.27 && speed < 0.33,
+            "{axis:?}: impact at {speed} m/s"
+        );
         // At least 1 s of cruise at 300 mm/s (±3 %) before the impact.
         let cruise = (1..first)
             .rev()
@@ -123,7 +147,10 @@ fn free_contact_strikes_at_cruise_speed_and_stays_in_contact() {
         let in_contact = f.iter().filter(|&&x| x > 5.0).count() as f64 * h;
         assert!(in_contact >= 2.0, "{axis:?}: {in_contact} s in contact");
         let peak = f.iter().cloned().fold(0.0, f64::max);
-        assert!((60.0..120.0).contains(&peak), "{axis:?}: impact peak {peak} N");
+        assert!(
+            (60.0..120.0).contains(&peak),
+            "{axis:?}: impact peak {peak} N"
+        );
         let hold = run
             .log
             .segments()
@@ -131,7 +158,10 @@ fn free_contact_strikes_at_cruise_speed_and_stays_in_contact() {
             .find(|g| g.name == "contact_hold")
             .unwrap();
         let steady = f[hold.end - 1];
-        assert!((20.0..40.0).contains(&steady), "{axis:?}: steady {steady} N");
+        assert!(
+            (20.0..40.0).contains(&steady),
+            "{axis:?}: steady {steady} N"
+        );
         assert!(peak_accel(&run) < 15.0);
     }
 }

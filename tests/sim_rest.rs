@@ -40,7 +40,12 @@ fn rest_means_match_gravity_model_in_random_orientations() {
         let expected = f * m + Vector3::from(s.force_sensor.bias_n);
         for i in 0..3 {
             let z = (mean[i] - expected[i]) / se[i];
-            assert!(z.abs() < 4.5, "case {case} force axis {i}: mean {} expected {} ({z:.2} SE)", mean[i], expected[i]);
+            assert!(
+                z.abs() < 4.5,
+                "case {case} force axis {i}: mean {} expected {} ({z:.2} SE)",
+                mean[i],
+                expected[i]
+            );
         }
 
         let torques: Vec<_> = samples.iter().map(|x| x.torque.unwrap()).collect();
@@ -49,7 +54,12 @@ fn rest_means_match_gravity_model_in_random_orientations() {
         let expected = c.cross(&f) * m + Vector3::from(s.force_sensor.torque_bias_nm);
         for i in 0..3 {
             let z = (mean[i] - expected[i]) / se[i];
-            assert!(z.abs() < 4.5, "case {case} torque axis {i}: {} vs {} ({z:.2} SE)", mean[i], expected[i]);
+            assert!(
+                z.abs() < 4.5,
+                "case {case} torque axis {i}: {} vs {} ({z:.2} SE)",
+                mean[i],
+                expected[i]
+            );
         }
 
         for (j, a) in s.accelerometer.iter().enumerate() {
@@ -59,7 +69,12 @@ fn rest_means_match_gravity_model_in_random_orientations() {
             for i in 0..3 {
                 let expected = a.sensitivity_v_per_mps2[i] * f_a[i] + a.offset_v[i];
                 let z = (mean[i] - expected) / se[i];
-                assert!(z.abs() < 4.5, "case {case} acc{} axis {i}: {} vs {expected} ({z:.2} SE)", j + 1, mean[i]);
+                assert!(
+                    z.abs() < 4.5,
+                    "case {case} acc{} axis {i}: {} vs {expected} ({z:.2} SE)",
+                    j + 1,
+                    mean[i]
+                );
             }
         }
     }
@@ -81,9 +96,17 @@ fn noise_has_the_configured_standard_deviation() {
     let fx: Vec<f64> = samples.iter().map(|x| x.force.x).collect();
     // Quantisation (1/40 N) adds q²/12 of variance.
     let expected = (0.2f64.powi(2) + 0.025f64.powi(2) / 12.0).sqrt();
-    assert!((sd(&fx) / expected - 1.0).abs() < 0.05, "force sd {}", sd(&fx));
+    assert!(
+        (sd(&fx) / expected - 1.0).abs() < 0.05,
+        "force sd {}",
+        sd(&fx)
+    );
     let a2: Vec<f64> = samples.iter().map(|x| x.accelerometers[1].y).collect();
     assert!((sd(&a2) / 0.006 - 1.0).abs() < 0.05, "acc2 sd {}", sd(&a2));
     let px: Vec<f64> = samples.iter().map(|x| x.position.x).collect();
-    assert!((sd(&px) / 1e-6 - 1.0).abs() < 0.05, "position sd {}", sd(&px));
+    assert!(
+        (sd(&px) / 1e-6 - 1.0).abs() < 0.05,
+        "position sd {}",
+        sd(&px)
+    );
 }

@@ -60,7 +60,12 @@ fn default_scenario_is_the_paper_cell_with_two_accelerometers() {
     assert_eq!(s.accelerometer[0], minimal.accelerometer[0]);
     let second = &s.accelerometer[1];
     assert!(second.noise_std_v > s.accelerometer[0].noise_std_v);
-    assert!(second.sensitivity_v_per_mps2.iter().all(|k| (k - 0.1).abs() < 0.01));
+    assert!(
+        second
+            .sensitivity_v_per_mps2
+            .iter()
+            .all(|k| (k - 0.1).abs() < 0.01)
+    );
     // Everything else equals the SPEC values.
     let mut a = s.clone();
     a.accelerometer.truncate(1);
@@ -90,15 +95,26 @@ fn missing_keys_are_named() {
         .replace("noise_std_v = 0.003\n", "");
     let e = parse_error(&no_acc);
     assert!(e.contains("accelerometer"), "{e}");
-    assert_eq!(invalid_key(&format!("accelerometer = []\n{}", no_acc)), "accelerometer");
+    assert_eq!(
+        invalid_key(&format!("accelerometer = []\n{}", no_acc)),
+        "accelerometer"
+    );
 }
 
 #[test]
 fn validation_names_the_key() {
     let cases = [
         ("mass_kg = 13.0", "mass_kg = -13.0", "tool.mass_kg"),
-        ("sample_period_s = 0.004", "sample_period_s = 0.0", "sample_period_s"),
-        ("sample_period_s = 0.004", "sample_period_s = -0.004", "sample_period_s"),
+        (
+            "sample_period_s = 0.004",
+            "sample_period_s = 0.0",
+            "sample_period_s",
+        ),
+        (
+            "sample_period_s = 0.004",
+            "sample_period_s = -0.004",
+            "sample_period_s",
+        ),
         ("substeps = 16", "substeps = 0", "substeps"),
         // Too coarse for the 8 ms prefilter: 25 ms substeps.
         (
@@ -106,9 +122,21 @@ fn validation_names_the_key() {
             "sample_period_s = 0.05\nsubsteps = 2",
             "substeps",
         ),
-        ("noise_std_n = 0.2", "noise_std_n = nan", "force_sensor.noise_std_n"),
-        ("noise_std_n = 0.2", "noise_std_n = -0.2", "force_sensor.noise_std_n"),
-        ("bias_n = [5.0, -3.0, 8.0]", "bias_n = [5.0, inf, 8.0]", "force_sensor.bias_n[1]"),
+        (
+            "noise_std_n = 0.2",
+            "noise_std_n = nan",
+            "force_sensor.noise_std_n",
+        ),
+        (
+            "noise_std_n = 0.2",
+            "noise_std_n = -0.2",
+            "force_sensor.noise_std_n",
+        ),
+        (
+            "bias_n = [5.0, -3.0, 8.0]",
+            "bias_n = [5.0, inf, 8.0]",
+            "force_sensor.bias_n[1]",
+        ),
         (
             "damping_ratio = [0.7, 0.7, 0.7]",
             "damping_ratio = [0.7, 0.0, 0.7]",
@@ -144,8 +172,16 @@ fn validation_names_the_key() {
             "position_noise_std_m = -1e-6",
             "robot.position_noise_std_m",
         ),
-        ("stiffness_n_per_m = 5000.0", "stiffness_n_per_m = 0.0", "screen.stiffness_n_per_m"),
-        ("damping_ns_per_m = 80.0", "damping_ns_per_m = -1.0", "screen.damping_ns_per_m"),
+        (
+            "stiffness_n_per_m = 5000.0",
+            "stiffness_n_per_m = 0.0",
+            "screen.stiffness_n_per_m",
+        ),
+        (
+            "damping_ns_per_m = 80.0",
+            "damping_ns_per_m = -1.0",
+            "screen.damping_ns_per_m",
+        ),
         (
             "position_noise_std_m = 1e-6",
             "position_noise_std_m = 1e-6\ninitial_orientation_wxyz = [1.0, 0.1, 0.0, 0.0]",
@@ -178,7 +214,10 @@ fn validation_names_the_key() {
 fn compliance_needs_a_flange_heavier_than_the_tool() {
     let text = format!(
         "{}\n[tool.x_compliance]\nstiffness_n_per_m = 20000.0\ndamping_ns_per_m = 300.0\n",
-        MINIMAL.replace("effective_mass_kg = [60.0, 60.0, 60.0]", "effective_mass_kg = [60.0, 10.0, 60.0]")
+        MINIMAL.replace(
+            "effective_mass_kg = [60.0, 60.0, 60.0]",
+            "effective_mass_kg = [60.0, 10.0, 60.0]"
+        )
     );
     // `[tool.x_compliance]` after `[screen]` is still a sub-table of `tool`.
     assert_eq!(invalid_key(&text), "robot.effective_mass_kg[1]");

@@ -23,8 +23,7 @@ pub fn run(args: &ScenarioArgs) -> anyhow::Result<()> {
     let Some(path) = &args.check else {
         bail!("nothing to do: pass --print-default or --check S.toml");
     };
-    let scenario =
-        Scenario::load(path).with_context(|| format!("checking {}", path.display()))?;
+    let scenario = Scenario::load(path).with_context(|| format!("checking {}", path.display()))?;
     println!(
         "{}: valid ({} accelerometer(s), h = {} s, {} substeps, tool {} kg)",
         path.display(),

@@ -5,9 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use forcefuse::log::{Log, Truth, write_log};
-use forcefuse::program::{
-    Axis, Calibration, CalibrationOptions, FreeContact, FreeContactOptions,
-};
+use forcefuse::program::{Axis, Calibration, CalibrationOptions, FreeContact, FreeContactOptions};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::{SimulatedRun, simulate};
 use nalgebra::Vector3;
@@ -161,7 +159,13 @@ fn print_summary(run: &SimulatedRun, output: &std::path::Path) {
     for p in phase_stats(&run.log, &run.truth, h) {
         println!(
             "{:<14} {:>8.3} {:>8.3} {:>10.2} {:>10.2} {:>10.2} {:>11.3}",
-            p.name, p.start, p.duration, p.mean_sensor, p.mean_contact, p.peak_contact, p.peak_accel
+            p.name,
+            p.start,
+            p.duration,
+            p.mean_sensor,
+            p.mean_contact,
+            p.peak_contact,
+            p.peak_accel
         );
     }
 }
