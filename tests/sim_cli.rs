@@ -16,11 +16,28 @@ fn simulate_writes_a_readable_log_and_refuses_to_overwrite() {
     let out = dir.join("fc.csv");
     let path = out.to_str().unwrap();
     let _ = std::fs::remove_file(&out);
-    let args = ["simulate", "--program", "free-contact", "--axis", "z", "--seed", "3", "-o", path];
+    let args = [
+        "simulate",
+        "--program",
+        "free-contact",
+        "--axis",
+        "z",
+        "--seed",
+        "3",
+        "-o",
+        path,
+    ];
     let first = forcefuse(&args);
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     let stdout = String::from_utf8_lossy(&first.stdout);
-    assert!(stdout.contains("robot time") && stdout.contains("cruise"), "{stdout}");
+    assert!(
+        stdout.contains("robot time") && stdout.contains("cruise"),
+        "{stdout}"
+    );
     let (log, truth) = forcefuse::log::read_log(&out).unwrap();
     assert!(truth.is_some());
     assert!(log.phase_names.contains(&"contact".to_string()));
