@@ -131,7 +131,7 @@ impl Default for OeOptions {
             max_iterations: 200,
             gradient_tol: 1e-10,
             step_tol: 1e-11,
-            loss_tol: 1e-13,
+            loss_tol: 1e-12,
         }
     }
 }
@@ -225,7 +225,11 @@ pub fn fit_percent(y: &[f64], y_hat: &[f64]) -> Result<f64, IdentError> {
         return Err(IdentError::ConstantOutput);
     }
     let mean = y.iter().sum::<f64>() / y.len() as f64;
-    let spread: f64 = y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>().sqrt();
+    let spread: f64 = y
+        .iter()
+        .map(|v| (v - mean) * (v - mean))
+        .sum::<f64>()
+        .sqrt();
     if spread == 0.0 || spread <= f64::EPSILON * mean.abs() * (y.len() as f64).sqrt() {
         return Err(IdentError::ConstantOutput);
     }
@@ -263,7 +267,11 @@ pub fn simulate_tf(b: &[f64], f: &[f64], u: &[f64], out: &mut [f64]) -> Result<(
     check_len("out", out.len(), u.len())?;
     let f0 = match f.first() {
         Some(&f0) if f0 != 0.0 => f0,
-        _ => return Err(IdentError::InvalidModel("F must have a nonzero leading coefficient")),
+        _ => {
+            return Err(IdentError::InvalidModel(
+                "F must have a nonzero leading coefficient",
+            ));
+        }
     };
     let inv = 1.0 / f0;
     for k in 0..u.len() {
@@ -315,7 +323,9 @@ pub fn arx(u: &[f64], y: &[f64], na: usize, nb: usize, nk: usize) -> Result<ArxM
             });
         }
     }
-    let rhs = qr.q().transpose() * DVector::from_column_slice(y);
+    let mut rhs = DVector::from_column_slice(y);
+    qr.q_tr_mul(&mut rhs);
+    let rhs = rhs.rows(0, d).into_owned();
     let z = r
         .solve_upper_triangular(&rhs)
         .ok_or(IdentError::NotIdentifiable("singular ARX normal equations"))?;
@@ -361,10 +371,10 @@ pub fn oe(
 ) -> Result<OeModel, IdentError> {
     validate_options(options)?;
     validate_data(u, y, &orders)?;
-    let start = start_point(u, y, &orders)?;
     let mut ws = Workspace::new(u.len(), &orders);
-    let (theta, iterations, stop_reason) = levenberg_marquardt(u, y, &orders, options, start, &mut ws)?;
-    finish(u, y, &orders, theta, iterations, stop_reason, &mut ws)
+    let start = start_point(u, y, &orders, &mut ws)?;
+    let run = levenberg_marquardt(u, y, &orders, options, start, &mut ws)?;
+    finish(u, y, &orders, run, &mut ws)
 }
 
 fn check_finite(signal: &'static str, x: &[f64]) -> Result<(), IdentError> {
@@ -393,7 +403,9 @@ fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), Iden
 fn validate_options(o: &OeOptions) -> Result<(), IdentError> {
     let ok = |t: f64| t.is_finite() && t >= 0.0;
     if !(ok(o.gradient_tol) && ok(o.step_tol) && ok(o.loss_tol)) {
-        return Err(IdentError::InvalidOptions("tolerances must be finite and ≥ 0"));
+        return Err(IdentError::InvalidOptions(
+            "tolerances must be finite and ≥ 0",
+        ));
     }
     Ok(())
 }
@@ -418,7 +430,9 @@ fn validate_data(u: &[f64], y: &[f64], orders: &OeOrders) -> Result<(), IdentErr
     }
     let (u_min, u_max) = u
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     if u_min == u_max {
         return Err(IdentError::NoExcitation(
             "input is constant (remove offsets and start the record at rest)",
@@ -426,7 +440,9 @@ fn validate_data(u: &[f64], y: &[f64], orders: &OeOrders) -> Result<(), IdentErr
     }
     let (y_min, y_max) = y
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     if y_min == y_max {
         return Err(IdentError::ConstantOutput);
     }
@@ -453,83 +469,153 @@ fn instrument_matrix(u: &[f64], x: &[f64], orders: &OeOrders) -> DMatrix<f64> {
     })
 }
 
-/// Start parameters `[b…, f…]`: best stable one of ARX and its IV refinements.
-fn start_point(u: &[f64], y: &[f64], orders: &OeOrders) -> Result<Vec<f64>, IdentError> {
+/// Start parameters `[b…, f…]` for the search: the stable candidate of lowest output-error loss
+/// among ARX least squares, two instrumental-variable refinements of it (instruments simulated
+/// from the previous candidate) and four Steiglitz–McBride iterations (ARX on `u/F̂`, `y/F̂`)
+/// from the ARX estimate.
+fn start_point(
+    u: &[f64],
+    y: &[f64],
+    orders: &OeOrders,
+    ws: &mut Workspace,
+) -> Result<Vec<f64>, IdentError> {
     let (nb, nf, nk) = (orders.nb, orders.nf, orders.nk);
+    let d = orders.parameters();
     let model = arx(u, y, nf, nb, nk)?;
-    let mut theta: Vec<f64> = model.b[nk..].to_vec();
-    theta.extend_from_slice(&model.a[1..]);
+    let mut arx_theta: Vec<f64> = model.b[nk..].to_vec();
+    arx_theta.extend_from_slice(&model.a[1..]);
     if nf == 0 {
         // FIR: the ARX least-squares estimate is the OE optimum.
-        return Ok(theta);
+        return Ok(arx_theta);
     }
-    let mut sim = vec![0.0; u.len()];
-    let mut candidates: Vec<(f64, Vec<f64>)> = Vec::new();
-    let phi = arx_regressors(u, y, orders);
-    let yv = DVector::from_column_slice(y);
-    for _ in 0..3 {
-        let Some(stable) = stabilize(&theta, nb) else {
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    let Some(arx_stable) = consider_start(u, y, orders, &arx_theta, ws, &mut best) else {
+        return Err(IdentError::UnstableStart);
+    };
+    // Instrumental variables: (ZᵀΦ) θ = Zᵀy, Z built from u and the simulated output.
+    let mut current = arx_stable.clone();
+    for _ in 0..2 {
+        filter_oe(&current[..nb], nk, &current[nb..], u, &mut ws.w_trial);
+        cross_gram((u, &ws.w_trial), (u, y), y, orders, &mut ws.h, &mut ws.g);
+        let lhs = DMatrix::from_row_slice(d, d, &ws.h);
+        let Some(next) = lhs.lu().solve(&DVector::from_column_slice(&ws.g)) else {
             break;
         };
-        let loss = oe_sse(u, y, &stable, orders, &mut sim);
-        if loss.is_finite() {
-            candidates.push((loss, stable.clone()));
-        } else {
-            break;
-        }
-        // Instrumental-variable refinement with instruments simulated from the candidate.
-        let z = instrument_matrix(u, &sim, orders);
-        let lhs = z.transpose() * &phi;
-        let rhs = z.transpose() * &yv;
-        match lhs.lu().solve(&rhs) {
-            Some(next) if next.iter().all(|v| v.is_finite()) => theta = next.iter().copied().collect(),
-            _ => break,
+        let next: Vec<f64> = next.iter().copied().collect();
+        match consider_start(u, y, orders, &next, ws, &mut best) {
+            Some(stable) => current = stable,
+            None => break,
         }
     }
-    candidates
-        .into_iter()
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, t)| t)
+    // Steiglitz–McBride: ARX on data prefiltered by the current 1/F̂.
+    let mut current = arx_stable;
+    for _ in 0..4 {
+        filter_all_pole(&current[nb..], u, &mut ws.uf);
+        filter_all_pole(&current[nb..], y, &mut ws.wf);
+        cross_gram(
+            (&ws.uf, &ws.wf),
+            (&ws.uf, &ws.wf),
+            &ws.wf,
+            orders,
+            &mut ws.h,
+            &mut ws.g,
+        );
+        if !diagonal_scale(&ws.h, d, &mut ws.scale)
+            || !damped_scaled_solve(&ws.h, &ws.g, &ws.scale, 0.0, &mut ws.a, &mut ws.delta)
+        {
+            break;
+        }
+        let next: Vec<f64> = (0..d).map(|p| ws.delta[p] / ws.scale[p]).collect();
+        match consider_start(u, y, orders, &next, ws, &mut best) {
+            Some(stable) => current = stable,
+            None => break,
+        }
+    }
+    best.map(|(_, theta)| theta)
         .ok_or(IdentError::UnstableStart)
+}
+
+/// Stabilises `theta`, evaluates its output-error loss and keeps it in `best` if lowest so far.
+/// Returns the stabilised parameters, or `None` if `F` cannot be stabilised or the loss is not
+/// finite.
+fn consider_start(
+    u: &[f64],
+    y: &[f64],
+    orders: &OeOrders,
+    theta: &[f64],
+    ws: &mut Workspace,
+    best: &mut Option<(f64, Vec<f64>)>,
+) -> Option<Vec<f64>> {
+    if theta.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let stable = stabilize(theta, orders.nb)?;
+    let loss = oe_sse(u, y, &stable, orders, &mut ws.w_trial);
+    if !loss.is_finite() {
+        return None;
+    }
+    if best.as_ref().is_none_or(|(l, _)| loss < *l) {
+        *best = Some((loss, stable.clone()));
+    }
+    Some(stable)
 }
 
 /// Output-error sum of squares at `theta`, simulating into `sim`.
 fn oe_sse(u: &[f64], y: &[f64], theta: &[f64], orders: &OeOrders, sim: &mut [f64]) -> f64 {
     filter_oe(&theta[..orders.nb], orders.nk, &theta[orders.nb..], u, sim);
-    y.iter().zip(sim.iter()).map(|(a, b)| (a - b) * (a - b)).sum()
+    y.iter()
+        .zip(sim.iter())
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum()
 }
 
 /// `out = B/F · u` with `B = b q^-nk`, `F = 1 + Σ f_j q^-j`; zero initial conditions.
 fn filter_oe(b: &[f64], nk: usize, f: &[f64], u: &[f64], out: &mut [f64]) {
-    for k in 0..u.len() {
-        let mut acc = 0.0;
-        for (i, &bi) in b.iter().enumerate() {
-            let lag = nk + i;
-            if lag <= k {
-                acc += bi * u[k - lag];
-            }
+    // Moving-average part (vectorises over k), then the recursion in place.
+    out.iter_mut().for_each(|v| *v = 0.0);
+    let n = u.len();
+    for (i, &bi) in b.iter().enumerate() {
+        let lag = (nk + i).min(n);
+        for (o, &uk) in out[lag..].iter_mut().zip(&u[..n - lag]) {
+            *o += bi * uk;
         }
-        for (j, &fj) in f.iter().enumerate() {
-            let lag = j + 1;
-            if lag <= k {
-                acc -= fj * out[k - lag];
-            }
-        }
-        out[k] = acc;
     }
+    all_pole_in_place(f, out);
 }
 
 /// `out = x / F` with `F = 1 + Σ f_j q^-j`; zero initial conditions.
 fn filter_all_pole(f: &[f64], x: &[f64], out: &mut [f64]) {
-    for k in 0..x.len() {
-        let mut acc = x[k];
-        for (j, &fj) in f.iter().enumerate() {
-            let lag = j + 1;
-            if lag <= k {
-                acc -= fj * out[k - lag];
-            }
+    out.copy_from_slice(x);
+    all_pole_in_place(f, out);
+}
+
+/// `buf ← buf / F` in place, zero initial conditions. Up to order 3 the recursion state stays
+/// in registers (missing coefficients are zero); the oldest lag is subtracted first so that only
+/// the last multiply-subtract waits for the previous output.
+fn all_pole_in_place(f: &[f64], buf: &mut [f64]) {
+    let m = f.len();
+    if m == 0 {
+        return;
+    }
+    if m <= 3 {
+        let coef = |j: usize| f.get(j).copied().unwrap_or(0.0);
+        let (c1, c2, c3) = (coef(0), coef(1), coef(2));
+        let (mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0);
+        for v in buf.iter_mut() {
+            let out = *v - c3 * s3 - c2 * s2 - c1 * s1;
+            s3 = s2;
+            s2 = s1;
+            s1 = out;
+            *v = out;
         }
-        out[k] = acc;
+    } else {
+        for k in 0..buf.len() {
+            let mut acc = buf[k];
+            for j in (0..m.min(k)).rev() {
+                acc -= f[j] * buf[k - 1 - j];
+            }
+            buf[k] = acc;
+        }
     }
 }
 
@@ -634,8 +720,8 @@ struct Workspace {
     delta: Vec<f64>,
     /// Trial parameters.
     theta_trial: Vec<f64>,
-    /// One row of the Jacobian of `ŷ`.
-    psi: Vec<f64>,
+    /// Output error `y − ŷ`.
+    e: Vec<f64>,
     /// Scratch for the stability test.
     stab: Vec<f64>,
 }
@@ -654,48 +740,124 @@ impl Workspace {
             scale: vec![0.0; d],
             delta: vec![0.0; d],
             theta_trial: vec![0.0; d],
-            psi: vec![0.0; d],
+            e: vec![0.0; n],
             stab: vec![0.0; orders.nf],
         }
     }
 }
 
 /// Given `ws.w` (the model output at `theta`), fills `ws.h = ΨᵀΨ`, `ws.g = Ψᵀe`; returns `Σe²`.
-fn normal_equations(u: &[f64], y: &[f64], theta: &[f64], orders: &OeOrders, ws: &mut Workspace) -> f64 {
-    let (nb, nk) = (orders.nb, orders.nk);
-    let d = orders.parameters();
-    let f = &theta[nb..];
+///
+/// `Ψ = ∂ŷ/∂θ` has the regressor layout of [`cross_gram`] built from `uf = u/F`, `wf = ŷ/F`.
+fn normal_equations(
+    u: &[f64],
+    y: &[f64],
+    theta: &[f64],
+    orders: &OeOrders,
+    ws: &mut Workspace,
+) -> f64 {
+    let f = &theta[orders.nb..];
     filter_all_pole(f, u, &mut ws.uf);
     filter_all_pole(f, &ws.w, &mut ws.wf);
-    ws.h.iter_mut().for_each(|v| *v = 0.0);
-    ws.g.iter_mut().for_each(|v| *v = 0.0);
-    let mut sse = 0.0;
-    for k in 0..u.len() {
-        for i in 0..nb {
-            let lag = nk + i;
-            ws.psi[i] = if lag <= k { ws.uf[k - lag] } else { 0.0 };
+    for ((e, &yk), &wk) in ws.e.iter_mut().zip(y).zip(&ws.w) {
+        *e = yk - wk;
+    }
+    cross_gram(
+        (&ws.uf, &ws.wf),
+        (&ws.uf, &ws.wf),
+        &ws.e,
+        orders,
+        &mut ws.h,
+        &mut ws.g,
+    );
+    dot(&ws.e, &ws.e)
+}
+
+/// Fills `h` (row-major `d × d`) with `LᵀR` and `g` with `Lᵀt`, where a pair `(us, xs)` stands
+/// for the regressor matrix whose column `p` is `us` delayed `nk + p` samples (`p < nb`) or
+/// `−xs` delayed `p − nb + 1` samples (zero before the record). Every entry is one dot product
+/// of two slices; when `left` and `right` are the same signals only the upper half is computed.
+fn cross_gram<'a>(
+    left: (&'a [f64], &'a [f64]),
+    right: (&'a [f64], &'a [f64]),
+    target: &[f64],
+    orders: &OeOrders,
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    let (nb, nk) = (orders.nb, orders.nk);
+    let d = orders.parameters();
+    let n = target.len();
+    let symmetric = std::ptr::eq(left.0, right.0) && std::ptr::eq(left.1, right.1);
+    // (signal, sign, delay) of column p.
+    let column = |pair: (&'a [f64], &'a [f64]), p: usize| -> (&'a [f64], f64, usize) {
+        if p < nb {
+            (pair.0, 1.0, (nk + p).min(n))
+        } else {
+            (pair.1, -1.0, (p - nb + 1).min(n))
         }
-        for j in 0..orders.nf {
-            let lag = j + 1;
-            ws.psi[nb + j] = if lag <= k { -ws.wf[k - lag] } else { 0.0 };
-        }
-        let e = y[k] - ws.w[k];
-        sse += e * e;
-        for p in 0..d {
-            let pp = ws.psi[p];
-            ws.g[p] += pp * e;
-            let row = &mut ws.h[p * d..(p + 1) * d];
-            for q in p..d {
-                row[q] += pp * ws.psi[q];
+    };
+    for p in 0..d {
+        let (sp, sign_p, lag_p) = column(left, p);
+        g[p] = sign_p * dot(&sp[..n - lag_p], &target[lag_p..]);
+        for q in if symmetric { p } else { 0 }..d {
+            let (sq, sign_q, lag_q) = column(right, q);
+            let start = lag_p.max(lag_q);
+            let v =
+                sign_p * sign_q * dot(&sp[start - lag_p..n - lag_p], &sq[start - lag_q..n - lag_q]);
+            h[p * d + q] = v;
+            if symmetric {
+                h[q * d + p] = v;
             }
         }
     }
-    for p in 0..d {
-        for q in 0..p {
-            ws.h[p * d + q] = ws.h[q * d + p];
+}
+
+/// Dot product with four independent partial sums (lets the compiler use SIMD).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
         }
     }
-    sse
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// Column scales `scale_p = sqrt(h_pp)`; false if a diagonal entry is not positive and finite.
+fn diagonal_scale(h: &[f64], d: usize, scale: &mut [f64]) -> bool {
+    for (p, s) in scale.iter_mut().enumerate().take(d) {
+        let hpp = h[p * d + p];
+        if hpp <= 0.0 || !hpp.is_finite() {
+            return false;
+        }
+        *s = hpp.sqrt();
+    }
+    true
+}
+
+/// Solves `(S⁻¹hS⁻¹ + λI) z = S⁻¹g` (`S = diag(scale)`) into `z`, using `a` as scratch; the
+/// unscaled solution of `(h + λ·diag(h)) x = g` is `x = S⁻¹z`. False if not positive definite.
+fn damped_scaled_solve(
+    h: &[f64],
+    g: &[f64],
+    scale: &[f64],
+    lambda: f64,
+    a: &mut [f64],
+    z: &mut [f64],
+) -> bool {
+    let d = g.len();
+    for p in 0..d {
+        for q in 0..d {
+            a[p * d + q] = h[p * d + q] / (scale[p] * scale[q]);
+        }
+        a[p * d + p] += lambda;
+        z[p] = g[p] / scale[p];
+    }
+    cholesky_solve(a, z, d)
 }
 
 /// In-place Cholesky of the row-major `d × d` matrix `a` and solve `a x = b` (x into `b`).
@@ -736,8 +898,14 @@ fn cholesky_solve(a: &mut [f64], b: &mut [f64], d: usize) -> bool {
     true
 }
 
-/// Levenberg–Marquardt on `Σe²` with Marquardt scaling; returns `(θ, steps tried, reason)`.
-/// On return `ws.w`, `ws.h` hold the model output and `ΨᵀΨ` at `θ`.
+/// End point of the Levenberg–Marquardt search.
+struct SearchResult {
+    theta: Vec<f64>,
+    iterations: usize,
+    stop_reason: StopReason,
+}
+
+/// Levenberg–Marquardt on `Σe²` with Marquardt scaling, from `theta` (F stable).
 fn levenberg_marquardt(
     u: &[f64],
     y: &[f64],
@@ -745,7 +913,7 @@ fn levenberg_marquardt(
     options: &OeOptions,
     mut theta: Vec<f64>,
     ws: &mut Workspace,
-) -> Result<(Vec<f64>, usize, StopReason), IdentError> {
+) -> Result<SearchResult, IdentError> {
     let d = orders.parameters();
     let nb = orders.nb;
     let n = u.len();
@@ -757,45 +925,46 @@ fn levenberg_marquardt(
     // Residuals at round-off level of the output: nothing left to fit.
     let y_max = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     let round_off_sse = n as f64 * (8.0 * f64::EPSILON * y_max).powi(2);
-    let mut lambda = 1e-3;
+    // Damping relative to the unit diagonal of the scaled normal matrix.
+    let mut lambda = 1e-6;
     let mut nu = 2.0;
     let mut iterations = 0;
     loop {
         if sse <= round_off_sse {
-            return Ok((theta, iterations, StopReason::LossTolerance));
+            return Ok(SearchResult {
+                theta,
+                iterations,
+                stop_reason: StopReason::LossTolerance,
+            });
         }
-        for p in 0..d {
-            let hpp = ws.h[p * d + p];
-            if hpp <= 0.0 || !hpp.is_finite() {
-                return Err(IdentError::NotIdentifiable(
-                    "a parameter has no influence on the output",
-                ));
-            }
-            ws.scale[p] = hpp.sqrt();
+        if !diagonal_scale(&ws.h, d, &mut ws.scale) {
+            return Err(IdentError::NotIdentifiable(
+                "a parameter has no influence on the output",
+            ));
         }
         let e_norm = sse.sqrt();
         let max_cos = (0..d)
             .map(|p| ws.g[p].abs() / (ws.scale[p] * e_norm))
             .fold(0.0, f64::max);
         if max_cos <= options.gradient_tol {
-            return Ok((theta, iterations, StopReason::GradientTolerance));
+            return Ok(SearchResult {
+                theta,
+                iterations,
+                stop_reason: StopReason::GradientTolerance,
+            });
         }
         if iterations >= options.max_iterations {
-            return Ok((theta, iterations, StopReason::MaxIterations));
+            return Ok(SearchResult {
+                theta,
+                iterations,
+                stop_reason: StopReason::MaxIterations,
+            });
         }
         iterations += 1;
         // Scaled damped system (S⁻¹HS⁻¹ + λI) z = S⁻¹g, step δ = S⁻¹z.
-        for p in 0..d {
-            for q in 0..d {
-                ws.a[p * d + q] = ws.h[p * d + q] / (ws.scale[p] * ws.scale[q]);
-            }
-            ws.a[p * d + p] += lambda;
-            ws.delta[p] = ws.g[p] / ws.scale[p];
-        }
-        let solved = cholesky_solve(&mut ws.a, &mut ws.delta, d);
         let mut accepted = false;
-        if solved {
-            // Predicted decrease of Σe²: zᵀ(S⁻¹g) + λ‖z‖² (z the scaled step).
+        if damped_scaled_solve(&ws.h, &ws.g, &ws.scale, lambda, &mut ws.a, &mut ws.delta) {
+            // Predicted decrease of Σe² under the Gauss–Newton model: zᵀ(S⁻¹g) + λ‖z‖².
             let mut predicted = 0.0;
             let mut step_norm = 0.0;
             let mut theta_norm = 0.0;
@@ -804,30 +973,41 @@ fn levenberg_marquardt(
                 predicted += z * ws.g[p] / ws.scale[p] + lambda * z * z;
                 step_norm += z * z;
                 theta_norm += (theta[p] * ws.scale[p]).powi(2);
-                ws.delta[p] = z / ws.scale[p];
-                ws.theta_trial[p] = theta[p] + ws.delta[p];
+                ws.theta_trial[p] = theta[p] + z / ws.scale[p];
             }
-            let stable = is_stable(&ws.theta_trial[nb..], &mut ws.stab);
-            if stable {
+            if is_stable(&ws.theta_trial[nb..], &mut ws.stab) {
                 let trial_sse = oe_sse(u, y, &ws.theta_trial, orders, &mut ws.w_trial);
-                if trial_sse.is_finite() && trial_sse < sse {
-                    accepted = true;
+                if trial_sse.is_finite() {
+                    let actual_rel = (sse - trial_sse) / sse;
+                    let predicted_rel = predicted / sse;
                     let rho = (sse - trial_sse) / predicted;
-                    lambda *= (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
-                    lambda = lambda.max(1e-12);
-                    nu = 2.0;
-                    let actual_rel = (sse - trial_sse) / trial_sse.max(f64::MIN_POSITIVE);
-                    let predicted_rel = predicted / trial_sse.max(f64::MIN_POSITIVE);
-                    theta.copy_from_slice(&ws.theta_trial);
-                    std::mem::swap(&mut ws.w, &mut ws.w_trial);
-                    sse = normal_equations(u, y, &theta, orders, ws);
-                    let step_small = step_norm.sqrt()
-                        <= options.step_tol * (theta_norm.sqrt() + options.step_tol);
-                    if step_small {
-                        return Ok((theta, iterations, StopReason::StepTolerance));
+                    // MINPACK-style: neither the model nor the data promise any further decrease.
+                    let loss_converged = actual_rel.abs() <= options.loss_tol
+                        && predicted_rel <= options.loss_tol
+                        && rho <= 2.0;
+                    if trial_sse < sse {
+                        accepted = true;
+                        lambda = (lambda * (1.0 - (2.0 * rho - 1.0).powi(3)).max(0.1)).max(1e-15);
+                        nu = 2.0;
+                        theta.copy_from_slice(&ws.theta_trial);
+                        std::mem::swap(&mut ws.w, &mut ws.w_trial);
+                        sse = normal_equations(u, y, &theta, orders, ws);
+                        let step_small = step_norm.sqrt()
+                            <= options.step_tol * (theta_norm.sqrt() + options.step_tol);
+                        if step_small {
+                            return Ok(SearchResult {
+                                theta,
+                                iterations,
+                                stop_reason: StopReason::StepTolerance,
+                            });
+                        }
                     }
-                    if actual_rel <= options.loss_tol && predicted_rel <= options.loss_tol {
-                        return Ok((theta, iterations, StopReason::LossTolerance));
+                    if loss_converged {
+                        return Ok(SearchResult {
+                            theta,
+                            iterations,
+                            stop_reason: StopReason::LossTolerance,
+                        });
                     }
                 }
             }
@@ -836,24 +1016,34 @@ fn levenberg_marquardt(
             lambda *= nu;
             nu *= 2.0;
             if lambda > 1e16 {
-                return Ok((theta, iterations, StopReason::StepTolerance));
+                return Ok(SearchResult {
+                    theta,
+                    iterations,
+                    stop_reason: StopReason::StepTolerance,
+                });
             }
         }
     }
 }
 
-/// Builds the model and its statistics at the final `theta` (with `ws` current at `theta`).
+/// Builds the model and its statistics at the end point of the search.
 fn finish(
     u: &[f64],
     y: &[f64],
     orders: &OeOrders,
-    theta: Vec<f64>,
-    iterations: usize,
-    stop_reason: StopReason,
+    run: SearchResult,
     ws: &mut Workspace,
 ) -> Result<OeModel, IdentError> {
+    let theta = run.theta;
     let n = u.len();
     let d = orders.parameters();
+    filter_oe(
+        &theta[..orders.nb],
+        orders.nk,
+        &theta[orders.nb..],
+        u,
+        &mut ws.w,
+    );
     let sse = normal_equations(u, y, &theta, orders, ws);
     let noise_variance = sse / (n - d) as f64;
     // Covariance σ̂²·H⁻¹ through the scaled Cholesky factor, column by column.
@@ -861,7 +1051,9 @@ fn finish(
     for (p, s) in scale.iter_mut().enumerate() {
         let hpp = ws.h[p * d + p];
         if hpp <= 0.0 {
-            return Err(IdentError::NotIdentifiable("a parameter has no influence on the output"));
+            return Err(IdentError::NotIdentifiable(
+                "a parameter has no influence on the output",
+            ));
         }
         *s = hpp.sqrt();
     }
@@ -875,7 +1067,9 @@ fn finish(
             "Jacobian numerically rank-deficient at the optimum (pole-zero cancellation)",
         ));
     }
-    let covariance = DMatrix::from_fn(d, d, |p, q| noise_variance * inv[(p, q)] / (scale[p] * scale[q]));
+    let covariance = DMatrix::from_fn(d, d, |p, q| {
+        noise_variance * inv[(p, q)] / (scale[p] * scale[q])
+    });
     let std_dev = (0..d).map(|p| covariance[(p, p)].max(0.0).sqrt()).collect();
     let mut b = vec![0.0; orders.nk];
     b.extend_from_slice(&theta[..orders.nb]);
@@ -891,8 +1085,8 @@ fn finish(
         loss: sse / n as f64,
         noise_variance,
         fit_percent: fit,
-        iterations,
-        stop_reason,
+        iterations: run.iterations,
+        stop_reason: run.stop_reason,
     })
 }
 
@@ -925,7 +1119,10 @@ mod tests {
         // b = [1], F = (1 − 2 z⁻¹)(1 − 0.5 z⁻¹) → reflected (1 − 0.5 z⁻¹)².
         let theta = [1.0, -2.5, 1.0];
         let s = stabilize(&theta, 1).expect("stabilizable");
-        assert!((s[1] + 1.0).abs() < 1e-12 && (s[2] - 0.25).abs() < 1e-12, "{s:?}");
+        assert!(
+            (s[1] + 1.0).abs() < 1e-12 && (s[2] - 0.25).abs() < 1e-12,
+            "{s:?}"
+        );
     }
 
     #[test]

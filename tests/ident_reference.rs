@@ -31,7 +31,10 @@ struct ScipyVectors {
 }
 
 fn read_vectors<T: for<'de> Deserialize<'de>>(name: &str) -> T {
-    let path = format!("{}/tests/reference_vectors/{name}", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/tests/reference_vectors/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let text = std::fs::read_to_string(&path).expect("reference vectors present");
     serde_json::from_str(&text).expect("reference vectors parse")
 }
@@ -65,8 +68,18 @@ fn servo_noise_free_step_recovers_exact_zoh_polynomials() {
     let u = step(25, 500, 0.05);
     let y = servo_response(&servo, &u);
     let model = oe(&u, &y, OeOrders::new(3, 3, 1), &OeOptions::default()).expect("fit");
-    let db = model.b.iter().zip(&servo.b).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    let df = model.f.iter().zip(&servo.f).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let db = model
+        .b
+        .iter()
+        .zip(&servo.b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let df = model
+        .f
+        .iter()
+        .zip(&servo.f)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     println!(
         "servo noise-free: max|Δb| = {db:.3e}, max|Δf| = {df:.3e}, fit = {:.9} %, {} steps, {:?}",
         model.fit_percent, model.iterations, model.stop_reason
@@ -94,7 +107,12 @@ fn servo_noisy_step_validates_on_a_different_step() {
         let mut y_val = servo_response(&servo, &u_val);
         add_noise(&mut y_val, 1e-6, 1000 + seed);
         let fit = compare(&model, &u_val, &y_val).expect("compare");
-        let df = model.f.iter().zip(&servo.f).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let df = model
+            .f
+            .iter()
+            .zip(&servo.f)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         println!(
             "seed {seed}: estimation fit {:.5} %, validation fit {fit:.5} %, max|Δf| {df:.2e}, \
              noise std est {:.3e} m, {} steps, {:?}",
@@ -121,9 +139,17 @@ fn oe_loss_never_worse_than_scipy() {
         // Loss must be what it claims: mean squared output error of the returned model.
         let mut y_hat = vec![0.0; s.u.len()];
         simulate_tf(&model.b, &model.f, &s.u, &mut y_hat).expect("simulate");
-        let loss = s.y.iter().zip(&y_hat).map(|(a, b)| (a - b) * (a - b)).sum::<f64>()
-            / s.y.len() as f64;
-        assert!((loss - model.loss).abs() <= 1e-12 * loss, "reported loss {} vs {loss}", model.loss);
+        let loss =
+            s.y.iter()
+                .zip(&y_hat)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                / s.y.len() as f64;
+        assert!(
+            (loss - model.loss).abs() <= 1e-12 * loss,
+            "reported loss {} vs {loss}",
+            model.loss
+        );
         let ratio = model.loss / s.loss_scipy;
         worst_ratio = worst_ratio.max(ratio);
         let dtheta = model
@@ -150,5 +176,8 @@ fn oe_loss_never_worse_than_scipy() {
             s.loss_scipy
         );
     }
-    println!("worst loss ratio ours/scipy − 1 = {:+.3e}", worst_ratio - 1.0);
+    println!(
+        "worst loss ratio ours/scipy − 1 = {:+.3e}",
+        worst_ratio - 1.0
+    );
 }
