@@ -13,11 +13,14 @@
 //! the caller uses (for the robot: position reference and position in m); the polynomials are
 //! dimensionless coefficient vectors in powers of `q^-1`.
 //!
-//! [`oe`] minimises `Σ e_k²` over `θ = [b1 … b_nb, f1 … f_nf]` with Levenberg–Marquardt. The
-//! gradient is analytic: `∂ŷ_k/∂b_i = (u/F)_{k-nk-i+1}` and `∂ŷ_k/∂f_j = −(ŷ/F)_{k-j}`. The start
-//! is the better (lower output-error loss) of an ARX least-squares fit and two
-//! instrumental-variable refinements of it, with unstable roots of `F` reflected into the unit
-//! circle; a Levenberg–Marquardt step that would leave `F` unstable is rejected and damped.
+//! [`oe`] minimises `Σ e_k²` over `θ = [b1 … b_nb, f1 … f_nf]` with Levenberg–Marquardt
+//! (Marquardt scaling). The gradient is analytic: `∂ŷ_k/∂b_i = (u/F)_{k-nk-i+1}` and
+//! `∂ŷ_k/∂f_j = −(ŷ/F)_{k-j}`. The start is the candidate of lowest output-error loss among an
+//! ARX least-squares fit, instrumental-variable refinements of it and Steiglitz–McBride
+//! iterations, each with unstable roots of `F` reflected into the unit circle; a step that would
+//! leave `F` unstable (Schur–Cohn test) is rejected and damped. All buffers are allocated once
+//! per fit. The OE loss is not convex: for systems with near pole-zero cancellations the search
+//! can end in a local minimum.
 
 use nalgebra::{Complex, DMatrix, DVector, Schur};
 use serde::{Deserialize, Serialize};
@@ -451,11 +454,6 @@ fn validate_data(u: &[f64], y: &[f64], orders: &OeOrders) -> Result<(), IdentErr
 
 /// Regressor matrix `[u_{k-nk} … u_{k-nk-nb+1}, −y_{k-1} … −y_{k-na}]`, zeros before the record.
 fn arx_regressors(u: &[f64], y: &[f64], orders: &OeOrders) -> DMatrix<f64> {
-    instrument_matrix(u, y, orders)
-}
-
-/// Same layout as [`arx_regressors`] with `x` (an instrument) in place of `y`.
-fn instrument_matrix(u: &[f64], x: &[f64], orders: &OeOrders) -> DMatrix<f64> {
     let n = u.len();
     let (nb, nf, nk) = (orders.nb, orders.nf, orders.nk);
     DMatrix::from_fn(n, nb + nf, |k, c| {
@@ -464,7 +462,7 @@ fn instrument_matrix(u: &[f64], x: &[f64], orders: &OeOrders) -> DMatrix<f64> {
             if lag <= k { u[k - lag] } else { 0.0 }
         } else {
             let lag = c - nb + 1;
-            if lag <= k { -x[k - lag] } else { 0.0 }
+            if lag <= k { -y[k - lag] } else { 0.0 }
         }
     })
 }
@@ -968,12 +966,12 @@ fn levenberg_marquardt(
             let mut predicted = 0.0;
             let mut step_norm = 0.0;
             let mut theta_norm = 0.0;
-            for p in 0..d {
-                let z = ws.delta[p];
-                predicted += z * ws.g[p] / ws.scale[p] + lambda * z * z;
+            for (p, (&t, trial)) in theta.iter().zip(ws.theta_trial.iter_mut()).enumerate() {
+                let (z, s) = (ws.delta[p], ws.scale[p]);
+                predicted += z * ws.g[p] / s + lambda * z * z;
                 step_norm += z * z;
-                theta_norm += (theta[p] * ws.scale[p]).powi(2);
-                ws.theta_trial[p] = theta[p] + z / ws.scale[p];
+                theta_norm += (t * s).powi(2);
+                *trial = t + z / s;
             }
             if is_stable(&ws.theta_trial[nb..], &mut ws.stab) {
                 let trial_sse = oe_sse(u, y, &ws.theta_trial, orders, &mut ws.w_trial);
@@ -1123,6 +1121,46 @@ mod tests {
             (s[1] + 1.0).abs() < 1e-12 && (s[2] - 0.25).abs() < 1e-12,
             "{s:?}"
         );
+    }
+
+    #[test]
+    fn fast_filters_match_direct_form() {
+        let u: Vec<f64> = (0..200).map(|k| ((k * 7919) % 13) as f64 - 6.0).collect();
+        // Stable F of orders 0..=6 (products of (1 − 0.6 z⁻¹)), B of 3 taps, delays 0..=2.
+        for nf in 0..=6 {
+            let mut f = vec![1.0];
+            for _ in 0..nf {
+                f.push(0.0);
+                for i in (1..f.len()).rev() {
+                    f[i] -= 0.6 * f[i - 1];
+                }
+            }
+            for nk in 0..=2 {
+                let taps = [0.5, -0.25, 0.125];
+                let mut b = vec![0.0; nk];
+                b.extend_from_slice(&taps);
+                let mut direct = vec![0.0; u.len()];
+                simulate_tf(&b, &f, &u, &mut direct).expect("valid model");
+                let mut fast = vec![0.0; u.len()];
+                filter_oe(&taps, nk, &f[1..], &u, &mut fast);
+                let err = direct
+                    .iter()
+                    .zip(&fast)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let scale = direct.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+                assert!(err <= 1e-12 * scale, "nf {nf} nk {nk}: {err:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn dot_handles_every_remainder() {
+        for n in 0..11 {
+            let a: Vec<f64> = (0..n).map(|i| i as f64 + 1.0).collect();
+            let expected: f64 = a.iter().map(|v| v * v).sum();
+            assert_eq!(dot(&a, &a), expected);
+        }
     }
 
     #[test]
