@@ -1128,12 +1128,10 @@ mod tests {
         let u: Vec<f64> = (0..200).map(|k| ((k * 7919) % 13) as f64 - 6.0).collect();
         // Stable F of orders 0..=6 (products of (1 − 0.6 z⁻¹)), B of 3 taps, delays 0..=2.
         for nf in 0..=6 {
-            let mut f = vec![1.0];
-            for _ in 0..nf {
-                f.push(0.0);
-                for i in (1..f.len()).rev() {
-                    f[i] -= 0.6 * f[i - 1];
-                }
+            // (1 − 0.6 z⁻¹)^nf: f_i = C(nf, i)·(−0.6)^i.
+            let mut f = vec![1.0; nf + 1];
+            for i in 1..=nf {
+                f[i] = f[i - 1] * (nf + 1 - i) as f64 / i as f64 * -0.6;
             }
             for nk in 0..=2 {
                 let taps = [0.5, -0.25, 0.125];
