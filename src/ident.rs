@@ -1044,16 +1044,13 @@ fn finish(
     );
     let sse = normal_equations(u, y, &theta, orders, ws);
     let noise_variance = sse / (n - d) as f64;
-    // Covariance σ̂²·H⁻¹ through the scaled Cholesky factor, column by column.
+    // Covariance σ̂²·H⁻¹ through the Cholesky factor of the unit-diagonal S⁻¹HS⁻¹; a scaled
+    // inverse beyond 1e14 (condition number of that order) means no usable estimate.
     let mut scale = vec![0.0; d];
-    for (p, s) in scale.iter_mut().enumerate() {
-        let hpp = ws.h[p * d + p];
-        if hpp <= 0.0 {
-            return Err(IdentError::NotIdentifiable(
-                "a parameter has no influence on the output",
-            ));
-        }
-        *s = hpp.sqrt();
+    if !diagonal_scale(&ws.h, d, &mut scale) {
+        return Err(IdentError::NotIdentifiable(
+            "a parameter has no influence on the output",
+        ));
     }
     let scaled = DMatrix::from_fn(d, d, |p, q| ws.h[p * d + q] / (scale[p] * scale[q]));
     let chol = scaled.cholesky().ok_or(IdentError::NotIdentifiable(
