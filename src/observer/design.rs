@@ -1,0 +1,521 @@
+//! Design of the per-axis observer: the augmented model, `Q`/`R`, Riccati gains and the Newton
+//! constraint (SPEC §4; derivation in `docs/observer.md`).
+//!
+//! State `s` (7), per world axis:
+//! `[x1, x2, x3, a_u, a_a, F, d]` — the identified robot model's state (a realisation of the
+//! OE model from position reference to position, m), the model's acceleration as seen through the
+//! force sensor's lag (`a_u`, m/s²) and through the accelerometers' lag (`a_a`, m/s²), the contact
+//! force `F` (N, a random walk) and a slowly varying position offset `d` (m, a random walk) that
+//! absorbs the model's static and lag errors in position.
+//!
+//! Measurements `z` (3): position `p = C x + d` (m), fused kinematic acceleration `â = a_a`
+//! (m/s²), gravity-compensated force `u' = m a_u + F` (N).
+//! Input: the position reference `r` (m); the contact force loads the servo as an equivalent
+//! reference offset `v = r − F/K` (`K` the servo stiffness, N/m).
+
+use nalgebra::{Complex, DMatrix, Matrix3, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::lti::{LtiError, StateSpace, TransferFunction};
+use crate::riccati::{self, RiccatiError};
+
+/// Number of states of the identified robot model (OE(3,3,1)).
+pub const MODEL_ORDER: usize = 3;
+/// Observer state dimension.
+pub const STATES: usize = 7;
+/// Number of measurements (position, acceleration, force).
+pub const MEASUREMENTS: usize = 3;
+
+/// Index of the contact force in the state.
+pub const FORCE_STATE: usize = 5;
+/// Index of the position offset in the state.
+pub const OFFSET_STATE: usize = 6;
+/// Index of the force measurement in `z`.
+pub const FORCE_MEASUREMENT: usize = 2;
+
+/// Names of the state entries, in order.
+pub const STATE_NAMES: [&str; STATES] = [
+    "x1",
+    "x2",
+    "x3",
+    "acc_force_sensor",
+    "acc_accelerometer",
+    "contact_force",
+    "position_offset",
+];
+/// Names of the measurements, in order.
+pub const MEASUREMENT_NAMES: [&str; MEASUREMENTS] = ["position", "acceleration", "force"];
+
+/// Square state matrix.
+pub type StateMatrix = SMatrix<f64, STATES, STATES>;
+/// State vector.
+pub type StateVector = SVector<f64, STATES>;
+/// Measurement matrix (3 × 7).
+pub type OutputMatrix = SMatrix<f64, MEASUREMENTS, STATES>;
+/// Gain matrix (7 × 3).
+pub type GainMatrix = SMatrix<f64, STATES, MEASUREMENTS>;
+
+/// Errors of the observer design.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DesignError {
+    /// A parameter is out of its domain.
+    #[error("observer parameter {name} = {value} is invalid: {reason}")]
+    BadParameter {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
+    /// The identified model cannot be turned into the continuous model the design needs.
+    #[error("robot model: {0}")]
+    Model(#[from] LtiError),
+    /// The Riccati equation has no acceptable solution.
+    #[error("observer gains: {0}")]
+    Riccati(#[from] RiccatiError),
+    /// Stored matrices do not have the shapes of this observer.
+    #[error("observer matrix {name} must be {rows}×{cols}")]
+    Shape {
+        name: &'static str,
+        rows: usize,
+        cols: usize,
+    },
+    /// The designed observer is not stable.
+    #[error("observer pole {pole} is outside the unit circle")]
+    Unstable { pole: Complex<f64> },
+}
+
+/// The identified dynamics of one axis and the sensor properties the observer models.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisModel {
+    /// Sample period `h`, s.
+    pub sample_period: f64,
+    /// OE numerator `[b1, b2, b3]`: `B(q) = b1 q⁻¹ + b2 q⁻² + b3 q⁻³` (position reference → position).
+    pub oe_b: [f64; 3],
+    /// OE denominator `[f1, f2, f3]`: `F(q) = 1 + f1 q⁻¹ + f2 q⁻² + f3 q⁻³`.
+    pub oe_f: [f64; 3],
+    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
+    pub servo_stiffness: f64,
+    /// Tool mass `m`, kg.
+    pub tool_mass: f64,
+    /// First-order lag of the force sensor's signal chain, s.
+    pub force_sensor_lag: f64,
+    /// First-order lag of the accelerometers' signal chain, s.
+    pub accelerometer_lag: f64,
+}
+
+/// Noise levels of one axis, measured in calibration (standard deviations per sample).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AxisNoise {
+    /// Position measurement noise, m.
+    pub position_std_m: f64,
+    /// Fused acceleration noise, m/s².
+    pub acceleration_std_mps2: f64,
+    /// Force sensor noise, N.
+    pub force_std_n: f64,
+    /// Model disturbance as an equivalent position-reference error per sample, m (from the
+    /// identification residuals).
+    pub model_disturbance_std_m: f64,
+}
+
+/// Settings of the observer that are choices, not measurements. Defaults are documented in
+/// `docs/observer.md`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObserverTuning {
+    /// Random-walk intensity of the contact force in steady operation, N²/s. Lower: less noise,
+    /// slower tracking of slow force changes.
+    pub force_rate_steady_n2_per_s: f64,
+    /// Random-walk intensity of the contact force during a detected transient, N²/s.
+    pub force_rate_transient_n2_per_s: f64,
+    /// Model disturbance during a transient, as a multiple of the calibrated one (the model
+    /// does not know the impact; the accelerometers do).
+    pub transient_disturbance_factor: f64,
+    /// Random-walk intensity of the position offset, m²/s.
+    pub position_offset_rate_m2_per_s: f64,
+    /// A transient starts when the force innovation exceeds this many standard deviations.
+    pub transient_threshold_sigma: f64,
+    /// How long a transient lasts after the last innovation above threshold, s.
+    pub transient_hold_s: f64,
+}
+
+impl Default for ObserverTuning {
+    fn default() -> Self {
+        Self {
+            force_rate_steady_n2_per_s: 2.5,
+            force_rate_transient_n2_per_s: 2500.0,
+            transient_disturbance_factor: 100.0,
+            position_offset_rate_m2_per_s: 2.5e-12,
+            transient_threshold_sigma: 5.0,
+            transient_hold_s: 0.1,
+        }
+    }
+}
+
+/// Steady-state Kalman gains of one operating mode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GainSet {
+    /// Process noise covariance per sample.
+    pub q: StateMatrix,
+    /// Filter-form Kalman gain `K = P Cᵀ (C P Cᵀ + R)⁻¹` (`P` the a-priori covariance).
+    pub gain: GainMatrix,
+    /// Innovation covariance `C P Cᵀ + R`.
+    pub innovation_covariance: Matrix3<f64>,
+    /// Newton constraint (27): added to the force-measurement entry of the force row of the
+    /// gain when the estimate is formed (not in propagation), so the static gain from `u` to
+    /// `F̂` is exactly 1. Zero to rounding for this design; see `docs/observer.md`.
+    pub newton_correction: f64,
+    /// Relative residual of the Riccati solution.
+    pub riccati_residual: f64,
+}
+
+/// The complete discrete design of one axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisObserverDesign {
+    /// Sample period, s.
+    pub sample_period: f64,
+    /// Tool mass used in the measurement model, kg.
+    pub tool_mass: f64,
+    /// Servo stiffness of the contact coupling, N/m.
+    pub servo_stiffness: f64,
+    /// State transition.
+    pub a: StateMatrix,
+    /// Input (position reference) vector.
+    pub b: StateVector,
+    /// Measurement matrix.
+    pub c: OutputMatrix,
+    /// Measurement noise covariance.
+    pub r: Matrix3<f64>,
+    /// Gains in steady operation.
+    pub steady: GainSet,
+    /// Gains during a contact transient.
+    pub transient: GainSet,
+    /// Force-innovation magnitude that starts a transient, N.
+    pub transient_threshold_n: f64,
+    /// Samples a transient lasts after the last trigger.
+    pub transient_hold_samples: u32,
+    /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
+    /// states (used to start the observer at rest).
+    pub rest_state_per_input: SVector<f64, 5>,
+}
+
+/// Continuous augmented model (5 states `[x, a_u, a_a]`, input `v`) from the OE model.
+fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
+    let h = model.sample_period;
+    let [b1, b2, b3] = model.oe_b;
+    let [f1, f2, f3] = model.oe_f;
+    let tf = TransferFunction::new(vec![0.0, b1, b2, b3], vec![1.0, f1, f2, f3], h)?;
+    let cont = tf.to_state_space().d2c_zoh()?;
+    let (ac, bc, cc) = (cont.a(), cont.b(), cont.c());
+    // Acceleration of the model output: y'' = C A² x + C A B v (C B = 0 for a model of relative
+    // degree ≥ 2; kept general).
+    let ca = cc * ac * ac;
+    let da = (cc * ac * bc)[(0, 0)];
+    let mut a = DMatrix::zeros(5, 5);
+    let mut b = DMatrix::zeros(5, 1);
+    a.view_mut((0, 0), (3, 3)).copy_from(ac);
+    b.view_mut((0, 0), (3, 1)).copy_from(bc);
+    for (row, lag) in [(3, model.force_sensor_lag), (4, model.accelerometer_lag)] {
+        let tau = lag.max(MIN_LAG_S);
+        for j in 0..3 {
+            a[(row, j)] = ca[(0, j)] / tau;
+        }
+        a[(row, row)] = -1.0 / tau;
+        b[(row, 0)] = da / tau;
+    }
+    let mut c = DMatrix::zeros(1, 5);
+    c.view_mut((0, 0), (1, 3)).copy_from(cc);
+    Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
+}
+
+/// Smallest sensor lag modelled, s (a lag of zero is a lag too short to matter).
+const MIN_LAG_S: f64 = 1e-6;
+
+fn check(name: &'static str, value: f64, positive: bool) -> Result<(), DesignError> {
+    let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
+    if ok {
+        Ok(())
+    } else {
+        Err(DesignError::BadParameter {
+            name,
+            value,
+            reason: if positive {
+                "must be finite and > 0"
+            } else {
+                "must be finite and ≥ 0"
+            },
+        })
+    }
+}
+
+fn validate(model: &AxisModel, noise: &AxisNoise, tuning: &ObserverTuning) -> Result<(), DesignError> {
+    check("sample_period_s", model.sample_period, true)?;
+    for (name, v) in [
+        ("oe_b", model.oe_b),
+        ("oe_f", model.oe_f),
+    ] {
+        for x in v {
+            check(name, x.abs(), false)?;
+        }
+    }
+    check("servo_stiffness_n_per_m", model.servo_stiffness, true)?;
+    check("mass_kg", model.tool_mass, true)?;
+    check("force_sensor_lag_s", model.force_sensor_lag, false)?;
+    check("accelerometer_lag_s", model.accelerometer_lag, false)?;
+    check("position_std_m", noise.position_std_m, true)?;
+    check("acceleration_std_mps2", noise.acceleration_std_mps2, true)?;
+    check("force_std_n", noise.force_std_n, true)?;
+    check("model_disturbance_std_m", noise.model_disturbance_std_m, true)?;
+    check("force_rate_steady_n2_per_s", tuning.force_rate_steady_n2_per_s, true)?;
+    check("force_rate_transient_n2_per_s", tuning.force_rate_transient_n2_per_s, true)?;
+    check("transient_disturbance_factor", tuning.transient_disturbance_factor, true)?;
+    check("position_offset_rate_m2_per_s", tuning.position_offset_rate_m2_per_s, true)?;
+    check("transient_threshold_sigma", tuning.transient_threshold_sigma, true)?;
+    check("transient_hold_s", tuning.transient_hold_s, false)?;
+    Ok(())
+}
+
+/// The discrete augmented model `(A, B, C)` of one axis.
+pub fn augmented_model(
+    model: &AxisModel,
+) -> Result<(StateMatrix, StateVector, OutputMatrix, SVector<f64, 5>), DesignError> {
+    let h = model.sample_period;
+    let cont = continuous_augmented(model)?;
+    let disc = cont.c2d_zoh(h)?;
+    let (phi, gamma) = (disc.a(), disc.b());
+    let k = model.servo_stiffness;
+    let mut a = StateMatrix::zeros();
+    let mut b = StateVector::zeros();
+    for i in 0..5 {
+        for j in 0..5 {
+            a[(i, j)] = phi[(i, j)];
+        }
+        a[(i, FORCE_STATE)] = -gamma[(i, 0)] / k;
+        b[i] = gamma[(i, 0)];
+    }
+    a[(FORCE_STATE, FORCE_STATE)] = 1.0;
+    a[(OFFSET_STATE, OFFSET_STATE)] = 1.0;
+    let mut c = OutputMatrix::zeros();
+    for j in 0..3 {
+        c[(0, j)] = cont.c()[(0, j)];
+    }
+    c[(0, OFFSET_STATE)] = 1.0;
+    c[(1, 4)] = 1.0;
+    c[(FORCE_MEASUREMENT, 3)] = model.tool_mass;
+    c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
+    // Rest state of the model for a unit equivalent reference.
+    let i_minus_phi = DMatrix::identity(5, 5) - phi;
+    let rest = i_minus_phi
+        .lu()
+        .solve(gamma)
+        .ok_or(DesignError::Model(LtiError::InfiniteDcGain))?;
+    let rest = SVector::<f64, 5>::from_fn(|i, _| rest[(i, 0)]);
+    Ok((a, b, c, rest))
+}
+
+fn to_dmatrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_fn(R, C, |i, j| m[(i, j)])
+}
+
+fn from_dmatrix<const R: usize, const C: usize>(m: &DMatrix<f64>) -> SMatrix<f64, R, C> {
+    SMatrix::from_fn(|i, j| m[(i, j)])
+}
+
+/// Process noise covariance per sample for model disturbance `sigma_w` (m) and the random-walk
+/// intensities of force (N²/s) and position offset (m²/s).
+fn process_noise(
+    b: &StateVector,
+    h: f64,
+    sigma_w: f64,
+    force_rate: f64,
+    offset_rate: f64,
+) -> StateMatrix {
+    let mut q = StateMatrix::zeros();
+    for i in 0..5 {
+        for j in 0..5 {
+            q[(i, j)] = sigma_w * sigma_w * b[i] * b[j];
+        }
+    }
+    q[(FORCE_STATE, FORCE_STATE)] = force_rate * h;
+    q[(OFFSET_STATE, OFFSET_STATE)] = offset_rate * h;
+    q
+}
+
+/// Static (DC) gains of the observer's force estimate from its four inputs `[r, p, â, u']`,
+/// for a gain set (with its Newton correction).
+pub fn static_gains(
+    a: &StateMatrix,
+    b: &StateVector,
+    c: &OutputMatrix,
+    gains: &GainSet,
+) -> Result<[f64; 4], DesignError> {
+    // Predictor form: s⁺ = A(I − KC) s + A K z + B r; F̂ = e_Fᵀ(I − KC) s + (e_Fᵀ K + δ e_uᵀ) z.
+    let k = &gains.gain;
+    let ikc = StateMatrix::identity() - k * c;
+    let closed = a * ikc;
+    let lhs = StateMatrix::identity() - closed;
+    let lu = lhs.lu();
+    let mut out = [0.0; 4];
+    // Input columns: r → B, z_j → A K e_j.
+    let ak = a * k;
+    for (idx, out_v) in out.iter_mut().enumerate() {
+        let col: StateVector = if idx == 0 { *b } else { ak.column(idx - 1).into_owned() };
+        let s = lu.solve(&col).ok_or(DesignError::Unstable {
+            pole: Complex::new(1.0, 0.0),
+        })?;
+        let mut g = (ikc * s)[FORCE_STATE];
+        if idx > 0 {
+            g += k[(FORCE_STATE, idx - 1)];
+            if idx - 1 == FORCE_MEASUREMENT {
+                g += gains.newton_correction;
+            }
+        }
+        *out_v = g;
+    }
+    Ok(out)
+}
+
+/// Poles of the observer's error dynamics `A (I − K C)` (z-plane).
+pub fn observer_poles(a: &StateMatrix, c: &OutputMatrix, gain: &GainMatrix) -> Vec<Complex<f64>> {
+    let closed = a * (StateMatrix::identity() - gain * c);
+    closed.complex_eigenvalues().iter().copied().collect()
+}
+
+fn gain_set(
+    a: &StateMatrix,
+    b: &StateVector,
+    c: &OutputMatrix,
+    q: StateMatrix,
+    r: &Matrix3<f64>,
+) -> Result<GainSet, DesignError> {
+    let kal = riccati::kalman_discrete(&to_dmatrix(a), &to_dmatrix(c), &to_dmatrix(&q), &to_dmatrix(r))?;
+    let gain: GainMatrix = from_dmatrix(&kal.filter_gain);
+    let innovation = c * from_dmatrix::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
+    let mut set = GainSet {
+        q,
+        gain,
+        innovation_covariance: innovation,
+        newton_correction: 0.0,
+        riccati_residual: kal.relative_residual,
+    };
+    apply_newton_constraint(a, b, c, &mut set)?;
+    Ok(set)
+}
+
+/// Newton's-law constraint (paper (15), (27)): set the correction so that the static gain from the
+/// force reading to `F̂` is exactly 1. It acts on the output only, so the poles do not move.
+pub fn apply_newton_constraint(
+    a: &StateMatrix,
+    b: &StateVector,
+    c: &OutputMatrix,
+    set: &mut GainSet,
+) -> Result<(), DesignError> {
+    set.newton_correction = 0.0;
+    let g = static_gains(a, b, c, set)?;
+    set.newton_correction = 1.0 - g[1 + FORCE_MEASUREMENT];
+    Ok(())
+}
+
+/// Designs the discrete observer of one axis (the design that runs).
+pub fn design_axis(
+    model: &AxisModel,
+    noise: &AxisNoise,
+    tuning: &ObserverTuning,
+) -> Result<AxisObserverDesign, DesignError> {
+    validate(model, noise, tuning)?;
+    let h = model.sample_period;
+    let (a, b, c, rest) = augmented_model(model)?;
+    let r = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        noise.position_std_m.powi(2),
+        noise.acceleration_std_mps2.powi(2),
+        noise.force_std_n.powi(2),
+    ));
+    let q_steady = process_noise(
+        &b,
+        h,
+        noise.model_disturbance_std_m,
+        tuning.force_rate_steady_n2_per_s,
+        tuning.position_offset_rate_m2_per_s,
+    );
+    let q_transient = process_noise(
+        &b,
+        h,
+        noise.model_disturbance_std_m * tuning.transient_disturbance_factor,
+        tuning.force_rate_transient_n2_per_s,
+        tuning.position_offset_rate_m2_per_s,
+    );
+    let steady = gain_set(&a, &b, &c, q_steady, &r)?;
+    let transient = gain_set(&a, &b, &c, q_transient, &r)?;
+    for set in [&steady, &transient] {
+        if let Some(p) = observer_poles(&a, &c, &set.gain)
+            .into_iter()
+            .find(|p| p.norm() >= 1.0)
+        {
+            return Err(DesignError::Unstable { pole: p });
+        }
+    }
+    let threshold =
+        tuning.transient_threshold_sigma * steady.innovation_covariance[(2, 2)].sqrt();
+    Ok(AxisObserverDesign {
+        sample_period: h,
+        tool_mass: model.tool_mass,
+        servo_stiffness: model.servo_stiffness,
+        a,
+        b,
+        c,
+        r,
+        steady,
+        transient,
+        transient_threshold_n: threshold,
+        transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
+        rest_state_per_input: rest,
+    })
+}
+
+/// The paper's continuous design (13)–(14), discretised for comparison: continuous Kalman gain
+/// on the continuous augmented model with intensities `Q/h`, `R·h`, then the observer
+/// `ṡ = (A − K C) s + B r + K z` held over each sample (ZOH). Returns the discrete observer as
+/// a state-space model with inputs `[r, p, â, u']` and output `F̂`, and its continuous gain.
+pub fn design_axis_continuous(
+    model: &AxisModel,
+    noise: &AxisNoise,
+    tuning: &ObserverTuning,
+) -> Result<(StateSpace, DMatrix<f64>), DesignError> {
+    validate(model, noise, tuning)?;
+    let h = model.sample_period;
+    let cont = continuous_augmented(model)?;
+    let k_servo = model.servo_stiffness;
+    let mut a = DMatrix::zeros(STATES, STATES);
+    let mut b = DMatrix::zeros(STATES, 1);
+    a.view_mut((0, 0), (5, 5)).copy_from(cont.a());
+    for i in 0..5 {
+        a[(i, FORCE_STATE)] = -cont.b()[(i, 0)] / k_servo;
+        b[(i, 0)] = cont.b()[(i, 0)];
+    }
+    let (_, _, c, _) = augmented_model(model)?;
+    let c = to_dmatrix(&c);
+    // Continuous intensities equivalent to the per-sample covariances of the discrete design.
+    let bv = StateVector::from_fn(|i, _| b[(i, 0)]);
+    let mut q = to_dmatrix(&process_noise(
+        &bv,
+        1.0,
+        noise.model_disturbance_std_m,
+        tuning.force_rate_steady_n2_per_s,
+        tuning.position_offset_rate_m2_per_s,
+    ));
+    // Model disturbance per sample (m of reference over h) → intensity (m² s).
+    q.view_mut((0, 0), (5, 5)).scale_mut(h);
+    let r = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        noise.position_std_m.powi(2) * h,
+        noise.acceleration_std_mps2.powi(2) * h,
+        noise.force_std_n.powi(2) * h,
+    ]));
+    let kal = riccati::kalman_continuous(&a, &c, &q, &r)?;
+    let k = kal.gain;
+    let a_obs = &a - &k * &c;
+    let mut b_obs = DMatrix::zeros(STATES, 4);
+    b_obs.view_mut((0, 0), (STATES, 1)).copy_from(&b);
+    b_obs.view_mut((0, 1), (STATES, 3)).copy_from(&k);
+    let mut c_obs = DMatrix::zeros(1, STATES);
+    c_obs[(0, FORCE_STATE)] = 1.0;
+    let obs = StateSpace::continuous(a_obs, b_obs, c_obs, DMatrix::zeros(1, 4))?;
+    Ok((obs.c2d_zoh(h)?, k))
+}

@@ -1,0 +1,24 @@
+//! The 3D contact-force observer (SPEC §4) and the baselines of SPEC §9.
+//!
+//! - [`design`]: the augmented per-axis model, `Q`/`R`, discrete Riccati gains (and the paper's
+//!   continuous design for comparison), the Newton constraint (27).
+//! - [`runtime`]: the real-time estimator ([`ForceObserver`]); `step` does no allocation and no
+//!   I/O.
+//! - [`baselines`]: raw, naive, naive-fused and low-pass, behind the same
+//!   [`ContactForceEstimator`] interface.
+//!
+//! The derivation is written down in `docs/observer.md`.
+
+pub mod baselines;
+pub mod design;
+pub mod runtime;
+
+pub use baselines::{Baseline, BaselineKind};
+pub use design::{
+    AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, design_axis,
+    design_axis_continuous,
+};
+pub use runtime::{
+    AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver,
+    SensorModel,
+};

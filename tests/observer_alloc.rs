@@ -1,0 +1,99 @@
+//! The observer's per-sample step must not allocate (SPEC §4, DEVELOPERS: real-time core).
+//! A counting global allocator proves it for the 3D observer and every baseline.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use forcefuse::accel::{Accelerometer, AccelerometerFusion};
+use forcefuse::observer::{
+    AxisModel, AxisNoise, Baseline, BaselineKind, ContactForceEstimator, EstimatorInput,
+    ForceObserver, ObserverTuning, SensorModel, design_axis,
+};
+use nalgebra::{UnitQuaternion, Vector3};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_does_not_allocate() {
+    let h = 0.004;
+    // A plausible identified servo model (OE(3,3,1) of an 8 Hz servo with an 8 ms prefilter).
+    let model = AxisModel {
+        sample_period: h,
+        oe_b: [0.00428, 0.01298, 0.00236],
+        oe_f: [-2.1458, 1.5424, -0.3773],
+        servo_stiffness: 1.5e5,
+        tool_mass: 13.0,
+        force_sensor_lag: 8e-4,
+        accelerometer_lag: 3e-4,
+    };
+    let noise = AxisNoise {
+        position_std_m: 1e-6,
+        acceleration_std_mps2: 0.05,
+        force_std_n: 0.2,
+        model_disturbance_std_m: 1e-5,
+    };
+    let d = design_axis(&model, &noise, &ObserverTuning::default()).unwrap();
+    let acc = vec![
+        Accelerometer::new(1, Vector3::repeat(0.05), Vector3::repeat(2.5)).unwrap(),
+        Accelerometer::new(2, Vector3::repeat(0.1), Vector3::repeat(2.5)).unwrap(),
+    ];
+    let fusion =
+        AccelerometerFusion::new(acc, &[Vector3::repeat(0.0036), Vector3::repeat(0.0064)]).unwrap();
+    let sensors = SensorModel {
+        mass: 13.0,
+        force_bias: Vector3::new(5.0, -3.0, 8.0),
+        fusion,
+    };
+    let mut observer = ForceObserver::new(sensors.clone(), [d.clone(), d.clone(), d]);
+    let mut baselines: Vec<Baseline> = BaselineKind::ALL
+        .iter()
+        .map(|&k| Baseline::new(k, sensors.clone(), h).unwrap())
+        .collect();
+
+    let q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let volts = [Vector3::new(2.5, 2.5, 2.0), Vector3::new(2.5, 2.5, 1.5)];
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let mut sum = 0.0;
+    for k in 0..10_000 {
+        let t = k as f64 * h;
+        let pref = Vector3::new(0.8 + 0.3 * t, 0.0, 0.5);
+        let pos = pref - Vector3::new(0.001, 0.0, 0.0);
+        let force = Vector3::new(5.0 + (k % 7) as f64 * 0.1, -3.0, 8.0 - 127.5);
+        let input = EstimatorInput {
+            t,
+            position_ref: &pref,
+            position: &pos,
+            orientation: &q,
+            force: &force,
+            accelerometers: &volts,
+        };
+        sum += observer.estimate(&input).unwrap().x;
+        for b in &mut baselines {
+            sum += b.estimate(&input).unwrap().x;
+        }
+    }
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    // The counter does see allocations.
+    let probe: Vec<u64> = std::hint::black_box(Vec::with_capacity(8));
+    assert!(ALLOCATIONS.load(Ordering::SeqCst) > after && probe.capacity() >= 8);
+    assert!(sum.is_finite());
+    assert_eq!(after - before, 0, "step allocated {} times", after - before);
+}

@@ -1,0 +1,157 @@
+//! Observer design properties (SPEC §4): Riccati solution, stability, the Newton constraint,
+//! static gains, and the allocation-free step.
+
+use forcefuse::lti::{StateSpace, TransferFunction};
+use forcefuse::observer::design::{
+    FORCE_MEASUREMENT, FORCE_STATE, observer_poles, static_gains,
+};
+use forcefuse::observer::{AxisModel, AxisNoise, AxisObserver, ObserverTuning, design_axis};
+use forcefuse::riccati;
+use nalgebra::DMatrix;
+
+/// OE polynomials of the ZOH discretisation of ωn²/((s²+2ζωn s+ωn²)(τs+1)).
+fn servo_oe(h: f64, fn_hz: f64, zeta: f64, tau: f64) -> ([f64; 3], [f64; 3]) {
+    let wn = 2.0 * std::f64::consts::PI * fn_hz;
+    // Companion realisation of the continuous transfer function.
+    let a2 = 2.0 * zeta * wn + 1.0 / tau;
+    let a1 = wn * wn + 2.0 * zeta * wn / tau;
+    let a0 = wn * wn / tau;
+    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -a0, -a1, -a2]);
+    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    let c = DMatrix::from_row_slice(1, 3, &[a0, 0.0, 0.0]);
+    let ss = StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))
+        .unwrap()
+        .c2d_zoh(h)
+        .unwrap();
+    let tf = TransferFunction::from_state_space(&ss).unwrap();
+    let (bq, fq) = (tf.b(), tf.f());
+    ([bq[1], bq[2], bq[3]], [fq[1], fq[2], fq[3]])
+}
+
+fn model(h: f64, mass: f64) -> AxisModel {
+    let (oe_b, oe_f) = servo_oe(h, 8.0, 0.7, 0.008);
+    AxisModel {
+        sample_period: h,
+        oe_b,
+        oe_f,
+        servo_stiffness: 60.0 * (2.0 * std::f64::consts::PI * 8.0f64).powi(2),
+        tool_mass: mass,
+        force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
+        accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
+    }
+}
+
+fn noise() -> AxisNoise {
+    AxisNoise {
+        position_std_m: 1e-6,
+        acceleration_std_mps2: 0.05,
+        force_std_n: 0.2,
+        model_disturbance_std_m: 1e-5,
+    }
+}
+
+fn to_d<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_fn(R, C, |i, j| m[(i, j)])
+}
+
+#[test]
+fn gains_solve_the_riccati_equation_of_the_stored_matrices() {
+    for h in [0.001, 0.002, 0.004] {
+        let d = design_axis(&model(h, 13.0), &noise(), &ObserverTuning::default()).unwrap();
+        for set in [&d.steady, &d.transient] {
+            assert!(set.riccati_residual < 1e-10, "residual {}", set.riccati_residual);
+            let k = riccati::kalman_discrete(&to_d(&d.a), &to_d(&d.c), &to_d(&set.q), &to_d(&d.r))
+                .unwrap();
+            let diff = (&k.filter_gain - to_d(&set.gain)).norm() / k.filter_gain.norm();
+            assert!(diff < 1e-9, "gain differs by {diff}");
+            // Independent residual of the filter DARE for the prior covariance.
+            let p = &k.prior_covariance;
+            let (a, c, q, r) = (to_d(&d.a), to_d(&d.c), to_d(&set.q), to_d(&d.r));
+            let s = &c * p * c.transpose() + &r;
+            let res = &a * p * a.transpose() - p
+                - &a * p * c.transpose() * s.try_inverse().unwrap() * &c * p * a.transpose()
+                + &q;
+            assert!(res.norm() / p.norm().max(q.norm()) < 1e-10);
+        }
+    }
+}
+
+#[test]
+fn observer_is_stable_and_newton_constraint_keeps_its_poles() {
+    let d = design_axis(&model(0.004, 13.0), &noise(), &ObserverTuning::default()).unwrap();
+    for set in [&d.steady, &d.transient] {
+        let poles = observer_poles(&d.a, &d.c, &set.gain);
+        assert!(poles.iter().all(|p| p.norm() < 1.0), "{poles:?}");
+        // The observer as an LTI system (inputs z, output F̂): the constraint changes only its
+        // feedthrough, so its poles are those of A (I − K C) with or without it.
+        let mut unconstrained = set.clone();
+        unconstrained.newton_correction = 0.0;
+        let sys = |g: &forcefuse::observer::GainSet| {
+            let ikc = nalgebra::SMatrix::<f64, 7, 7>::identity() - g.gain * d.c;
+            let mut dd = DMatrix::zeros(1, 3);
+            for j in 0..3 {
+                dd[(0, j)] = g.gain[(FORCE_STATE, j)];
+            }
+            dd[(0, FORCE_MEASUREMENT)] += g.newton_correction;
+            StateSpace::discrete(
+                to_d(&(d.a * ikc)),
+                to_d(&(d.a * g.gain)),
+                to_d(&ikc.row(FORCE_STATE).into_owned()),
+                dd,
+                d.sample_period,
+            )
+            .unwrap()
+        };
+        let mut p1: Vec<_> = sys(set).poles().unwrap();
+        let mut p0: Vec<_> = sys(&unconstrained).poles().unwrap();
+        let key = |c: &nalgebra::Complex<f64>| (c.re, c.im);
+        p1.sort_by(|a, b| key(a).partial_cmp(&key(b)).unwrap());
+        p0.sort_by(|a, b| key(a).partial_cmp(&key(b)).unwrap());
+        for (a, b) in p0.iter().zip(&p1) {
+            assert!((a - b).norm() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn static_gain_from_force_reading_is_one_and_position_is_ignored_at_rest() {
+    for (h, m) in [(0.004, 13.0), (0.001, 2.0), (0.002, 30.0)] {
+        let d = design_axis(&model(h, m), &noise(), &ObserverTuning::default()).unwrap();
+        for set in [&d.steady, &d.transient] {
+            let [g_r, g_p, _g_a, g_u] = static_gains(&d.a, &d.b, &d.c, set).unwrap();
+            assert!((g_u - 1.0).abs() < 1e-9, "u → F̂ static gain {g_u}");
+            // Newton at rest: F̂ = u' whatever the reference and position. Structurally zero;
+            // rounding in d2c/c2d leaves ~1e-6 N per metre (1 µN at 1 m).
+            assert!(g_r.abs() < 1e-4 && g_p.abs() < 1e-4, "r {g_r} p {g_p} N/m");
+        }
+    }
+}
+
+#[test]
+fn at_rest_with_consistent_sensors_the_estimate_is_the_force_reading() {
+    // A wrong model (stiffness 2× off, DC gain off) must not bias the estimate at rest.
+    let mut m = model(0.004, 13.0);
+    m.servo_stiffness *= 2.0;
+    m.oe_b = m.oe_b.map(|b| b * 1.01);
+    let d = design_axis(&m, &noise(), &ObserverTuning::default()).unwrap();
+    let mut obs = AxisObserver::new(d);
+    let mut f = 0.0;
+    for k in 0..5000 {
+        let force = if k < 1000 { 0.0 } else { 30.0 };
+        f = obs.step(0.5, 0.5 - force / 1.5e5, 0.0, force);
+    }
+    assert!((f - 30.0).abs() < 1e-6, "F̂ = {f}");
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    let mut m = model(0.004, 13.0);
+    m.servo_stiffness = -1.0;
+    assert!(design_axis(&m, &noise(), &ObserverTuning::default()).is_err());
+    let mut n = noise();
+    n.force_std_n = f64::NAN;
+    assert!(design_axis(&model(0.004, 13.0), &n, &ObserverTuning::default()).is_err());
+    let mut m = model(0.004, 13.0);
+    m.oe_f = [0.5, 0.0, 0.0]; // pole at z = −0.5: no continuous equivalent
+    assert!(design_axis(&m, &noise(), &ObserverTuning::default()).is_err());
+}
