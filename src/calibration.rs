@@ -1,1 +1,0 @@
-//! The self-calibration procedure (SPEC §5, paper §III.A).

@@ -1,0 +1,415 @@
+//! The calibration file (SPEC §8, TOML): what the calibration procedure produces and the
+//! observer, the experiments and other tools read. Extra keys are tolerated when reading.
+
+use std::path::Path;
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
+use crate::observer::design::{
+    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, STATE_NAMES, STATES,
+};
+use crate::observer::{
+    AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, SensorModel, design_axis,
+};
+
+/// Errors reading, writing or using a calibration file.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationFileError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for a calibration.
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    /// Writing would overwrite an existing file.
+    #[error("{path} exists; pass --force to overwrite it")]
+    Exists { path: String },
+    /// A value is out of its domain.
+    #[error("calibration key {key}: {reason}")]
+    Invalid { key: String, reason: String },
+    /// Accelerometer parameters are unusable.
+    #[error(transparent)]
+    Accelerometer(#[from] AccelError),
+    /// The observer cannot be built.
+    #[error(transparent)]
+    Design(#[from] DesignError),
+}
+
+/// One calibrated accelerometer (paper (8), (28)).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AccelerometerCalibration {
+    /// Sensitivity `K_g` per axis, V/(m/s²).
+    pub sensitivity_v_per_mps2: [f64; 3],
+    /// Standard uncertainty of the sensitivity, V/(m/s²).
+    #[serde(default)]
+    pub sensitivity_std_v_per_mps2: [f64; 3],
+    /// Zero offset `V_0` per axis, V.
+    pub offset_v: [f64; 3],
+    /// Standard uncertainty of the offset, V.
+    #[serde(default)]
+    pub offset_std_v: [f64; 3],
+    /// Fusion variance `P_ij` per axis, (m/s²)²: variance of the calibrated signal against the
+    /// force sensor's inertial signal in free motion.
+    pub fusion_variance: [f64; 3],
+    /// Output noise at rest per axis, V.
+    #[serde(default)]
+    pub noise_std_v: [f64; 3],
+}
+
+/// The observer design of one axis as stored: the discrete design actually used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObserverMatrices {
+    /// Which Kalman gain `gain` is: `"filter"` (`K = P Cᵀ (C P Cᵀ + R)⁻¹`).
+    pub form: String,
+    /// Names of the state entries.
+    #[serde(default)]
+    pub states: Vec<String>,
+    /// Names of the measurements.
+    #[serde(default)]
+    pub measurements: Vec<String>,
+    /// State transition, n×n.
+    pub a: Vec<Vec<f64>>,
+    /// Input vector (position reference), n.
+    pub b: Vec<f64>,
+    /// Measurement matrix, p×n.
+    pub c: Vec<Vec<f64>>,
+    /// Process noise covariance, n×n.
+    pub q: Vec<Vec<f64>>,
+    /// Measurement noise covariance, p×p.
+    pub r: Vec<Vec<f64>>,
+    /// Kalman gain, n×p, from the Riccati solution of `(a, c, q, r)`.
+    pub gain: Vec<Vec<f64>>,
+    /// Newton constraint (27) on the force entry of the output, see `docs/observer.md`.
+    pub newton_correction: f64,
+    /// Innovation covariance of the steady gains, p×p.
+    pub innovation_covariance: Vec<Vec<f64>>,
+    /// Process noise covariance during a contact transient, n×n.
+    pub transient_q: Vec<Vec<f64>>,
+    /// Kalman gain during a contact transient, n×p, Riccati solution of `(a, c, transient_q, r)`.
+    pub transient_gain: Vec<Vec<f64>>,
+    /// Newton constraint of the transient gains.
+    pub transient_newton_correction: f64,
+    /// Force innovation that starts a transient, N.
+    pub transient_threshold_n: f64,
+    /// Samples a transient lasts.
+    pub transient_hold_samples: u32,
+    /// Servo stiffness the design used, N/m.
+    pub servo_stiffness_n_per_m: f64,
+    /// Model rest state per unit of equivalent reference (first five states).
+    pub rest_state_per_input: Vec<f64>,
+    /// Relative residual of the steady Riccati solution.
+    #[serde(default)]
+    pub riccati_residual: f64,
+}
+
+/// Everything calibrated for one world axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AxisCalibration {
+    /// OE numerator `[b1, b2, b3]` (position reference → position, nk = 1).
+    pub oe_b: [f64; 3],
+    /// OE denominator `[f1, f2, f3]`.
+    pub oe_f: [f64; 3],
+    /// Standard deviations of `oe_b`.
+    #[serde(default)]
+    pub oe_b_std: [f64; 3],
+    /// Standard deviations of `oe_f`.
+    #[serde(default)]
+    pub oe_f_std: [f64; 3],
+    /// Validation fit on a step not used for fitting, %.
+    pub oe_fit_percent: f64,
+    /// Fit on the estimation step, %.
+    #[serde(default)]
+    pub oe_fit_estimation_percent: f64,
+    /// Servo stiffness from the contact phase, N/m; absent when the log has none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo_stiffness_n_per_m: Option<f64>,
+    /// Its standard uncertainty, N/m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo_stiffness_std_n_per_m: Option<f64>,
+    /// Lag of the force sensor's signal chain, s.
+    pub force_sensor_lag_s: f64,
+    /// Lag of the accelerometers' signal chain, s.
+    pub accelerometer_lag_s: f64,
+    /// Noise levels the observer was designed for.
+    pub noise: AxisNoise,
+    /// The discrete observer design actually used.
+    pub observer: ObserverMatrices,
+}
+
+/// The three axes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Axes<T> {
+    /// World x.
+    pub x: T,
+    /// World y.
+    pub y: T,
+    /// World z.
+    pub z: T,
+}
+
+impl<T> Axes<T> {
+    /// The axes in order x, y, z.
+    pub fn as_array(&self) -> [&T; 3] {
+        [&self.x, &self.y, &self.z]
+    }
+}
+
+/// A calibration file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Sample period `h`, s.
+    pub sample_period_s: f64,
+    /// Tool mass `m`, kg.
+    pub mass_kg: f64,
+    /// Its standard uncertainty, kg.
+    #[serde(default)]
+    pub mass_std_kg: f64,
+    /// Force-sensor bias `b`, tool frame, N.
+    pub force_bias_n: [f64; 3],
+    /// Its standard uncertainty, N.
+    #[serde(default)]
+    pub force_bias_std_n: [f64; 3],
+    /// Force-sensor noise at rest per tool axis, N.
+    #[serde(default)]
+    pub force_noise_std_n: [f64; 3],
+    /// Robot time of the calibration motion program, s.
+    #[serde(default)]
+    pub robot_time_s: f64,
+    /// Observer settings the gains were designed with.
+    #[serde(default)]
+    pub tuning: ObserverTuning,
+    /// One entry per accelerometer, in log order.
+    pub accelerometer: Vec<AccelerometerCalibration>,
+    /// Per world axis.
+    pub axis: Axes<AxisCalibration>,
+    /// Things a person should know about this calibration.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
+    (0..R).map(|i| (0..C).map(|j| m[(i, j)]).collect()).collect()
+}
+
+fn matrix<const R: usize, const C: usize>(
+    name: &'static str,
+    v: &[Vec<f64>],
+) -> Result<SMatrix<f64, R, C>, DesignError> {
+    let shape = DesignError::Shape {
+        name,
+        rows: R,
+        cols: C,
+    };
+    if v.len() != R || v.iter().any(|r| r.len() != C) {
+        return Err(shape);
+    }
+    let m = SMatrix::<f64, R, C>::from_fn(|i, j| v[i][j]);
+    if m.iter().all(|x| x.is_finite()) {
+        Ok(m)
+    } else {
+        Err(shape)
+    }
+}
+
+fn vector<const N: usize>(name: &'static str, v: &[f64]) -> Result<SVector<f64, N>, DesignError> {
+    matrix::<N, 1>(name, &v.iter().map(|&x| vec![x]).collect::<Vec<_>>())
+}
+
+impl ObserverMatrices {
+    /// The stored form of a design.
+    pub fn from_design(d: &AxisObserverDesign) -> Self {
+        Self {
+            form: "filter".into(),
+            states: STATE_NAMES.iter().map(|s| s.to_string()).collect(),
+            measurements: MEASUREMENT_NAMES.iter().map(|s| s.to_string()).collect(),
+            a: rows(&d.a),
+            b: d.b.iter().copied().collect(),
+            c: rows(&d.c),
+            q: rows(&d.steady.q),
+            r: rows(&d.r),
+            gain: rows(&d.steady.gain),
+            newton_correction: d.steady.newton_correction,
+            innovation_covariance: rows(&d.steady.innovation_covariance),
+            transient_q: rows(&d.transient.q),
+            transient_gain: rows(&d.transient.gain),
+            transient_newton_correction: d.transient.newton_correction,
+            transient_threshold_n: d.transient_threshold_n,
+            transient_hold_samples: d.transient_hold_samples,
+            servo_stiffness_n_per_m: d.servo_stiffness,
+            rest_state_per_input: d.rest_state_per_input.iter().copied().collect(),
+            riccati_residual: d.steady.riccati_residual,
+        }
+    }
+
+    /// The design back from its stored form (shapes checked).
+    pub fn to_design(&self, sample_period: f64, tool_mass: f64) -> Result<AxisObserverDesign, DesignError> {
+        if self.form != "filter" {
+            return Err(DesignError::BadParameter {
+                name: "observer.form",
+                value: f64::NAN,
+                reason: "only the \"filter\" form is implemented",
+            });
+        }
+        let r: Matrix3<f64> = matrix::<MEASUREMENTS, MEASUREMENTS>("r", &self.r)?;
+        Ok(AxisObserverDesign {
+            sample_period,
+            tool_mass,
+            servo_stiffness: self.servo_stiffness_n_per_m,
+            a: matrix::<STATES, STATES>("a", &self.a)?,
+            b: vector::<STATES>("b", &self.b)?,
+            c: matrix::<MEASUREMENTS, STATES>("c", &self.c)?,
+            r,
+            steady: GainSet {
+                q: matrix::<STATES, STATES>("q", &self.q)?,
+                gain: matrix::<STATES, MEASUREMENTS>("gain", &self.gain)?,
+                innovation_covariance: matrix::<MEASUREMENTS, MEASUREMENTS>(
+                    "innovation_covariance",
+                    &self.innovation_covariance,
+                )?,
+                newton_correction: self.newton_correction,
+                riccati_residual: self.riccati_residual,
+            },
+            transient: GainSet {
+                q: matrix::<STATES, STATES>("transient_q", &self.transient_q)?,
+                gain: matrix::<STATES, MEASUREMENTS>("transient_gain", &self.transient_gain)?,
+                innovation_covariance: matrix::<MEASUREMENTS, MEASUREMENTS>(
+                    "innovation_covariance",
+                    &self.innovation_covariance,
+                )?,
+                newton_correction: self.transient_newton_correction,
+                riccati_residual: 0.0,
+            },
+            transient_threshold_n: self.transient_threshold_n,
+            transient_hold_samples: self.transient_hold_samples,
+            rest_state_per_input: vector::<5>("rest_state_per_input", &self.rest_state_per_input)?,
+        })
+    }
+}
+
+impl AxisCalibration {
+    /// The model parameters the observer design starts from, with the given stiffness.
+    pub fn axis_model(&self, sample_period: f64, tool_mass: f64, servo_stiffness: f64) -> AxisModel {
+        AxisModel {
+            sample_period,
+            oe_b: self.oe_b,
+            oe_f: self.oe_f,
+            servo_stiffness,
+            tool_mass,
+            force_sensor_lag: self.force_sensor_lag_s,
+            accelerometer_lag: self.accelerometer_lag_s,
+        }
+    }
+}
+
+impl Calibration {
+    /// Reads a calibration file.
+    pub fn load(path: &Path) -> Result<Self, CalibrationFileError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| CalibrationFileError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let cal: Calibration = toml::from_str(&text).map_err(|e| CalibrationFileError::Parse {
+            path: p,
+            message: e.to_string(),
+        })?;
+        cal.validate()?;
+        Ok(cal)
+    }
+
+    /// The TOML text of this calibration.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a calibration always serialises")
+    }
+
+    /// Writes the calibration; refuses to overwrite an existing file unless `force`.
+    pub fn save(&self, path: &Path, force: bool) -> Result<(), CalibrationFileError> {
+        let p = path.display().to_string();
+        if path.exists() && !force {
+            return Err(CalibrationFileError::Exists { path: p });
+        }
+        std::fs::write(path, self.to_toml()).map_err(|source| CalibrationFileError::Io { path: p, source })
+    }
+
+    /// Checks the values every consumer relies on.
+    pub fn validate(&self) -> Result<(), CalibrationFileError> {
+        let bad = |key: &str, reason: &str| {
+            Err(CalibrationFileError::Invalid {
+                key: key.into(),
+                reason: reason.into(),
+            })
+        };
+        if !(self.sample_period_s.is_finite() && self.sample_period_s > 0.0) {
+            return bad("sample_period_s", "must be finite and > 0");
+        }
+        if !(self.mass_kg.is_finite() && self.mass_kg > 0.0) {
+            return bad("mass_kg", "must be finite and > 0");
+        }
+        if self.force_bias_n.iter().any(|x| !x.is_finite()) {
+            return bad("force_bias_n", "must be finite");
+        }
+        if self.accelerometer.is_empty() {
+            return bad("accelerometer", "at least one accelerometer is needed");
+        }
+        self.sensor_model()?;
+        Ok(())
+    }
+
+    /// Calibrated sensors: mass, bias, accelerometers and their fusion.
+    pub fn sensor_model(&self) -> Result<SensorModel, CalibrationFileError> {
+        let mut accs = Vec::with_capacity(self.accelerometer.len());
+        let mut variances = Vec::with_capacity(self.accelerometer.len());
+        for (j, a) in self.accelerometer.iter().enumerate() {
+            accs.push(Accelerometer::new(
+                j + 1,
+                Vector3::from(a.sensitivity_v_per_mps2),
+                Vector3::from(a.offset_v),
+            )?);
+            variances.push(Vector3::from(a.fusion_variance));
+        }
+        Ok(SensorModel {
+            mass: self.mass_kg,
+            force_bias: Vector3::from(self.force_bias_n),
+            fusion: AccelerometerFusion::new(accs, &variances)?,
+        })
+    }
+
+    /// The observer as stored in the file.
+    pub fn observer(&self) -> Result<ForceObserver, CalibrationFileError> {
+        let h = self.sample_period_s;
+        let m = self.mass_kg;
+        let [x, y, z] = self.axis.as_array();
+        Ok(ForceObserver::new(
+            self.sensor_model()?,
+            [
+                x.observer.to_design(h, m)?,
+                y.observer.to_design(h, m)?,
+                z.observer.to_design(h, m)?,
+            ],
+        ))
+    }
+
+    /// An observer redesigned from the calibrated parameters, with every axis's servo
+    /// stiffness scaled by `stiffness_scale` (1 = as calibrated) and the given tuning.
+    pub fn redesigned_observer(
+        &self,
+        tuning: &ObserverTuning,
+        stiffness_scale: f64,
+    ) -> Result<ForceObserver, CalibrationFileError> {
+        let h = self.sample_period_s;
+        let m = self.mass_kg;
+        let mut designs = Vec::with_capacity(3);
+        for axis in self.axis.as_array() {
+            let k = axis.observer.servo_stiffness_n_per_m * stiffness_scale;
+            designs.push(design_axis(&axis.axis_model(h, m, k), &axis.noise, tuning)?);
+        }
+        let [x, y, z]: [AxisObserverDesign; 3] =
+            designs.try_into().expect("three axes were designed");
+        Ok(ForceObserver::new(self.sensor_model()?, [x, y, z]))
+    }
+}
