@@ -1,7 +1,7 @@
 //! Observer design properties (SPEC §4): Riccati solution, stability, the Newton constraint,
 //! static gains, and the allocation-free step.
 
-use forcefuse::lti::{StateSpace, TransferFunction};
+use forcefuse::lti::StateSpace;
 use forcefuse::observer::design::{
     FORCE_MEASUREMENT, FORCE_STATE, observer_poles, static_gains,
 };
@@ -9,45 +9,14 @@ use forcefuse::observer::{AxisModel, AxisNoise, AxisObserver, ObserverTuning, de
 use forcefuse::riccati;
 use nalgebra::DMatrix;
 
-/// OE polynomials of the ZOH discretisation of ωn²/((s²+2ζωn s+ωn²)(τs+1)).
-fn servo_oe(h: f64, fn_hz: f64, zeta: f64, tau: f64) -> ([f64; 3], [f64; 3]) {
-    let wn = 2.0 * std::f64::consts::PI * fn_hz;
-    // Companion realisation of the continuous transfer function.
-    let a2 = 2.0 * zeta * wn + 1.0 / tau;
-    let a1 = wn * wn + 2.0 * zeta * wn / tau;
-    let a0 = wn * wn / tau;
-    let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -a0, -a1, -a2]);
-    let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
-    let c = DMatrix::from_row_slice(1, 3, &[a0, 0.0, 0.0]);
-    let ss = StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))
-        .unwrap()
-        .c2d_zoh(h)
-        .unwrap();
-    let tf = TransferFunction::from_state_space(&ss).unwrap();
-    let (bq, fq) = (tf.b(), tf.f());
-    ([bq[1], bq[2], bq[3]], [fq[1], fq[2], fq[3]])
-}
+use forcefuse::observer::design::tests_support::{example_model, example_noise};
 
 fn model(h: f64, mass: f64) -> AxisModel {
-    let (oe_b, oe_f) = servo_oe(h, 8.0, 0.7, 0.008);
-    AxisModel {
-        sample_period: h,
-        oe_b,
-        oe_f,
-        servo_stiffness: 60.0 * (2.0 * std::f64::consts::PI * 8.0f64).powi(2),
-        tool_mass: mass,
-        force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
-        accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
-    }
+    example_model(h, mass)
 }
 
 fn noise() -> AxisNoise {
-    AxisNoise {
-        position_std_m: 1e-6,
-        acceleration_std_mps2: 0.05,
-        force_std_n: 0.2,
-        model_disturbance_std_m: 1e-5,
-    }
+    example_noise()
 }
 
 fn to_d<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatrix<f64> {

@@ -519,3 +519,62 @@ pub fn design_axis_continuous(
     let obs = StateSpace::continuous(a_obs, b_obs, c_obs, DMatrix::zeros(1, 4))?;
     Ok((obs.c2d_zoh(h)?, k))
 }
+
+/// Reference models for tests, examples and benchmarks (not part of the estimation path).
+#[doc(hidden)]
+pub mod tests_support {
+    use super::*;
+
+    /// OE(3,3,1) polynomials `([b1, b2, b3], [f1, f2, f3])` of the ZOH discretisation (period
+    /// `h`, s) of the SPEC §7 servo `ωn²/((s² + 2ζωn s + ωn²)(τs + 1))`.
+    pub fn servo_oe(h: f64, natural_freq_hz: f64, zeta: f64, tau: f64) -> ([f64; 3], [f64; 3]) {
+        let wn = 2.0 * std::f64::consts::PI * natural_freq_hz;
+        let a2 = 2.0 * zeta * wn + 1.0 / tau;
+        let a1 = wn * wn + 2.0 * zeta * wn / tau;
+        let a0 = wn * wn / tau;
+        let a = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -a0, -a1, -a2]);
+        let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+        let c = DMatrix::from_row_slice(1, 3, &[a0, 0.0, 0.0]);
+        let ss = StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))
+            .and_then(|s| s.c2d_zoh(h))
+            .expect("the reference servo discretises");
+        let tf = TransferFunction::from_state_space(&ss).expect("SISO");
+        let (bq, fq) = (tf.b(), tf.f());
+        ([bq[1], bq[2], bq[3]], [fq[1], fq[2], fq[3]])
+    }
+
+    /// The paper's cell for one axis at 4 ms: 8 Hz servo, ζ = 0.7, 8 ms prefilter, 60 kg, 13 kg
+    /// tool, 200 Hz force-sensor and 500 Hz accelerometer lags.
+    pub fn example_model(h: f64, tool_mass: f64) -> AxisModel {
+        let (oe_b, oe_f) = servo_oe(h, 8.0, 0.7, 0.008);
+        AxisModel {
+            sample_period: h,
+            oe_b,
+            oe_f,
+            servo_stiffness: 60.0 * (2.0 * std::f64::consts::PI * 8.0f64).powi(2),
+            tool_mass,
+            force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
+            accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
+        }
+    }
+
+    /// Noise of the paper's cell (fused accelerometers).
+    pub fn example_noise() -> AxisNoise {
+        AxisNoise {
+            position_std_m: 1e-6,
+            acceleration_std_mps2: 0.05,
+            force_std_n: 0.2,
+            model_disturbance_std_m: 1e-5,
+        }
+    }
+
+    /// The design of [`example_model`] at 4 ms with default tuning.
+    pub fn example_design() -> AxisObserverDesign {
+        design_axis(
+            &example_model(0.004, 13.0),
+            &example_noise(),
+            &ObserverTuning::default(),
+        )
+        .expect("the example designs")
+    }
+}

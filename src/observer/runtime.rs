@@ -143,31 +143,29 @@ impl AxisObserver {
         self.filtered = StateVector::zeros();
     }
 
-    /// Start at rest, consistent with the first sample: model at rest for reference `r`
-    /// loaded by `F = u' − m â`, offset absorbing the position mismatch.
-    fn start(&mut self, r: f64, p: f64, acc: f64, force: f64) {
+    /// Start at rest, consistent with the first sample: model at rest at the measured position,
+    /// offset absorbing the model's static error, `F = u' − m â`.
+    fn start(&mut self, p: f64, acc: f64, force: f64) {
         let d = &self.design;
-        let f0 = force - d.tool_mass * acc;
-        let v = r - f0 / d.servo_stiffness;
         let mut s = StateVector::zeros();
-        for i in 0..5 {
-            s[i] = d.rest_state_per_input[i] * v;
+        for i in 0..3 {
+            s[i] = d.rest_state_per_input[i] * p;
         }
-        s[3] = 0.0;
-        s[4] = 0.0;
-        s[FORCE_STATE] = f0;
+        s[FORCE_STATE] = force - d.tool_mass * acc;
         let model_p: f64 = (0..3).map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
         self.state = s;
         self.started = true;
     }
 
-    /// One sample: reference `r` (m), position `p` (m), kinematic acceleration `acc` (m/s²),
-    /// gravity-compensated force `force` (N), all along this world axis. Returns `F̂` (N).
+    /// Measurement update at one sample: position `p` (m), kinematic acceleration `acc` (m/s²)
+    /// and gravity-compensated force `force` (N), all along this world axis. Returns `F̂` (N).
+    /// Must be followed by [`AxisObserver::propagate`] with the reference applied from this
+    /// sample on.
     #[inline]
-    pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
+    pub fn update(&mut self, p: f64, acc: f64, force: f64) -> f64 {
         if !self.started {
-            self.start(r, p, acc, force);
+            self.start(p, acc, force);
         }
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
@@ -182,10 +180,22 @@ impl AxisObserver {
             &d.steady
         };
         self.filtered = self.state + gains.gain * innovation;
-        let estimate =
-            self.filtered[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT];
+        self.filtered[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
+    }
+
+    /// Time update with the position reference `r` (m) applied over the coming period.
+    #[inline]
+    pub fn propagate(&mut self, r: f64) {
+        let d = &self.design;
         self.state = d.a * self.filtered + d.b * r;
-        estimate
+    }
+
+    /// [`update`](Self::update) then [`propagate`](Self::propagate).
+    #[inline]
+    pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
+        let f = self.update(p, acc, force);
+        self.propagate(r);
+        f
     }
 }
 
@@ -217,9 +227,11 @@ impl ForceObserver {
         &self.sensors
     }
 
-    /// Estimate in both frames: `(F̂_T, F̂_W)`, N.
+    /// Measurement update: the estimate in both frames `(F̂_T, F̂_W)`, N. The position
+    /// reference of `input` is not used here; call [`ForceObserver::propagate`] with the
+    /// reference applied from this sample (a controller computes it from this estimate).
     #[inline]
-    pub fn step(
+    pub fn update(
         &mut self,
         input: &EstimatorInput<'_>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
@@ -232,9 +244,28 @@ impl ForceObserver {
         let force_w = rot * self.sensors.force_unbiased(input) + g * m;
         let mut f_w = Vector3::zeros();
         for (i, axis) in self.axes.iter_mut().enumerate() {
-            f_w[i] = axis.step(input.position_ref[i], input.position[i], acc_w[i], force_w[i]);
+            f_w[i] = axis.update(input.position[i], acc_w[i], force_w[i]);
         }
         Ok((rot.inverse_transform_vector(&f_w), f_w))
+    }
+
+    /// Time update with the position reference (world, m) applied over the coming period.
+    #[inline]
+    pub fn propagate(&mut self, position_ref: &Vector3<f64>) {
+        for (i, axis) in self.axes.iter_mut().enumerate() {
+            axis.propagate(position_ref[i]);
+        }
+    }
+
+    /// [`update`](Self::update) then [`propagate`](Self::propagate) with the input's reference.
+    #[inline]
+    pub fn step(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
+        let out = self.update(input)?;
+        self.propagate(input.position_ref);
+        Ok(out)
     }
 }
 
