@@ -366,7 +366,9 @@ fn check_forces(
 
 fn check_time(t: &[f64]) -> Result<(), MetricsError> {
     if t.is_empty() {
-        return Err(MetricsError::Empty { what: "time series" });
+        return Err(MetricsError::Empty {
+            what: "time series",
+        });
     }
     if let Some(index) = t.iter().position(|v| !v.is_finite()) {
         return Err(MetricsError::NonFinite {

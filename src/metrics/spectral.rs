@@ -107,7 +107,7 @@ pub fn band_rms_above(
 /// Weight of real-FFT bin `k` of an `n`-point transform in a one-sided sum: 1 for DC and (n even)
 /// Nyquist, 2 for every other bin, which stands for itself and its negative-frequency mirror.
 fn one_sided_weight(k: usize, n: usize) -> f64 {
-    if k == 0 || (n % 2 == 0 && k == n / 2) {
+    if k == 0 || (n.is_multiple_of(2) && k == n / 2) {
         1.0
     } else {
         2.0
@@ -176,8 +176,6 @@ pub fn psd_welch(
         .enumerate()
         .map(|(k, a)| a * scale * one_sided_weight(k, l))
         .collect();
-    let freqs = (0..acc.len())
-        .map(|k| k as f64 / (l as f64 * h))
-        .collect();
+    let freqs = (0..acc.len()).map(|k| k as f64 / (l as f64 * h)).collect();
     Ok((freqs, psd))
 }

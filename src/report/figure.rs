@@ -8,7 +8,10 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::ticks::{linear_label, linear_ticks, log_label, log_ticks, needs_scientific, padded};
+use super::ticks::{
+    linear_label, linear_ticks, log_label, log_labels_plain, log_ticks, needs_scientific, padded,
+    snap_to_ticks,
+};
 use super::{FONT_FAMILY, ReportError, ensure_fonts};
 
 /// Smallest panel the layout stays readable in (px).
@@ -217,8 +220,12 @@ struct Prepared<'a> {
     panel: &'a Panel,
     /// Per series, its runs of consecutive drawable points.
     runs: Vec<Vec<Vec<(f64, f64)>>>,
+    /// Displayed x range.
     x: (f64, f64),
+    /// y range of the data (padded) or the user's; span labels and legend room go outside it.
     y: (f64, f64),
+    /// Whether the user fixed the y range (then nothing is added to it).
+    y_fixed: bool,
 }
 
 impl Figure {
@@ -320,7 +327,15 @@ impl Figure {
                 .into_font()
                 .style(FontStyle::Bold)
                 .color(&BLACK);
-            root.titled(&self.title, style).map_err(draw_err)?
+            let (_, text_h) = root
+                .estimate_text_size(&self.title, &style)
+                .map_err(draw_err)?;
+            let band = text_h + (16.0 * scale) as u32;
+            let (top, rest) = root.split_vertically(band);
+            let centred = style.pos(Pos::new(HPos::Center, VPos::Center));
+            top.draw_text(&self.title, &centred, (width as i32 / 2, band as i32 / 2))
+                .map_err(draw_err)?;
+            rest
         };
         let cells = body.split_evenly((self.rows, self.cols));
         for (row, col, prep) in &prepared {
@@ -420,7 +435,7 @@ fn prepare_panel(panel: &Panel) -> Result<Prepared<'_>, ReportError> {
     }
     let x = panel.x_range.unwrap_or_else(|| {
         if xmax > xmin {
-            (xmin, xmax)
+            snap_to_ticks(xmin, xmax)
         } else {
             padded(xmin, xmax)
         }
@@ -431,39 +446,48 @@ fn prepare_panel(panel: &Panel) -> Result<Prepared<'_>, ReportError> {
         None if panel.log_y && ymax - ymin < 1e-12 => (ymin - 0.5, ymax + 0.5),
         None => padded(ymin, ymax),
     };
-    Ok(Prepared { panel, runs, x, y })
+    Ok(Prepared {
+        panel,
+        runs,
+        x,
+        y,
+        y_fixed: panel.y_range.is_some(),
+    })
 }
 
-/// Picks the legend corner with the fewest data points under a box of the legend's rough size
-/// (fractions `w`, `h` of the plot), in the order upper right, upper left, lower right, lower left.
-fn auto_legend(prep: &Prepared<'_>, w: f64, h: f64) -> SeriesLabelPosition {
+/// Number of data points of `prep` that a legend box would cover in corner `corner`, the box
+/// being fractions `w × h` of a plot whose y axis shows `y_range` (plot coordinates).
+fn points_under(
+    prep: &Prepared<'_>,
+    corner: SeriesLabelPosition,
+    w: f64,
+    h: f64,
+    y_range: (f64, f64),
+) -> usize {
     let (x0, x1) = prep.x;
-    let (y0, y1) = prep.y;
-    let corners = [
-        (SeriesLabelPosition::UpperRight, true, true),
-        (SeriesLabelPosition::UpperLeft, false, true),
-        (SeriesLabelPosition::LowerRight, true, false),
-        (SeriesLabelPosition::LowerLeft, false, false),
-    ];
-    let count = |right: bool, upper: bool| {
-        prep.runs
-            .iter()
-            .flatten()
-            .flatten()
-            .filter(|(x, y)| {
-                let u = (x - x0) / (x1 - x0);
-                let v = (y - y0) / (y1 - y0);
-                let in_x = if right { u >= 1.0 - w } else { u <= w };
-                let in_y = if upper { v >= 1.0 - h } else { v <= h };
-                in_x && in_y
-            })
-            .count()
+    let (y0, y1) = y_range;
+    let (right, upper) = match corner {
+        SeriesLabelPosition::UpperLeft => (false, true),
+        SeriesLabelPosition::LowerLeft => (false, false),
+        SeriesLabelPosition::LowerRight => (true, false),
+        _ => (true, true),
     };
-    corners
+    prep.runs
         .iter()
-        .min_by_key(|(_, right, upper)| count(*right, *upper))
-        .map_or(SeriesLabelPosition::UpperRight, |c| c.0.clone())
+        .flatten()
+        .flatten()
+        .filter(|(x, y)| {
+            let u = (x - x0) / (x1 - x0);
+            let v = (y - y0) / (y1 - y0);
+            let in_x = if right { u >= 1.0 - w } else { u <= w };
+            let in_y = if upper { v >= 1.0 - h } else { v <= h };
+            in_x && in_y
+        })
+        .count()
 }
+
+/// Formats a tick value (plot coordinates) as its label.
+type TickFormatter = Box<dyn Fn(&f64) -> String>;
 
 /// A linear f64 axis with our own major (labelled) and minor (light grid) tick positions.
 #[derive(Clone)]
@@ -494,6 +518,64 @@ impl Ranged for TickAxis {
     }
 }
 
+/// Where the legend goes and how much room (px) is reserved above the data for it.
+fn place_legend(
+    prep: &Prepared<'_>,
+    entries: u32,
+    legend_w: f64,
+    plot_h: f64,
+    band_px: f64,
+    scale: f64,
+) -> (Option<SeriesLabelPosition>, f64) {
+    let panel = prep.panel;
+    let fixed = match panel.legend {
+        _ if entries == 0 => return (None, 0.0),
+        LegendPosition::Hidden => return (None, 0.0),
+        LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
+        LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
+        LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
+        LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
+        LegendPosition::Auto => {
+            let legend_h = (f64::from(entries) * 20.0 + 18.0) * scale;
+            let h = (legend_h / plot_h).min(1.0);
+            // The y range the plot shows with only the span-label band added below the data.
+            let (d0, d1) = prep.y;
+            let per_px = (d1 - d0) / (plot_h - band_px).max(1.0);
+            let shown = (d0 - band_px * per_px, d1);
+            // Lower corners would hide the span labels: only use them when there are none.
+            let candidates: &[SeriesLabelPosition] = if band_px > 0.0 {
+                &[
+                    SeriesLabelPosition::UpperRight,
+                    SeriesLabelPosition::UpperLeft,
+                ]
+            } else {
+                &[
+                    SeriesLabelPosition::UpperRight,
+                    SeriesLabelPosition::UpperLeft,
+                    SeriesLabelPosition::LowerRight,
+                    SeriesLabelPosition::LowerLeft,
+                ]
+            };
+            let (best, covered) = candidates
+                .iter()
+                .map(|c| (c.clone(), points_under(prep, c.clone(), legend_w, h, shown)))
+                .min_by_key(|(_, n)| *n)
+                .unwrap_or((SeriesLabelPosition::UpperRight, 0));
+            if covered == 0 || prep.y_fixed {
+                return (Some(best), 0.0);
+            }
+            // No free corner: raise the data below an empty band that holds the legend.
+            let upper = candidates[..2]
+                .iter()
+                .min_by_key(|c| points_under(prep, (*c).clone(), legend_w, 1.0, shown))
+                .cloned()
+                .unwrap_or(SeriesLabelPosition::UpperRight);
+            return (Some(upper), legend_h + 6.0 * scale);
+        }
+    };
+    (Some(fixed), 0.0)
+}
+
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     prep: &Prepared<'_>,
@@ -502,40 +584,100 @@ fn draw_panel(
     let panel = prep.panel;
     let px = |v: f64| (v * scale).round() as u32;
     let font = |size: f64| (FONT_FAMILY, size * scale).into_font();
-    let tick_font = font(13.0);
-    let tick_style = TextStyle::from(tick_font.clone());
+    let tick_style = TextStyle::from(font(13.0));
     let legend_style = TextStyle::from(font(13.0));
-    let (area_w, area_h) = area.dim_in_pixel();
+    let text_w =
+        |text: &str, style: &TextStyle| area.estimate_text_size(text, style).map_or(0, |(w, _)| w);
 
-    // Ticks and their labels (computed first: the y label area must fit the widest one).
+    let inner = if panel.title.is_empty() {
+        area.clone()
+    } else {
+        area.titled(
+            &panel.title,
+            font(16.0).style(FontStyle::Bold).color(&BLACK),
+        )
+        .map_err(draw_err)?
+    };
+    let (inner_w, inner_h) = inner.dim_in_pixel();
+    let (margin, margin_right, x_area) = (px(10.0), px(18.0), px(48.0));
+
+    // Ticks over the data range (computed first: the y label area must fit the widest label).
     let (x_ticks, x_dec) = linear_ticks(
         prep.x.0,
         prep.x.1,
-        (area_w / px(85.0)).clamp(3, 10) as usize,
+        (inner_w / px(85.0)).clamp(3, 10) as usize,
     );
     let x_sci = needs_scientific(prep.x.0, prep.x.1, x_dec);
     let x_fmt = move |v: &f64| linear_label(*v, x_dec, x_sci);
-    let (y_ticks, y_minor, y_fmt): (Vec<f64>, Vec<f64>, Box<dyn Fn(&f64) -> String>) =
-        if panel.log_y {
-            let (major, minor) = log_ticks(prep.y.0, prep.y.1);
-            (major, minor, Box::new(|v: &f64| log_label(*v)))
-        } else {
-            let (t, d) = linear_ticks(prep.y.0, prep.y.1, (area_h / px(60.0)).clamp(3, 8) as usize);
-            let sci = needs_scientific(prep.y.0, prep.y.1, d);
-            (
-                t,
-                Vec::new(),
-                Box::new(move |v: &f64| linear_label(*v, d, sci)),
-            )
-        };
+    let (y_ticks, y_minor, y_fmt): (Vec<f64>, Vec<f64>, TickFormatter) = if panel.log_y {
+        let (major, minor) = log_ticks(prep.y.0, prep.y.1);
+        let plain = log_labels_plain(&major);
+        (major, minor, Box::new(move |v: &f64| log_label(*v, plain)))
+    } else {
+        let (t, d) = linear_ticks(
+            prep.y.0,
+            prep.y.1,
+            (inner_h / px(60.0)).clamp(3, 8) as usize,
+        );
+        let sci = needs_scientific(prep.y.0, prep.y.1, d);
+        (
+            t,
+            Vec::new(),
+            Box::new(move |v: &f64| linear_label(*v, d, sci)),
+        )
+    };
     let widest_y = y_ticks
         .iter()
-        .map(|v| {
-            area.estimate_text_size(&y_fmt(v), &tick_style)
-                .map_or(0, |(w, _)| w)
-        })
+        .map(|v| text_w(&y_fmt(v), &tick_style))
         .max()
         .unwrap_or(0);
+    let y_area = widest_y + px(36.0);
+
+    // Layout: a band under the data for span labels, and room above it for the legend if needed.
+    let plot_w = f64::from(
+        inner_w
+            .saturating_sub(margin + margin_right + y_area)
+            .max(1),
+    );
+    let plot_h = f64::from(inner_h.saturating_sub(2 * margin + x_area).max(1));
+    let spans: Vec<(f64, f64, &Span)> = panel
+        .spans
+        .iter()
+        .filter_map(|s| {
+            let (a, b) = (s.start.max(prep.x.0), s.end.min(prep.x.1));
+            (a < b).then_some((a, b, s))
+        })
+        .collect();
+    let label_font = font(12.0);
+    let label_style = TextStyle::from(label_font.clone());
+    let narrow = spans.iter().any(|(a, b, s)| {
+        let span_px = (b - a) / (prep.x.1 - prep.x.0) * plot_w;
+        f64::from(text_w(&s.label, &label_style) + px(6.0)) > span_px
+    });
+    let label_rows = if spans.iter().any(|(_, _, s)| !s.label.is_empty()) {
+        if narrow { 2.0 } else { 1.0 }
+    } else {
+        0.0
+    };
+    let row_px = 16.0 * scale;
+    let band_px = if label_rows > 0.0 && !prep.y_fixed {
+        label_rows * row_px + 6.0 * scale
+    } else {
+        0.0
+    };
+    let entries = panel.series.iter().filter(|s| !s.label.is_empty()).count() as u32;
+    let longest = panel
+        .series
+        .iter()
+        .map(|s| text_w(&s.label, &legend_style))
+        .max()
+        .unwrap_or(0);
+    let legend_w = (f64::from(longest) + 50.0 * scale) / plot_w;
+    let (legend_at, headroom_px) =
+        place_legend(prep, entries, legend_w.min(1.0), plot_h, band_px, scale);
+    let (d0, d1) = prep.y;
+    let per_px = (d1 - d0) / (plot_h - band_px - headroom_px).max(1.0);
+    let (y0, y1) = (d0 - band_px * per_px, d1 + headroom_px * per_px);
 
     let x_axis = TickAxis {
         inner: (prep.x.0..prep.x.1).into(),
@@ -543,16 +685,15 @@ fn draw_panel(
         minor: Vec::new(),
     };
     let y_axis = TickAxis {
-        inner: (prep.y.0..prep.y.1).into(),
+        inner: (y0..y1).into(),
         major: y_ticks,
         minor: y_minor,
     };
-    let mut chart = ChartBuilder::on(area)
-        .caption(&panel.title, font(16.0).style(FontStyle::Bold))
-        .margin(px(10.0))
-        .margin_right(px(18.0))
-        .x_label_area_size(px(48.0))
-        .y_label_area_size(widest_y + px(36.0))
+    let mut chart = ChartBuilder::on(&inner)
+        .margin(margin)
+        .margin_right(margin_right)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
         .build_cartesian_2d(x_axis, y_axis)
         .map_err(draw_err)?;
     chart
@@ -561,7 +702,7 @@ fn draw_panel(
         .y_desc(panel.y_label.as_str())
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&y_fmt)
-        .label_style(tick_font.clone())
+        .label_style(tick_style.clone())
         .axis_desc_style(font(14.0))
         .bold_line_style(RGBColor(215, 215, 215))
         .light_line_style(RGBColor(240, 240, 240))
@@ -569,34 +710,34 @@ fn draw_panel(
         .draw()
         .map_err(draw_err)?;
 
-    // Shaded spans under the data, labels alternating between two rows so neighbours don't collide.
-    let (y0, y1) = prep.y;
-    for (i, span) in panel.spans.iter().enumerate() {
-        let a = span.start.max(prep.x.0);
-        let b = span.end.min(prep.x.1);
-        if a >= b {
-            continue;
-        }
+    // Shaded spans under the data; labels in the band at the bottom, alternating between two
+    // rows when a span is too narrow for its label.
+    for (i, (a, b, span)) in spans.iter().enumerate() {
         let c = span.colour.rgb();
         chart
             .draw_series(std::iter::once(Rectangle::new(
-                [(a, y0), (b, y1)],
+                [(*a, y0), (*b, y1)],
                 c.mix(0.14).filled(),
             )))
             .map_err(draw_err)?;
         if !span.label.is_empty() {
             let dark = RGBColor(
-                (f64::from(c.0) * 0.6) as u8,
-                (f64::from(c.1) * 0.6) as u8,
-                (f64::from(c.2) * 0.6) as u8,
+                (f64::from(c.0) * 0.55) as u8,
+                (f64::from(c.1) * 0.55) as u8,
+                (f64::from(c.2) * 0.55) as u8,
             );
-            let style = font(12.0)
+            let style = label_font
                 .color(&dark)
-                .pos(Pos::new(HPos::Center, VPos::Top));
-            let offset = px(4.0) as i32 + (i % 2) as i32 * px(16.0) as i32;
+                .pos(Pos::new(HPos::Center, VPos::Bottom));
+            let row = if label_rows > 1.0 {
+                (i % 2) as f64
+            } else {
+                0.0
+            };
+            let offset = -((3.0 * scale + row * row_px).round() as i32);
             chart
                 .draw_series(std::iter::once(
-                    EmptyElement::at((0.5 * (a + b), y1))
+                    EmptyElement::at((0.5 * (a + b), y0))
                         + Text::new(span.label.clone(), (0, offset), style),
                 ))
                 .map_err(draw_err)?;
@@ -643,28 +784,7 @@ fn draw_panel(
         }
     }
 
-    if labelled > 0 && panel.legend != LegendPosition::Hidden {
-        let position = match panel.legend {
-            LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
-            LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
-            LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
-            LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
-            _ => {
-                let (pw, ph) = chart.plotting_area().dim_in_pixel();
-                let longest = panel
-                    .series
-                    .iter()
-                    .map(|s| {
-                        area.estimate_text_size(&s.label, &legend_style)
-                            .map_or(0, |(w, _)| w)
-                    })
-                    .max()
-                    .unwrap_or(0);
-                let w = f64::from(longest + px(45.0)) / f64::from(pw.max(1));
-                let h = f64::from(labelled as u32 * px(20.0) + px(14.0)) / f64::from(ph.max(1));
-                auto_legend(prep, w.min(1.0), h.min(1.0))
-            }
-        };
+    if let Some(position) = legend_at.filter(|_| labelled > 0) {
         chart
             .configure_series_labels()
             .position(position)

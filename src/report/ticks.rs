@@ -76,12 +76,21 @@ pub(crate) fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
     (major, minor)
 }
 
-/// Label of a log-axis tick at log10 value `decade_value`: plain for 1e-3..1e4, else `10ⁿ`.
-pub(crate) fn log_label(decade_value: f64) -> String {
+/// Whether every log tick (log10 values) can be written as a plain number (1e-3 ≤ v < 1e5);
+/// otherwise all ticks of the axis use powers of ten, so one axis never mixes the two styles.
+pub(crate) fn log_labels_plain(ticks: &[f64]) -> bool {
+    ticks
+        .iter()
+        .all(|v| (-3.0..=4.0).contains(&(v + 1e-9).floor()))
+}
+
+/// Label of a log-axis tick at log10 value `decade_value`: a plain number when `plain`
+/// (see [`log_labels_plain`]), else `10ⁿ` or `m·10ⁿ`.
+pub(crate) fn log_label(decade_value: f64, plain: bool) -> String {
     let v = 10f64.powf(decade_value);
     let d = decade_value.round();
     let whole = (decade_value - d).abs() < 1e-9;
-    if (-3.0..=4.0).contains(&decade_value.floor()) {
+    if plain {
         // Significant digits: mantissa 1, 2 or 5, so decimals follow the decade.
         let decimals = (-decade_value.floor()).max(0.0) as usize;
         return format!("{v:.decimals$}");
@@ -108,6 +117,20 @@ fn superscript(n: i64) -> String {
     s
 }
 
+/// Fitted range `[lo, hi]` of data such as time, extended to a neighbouring tick when one lies
+/// within 2 % of the span outside it (so an axis over 0..5.996 s ends at a labelled 6).
+pub(crate) fn snap_to_ticks(lo: f64, hi: f64) -> (f64, f64) {
+    let span = hi - lo;
+    let (step, _) = nice_step(span, 8);
+    let near = |v: f64, tick: f64| (v - tick).abs() <= 0.02 * span;
+    let lo_tick = (lo / step).floor() * step;
+    let hi_tick = (hi / step).ceil() * step;
+    (
+        if near(lo, lo_tick) { lo_tick } else { lo },
+        if near(hi, hi_tick) { hi_tick } else { hi },
+    )
+}
+
 /// Padded display range for data spanning `[lo, hi]`: 5 % each side; a constant series gets a
 /// band of ±5 % of its magnitude (±1 for zero).
 pub(crate) fn padded(lo: f64, hi: f64) -> (f64, f64) {
@@ -127,9 +150,8 @@ mod tests {
     #[test]
     fn linear_ticks_are_round_and_inside() {
         let (t, d) = linear_ticks(-0.13, 1.07, 6);
-        assert_eq!(t, vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]);
-        assert_eq!(d, 1);
-        assert_eq!(linear_label(t[3], d, false), "0.6");
+        let labels: Vec<String> = t.iter().map(|v| linear_label(*v, d, false)).collect();
+        assert_eq!(labels, ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]);
         let (t, d) = linear_ticks(0.0, 6.0, 8);
         assert_eq!(t.len(), 7);
         assert_eq!(d, 0);
@@ -142,11 +164,20 @@ mod tests {
         let (major, minor) = log_ticks(-6.2, -1.5);
         assert_eq!(major, vec![-6.0, -5.0, -4.0, -3.0, -2.0]);
         assert!(minor.iter().all(|v| (-6.2..=-1.5).contains(v)));
-        assert_eq!(log_label(-6.0), "10⁻⁶");
-        assert_eq!(log_label(-2.0), "0.01");
-        assert_eq!(log_label(2f64.log10()), "2");
+        assert!(!log_labels_plain(&major));
+        assert_eq!(log_label(-6.0, false), "10⁻⁶");
+        assert_eq!(log_label(-2.0, true), "0.01");
+        assert_eq!(log_label(2f64.log10(), true), "2");
+        assert_eq!(log_label(-5.0 + 2f64.log10(), false), "2·10⁻⁵");
+        assert!(log_labels_plain(&[-3.0, 0.0, 4.0]));
         let (major, _) = log_ticks(0.1, 1.2);
         assert!(major.len() >= 3, "{major:?}");
+    }
+
+    #[test]
+    fn time_axes_snap_to_a_close_tick() {
+        assert_eq!(snap_to_ticks(0.0, 5.996), (0.0, 6.0));
+        assert_eq!(snap_to_ticks(0.3, 5.2), (0.3, 5.2));
     }
 
     #[test]
