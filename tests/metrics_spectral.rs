@@ -28,11 +28,13 @@ fn welch_of_white_noise_is_flat_at_two_sigma_squared_h() {
             (mean / level - 1.0).abs() < 0.03,
             "seed {seed}: mean {mean}"
         );
-        let worst = inner
+        // Bin 1 is left out of the per-bin check: removing each segment's mean also removes
+        // the Hann-windowed constant, which leaks into bin 1 and biases it low.
+        let worst = p[2..128]
             .iter()
             .map(|v| (v / level - 1.0).abs())
             .fold(0.0, f64::max);
-        assert!(worst < 0.25, "seed {seed}: worst bin off by {worst}");
+        assert!(worst < 0.2, "seed {seed}: worst bin off by {worst}");
         // Σ psd·df is the variance.
         let df = f[1];
         let power: f64 = p.iter().sum::<f64>() * df;

@@ -252,6 +252,12 @@ fn bad_figures_are_refused_with_typed_errors() {
             ..
         }
     ));
+    let huge =
+        Panel::new("p", "t (s)", "F (N)").line(Series::new("h", &[0.0, 1.0], &[-1e308, 1e308]));
+    assert!(matches!(
+        err(Figure::new("", 1, 1).panel(0, 0, huge), 800, 600),
+        ReportError::InvalidRange { .. }
+    ));
     let not_png = Figure::new("", 1, 1)
         .panel(0, 0, ok())
         .save_png(dir.join("f.jpg"), 800, 600);

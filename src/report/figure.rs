@@ -73,6 +73,8 @@ pub struct Series {
 
 impl Series {
     /// A solid line labelled `label` in the legend (an empty label keeps it out of the legend).
+    /// Text is drawn glyph by glyph: use precomposed characters (`²`, `·`, `−`), not combining
+    /// marks (`F̂` shows its hat beside the F).
     pub fn new(label: impl Into<String>, x: &[f64], y: &[f64]) -> Self {
         Self {
             label: label.into(),
@@ -446,6 +448,17 @@ fn prepare_panel(panel: &Panel) -> Result<Prepared<'_>, ReportError> {
         None if panel.log_y && ymax - ymin < 1e-12 => (ymin - 0.5, ymax + 0.5),
         None => padded(ymin, ymax),
     };
+    // Data near ±f64::MAX can overflow the span; such an axis cannot be scaled.
+    check_range(panel, "x data range", x, false)?;
+    check_range(panel, "y data range", y, false)?;
+    if !((x.1 - x.0).is_finite() && (y.1 - y.0).is_finite()) {
+        return Err(ReportError::InvalidRange {
+            panel: panel.title.clone(),
+            what: "data range",
+            start: ymin.min(xmin),
+            end: ymax.max(xmax),
+        });
+    }
     Ok(Prepared {
         panel,
         runs,

@@ -23,6 +23,9 @@ fn nice_step(span: f64, target: usize) -> (f64, i32) {
 /// number of decimals their labels need.
 pub(crate) fn linear_ticks(lo: f64, hi: f64, target: usize) -> (Vec<f64>, usize) {
     let (step, exp) = nice_step(hi - lo, target);
+    if !(step.is_finite() && step > 0.0) {
+        return (Vec::new(), 0);
+    }
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
     // Multiply rather than accumulate, so ticks stay exact multiples of the step.
