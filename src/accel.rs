@@ -16,7 +16,9 @@ pub enum AccelError {
     #[error("at least one accelerometer is needed")]
     NoAccelerometer,
     /// A sensitivity is zero, negative or not finite.
-    #[error("accelerometer {index} axis {axis}: sensitivity {value} V/(m/s²) must be finite and > 0")]
+    #[error(
+        "accelerometer {index} axis {axis}: sensitivity {value} V/(m/s²) must be finite and > 0"
+    )]
     BadSensitivity {
         index: usize,
         axis: char,
@@ -30,7 +32,9 @@ pub enum AccelError {
         value: f64,
     },
     /// A fusion variance is zero, negative or not finite.
-    #[error("accelerometer {index} axis {axis}: fusion variance {value} (m/s²)² must be finite and > 0")]
+    #[error(
+        "accelerometer {index} axis {axis}: fusion variance {value} (m/s²)² must be finite and > 0"
+    )]
     BadVariance {
         index: usize,
         axis: char,
@@ -235,10 +239,14 @@ mod tests {
             AccelerometerFusion::new(vec![], &[]),
             Err(AccelError::NoAccelerometer)
         ));
-        let fusion = AccelerometerFusion::new(vec![acc(0.05, 2.5)], &[Vector3::repeat(1.0)]).unwrap();
+        let fusion =
+            AccelerometerFusion::new(vec![acc(0.05, 2.5)], &[Vector3::repeat(1.0)]).unwrap();
         assert!(matches!(
             fusion.fuse(&[]),
-            Err(AccelError::CountMismatch { expected: 1, found: 0 })
+            Err(AccelError::CountMismatch {
+                expected: 1,
+                found: 0
+            })
         ));
     }
 }

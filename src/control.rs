@@ -221,7 +221,10 @@ mod tests {
         let design = crate::observer::design::tests_support::example_design();
         assert!(matches!(
             AxisImpedance::new(&design, &s),
-            Err(ControlError::BadSetting { name: "stiffness_n_per_m", .. })
+            Err(ControlError::BadSetting {
+                name: "stiffness_n_per_m",
+                ..
+            })
         ));
     }
 

@@ -176,7 +176,7 @@ fn default_force_quantum() -> f64 {
     1.0 / 40.0
 }
 fn default_anti_alias() -> f64 {
-    100.0
+    200.0
 }
 fn default_torque_noise() -> f64 {
     0.01

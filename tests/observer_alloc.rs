@@ -1,8 +1,8 @@
 //! The observer's per-sample step must not allocate (SPEC §4, DEVELOPERS: real-time core).
 //! A counting global allocator proves it for the 3D observer and every baseline.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 use forcefuse::accel::{Accelerometer, AccelerometerFusion};
 use forcefuse::observer::{
@@ -11,25 +11,8 @@ use forcefuse::observer::{
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 #[test]
 fn step_does_not_allocate() {
@@ -70,30 +53,28 @@ fn step_does_not_allocate() {
 
     let q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     let volts = [Vector3::new(2.5, 2.5, 2.0), Vector3::new(2.5, 2.5, 1.5)];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let mut sum = 0.0;
-    for k in 0..10_000 {
-        let t = k as f64 * h;
-        let pref = Vector3::new(0.8 + 0.3 * t, 0.0, 0.5);
-        let pos = pref - Vector3::new(0.001, 0.0, 0.0);
-        let force = Vector3::new(5.0 + (k % 7) as f64 * 0.1, -3.0, 8.0 - 127.5);
-        let input = EstimatorInput {
-            t,
-            position_ref: &pref,
-            position: &pos,
-            orientation: &q,
-            force: &force,
-            accelerometers: &volts,
-        };
-        sum += observer.estimate(&input).unwrap().x;
-        for b in &mut baselines {
-            sum += b.estimate(&input).unwrap().x;
+    let (sum, allocations) = counting_alloc::count_allocations(|| {
+        let mut sum = 0.0;
+        for k in 0..10_000 {
+            let t = k as f64 * h;
+            let pref = Vector3::new(0.8 + 0.3 * t, 0.0, 0.5);
+            let pos = pref - Vector3::new(0.001, 0.0, 0.0);
+            let force = Vector3::new(5.0 + (k % 7) as f64 * 0.1, -3.0, 8.0 - 127.5);
+            let input = EstimatorInput {
+                t,
+                position_ref: &pref,
+                position: &pos,
+                orientation: &q,
+                force: &force,
+                accelerometers: &volts,
+            };
+            sum += observer.estimate(&input).unwrap().x;
+            for b in &mut baselines {
+                sum += b.estimate(&input).unwrap().x;
+            }
         }
-    }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
-    // The counter does see allocations.
-    let probe: Vec<u64> = std::hint::black_box(Vec::with_capacity(8));
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) > after && probe.capacity() >= 8);
+        sum
+    });
     assert!(sum.is_finite());
-    assert_eq!(after - before, 0, "step allocated {} times", after - before);
+    assert_eq!(allocations, 0, "step allocated {allocations} times");
 }

@@ -2,9 +2,7 @@
 //! static gains, and the allocation-free step.
 
 use forcefuse::lti::StateSpace;
-use forcefuse::observer::design::{
-    FORCE_MEASUREMENT, FORCE_STATE, observer_poles, static_gains,
-};
+use forcefuse::observer::design::{FORCE_MEASUREMENT, FORCE_STATE, observer_poles, static_gains};
 use forcefuse::observer::{AxisModel, AxisNoise, AxisObserver, ObserverTuning, design_axis};
 use forcefuse::riccati;
 use nalgebra::DMatrix;
@@ -28,7 +26,11 @@ fn gains_solve_the_riccati_equation_of_the_stored_matrices() {
     for h in [0.001, 0.002, 0.004] {
         let d = design_axis(&model(h, 13.0), &noise(), &ObserverTuning::default()).unwrap();
         for set in [&d.steady, &d.transient] {
-            assert!(set.riccati_residual < 1e-10, "residual {}", set.riccati_residual);
+            assert!(
+                set.riccati_residual < 1e-10,
+                "residual {}",
+                set.riccati_residual
+            );
             let k = riccati::kalman_discrete(&to_d(&d.a), &to_d(&d.c), &to_d(&set.q), &to_d(&d.r))
                 .unwrap();
             let diff = (&k.filter_gain - to_d(&set.gain)).norm() / k.filter_gain.norm();
@@ -37,7 +39,8 @@ fn gains_solve_the_riccati_equation_of_the_stored_matrices() {
             let p = &k.prior_covariance;
             let (a, c, q, r) = (to_d(&d.a), to_d(&d.c), to_d(&set.q), to_d(&d.r));
             let s = &c * p * c.transpose() + &r;
-            let res = &a * p * a.transpose() - p
+            let res = &a * p * a.transpose()
+                - p
                 - &a * p * c.transpose() * s.try_inverse().unwrap() * &c * p * a.transpose()
                 + &q;
             assert!(res.norm() / p.norm().max(q.norm()) < 1e-10);

@@ -1,8 +1,7 @@
 //! `Simulator::step` does not allocate once the sample is sized.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::program::Plane;
@@ -10,28 +9,8 @@ use forcefuse::scenario::Scenario;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Count only this thread's allocations (the test harness allocates on its own threads).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting_alloc::Counting = counting_alloc::Counting;
 
 #[test]
 fn step_does_not_allocate() {
@@ -49,21 +28,19 @@ fn step_does_not_allocate() {
         orientation_ref: forcefuse::frames::pose_a(),
     };
     sim.step(&command, &mut out).unwrap();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
-    for k in 0..2000 {
-        command.position_ref.x = p0.x + 0.01 * (k as f64 * 0.01).sin();
-        // Reorient too, so the orientation servo runs.
-        command.orientation_ref = if k < 1000 {
-            forcefuse::frames::pose_a()
-        } else {
-            forcefuse::frames::pose_b()
-        };
-        sim.step(&command, &mut out).unwrap();
-    }
-    COUNTING.with(|c| c.set(false));
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "allocations during 2000 steps");
+    let ((), allocations) = counting_alloc::count_allocations(|| {
+        for k in 0..2000 {
+            command.position_ref.x = p0.x + 0.01 * (k as f64 * 0.01).sin();
+            // Reorient too, so the orientation servo runs.
+            command.orientation_ref = if k < 1000 {
+                forcefuse::frames::pose_a()
+            } else {
+                forcefuse::frames::pose_b()
+            };
+            sim.step(&command, &mut out).unwrap();
+        }
+    });
+    assert_eq!(allocations, 0, "allocations during 2000 steps");
     // The loop did real work: contact happened, torques were read.
     assert!(out.torque.is_some());
     assert!(out.t > 7.9);

@@ -193,7 +193,9 @@ pub struct Calibration {
 }
 
 fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
-    (0..R).map(|i| (0..C).map(|j| m[(i, j)]).collect()).collect()
+    (0..R)
+        .map(|i| (0..C).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 fn matrix<const R: usize, const C: usize>(
@@ -247,7 +249,11 @@ impl ObserverMatrices {
     }
 
     /// The design back from its stored form (shapes checked).
-    pub fn to_design(&self, sample_period: f64, tool_mass: f64) -> Result<AxisObserverDesign, DesignError> {
+    pub fn to_design(
+        &self,
+        sample_period: f64,
+        tool_mass: f64,
+    ) -> Result<AxisObserverDesign, DesignError> {
         if self.form != "filter" {
             return Err(DesignError::BadParameter {
                 name: "observer.form",
@@ -293,7 +299,12 @@ impl ObserverMatrices {
 
 impl AxisCalibration {
     /// The model parameters the observer design starts from, with the given stiffness.
-    pub fn axis_model(&self, sample_period: f64, tool_mass: f64, servo_stiffness: f64) -> AxisModel {
+    pub fn axis_model(
+        &self,
+        sample_period: f64,
+        tool_mass: f64,
+        servo_stiffness: f64,
+    ) -> AxisModel {
         AxisModel {
             sample_period,
             oe_b: self.oe_b,
@@ -333,7 +344,8 @@ impl Calibration {
         if path.exists() && !force {
             return Err(CalibrationFileError::Exists { path: p });
         }
-        std::fs::write(path, self.to_toml()).map_err(|source| CalibrationFileError::Io { path: p, source })
+        std::fs::write(path, self.to_toml())
+            .map_err(|source| CalibrationFileError::Io { path: p, source })
     }
 
     /// Checks the values every consumer relies on.

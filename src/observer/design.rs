@@ -246,12 +246,13 @@ fn check(name: &'static str, value: f64, positive: bool) -> Result<(), DesignErr
     }
 }
 
-fn validate(model: &AxisModel, noise: &AxisNoise, tuning: &ObserverTuning) -> Result<(), DesignError> {
+fn validate(
+    model: &AxisModel,
+    noise: &AxisNoise,
+    tuning: &ObserverTuning,
+) -> Result<(), DesignError> {
     check("sample_period_s", model.sample_period, true)?;
-    for (name, v) in [
-        ("oe_b", model.oe_b),
-        ("oe_f", model.oe_f),
-    ] {
+    for (name, v) in [("oe_b", model.oe_b), ("oe_f", model.oe_f)] {
         for x in v {
             check(name, x.abs(), false)?;
         }
@@ -263,12 +264,36 @@ fn validate(model: &AxisModel, noise: &AxisNoise, tuning: &ObserverTuning) -> Re
     check("position_std_m", noise.position_std_m, true)?;
     check("acceleration_std_mps2", noise.acceleration_std_mps2, true)?;
     check("force_std_n", noise.force_std_n, true)?;
-    check("model_disturbance_std_m", noise.model_disturbance_std_m, true)?;
-    check("force_rate_steady_n2_per_s", tuning.force_rate_steady_n2_per_s, true)?;
-    check("force_rate_transient_n2_per_s", tuning.force_rate_transient_n2_per_s, true)?;
-    check("transient_disturbance_factor", tuning.transient_disturbance_factor, true)?;
-    check("position_offset_rate_m2_per_s", tuning.position_offset_rate_m2_per_s, true)?;
-    check("transient_threshold_sigma", tuning.transient_threshold_sigma, true)?;
+    check(
+        "model_disturbance_std_m",
+        noise.model_disturbance_std_m,
+        true,
+    )?;
+    check(
+        "force_rate_steady_n2_per_s",
+        tuning.force_rate_steady_n2_per_s,
+        true,
+    )?;
+    check(
+        "force_rate_transient_n2_per_s",
+        tuning.force_rate_transient_n2_per_s,
+        true,
+    )?;
+    check(
+        "transient_disturbance_factor",
+        tuning.transient_disturbance_factor,
+        true,
+    )?;
+    check(
+        "position_offset_rate_m2_per_s",
+        tuning.position_offset_rate_m2_per_s,
+        true,
+    )?;
+    check(
+        "transient_threshold_sigma",
+        tuning.transient_threshold_sigma,
+        true,
+    )?;
     check("transient_hold_s", tuning.transient_hold_s, false)?;
     Ok(())
 }
@@ -357,7 +382,11 @@ pub fn static_gains(
     // Input columns: r → B, z_j → A K e_j.
     let ak = a * k;
     for (idx, out_v) in out.iter_mut().enumerate() {
-        let col: StateVector = if idx == 0 { *b } else { ak.column(idx - 1).into_owned() };
+        let col: StateVector = if idx == 0 {
+            *b
+        } else {
+            ak.column(idx - 1).into_owned()
+        };
         let s = lu.solve(&col).ok_or(DesignError::Unstable {
             pole: Complex::new(1.0, 0.0),
         })?;
@@ -386,7 +415,12 @@ fn gain_set(
     q: StateMatrix,
     r: &Matrix3<f64>,
 ) -> Result<GainSet, DesignError> {
-    let kal = riccati::kalman_discrete(&to_dmatrix(a), &to_dmatrix(c), &to_dmatrix(&q), &to_dmatrix(r))?;
+    let kal = riccati::kalman_discrete(
+        &to_dmatrix(a),
+        &to_dmatrix(c),
+        &to_dmatrix(&q),
+        &to_dmatrix(r),
+    )?;
     let gain: GainMatrix = from_dmatrix(&kal.filter_gain);
     let innovation = c * from_dmatrix::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
     let mut set = GainSet {
@@ -452,8 +486,7 @@ pub fn design_axis(
             return Err(DesignError::Unstable { pole: p });
         }
     }
-    let threshold =
-        tuning.transient_threshold_sigma * steady.innovation_covariance[(2, 2)].sqrt();
+    let threshold = tuning.transient_threshold_sigma * steady.innovation_covariance[(2, 2)].sqrt();
     Ok(AxisObserverDesign {
         sample_period: h,
         tool_mass: model.tool_mass,

@@ -19,6 +19,5 @@ pub use design::{
     design_axis_continuous,
 };
 pub use runtime::{
-    AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver,
-    SensorModel,
+    AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver, SensorModel,
 };

@@ -42,19 +42,31 @@ impl EstimatorInput<'_> {
         let t = self.t;
         let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
         if !finite(self.position_ref) {
-            return Err(EstimatorError::NonFinite { signal: "position reference", t });
+            return Err(EstimatorError::NonFinite {
+                signal: "position reference",
+                t,
+            });
         }
         if !finite(self.position) {
-            return Err(EstimatorError::NonFinite { signal: "position", t });
+            return Err(EstimatorError::NonFinite {
+                signal: "position",
+                t,
+            });
         }
         if !self.orientation.coords.iter().all(|x| x.is_finite()) {
-            return Err(EstimatorError::NonFinite { signal: "orientation", t });
+            return Err(EstimatorError::NonFinite {
+                signal: "orientation",
+                t,
+            });
         }
         if !finite(self.force) {
             return Err(EstimatorError::NonFinite { signal: "force", t });
         }
         if !self.accelerometers.iter().all(finite) {
-            return Err(EstimatorError::NonFinite { signal: "accelerometer", t });
+            return Err(EstimatorError::NonFinite {
+                signal: "accelerometer",
+                t,
+            });
         }
         Ok(())
     }
@@ -90,7 +102,10 @@ impl SensorModel {
 
     /// Fused specific force `f̂` (tool frame, m/s²).
     #[inline]
-    pub fn specific_force(&self, input: &EstimatorInput<'_>) -> Result<Vector3<f64>, EstimatorError> {
+    pub fn specific_force(
+        &self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<Vector3<f64>, EstimatorError> {
         Ok(self.fusion.fuse(input.accelerometers)?)
     }
 }
@@ -213,7 +228,11 @@ impl ForceObserver {
         let [x, y, z] = axes;
         Self {
             sensors,
-            axes: [AxisObserver::new(x), AxisObserver::new(y), AxisObserver::new(z)],
+            axes: [
+                AxisObserver::new(x),
+                AxisObserver::new(y),
+                AxisObserver::new(z),
+            ],
         }
     }
 
