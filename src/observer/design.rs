@@ -226,6 +226,32 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
 }
 
+/// The identified model's acceleration as a sensor with first-order lag `lag` (s) sees it: a
+/// discrete model (period `h`) from the position reference (m) to that acceleration (m/s²).
+/// Calibration fits the force sensor's and the accelerometers' lags with it.
+pub fn lagged_acceleration_model(
+    oe_b: [f64; 3],
+    oe_f: [f64; 3],
+    h: f64,
+    lag: f64,
+) -> Result<StateSpace, DesignError> {
+    let model = AxisModel {
+        sample_period: h,
+        oe_b,
+        oe_f,
+        servo_stiffness: 1.0,
+        tool_mass: 1.0,
+        force_sensor_lag: lag,
+        accelerometer_lag: lag,
+    };
+    let cont = continuous_augmented(&model)?;
+    let mut c = DMatrix::zeros(1, 5);
+    c[(0, 3)] = 1.0;
+    let lagged =
+        StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
+    Ok(lagged.c2d_zoh(h)?)
+}
+
 /// Smallest sensor lag modelled, s (a lag of zero is a lag too short to matter).
 const MIN_LAG_S: f64 = 1e-6;
 
