@@ -100,6 +100,9 @@ pub enum ProgramError {
     /// The cell returned a non-finite reading.
     #[error("non-finite reading at t = {t:.4} s")]
     NonFiniteReading { t: f64 },
+    /// An estimator or controller inside a closed-loop program failed.
+    #[error("closed loop: {0}")]
+    Estimator(String),
 }
 
 /// A motion program.
@@ -152,7 +155,7 @@ where
 }
 
 /// Quintic smoothstep `σ(x) = 10x³ − 15x⁴ + 6x⁵` on `[0, 1]`.
-fn smoothstep(x: f64) -> f64 {
+pub(crate) fn smoothstep(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
 }
@@ -650,11 +653,62 @@ impl MotionProgram for Calibration {
     }
 }
 
+/// Which way a [`FreeContact`] program approaches its screen (the screen faces the motion).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Approach {
+    /// Across a world axis: toward `+x`, `+y` or down (`−z`).
+    Axis(Axis),
+    /// The paper's oblique impact: in pose B, along the direction `angle_rad` from the tool z axis
+    /// toward the tool x axis (world `(sin θ, 0, −cos θ)`).
+    Oblique { angle_rad: f64 },
+}
+
+impl Approach {
+    /// The paper's oblique impact at 30° from the tool z axis.
+    pub const OBLIQUE_30: Approach = Approach::Oblique {
+        angle_rad: std::f64::consts::FRAC_PI_6,
+    };
+
+    /// Unit direction of motion (world) and a unit tangent of the screen for sliding.
+    pub fn directions(self) -> (Vector3<f64>, Vector3<f64>) {
+        match self {
+            Approach::Axis(Axis::X) => (Vector3::x(), Vector3::y()),
+            Approach::Axis(Axis::Y) => (Vector3::y(), Vector3::x()),
+            Approach::Axis(Axis::Z) => (-Vector3::z(), Vector3::x()),
+            Approach::Oblique { angle_rad } => (
+                pose_b() * Vector3::new(angle_rad.sin(), 0.0, angle_rad.cos()),
+                Vector3::y(),
+            ),
+        }
+    }
+
+    /// Short name: `x`, `y`, `z` or `oblique`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Approach::Axis(a) => a.name(),
+            Approach::Oblique { .. } => "oblique",
+        }
+    }
+}
+
+impl std::str::FromStr for Approach {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "oblique" => Ok(Approach::OBLIQUE_30),
+            other => other
+                .parse::<Axis>()
+                .map(Approach::Axis)
+                .map_err(|_| format!("approach must be x, y, z or oblique, got `{s}`")),
+        }
+    }
+}
+
 /// Options of the [`FreeContact`] program.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FreeContactOptions {
-    /// Axis the screen is across; the tool moves toward `+x`, `+y` or down (`−z`).
-    pub axis: Axis,
+    /// Direction of the approach (the screen is placed across it).
+    pub approach: Approach,
     /// Contact point of the tool (TCP), tool frame, m.
     pub tool_tip: Vector3<f64>,
     /// Cruise speed, m/s.
@@ -668,20 +722,28 @@ pub struct FreeContactOptions {
     pub stop_depth_m: f64,
     /// Tangential slide along the screen (and back), m.
     pub slide_m: f64,
+    /// Whether the program ends by retreating 50 mm off the surface.
+    pub retreat: bool,
 }
 
 impl FreeContactOptions {
     /// The paper's experiment on `axis`: 300 mm/s, 0.5 s acceleration, 1.2 s cruise, reference
     /// stopping 6 mm past the surface, 40 mm slide.
     pub fn new(axis: Axis) -> Self {
+        Self::approach(Approach::Axis(axis))
+    }
+
+    /// The same experiment along any [`Approach`].
+    pub fn approach(approach: Approach) -> Self {
         Self {
-            axis,
+            approach,
             tool_tip: Vector3::zeros(),
             speed_mps: 0.3,
             accel_time_s: 0.5,
             cruise_time_s: 1.2,
             stop_depth_m: 0.006,
             slide_m: 0.04,
+            retreat: true,
         }
     }
 }
@@ -739,17 +801,7 @@ impl FreeContact {
         let samples = seq.secs(0.5);
         seq.push("settle_b", Seg::Hold { samples });
 
-        let axis = options.axis;
-        let dir = if axis == Axis::Z {
-            -axis.unit()
-        } else {
-            axis.unit()
-        };
-        let tangent = if axis == Axis::X {
-            Vector3::y()
-        } else {
-            Vector3::x()
-        };
+        let (dir, tangent) = options.approach.directions();
         let accel_samples = seq.secs(options.accel_time_s);
         let accel_dist = 0.5 * v * accel_samples as f64 * h;
         let cruise_dist = v * options.cruise_time_s;
@@ -817,14 +869,16 @@ impl FreeContact {
         );
         let samples = seq.secs(0.5);
         seq.push("contact_hold", Seg::Hold { samples });
-        let samples = seq.secs(0.8);
-        seq.push(
-            "retreat",
-            Seg::MoveTo {
-                to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
-                samples,
-            },
-        );
+        if options.retreat {
+            let samples = seq.secs(0.8);
+            seq.push(
+                "retreat",
+                Seg::MoveTo {
+                    to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
+                    samples,
+                },
+            );
+        }
         Ok(Self {
             seq,
             screens: vec![screen],

@@ -624,6 +624,19 @@ where
     P: crate::program::MotionProgram,
     F: FnOnce(&Sample, f64) -> Result<P, crate::program::ProgramError>,
 {
+    simulate_program(scenario, make_program).map(|(run, _)| run)
+}
+
+/// [`simulate`], also handing back the program after the run (for programs that record what
+/// they computed, such as an online estimate).
+pub fn simulate_program<P, F>(
+    scenario: &Scenario,
+    make_program: F,
+) -> Result<(SimulatedRun, P), SimulateError>
+where
+    P: crate::program::MotionProgram,
+    F: FnOnce(&Sample, f64) -> Result<P, crate::program::ProgramError>,
+{
     let mut probe = Simulator::new(scenario, &[])?;
     let mut start = Sample::zeros(probe.accelerometer_count());
     probe.read(&mut start)?;
@@ -643,9 +656,12 @@ where
         cell.truth().push_to(&mut truth);
         Ok::<(), SimulateError>(())
     })?;
-    Ok(SimulatedRun {
-        log: builder.finish(),
-        truth,
-        summary,
-    })
+    Ok((
+        SimulatedRun {
+            log: builder.finish(),
+            truth,
+            summary,
+        },
+        program,
+    ))
 }

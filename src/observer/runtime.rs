@@ -116,7 +116,7 @@ impl SensorModel {
 pub struct AxisObserver {
     design: AxisObserverDesign,
     /// A-priori state `s_{k|k-1}`.
-    state: StateVector,
+    predicted: StateVector,
     /// A-posteriori state `s_{k|k}` of the last step.
     filtered: StateVector,
     transient_left: u32,
@@ -128,7 +128,7 @@ impl AxisObserver {
     pub fn new(design: AxisObserverDesign) -> Self {
         Self {
             design,
-            state: StateVector::zeros(),
+            predicted: StateVector::zeros(),
             filtered: StateVector::zeros(),
             transient_left: 0,
             started: false,
@@ -154,7 +154,7 @@ impl AxisObserver {
     pub fn reset(&mut self) {
         self.started = false;
         self.transient_left = 0;
-        self.state = StateVector::zeros();
+        self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
     }
 
@@ -169,7 +169,7 @@ impl AxisObserver {
         s[FORCE_STATE] = force - d.tool_mass * acc;
         let model_p: f64 = (0..3).map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
-        self.state = s;
+        self.predicted = s;
         self.started = true;
     }
 
@@ -184,7 +184,7 @@ impl AxisObserver {
         }
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
-        let innovation = z - d.c * self.state;
+        let innovation = z - d.c * self.predicted;
         if innovation[FORCE_MEASUREMENT].abs() > d.transient_threshold_n {
             self.transient_left = d.transient_hold_samples.max(1);
         }
@@ -194,7 +194,7 @@ impl AxisObserver {
         } else {
             &d.steady
         };
-        self.filtered = self.state + gains.gain * innovation;
+        self.filtered = self.predicted + gains.gain * innovation;
         self.filtered[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
     }
 
@@ -202,7 +202,7 @@ impl AxisObserver {
     #[inline]
     pub fn propagate(&mut self, r: f64) {
         let d = &self.design;
-        self.state = d.a * self.filtered + d.b * r;
+        self.predicted = d.a * self.filtered + d.b * r;
     }
 
     /// [`update`](Self::update) then [`propagate`](Self::propagate).
