@@ -1,5 +1,6 @@
 //! Command-line interface: one file per subcommand.
 
+mod observe;
 mod scenario;
 mod simulate;
 
@@ -19,6 +20,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Print or check scenario files.
     Scenario(scenario::ScenarioArgs),
+    /// Estimate the contact force offline over a log: the observer and every baseline.
+    Observe(observe::ObserveArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -27,6 +30,7 @@ pub fn main() -> std::process::ExitCode {
         None => Ok(()),
         Some(Command::Simulate(args)) => simulate::run(&args),
         Some(Command::Scenario(args)) => scenario::run(&args),
+        Some(Command::Observe(args)) => observe::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

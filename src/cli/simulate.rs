@@ -4,10 +4,13 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
+use forcefuse::experiment::{ExperimentOptions, run_simulated};
 use forcefuse::log::{Log, Truth, write_log};
-use forcefuse::program::{Axis, Calibration, CalibrationOptions, FreeContact, FreeContactOptions};
+use forcefuse::program::{
+    Approach, Calibration, CalibrationOptions, FreeContact, FreeContactOptions,
+};
 use forcefuse::scenario::Scenario;
-use forcefuse::sim::{SimulatedRun, simulate};
+use forcefuse::sim::simulate;
 use nalgebra::Vector3;
 
 /// Which motion program to run.
@@ -15,8 +18,11 @@ use nalgebra::Vector3;
 pub enum ProgramKind {
     /// The self-calibration program (SPEC §5).
     Calibration,
-    /// Free motion at 300 mm/s, impact on a screen, motion in contact.
+    /// Free motion at 300 mm/s, impact on a screen, motion in contact (position controlled).
     FreeContact,
+    /// The paper's experiment: free-contact under impedance control with the observer in the
+    /// loop (needs --calibration); the log carries the online estimate `fx_hat fy_hat fz_hat`.
+    Experiment,
 }
 
 #[derive(clap::Args, Debug)]
@@ -27,9 +33,13 @@ pub struct SimulateArgs {
     /// Motion program.
     #[arg(long, value_enum)]
     program: ProgramKind,
-    /// Axis of the free-contact experiment (x, y or z).
+    /// Approach of the free-contact or experiment program: x, y, z or oblique (30° from the
+    /// tool z axis).
     #[arg(long)]
-    axis: Option<Axis>,
+    axis: Option<Approach>,
+    /// Calibration file for --program experiment (from `forcefuse calibrate`).
+    #[arg(long, value_name = "calibration.toml")]
+    calibration: Option<PathBuf>,
     /// Calibration without the contact phases (a cell without screens).
     #[arg(long)]
     no_contact: bool,
@@ -59,35 +69,51 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         scenario.seed = seed;
     }
     let tool_tip = Vector3::from(scenario.tool.tip_offset_m);
-    let run = match args.program {
+    if args.calibration.is_some() && args.program != ProgramKind::Experiment {
+        bail!("--calibration applies to --program experiment only");
+    }
+    let (log, truth, duration_s) = match args.program {
         ProgramKind::Calibration => {
             if args.axis.is_some() {
-                bail!("--axis applies to --program free-contact only");
+                bail!("--axis applies to --program free-contact and experiment only");
             }
             let options = CalibrationOptions {
                 contact: !args.no_contact,
                 tool_tip,
                 ..CalibrationOptions::default()
             };
-            simulate(&scenario, |start, h| Calibration::new(start, h, &options))?
+            let run = simulate(&scenario, |start, h| Calibration::new(start, h, &options))?;
+            (run.log, run.truth, run.summary.duration_s)
         }
-        ProgramKind::FreeContact => {
+        ProgramKind::FreeContact | ProgramKind::Experiment => {
             if args.no_contact {
                 bail!("--no-contact applies to --program calibration only");
             }
-            let Some(axis) = args.axis else {
-                bail!("--program free-contact needs --axis x|y|z");
+            let Some(approach) = args.axis else {
+                bail!("this program needs --axis x|y|z|oblique");
             };
-            let options = FreeContactOptions {
-                tool_tip,
-                ..FreeContactOptions::new(axis)
-            };
-            simulate(&scenario, |start, h| FreeContact::new(start, h, &options))?
+            if args.program == ProgramKind::FreeContact {
+                let options = FreeContactOptions {
+                    tool_tip,
+                    ..FreeContactOptions::approach(approach)
+                };
+                let run = simulate(&scenario, |start, h| FreeContact::new(start, h, &options))?;
+                (run.log, run.truth, run.summary.duration_s)
+            } else {
+                let Some(path) = &args.calibration else {
+                    bail!("--program experiment needs --calibration calibration.toml");
+                };
+                let calibration = forcefuse::calibration::Calibration::load(path)?;
+                let mut options = ExperimentOptions::paper(approach);
+                options.trajectory.tool_tip = tool_tip;
+                let run = run_simulated(&scenario, &calibration, &options)?;
+                (run.log, run.truth, run.duration_s)
+            }
         }
     };
-    write_log(&args.output, &run.log, Some(&run.truth), args.force)
+    write_log(&args.output, &log, Some(&truth), args.force)
         .with_context(|| format!("writing {}", args.output.display()))?;
-    print_summary(&run, &args.output);
+    print_summary(&log, &truth, duration_s, &args.output);
     Ok(())
 }
 
@@ -139,24 +165,24 @@ fn phase_stats(log: &Log, truth: &Truth, h: f64) -> Vec<PhaseStats> {
         .collect()
 }
 
-fn print_summary(run: &SimulatedRun, output: &std::path::Path) {
-    let s = &run.summary;
-    let h = if s.rows > 0 {
-        s.duration_s / s.rows as f64
+fn print_summary(log: &Log, truth: &Truth, duration_s: f64, output: &std::path::Path) {
+    let rows = log.len();
+    let h = if rows > 0 {
+        duration_s / rows as f64
     } else {
         0.0
     };
     println!(
         "wrote {} ({} rows); program duration {:.3} s of robot time",
         output.display(),
-        s.rows,
-        s.duration_s
+        rows,
+        duration_s
     );
     println!(
         "{:<14} {:>8} {:>8} {:>10} {:>10} {:>10} {:>11}",
         "phase", "start_s", "dur_s", "mean|u|_N", "mean|F|_N", "peak|F|_N", "peak|a|_m/s2"
     );
-    for p in phase_stats(&run.log, &run.truth, h) {
+    for p in phase_stats(log, truth, h) {
         println!(
             "{:<14} {:>8.3} {:>8.3} {:>10.2} {:>10.2} {:>10.2} {:>11.3}",
             p.name,

@@ -1,0 +1,86 @@
+//! `forcefuse observe`: run the observer and every baseline offline over a log.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use forcefuse::calibration::Calibration;
+use forcefuse::experiment::{ESTIMATE_COLUMNS, estimate_offline};
+use forcefuse::log::read_log;
+
+#[derive(clap::Args, Debug)]
+pub struct ObserveArgs {
+    /// Calibration file (from `forcefuse calibrate`).
+    #[arg(long, value_name = "calibration.toml")]
+    calibration: PathBuf,
+    /// Log to estimate the contact force of (CSV, SPEC §8; `true_` columns are ignored).
+    #[arg(value_name = "LOG.csv")]
+    log: PathBuf,
+    /// Output CSV: `t`, `fx_hat fy_hat fz_hat` (observer, tool frame, N), then each baseline's
+    /// `fx_<name> fy_<name> fz_<name>`.
+    #[arg(short = 'o', long = "output", value_name = "EST.csv")]
+    output: PathBuf,
+    /// Overwrite the output if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
+    if args.output.exists() && !args.force {
+        bail!(
+            "{} already exists (use --force to overwrite)",
+            args.output.display()
+        );
+    }
+    let calibration = Calibration::load(&args.calibration)?;
+    let (log, _truth) =
+        read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let estimates = estimate_offline(&log, &calibration)?;
+
+    let mut header = vec!["t".to_string()];
+    for (name, _) in &estimates {
+        for axis in ["x", "y", "z"] {
+            header.push(if *name == "observer" {
+                format!("f{axis}_hat")
+            } else {
+                format!("f{axis}_{name}")
+            });
+        }
+    }
+    let mut out = std::io::BufWriter::new(
+        std::fs::File::create(&args.output)
+            .with_context(|| format!("creating {}", args.output.display()))?,
+    );
+    writeln!(out, "{}", header.join(","))?;
+    for k in 0..log.len() {
+        write!(out, "{}", log.t[k])?;
+        for (_, series) in &estimates {
+            let f = series[k];
+            write!(out, ",{},{},{}", f.x, f.y, f.z)?;
+        }
+        writeln!(out)?;
+    }
+    out.flush()?;
+
+    // A log made by `simulate --program experiment` carries the online estimate: say whether the
+    // offline run reproduces it.
+    if let Some(online) = ESTIMATE_COLUMNS
+        .iter()
+        .map(|c| log.extra(c))
+        .collect::<Option<Vec<_>>>()
+    {
+        let observer = &estimates[0].1;
+        let worst = (0..log.len())
+            .flat_map(|k| (0..3).map(move |i| (k, i)))
+            .map(|(k, i)| (online[i][k] - observer[k][i]).abs())
+            .fold(0.0, f64::max);
+        eprintln!("online estimate in the log reproduced: max |difference| = {worst:e} N");
+    }
+    println!(
+        "wrote {} ({} rows; observer and {} baselines)",
+        args.output.display(),
+        log.len(),
+        estimates.len() - 1
+    );
+    Ok(())
+}
