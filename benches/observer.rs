@@ -1,7 +1,97 @@
-//! Criterion benchmarks (see BENCHMARKS.md).
+//! Criterion benchmarks of the real-time path (see BENCHMARKS.md): one observer step for three
+//! axes (fusion, frames, three 7-state filters), next to the baselines on the same inputs.
+
 use criterion::{Criterion, criterion_group, criterion_main};
+use forcefuse::accel::{Accelerometer, AccelerometerFusion};
+use forcefuse::observer::design::tests_support::example_design;
+use forcefuse::observer::{
+    Baseline, BaselineKind, ContactForceEstimator, EstimatorInput, ForceObserver, SensorModel,
+};
+use nalgebra::Vector3;
+use std::hint::black_box;
 
-fn placeholder(_c: &mut Criterion) {}
+struct Row {
+    pref: Vector3<f64>,
+    pos: Vector3<f64>,
+    force: Vector3<f64>,
+    volts: [Vector3<f64>; 2],
+}
 
-criterion_group!(benches, placeholder);
+fn rows() -> Vec<Row> {
+    (0..4096)
+        .map(|k| {
+            let t = k as f64 * 0.004;
+            let a = (t * 7.0).sin();
+            Row {
+                pref: Vector3::new(0.8 + 0.1 * (t * 2.0).sin(), 0.01 * t, 0.6),
+                pos: Vector3::new(0.8 + 0.1 * (t * 2.0).sin() - 1e-3, 0.01 * t, 0.6),
+                force: Vector3::new(5.0 + 13.0 * a, -3.0 + (k % 5) as f64 * 0.05, 8.0 - 127.5),
+                volts: [
+                    Vector3::new(2.5 + 0.05 * a, 2.47, 2.53 - 0.49),
+                    Vector3::new(2.52 + 0.1 * a, 2.46, 2.49 - 0.98),
+                ],
+            }
+        })
+        .collect()
+}
+
+fn sensors() -> SensorModel {
+    let acc = vec![
+        Accelerometer::new(
+            1,
+            Vector3::new(0.051, 0.049, 0.05),
+            Vector3::new(2.5, 2.47, 2.53),
+        )
+        .unwrap(),
+        Accelerometer::new(
+            2,
+            Vector3::new(0.102, 0.097, 0.1),
+            Vector3::new(2.52, 2.46, 2.49),
+        )
+        .unwrap(),
+    ];
+    SensorModel {
+        mass: 13.0,
+        force_bias: Vector3::new(5.0, -3.0, 8.0),
+        fusion: AccelerometerFusion::new(acc, &[Vector3::repeat(0.0036), Vector3::repeat(0.0144)])
+            .unwrap(),
+    }
+}
+
+fn bench_estimator(c: &mut Criterion, name: &str, est: &mut dyn ContactForceEstimator) {
+    let rows = rows();
+    let q = forcefuse::frames::pose_b();
+    let mut k = 0usize;
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            let r = &rows[k & 4095];
+            k = k.wrapping_add(1);
+            let input = EstimatorInput {
+                t: 0.0,
+                position_ref: &r.pref,
+                position: &r.pos,
+                orientation: &q,
+                force: &r.force,
+                accelerometers: &r.volts,
+            };
+            black_box(est.estimate(black_box(&input)).unwrap())
+        })
+    });
+}
+
+fn observer_step(c: &mut Criterion) {
+    let d = example_design();
+    let mut observer = ForceObserver::new(sensors(), [d.clone(), d.clone(), d]);
+    bench_estimator(c, "observer step (3 axes)", &mut observer);
+    for kind in [BaselineKind::NaiveFused, BaselineKind::LowPass] {
+        let mut b = Baseline::new(kind, sensors(), 0.004).unwrap();
+        bench_estimator(
+            c,
+            &format!("baseline {} step (3 axes)", kind.name()),
+            &mut b,
+        );
+    }
+}
+
+criterion_group!(benches, observer_step);
 criterion_main!(benches);
