@@ -108,6 +108,21 @@ impl SensorModel {
     ) -> Result<Vector3<f64>, EstimatorError> {
         Ok(self.fusion.fuse(input.accelerometers)?)
     }
+
+    /// The per-axis observers' measurements in the world frame: the kinematic acceleration
+    /// `â_W = R f̂ + g_W` (m/s²) and the gravity-compensated force `u'_W = R (u − b) + m g_W`
+    /// (N), so that `u'_W = m a_W + F_W`.
+    #[inline]
+    pub fn world_signals(
+        &self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
+        let rot = input.orientation;
+        let g = gravity_world();
+        let acc_w = rot * self.specific_force(input)? + g;
+        let force_w = rot * self.force_unbiased(input) + g * self.mass;
+        Ok((acc_w, force_w))
+    }
 }
 
 /// One axis of the observer (world axis), running the steady gains and switching to the
@@ -255,17 +270,12 @@ impl ForceObserver {
         input: &EstimatorInput<'_>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
         input.check()?;
-        let m = self.sensors.mass;
-        let rot = input.orientation;
-        let g = gravity_world();
-        // World-frame kinematic acceleration and gravity-compensated force: u' = m a_W + F_W.
-        let acc_w = rot * self.sensors.specific_force(input)? + g;
-        let force_w = rot * self.sensors.force_unbiased(input) + g * m;
+        let (acc_w, force_w) = self.sensors.world_signals(input)?;
         let mut f_w = Vector3::zeros();
         for (i, axis) in self.axes.iter_mut().enumerate() {
             f_w[i] = axis.update(input.position[i], acc_w[i], force_w[i]);
         }
-        Ok((rot.inverse_transform_vector(&f_w), f_w))
+        Ok((input.orientation.inverse_transform_vector(&f_w), f_w))
     }
 
     /// Time update with the position reference (world, m) applied over the coming period.
