@@ -1,8 +1,142 @@
 //! The self-calibration procedure (SPEC §5, paper §III.A) and the calibration file it writes.
+//!
+//! [`calibrate`] takes a recorded calibration [`Log`] (never ground truth) and returns a
+//! [`Calibration`]; [`calibrate_cell`] drives a [`RobotCell`] with the
+//! [`program::Calibration`] motion program, records the run with [`LogBuilder`] and calibrates
+//! that log, through the same code. The steps (module [`estimate`]):
+//!
+//! 1. windows ([`segments`]): static holds in two or more poses, one step record per world axis,
+//!    optionally one contact record per axis;
+//! 2. mass `m` and force bias `b` by weighted least squares over every static hold,
+//!    `ū_w = m f_w + b` with `f_w = R_wᵀ(−g_W)` from the logged orientation (the paper's (24)
+//!    with two poses is the minimal case);
+//! 3. sensitivities (25) on the dynamic part of each step (static means before the step
+//!    subtracted), as an errors-in-variables fit with the noise variances of the static holds;
+//! 4. offsets (19), (23) by weighted least squares over every static hold given the
+//!    sensitivities;
+//! 5. fusion variances `P_ij` (28) in free motion;
+//! 6. per world axis: OE(3,3,1) from position reference to position (26) on the first step,
+//!    validated on the step back; the sensor lags; the servo stiffness from the contact hold;
+//!    noise levels; and the observer design ([`design_axis`]).
 
+pub mod estimate;
 pub mod file;
+pub mod live;
+pub mod report;
+pub mod segments;
 
+pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, CalibrationFileError,
     ObserverMatrices,
 };
+pub use live::{CalibrationRun, calibrate_cell, run_program_and_calibrate};
+pub use report::render_report;
+pub use segments::{ContactRecord, SegmentSource, Segmentation, StepRecord, Window};
+
+#[cfg(doc)]
+use crate::{cell::RobotCell, log::Log, log::LogBuilder, observer::design_axis, program};
+
+/// Why a calibration failed. Each names the cause and, where it applies, the phase.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// The log is malformed (lengths, time, quaternions).
+    #[error("calibration log: {0}")]
+    Log(#[from] crate::log::LogError),
+    /// A value is NaN or infinite.
+    #[error("phase {phase}: non-finite value {value} in column `{column}` at data row {row}")]
+    NonFinite {
+        phase: String,
+        column: String,
+        row: usize,
+        value: f64,
+    },
+    /// The log has a different number of accelerometers than expected.
+    #[error(
+        "accelerometer count: the log has {found} accelerometer(s), the calibration expects \
+         {expected}"
+    )]
+    AccelerometerCount { expected: usize, found: usize },
+    /// A phase the procedure needs is absent.
+    #[error("phase {phase} is missing from the log: the calibration needs it")]
+    MissingPhase { phase: String },
+    /// The robot did not move where the procedure needs motion.
+    #[error("phase {phase}: the robot never moved: {reason}")]
+    NoMotion { phase: String, reason: String },
+    /// An accelerometer channel does not respond.
+    #[error("phase {phase}: accelerometer {accelerometer} axis {axis} is dead: {reason}")]
+    DeadChannel {
+        phase: String,
+        accelerometer: usize,
+        axis: char,
+        reason: String,
+    },
+    /// An accelerometer channel sits at a rail.
+    #[error(
+        "phase {phase}: accelerometer {accelerometer} axis {axis} is saturated at {value} V \
+         ({samples} consecutive samples at its extreme)"
+    )]
+    Saturated {
+        phase: String,
+        accelerometer: usize,
+        axis: char,
+        value: f64,
+        samples: usize,
+    },
+    /// The data cannot determine a parameter.
+    #[error("phase {phase}: {reason}")]
+    Degenerate { phase: String, reason: String },
+    /// Windows could not be found without a phase column.
+    #[error("no phase column and the windows could not be detected: {0}")]
+    Segmentation(String),
+    /// The OE identification failed.
+    #[error("phase {phase}: OE identification of axis {axis}: {source}")]
+    Ident {
+        phase: String,
+        axis: char,
+        source: crate::ident::IdentError,
+    },
+    /// The observer cannot be designed from the calibrated parameters.
+    #[error("observer design of axis {axis}: {source}")]
+    Design {
+        axis: char,
+        source: crate::observer::DesignError,
+    },
+    /// No contact phase for an axis and no servo stiffness was given.
+    #[error(
+        "phase contact_{axis} is missing and no servo stiffness was given: the contact coupling \
+         cannot be identified from free motion (give --servo-stiffness N_PER_M)"
+    )]
+    StiffnessMissing { axis: char },
+    /// A setting is invalid.
+    #[error("calibration setting {name}: {reason}")]
+    Setting { name: &'static str, reason: String },
+    /// The live run failed.
+    #[error("calibration run: {0}")]
+    Run(String),
+}
+
+impl From<crate::cell::CellError> for CalibrationError {
+    fn from(e: crate::cell::CellError) -> Self {
+        CalibrationError::Run(e.to_string())
+    }
+}
+
+impl From<crate::program::ProgramError> for CalibrationError {
+    fn from(e: crate::program::ProgramError) -> Self {
+        CalibrationError::Run(e.to_string())
+    }
+}
+
+/// Pose name of an orientation for reports: `A` (tool x vertical), `B` (tool z vertical) or
+/// the rotation angle from pose B.
+pub fn pose_label(q: &nalgebra::UnitQuaternion<f64>) -> String {
+    let up = q.inverse_transform_vector(&nalgebra::Vector3::z());
+    if up.x.abs() > 0.99 {
+        "A (tool x vertical)".to_string()
+    } else if up.z.abs() > 0.99 {
+        "B (tool z vertical)".to_string()
+    } else {
+        format!("tool-frame up = ({:.2}, {:.2}, {:.2})", up.x, up.y, up.z)
+    }
+}

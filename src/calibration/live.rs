@@ -1,0 +1,61 @@
+//! Live calibration: drive a [`RobotCell`] with the calibration motion program, record the run
+//! into a [`Log`] and calibrate that log with [`calibrate`] — the same code path as a recorded
+//! log.
+
+use super::estimate::{CalibrationSettings, Provenance, calibrate};
+use super::file::Calibration;
+use super::CalibrationError;
+use crate::cell::{RobotCell, Sample};
+use crate::log::{Log, LogBuilder};
+use crate::program::{self, CalibrationOptions, MotionProgram};
+
+/// A live calibration: the calibration, how it was obtained, and the recorded log.
+#[derive(Clone, Debug)]
+pub struct CalibrationRun {
+    /// The result.
+    pub calibration: Calibration,
+    /// Windows and side results.
+    pub provenance: Provenance,
+    /// The recorded run (measured signals only).
+    pub log: Log,
+}
+
+/// Runs `program` on `cell`, recording every row, then calibrates the recording.
+pub fn run_program_and_calibrate<C: RobotCell, P: MotionProgram>(
+    cell: &mut C,
+    program: &mut P,
+    settings: &CalibrationSettings,
+) -> Result<CalibrationRun, CalibrationError> {
+    let names: Vec<&'static str> = program.phase_names().to_vec();
+    let mut probe = Sample::zeros(cell.accelerometer_count());
+    cell.read(&mut probe)?;
+    let mut builder = LogBuilder::new(cell.accelerometer_count(), probe.torque.is_some());
+    program::run(cell, program, |_, sample, command, phase| {
+        let name = names.get(phase).copied().ok_or_else(|| {
+            CalibrationError::Run(format!("program phase index {phase} out of range"))
+        })?;
+        builder.push(sample, command, name)?;
+        Ok::<(), CalibrationError>(())
+    })?;
+    let log = builder.finish();
+    let (calibration, provenance) = calibrate(&log, settings)?;
+    Ok(CalibrationRun {
+        calibration,
+        provenance,
+        log,
+    })
+}
+
+/// Builds the [`program::Calibration`] program from the cell's current reading and runs
+/// [`run_program_and_calibrate`]. With contact phases the cell must have its screens where the
+/// program expects them ([`MotionProgram::screens`]).
+pub fn calibrate_cell<C: RobotCell>(
+    cell: &mut C,
+    options: &CalibrationOptions,
+    settings: &CalibrationSettings,
+) -> Result<CalibrationRun, CalibrationError> {
+    let mut start = Sample::zeros(cell.accelerometer_count());
+    cell.read(&mut start)?;
+    let mut program = program::Calibration::new(&start, cell.sample_period(), options)?;
+    run_program_and_calibrate(cell, &mut program, settings)
+}

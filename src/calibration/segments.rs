@@ -1,0 +1,469 @@
+//! Where the calibration's windows are in a log: static holds, identification steps, contact
+//! holds. Two ways: by the `phase` column the calibration program writes, or, without it, by
+//! detection from the reference and the sensor signals.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::CalibrationError;
+use crate::log::Log;
+
+/// A run of rows `[start, end)` of one log.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Window {
+    /// Phase the rows belong to (the `phase` column, or a detected name such as `static_3`).
+    pub phase: String,
+    /// First row (inclusive).
+    pub start: usize,
+    /// One past the last row.
+    pub end: usize,
+}
+
+impl Window {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.end - self.start
+    }
+
+    /// Whether the window holds no row.
+    pub fn is_empty(&self) -> bool {
+        self.end <= self.start
+    }
+}
+
+/// One identification step record along a world axis: a static hold, a reference step, a hold,
+/// the step back and a hold.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StepRecord {
+    /// World axis 0, 1, 2.
+    pub axis: usize,
+    /// The whole record, from the static hold before the first step to the end of the last hold.
+    pub record: Window,
+    /// The static hold before the first step.
+    pub pre: Window,
+    /// Rows at which the reference jumps: the step (fit) and the step back (validation).
+    pub jumps: [usize; 2],
+}
+
+/// One contact record along a world axis: rest before the phase, hold at rest in contact.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ContactRecord {
+    /// World axis 0, 1, 2.
+    pub axis: usize,
+    /// Rest in free space just before the approach.
+    pub baseline: Window,
+    /// Rest in contact, pressed against the screen.
+    pub hold: Window,
+}
+
+/// How the windows were found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegmentSource {
+    /// From the log's `phase` column.
+    PhaseColumn,
+    /// Detected from the signals (the log has no `phase` column).
+    Detected,
+}
+
+/// The calibration's windows in a log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Segmentation {
+    /// How they were found.
+    pub source: SegmentSource,
+    /// Static holds (any number of poses).
+    pub statics: Vec<Window>,
+    /// One step record per world axis x, y, z.
+    pub steps: [StepRecord; 3],
+    /// Contact records, at most one per world axis.
+    pub contacts: Vec<ContactRecord>,
+}
+
+const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
+/// Largest reference change per sample still counted as "constant", m.
+const CONSTANT_REF_M: f64 = 1e-9;
+/// Largest orientation change per sample still counted as "constant", rad.
+const CONSTANT_ORIENTATION_RAD: f64 = 1e-9;
+
+fn ref_step(log: &Log, k: usize) -> Vector3<f64> {
+    log.position_ref[k] - log.position_ref[k - 1]
+}
+
+/// Rows `k` in `[start, end)` where the reference jumps along `axis` by more than half the
+/// largest change in the window (and by more than 1 µm).
+fn jumps_in(log: &Log, start: usize, end: usize, axis: usize) -> Vec<usize> {
+    let lo = start.max(1);
+    let largest = (lo..end)
+        .map(|k| ref_step(log, k)[axis].abs())
+        .fold(0.0, f64::max);
+    if largest <= 1e-6 {
+        return Vec::new();
+    }
+    (lo..end)
+        .filter(|&k| ref_step(log, k)[axis].abs() > 0.5 * largest)
+        .collect()
+}
+
+/// Maximal runs of constant reference (position and orientation) within `[start, end)`.
+fn constant_runs(log: &Log, start: usize, end: usize) -> Vec<(usize, usize)> {
+    let mut runs = Vec::new();
+    let mut run_start = start;
+    for k in (start + 1)..end {
+        let moved = ref_step(log, k).norm() > CONSTANT_REF_M
+            || log.orientation[k].angle_to(&log.orientation[k - 1]) > CONSTANT_ORIENTATION_RAD;
+        if moved {
+            runs.push((run_start, k));
+            run_start = k;
+        }
+    }
+    if end > run_start {
+        runs.push((run_start, end));
+    }
+    runs
+}
+
+/// Checks a step record: two jumps, a static hold before, and the robot followed.
+fn step_record(
+    log: &Log,
+    phase: &str,
+    axis: usize,
+    start: usize,
+    end: usize,
+    h: f64,
+) -> Result<StepRecord, CalibrationError> {
+    let jumps = jumps_in(log, start, end, axis);
+    let no_motion = |reason: String| CalibrationError::NoMotion {
+        phase: phase.to_string(),
+        reason,
+    };
+    if jumps.is_empty() {
+        return Err(no_motion(format!(
+            "the position reference never steps along {}",
+            AXIS_NAMES[axis]
+        )));
+    }
+    if jumps.len() != 2 {
+        return Err(CalibrationError::Degenerate {
+            phase: phase.to_string(),
+            reason: format!(
+                "expected two reference steps along {} (fit and validation), found {}",
+                AXIS_NAMES[axis],
+                jumps.len()
+            ),
+        });
+    }
+    let (j0, j1) = (jumps[0], jumps[1]);
+    let min_hold = (0.1 / h).ceil() as usize;
+    if j0 - start < min_hold || j1 - j0 < 2 * min_hold || end - j1 < 2 * min_hold {
+        return Err(CalibrationError::Degenerate {
+            phase: phase.to_string(),
+            reason: "holds before, between or after the steps are shorter than 0.1–0.2 s"
+                .to_string(),
+        });
+    }
+    // The robot must follow the step: measured travel at the end of the first hold.
+    let jump = log.position_ref[j0][axis] - log.position_ref[j0 - 1][axis];
+    let travel = log.position[j1 - 1][axis] - log.position[j0 - 1][axis];
+    if !(travel / jump > 0.5) {
+        return Err(no_motion(format!(
+            "the reference stepped by {:.4} m along {} but the measured position moved {:.4} m",
+            jump, AXIS_NAMES[axis], travel
+        )));
+    }
+    Ok(StepRecord {
+        axis,
+        record: Window {
+            phase: phase.to_string(),
+            start,
+            end,
+        },
+        pre: Window {
+            phase: phase.to_string(),
+            start,
+            end: j0,
+        },
+        jumps: [j0, j1],
+    })
+}
+
+/// The rest before a contact and the rest in contact, from the constant-reference runs of a
+/// contact phase: the first run is the baseline, the longest later one the hold. The settling
+/// part of each is dropped (first half of the baseline, first third of the hold).
+fn contact_record(
+    log: &Log,
+    phase: &str,
+    axis: usize,
+    start: usize,
+    end: usize,
+    h: f64,
+) -> Result<ContactRecord, CalibrationError> {
+    let runs = constant_runs(log, start, end);
+    let degenerate = |reason: &str| CalibrationError::Degenerate {
+        phase: phase.to_string(),
+        reason: reason.to_string(),
+    };
+    let Some(&(b0, b1)) = runs.first() else {
+        return Err(degenerate("empty contact phase"));
+    };
+    let Some(&(c0, c1)) = runs.iter().skip(1).max_by_key(|(a, b)| b - a) else {
+        return Err(degenerate("no hold in contact after the approach"));
+    };
+    let min = (0.05 / h).ceil() as usize;
+    if b1 - b0 < 2 * min || c1 - c0 < 3 * min {
+        return Err(degenerate(
+            "the rest before the approach or the hold in contact is too short",
+        ));
+    }
+    Ok(ContactRecord {
+        axis,
+        baseline: Window {
+            phase: phase.to_string(),
+            start: b0 + (b1 - b0) / 2,
+            end: b1,
+        },
+        hold: Window {
+            phase: phase.to_string(),
+            start: c0 + (c1 - c0) / 3,
+            end: c1,
+        },
+    })
+}
+
+/// Median sample period of the log, s.
+pub(crate) fn sample_period(log: &Log) -> f64 {
+    let mut steps: Vec<f64> = log.t.windows(2).map(|w| w[1] - w[0]).collect();
+    if steps.is_empty() {
+        return f64::NAN;
+    }
+    steps.sort_by(f64::total_cmp);
+    steps[steps.len() / 2]
+}
+
+/// Windows from the `phase` column: every `pose_*` phase is a static hold (`pose_a` and `pose_b`
+/// are required), `step_x/y/z` are the step records (their holds before the step are static
+/// holds too), `contact_x/y/z` the optional contact records.
+pub fn from_phases(log: &Log) -> Result<Segmentation, CalibrationError> {
+    let h = sample_period(log);
+    let segments = log.segments();
+    let find = |name: &str| segments.iter().find(|s| s.name == name);
+    let mut statics = Vec::new();
+    for required in ["pose_a", "pose_b"] {
+        if find(required).is_none() {
+            return Err(CalibrationError::MissingPhase {
+                phase: required.to_string(),
+            });
+        }
+    }
+    for s in segments.iter().filter(|s| s.name.starts_with("pose_")) {
+        statics.push(Window {
+            phase: s.name.clone(),
+            start: s.start,
+            end: s.end,
+        });
+    }
+    let mut steps = Vec::with_capacity(3);
+    for (axis, name) in ["step_x", "step_y", "step_z"].iter().enumerate() {
+        let s = find(name).ok_or_else(|| CalibrationError::MissingPhase {
+            phase: name.to_string(),
+        })?;
+        let rec = step_record(log, name, axis, s.start, s.end, h)?;
+        statics.push(rec.pre.clone());
+        steps.push(rec);
+    }
+    let mut contacts = Vec::new();
+    for (axis, name) in ["contact_x", "contact_y", "contact_z"].iter().enumerate() {
+        if let Some(s) = find(name) {
+            contacts.push(contact_record(log, name, axis, s.start, s.end, h)?);
+        }
+    }
+    let steps: [StepRecord; 3] = steps
+        .try_into()
+        .map_err(|_| CalibrationError::MissingPhase {
+            phase: "step_x".to_string(),
+        })?;
+    Ok(Segmentation {
+        source: SegmentSource::PhaseColumn,
+        statics,
+        steps,
+        contacts,
+    })
+}
+
+/// Sample variance of one scalar signal over rows `[a, b)`.
+fn variance(a: usize, b: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let n = (b - a) as f64;
+    let mean = (a..b).map(&f).sum::<f64>() / n;
+    (a..b).map(|k| (f(k) - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)
+}
+
+/// Activity of the sensors over rows `[a, b)`: the largest variance among the force axes (N²)
+/// and the accelerometer axes (V², scaled to be comparable across runs by the same measure).
+fn activity(log: &Log, a: usize, b: usize) -> (f64, f64) {
+    let force = (0..3)
+        .map(|i| variance(a, b, |k| log.force[k][i]))
+        .fold(0.0, f64::max);
+    let accel = log
+        .accelerometers
+        .iter()
+        .flat_map(|acc| (0..3).map(move |i| variance(a, b, |k| acc[k][i])))
+        .fold(0.0, f64::max);
+    (force, accel)
+}
+
+/// Windows detected without a `phase` column.
+///
+/// - Static holds: runs of constant reference of at least 0.5 s, the first 0.3 s dropped for
+///   settling, whose force and accelerometer variances are at noise level (at most 4× the
+///   quietest such run's).
+/// - Steps: a reference jump along one axis (more than half the largest jump in the log, and
+///   more than 1 mm) followed by a jump back; the hold before the first is the record's start.
+/// - Contacts: after a slow move, a constant-reference run whose force differs from the rest
+///   before the move by more than 5 N.
+///
+/// The poses are told apart by orientation (see [`super::pose_label`]).
+pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
+    let h = sample_period(log);
+    let n = log.len();
+    let runs = constant_runs(log, 0, n);
+    let settle = (0.3 / h).round() as usize;
+    let min_len = (0.5 / h).round() as usize;
+    let long: Vec<(usize, usize)> = runs
+        .iter()
+        .copied()
+        .filter(|(a, b)| b - a >= min_len)
+        .collect();
+    let acts: Vec<(f64, f64)> = long
+        .iter()
+        .map(|&(a, b)| activity(log, a + settle, b))
+        .collect();
+    let quiet_f = acts.iter().map(|a| a.0).fold(f64::INFINITY, f64::min);
+    let quiet_a = acts.iter().map(|a| a.1).fold(f64::INFINITY, f64::min);
+    let is_static = |i: usize| {
+        let (f, a) = acts[i];
+        f <= 4.0 * quiet_f.max(1e-12) && a <= 4.0 * quiet_a.max(1e-12)
+    };
+
+    // Jumps of the reference: largest single-sample changes.
+    let largest = (1..n).map(|k| ref_step(log, k).norm()).fold(0.0, f64::max);
+    let jumps: Vec<usize> = if largest > 1e-3 {
+        (1..n)
+            .filter(|&k| ref_step(log, k).norm() > 0.5 * largest)
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut steps: [Option<StepRecord>; 3] = [None, None, None];
+    let mut i = 0;
+    while i + 1 < jumps.len() {
+        let (j0, j1) = (jumps[i], jumps[i + 1]);
+        let d = ref_step(log, j0);
+        let axis = d.iamax();
+        let back = ref_step(log, j1);
+        if back.iamax() == axis && back[axis] * d[axis] < 0.0 {
+            // The record: from the start of the constant run before j0 to the end of the run
+            // after j1.
+            let pre = runs.iter().find(|(a, b)| *a < j0 && *b == j0);
+            let post = runs.iter().find(|(a, _)| *a == j1);
+            if let (Some(&(a, _)), Some(&(_, b))) = (pre, post)
+                && steps[axis].is_none()
+            {
+                let name = format!("step_{}", AXIS_NAMES[axis]);
+                steps[axis] = Some(step_record(log, &name, axis, a, b, h)?);
+            }
+            i += 2;
+        } else {
+            i += 1;
+        }
+    }
+    let mut found = Vec::with_capacity(3);
+    for (axis, s) in steps.into_iter().enumerate() {
+        match s {
+            Some(s) => found.push(s),
+            None => {
+                return Err(CalibrationError::NoMotion {
+                    phase: format!("step_{} (detected)", AXIS_NAMES[axis]),
+                    reason: format!(
+                        "no reference step along {} and back was found",
+                        AXIS_NAMES[axis]
+                    ),
+                });
+            }
+        }
+    }
+    let steps: [StepRecord; 3] = found
+        .try_into()
+        .map_err(|_| CalibrationError::Segmentation("three step records".to_string()))?;
+    let in_step = |a: usize, b: usize| {
+        steps
+            .iter()
+            .any(|s| a >= s.record.start && b <= s.record.end && a >= s.jumps[0])
+    };
+
+    // Contacts: a constant run of at least 0.5 s after a slow move (no jump), in the same
+    // orientation, whose force moved by more than 5 N from the rest (at least 0.15 s) before it.
+    let mean = |a: usize, b: usize| {
+        (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64
+    };
+    let min_rest = (0.15 / h).round() as usize;
+    let mut contacts: Vec<ContactRecord> = Vec::new();
+    let mut contact_runs: Vec<usize> = Vec::new();
+    for (ci, &(c0, c1)) in runs.iter().enumerate() {
+        if c1 - c0 < min_len || in_step(c0, c1) {
+            continue;
+        }
+        let Some(&(a0, a1)) = runs[..ci].iter().rev().find(|(a, b)| b - a >= min_rest) else {
+            continue;
+        };
+        let slow = jumps.iter().all(|&j| j < a1 || j >= c0);
+        let same_pose = log.orientation[a1 - 1].angle_to(&log.orientation[c0]) < 1e-3;
+        let moved = log.position_ref[c0] - log.position_ref[a1 - 1];
+        let change = mean(c0 + (c1 - c0) / 3, c1) - mean(a0 + (a1 - a0) / 2, a1);
+        if slow && same_pose && moved.norm() > 1e-4 && change.norm() > 5.0 {
+            contact_runs.push(c0);
+            let axis = moved.iamax();
+            if contacts.iter().all(|c| c.axis != axis) {
+                let phase = format!("contact_{} (detected)", AXIS_NAMES[axis]);
+                contacts.push(ContactRecord {
+                    axis,
+                    baseline: Window {
+                        phase: phase.clone(),
+                        start: a0 + (a1 - a0) / 2,
+                        end: a1,
+                    },
+                    hold: Window {
+                        phase,
+                        start: c0 + (c1 - c0) / 3,
+                        end: c1,
+                    },
+                });
+            }
+        }
+    }
+
+    let mut statics = Vec::new();
+    for (idx, &(a, b)) in long.iter().enumerate() {
+        if is_static(idx) && !in_step(a, b) && !contact_runs.contains(&a) {
+            statics.push(Window {
+                phase: format!("static_{}", statics.len() + 1),
+                start: a + settle,
+                end: b,
+            });
+        }
+    }
+    contacts.sort_by_key(|c| c.axis);
+    Ok(Segmentation {
+        source: SegmentSource::Detected,
+        statics,
+        steps,
+        contacts,
+    })
+}
+
+/// Mean orientation of a window (normalised quaternion mean, sign-aligned to the first).
+pub(crate) fn mean_orientation(log: &Log, w: &Window) -> UnitQuaternion<f64> {
+    let q0 = log.orientation[w.start].into_inner();
+    let mut sum = nalgebra::Quaternion::new(0.0, 0.0, 0.0, 0.0);
+    for k in w.start..w.end {
+        let q = log.orientation[k].into_inner();
+        sum += if q.dot(&q0) < 0.0 { -q } else { q };
+    }
+    UnitQuaternion::from_quaternion(sum)
+}
