@@ -88,14 +88,17 @@ pub struct ObserverMatrices {
     pub newton_correction: f64,
     /// Innovation covariance of the steady gains, p×p.
     pub innovation_covariance: Vec<Vec<f64>>,
+    /// Innovation covariance of the transient gains, p×p.
+    pub transient_innovation_covariance: Vec<Vec<f64>>,
     /// Process noise covariance during a contact transient, n×n.
     pub transient_q: Vec<Vec<f64>>,
     /// Kalman gain during a contact transient, n×p, Riccati solution of `(a, c, transient_q, r)`.
     pub transient_gain: Vec<Vec<f64>>,
     /// Newton constraint of the transient gains.
     pub transient_newton_correction: f64,
-    /// Force innovation that starts a transient, N.
-    pub transient_threshold_n: f64,
+    /// A transient starts when the force innovation exceeds this many of its expected standard
+    /// deviations (of the gains running).
+    pub transient_threshold_sigma: f64,
     /// Samples a transient lasts.
     pub transient_hold_samples: u32,
     /// Servo stiffness the design used, N/m.
@@ -240,7 +243,8 @@ impl ObserverMatrices {
             transient_q: rows(&d.transient.q),
             transient_gain: rows(&d.transient.gain),
             transient_newton_correction: d.transient.newton_correction,
-            transient_threshold_n: d.transient_threshold_n,
+            transient_innovation_covariance: rows(&d.transient.innovation_covariance),
+            transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
             servo_stiffness_n_per_m: d.servo_stiffness,
             rest_state_per_input: d.rest_state_per_input.iter().copied().collect(),
@@ -284,13 +288,13 @@ impl ObserverMatrices {
                 q: matrix::<STATES, STATES>("transient_q", &self.transient_q)?,
                 gain: matrix::<STATES, MEASUREMENTS>("transient_gain", &self.transient_gain)?,
                 innovation_covariance: matrix::<MEASUREMENTS, MEASUREMENTS>(
-                    "innovation_covariance",
-                    &self.innovation_covariance,
+                    "transient_innovation_covariance",
+                    &self.transient_innovation_covariance,
                 )?,
                 newton_correction: self.transient_newton_correction,
                 riccati_residual: 0.0,
             },
-            transient_threshold_n: self.transient_threshold_n,
+            transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
             rest_state_per_input: vector::<5>("rest_state_per_input", &self.rest_state_per_input)?,
         })

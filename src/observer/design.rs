@@ -167,6 +167,13 @@ pub struct GainSet {
     pub riccati_residual: f64,
 }
 
+impl GainSet {
+    /// Standard deviation of the force innovation these gains expect, N.
+    pub fn force_innovation_std(&self) -> f64 {
+        self.innovation_covariance[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt()
+    }
+}
+
 /// The complete discrete design of one axis.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AxisObserverDesign {
@@ -188,8 +195,9 @@ pub struct AxisObserverDesign {
     pub steady: GainSet,
     /// Gains during a contact transient.
     pub transient: GainSet,
-    /// Force-innovation magnitude that starts a transient, N.
-    pub transient_threshold_n: f64,
+    /// A transient starts (or is extended) when the force innovation exceeds this many standard
+    /// deviations of the innovation expected by the gains that are running.
+    pub transient_threshold_sigma: f64,
     /// Samples a transient lasts after the last trigger.
     pub transient_hold_samples: u32,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
@@ -512,7 +520,6 @@ pub fn design_axis(
             return Err(DesignError::Unstable { pole: p });
         }
     }
-    let threshold = tuning.transient_threshold_sigma * steady.innovation_covariance[(2, 2)].sqrt();
     Ok(AxisObserverDesign {
         sample_period: h,
         tool_mass: model.tool_mass,
@@ -523,7 +530,7 @@ pub fn design_axis(
         r,
         steady,
         transient,
-        transient_threshold_n: threshold,
+        transient_threshold_sigma: tuning.transient_threshold_sigma,
         transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
         rest_state_per_input: rest,
     })

@@ -200,7 +200,16 @@ impl AxisObserver {
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
         let innovation = z - d.c * self.predicted;
-        if innovation[FORCE_MEASUREMENT].abs() > d.transient_threshold_n {
+        // The test compares the innovation with what the gains that made this prediction expect:
+        // the transient gains expect larger innovations, so a transient ends once the force is
+        // quiet again instead of re-triggering itself.
+        let running = if self.transient_left > 0 {
+            &d.transient
+        } else {
+            &d.steady
+        };
+        let threshold = d.transient_threshold_sigma * running.force_innovation_std();
+        if innovation[FORCE_MEASUREMENT].abs() > threshold {
             self.transient_left = d.transient_hold_samples.max(1);
         }
         let gains: &GainSet = if self.transient_left > 0 {

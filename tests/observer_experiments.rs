@@ -1,0 +1,185 @@
+//! The observer against the baselines on the paper's experiments (issue: observer, SPEC §9), on
+//! the default scenario and on random scenarios, each calibrated by the procedure from its own
+//! simulated calibration log (never given the truth). Only the scoring reads the truth.
+
+use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
+use forcefuse::experiment::{EstimatorScore, ExperimentOptions, run_simulated, score};
+use forcefuse::metrics::Phase;
+use forcefuse::program::{Approach, Axis, CalibrationOptions};
+use forcefuse::scenario::Scenario;
+use forcefuse::sim::simulate;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const APPROACHES: [Approach; 4] = [
+    Approach::Axis(Axis::X),
+    Approach::Axis(Axis::Y),
+    Approach::Axis(Axis::Z),
+    Approach::OBLIQUE_30,
+];
+
+fn calibrated(scenario: &Scenario) -> Calibration {
+    let tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
+    let options = CalibrationOptions {
+        tool_tip: tip,
+        ..CalibrationOptions::default()
+    };
+    let run = simulate(scenario, |start, h| {
+        forcefuse::program::Calibration::new(start, h, &options)
+    })
+    .expect("calibration program runs");
+    calibrate(&run.log, &CalibrationSettings::default())
+        .expect("calibration succeeds")
+        .0
+}
+
+fn by_name<'a>(scores: &'a [EstimatorScore], name: &str) -> &'a EstimatorScore {
+    scores
+        .iter()
+        .find(|s| s.name == name)
+        .expect("estimator scored")
+}
+
+/// Checks every bar of the issue on one experiment; returns the violations.
+fn violations(scores: &[EstimatorScore], h: f64) -> Vec<String> {
+    let obs = by_name(scores, "observer");
+    let fused = by_name(scores, "naive_fused");
+    let raw = by_name(scores, "raw");
+    let low = by_name(scores, "lowpass");
+    let rms = |s: &EstimatorScore, p| s.metrics.rms_n(p).expect("phase has samples");
+    let hf = |s: &EstimatorScore| s.metrics.hf_noise_axis_n().expect("contact long enough");
+    let mut v = Vec::new();
+    let mut check = |ok: bool, what: String| {
+        if !ok {
+            v.push(what);
+        }
+    };
+    let (of, ff, rf) = (
+        rms(obs, Phase::Free),
+        rms(fused, Phase::Free),
+        rms(raw, Phase::Free),
+    );
+    check(
+        of <= 0.8 * ff,
+        format!("free {of:.3} > 0.8 × naive-fused {ff:.3}"),
+    );
+    check(of <= 0.2 * rf, format!("free {of:.3} > 0.2 × raw {rf:.3}"));
+    let (oc, fc) = (rms(obs, Phase::Contact), rms(fused, Phase::Contact));
+    check(oc <= fc, format!("contact {oc:.3} > naive-fused {fc:.3}"));
+    let (oh, fh) = (hf(obs), hf(fused));
+    let db = 20.0 * (fh / oh).log10();
+    check(
+        db >= 6.0,
+        format!("HF noise only {db:.1} dB below naive-fused ({oh:.3} vs {fh:.3})"),
+    );
+    let (ot, lt) = (rms(obs, Phase::Transition), rms(low, Phase::Transition));
+    check(
+        ot <= lt / 3.0,
+        format!("transition {ot:.3} > low-pass {lt:.3} / 3"),
+    );
+    let delay = obs
+        .metrics
+        .onset_delay_s
+        .expect("observer sees the contact")
+        / h;
+    check(
+        (0.0..=2.0).contains(&delay),
+        format!("onset delay {delay:.2} samples"),
+    );
+    let (cb, sb) = (obs.bias.cruise_mean_n, obs.bias.steady_contact_mean_n);
+    check(cb.abs() <= 0.2, format!("cruise bias {cb:.3} N"));
+    check(sb.abs() <= 0.2, format!("steady-contact bias {sb:.3} N"));
+    v
+}
+
+fn run_all(scenario: &Scenario) -> Vec<String> {
+    let cal = calibrated(scenario);
+    let mut out = Vec::new();
+    for approach in APPROACHES {
+        let mut options = ExperimentOptions::paper(approach);
+        options.trajectory.tool_tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
+        let run = run_simulated(scenario, &cal, &options).expect("experiment runs");
+        let scores = score(&run.log, &run.truth, &cal, approach).expect("scored");
+        for v in violations(&scores, scenario.sample_period_s) {
+            out.push(format!("{}: {v}", approach.name()));
+        }
+    }
+    out
+}
+
+#[test]
+fn default_scenario_meets_every_bar_on_every_axis() {
+    let v = run_all(&Scenario::paper_default());
+    assert!(v.is_empty(), "{v:#?}");
+}
+
+/// A random scenario in the issue's ranges.
+fn random_scenario(rng: &mut ChaCha8Rng) -> Scenario {
+    let mut s = Scenario::paper_default();
+    s.seed = rng.random();
+    s.sample_period_s = [0.001, 0.002, 0.004][rng.random_range(0..3)];
+    s.tool.mass_kg = rng.random_range(2.0..30.0);
+    s.force_sensor.bias_n = [0.0; 3].map(|_| rng.random_range(-20.0..20.0));
+    let template = s.accelerometer[0].clone();
+    let n_acc = rng.random_range(1..=4);
+    s.accelerometer = (0..n_acc)
+        .map(|_| {
+            let mut a = template.clone();
+            a.sensitivity_v_per_mps2 = a
+                .sensitivity_v_per_mps2
+                .map(|k| k * rng.random_range(0.8..1.2));
+            a.offset_v = a.offset_v.map(|v| v + rng.random_range(-0.1..0.1));
+            a.noise_std_v *= rng.random_range(0.7..2.0);
+            a
+        })
+        .collect();
+    let m_eff = rng.random_range(40.0..90.0);
+    let f_n = rng.random_range(5.0..12.0);
+    s.robot.effective_mass_kg = [m_eff; 3].map(|m: f64| m.max(s.tool.mass_kg + 10.0));
+    s.robot.natural_freq_hz = [f_n; 3];
+    s.screen.stiffness_n_per_m = rng.random_range(2000.0..10000.0);
+    s.validate().expect("random scenario is valid");
+    s
+}
+
+#[test]
+fn random_scenarios_meet_every_bar_on_every_axis() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let scenarios: Vec<Scenario> = (0..20).map(|_| random_scenario(&mut rng)).collect();
+    let failures: Vec<String> = std::thread::scope(|scope| {
+        let chunks: Vec<_> = scenarios
+            .chunks(10)
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .flat_map(|s| {
+                            run_all(s).into_iter().map(move |v| {
+                                format!(
+                                    "m {:.1} kg, {} acc, M {:.0} kg, fn {:.1} Hz, ke {:.0}, h {} ms, seed {}: {v}",
+                                    s.tool.mass_kg,
+                                    s.accelerometer.len(),
+                                    s.robot.effective_mass_kg[0],
+                                    s.robot.natural_freq_hz[0],
+                                    s.screen.stiffness_n_per_m,
+                                    s.sample_period_s * 1e3,
+                                    s.seed
+                                )
+                            })
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        chunks
+            .into_iter()
+            .flat_map(|c| c.join().expect("worker"))
+            .collect()
+    });
+    assert!(
+        failures.is_empty(),
+        "{} violations:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
