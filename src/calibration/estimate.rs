@@ -354,7 +354,7 @@ fn deming_slope(phi: &[f64], y: &[f64], var_phi: f64, var_y: f64) -> (f64, f64, 
 }
 
 /// Golden-section minimum of `f` on `[lo, hi]` to `tol`.
-fn golden_section(mut lo: f64, mut hi: f64, tol: f64, mut f: impl FnMut(f64) -> f64) -> f64 {
+fn golden_section(mut lo: f64, mut hi: f64, tol: f64, f: &mut impl FnMut(f64) -> f64) -> f64 {
     let r = (5f64.sqrt() - 1.0) / 2.0;
     let mut x1 = hi - r * (hi - lo);
     let mut x2 = lo + r * (hi - lo);
@@ -377,39 +377,57 @@ fn golden_section(mut lo: f64, mut hi: f64, tol: f64, mut f: impl FnMut(f64) -> 
     0.5 * (lo + hi)
 }
 
-/// Sensor lag (s) whose lagged model acceleration, driven by `reference`, best matches
-/// `measured` in least squares.
-fn fit_lag(
+/// One record for the lag fit: the model identified on it, its reference (offset removed) and
+/// the measured acceleration (dynamic part, m/s²).
+#[derive(Clone)]
+struct LagRecord {
     oe_b: [f64; 3],
     oe_f: [f64; 3],
+    reference: Vec<f64>,
+    force_acc: Vec<f64>,
+    accel_acc: Vec<f64>,
+}
+
+/// Sensor lag (s) whose lagged model accelerations, driven by each record's reference, best
+/// match the measured ones (`measured(record)`) in least squares, summed over the records.
+fn fit_lag(
+    records: &[LagRecord],
     h: f64,
-    reference: &[f64],
-    measured: &[f64],
-    axis: usize,
+    measured: impl Fn(&LagRecord) -> &[f64],
 ) -> Result<f64, CalibrationError> {
-    let design_err = |source| CalibrationError::Design {
-        axis: AXIS_CHARS[axis],
-        source,
-    };
-    // Check the model once, so that the search's objective cannot fail.
-    lagged_acceleration_model(oe_b, oe_f, h, 0.0).map_err(design_err)?;
-    let mut out = vec![0.0; reference.len()];
-    let cost = |lag: f64, out: &mut Vec<f64>| -> f64 {
-        let Ok(model) = lagged_acceleration_model(oe_b, oe_f, h, lag) else {
-            return f64::INFINITY;
-        };
-        let Ok(mut sim) = SisoSimulator::new(&model) else {
-            return f64::INFINITY;
-        };
-        if sim.run(reference, out).is_err() {
-            return f64::INFINITY;
+    // Check each model once, so that the search's objective cannot fail.
+    for (i, r) in records.iter().enumerate() {
+        lagged_acceleration_model(r.oe_b, r.oe_f, h, 0.0).map_err(|source| {
+            CalibrationError::Design {
+                axis: AXIS_CHARS[i],
+                source,
+            }
+        })?;
+    }
+    let len = records.iter().map(|r| r.reference.len()).max().unwrap_or(0);
+    let mut out = vec![0.0; len];
+    let mut cost = |lag: f64| -> f64 {
+        let mut total = 0.0;
+        for r in records {
+            let out = &mut out[..r.reference.len()];
+            let Ok(model) = lagged_acceleration_model(r.oe_b, r.oe_f, h, lag) else {
+                return f64::INFINITY;
+            };
+            let Ok(mut sim) = SisoSimulator::new(&model) else {
+                return f64::INFINITY;
+            };
+            if sim.run(&r.reference, out).is_err() {
+                return f64::INFINITY;
+            }
+            total += out
+                .iter()
+                .zip(measured(r))
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>();
         }
-        out.iter()
-            .zip(measured)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum()
+        total
     };
-    Ok(golden_section(0.0, MAX_LAG_S, 1e-7, |lag| cost(lag, &mut out)))
+    Ok(golden_section(0.0, MAX_LAG_S, 1e-7, &mut cost))
 }
 
 /// Fusion variances `P_j` of one tool axis from the pairwise difference variances in free
@@ -466,8 +484,7 @@ struct AxisFit {
     fit_validation: f64,
     residual_rms: f64,
     dc_gain: (f64, f64),
-    force_lag: f64,
-    accel_lag: f64,
+    lag_record: LagRecord,
 }
 
 /// DC gain `B(1)/F(1)` and its standard error from the parameter covariance.
@@ -523,9 +540,6 @@ fn identify_axis(
     let residual_rms =
         (yv.iter().zip(&yv_hat).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / yv.len() as f64)
             .sqrt();
-    let theta = oe.parameters();
-    let oe_b = [theta[0], theta[1], theta[2]];
-    let oe_f = [theta[3], theta[4], theta[5]];
 
     // Lags: the whole record, the model driven by the reference from the record's start.
     let pre = &step.pre;
@@ -547,15 +561,28 @@ fn identify_axis(
     let accel_acc: Vec<f64> = (s0..end)
         .map(|k| (log.orientation[k] * (fused(k, &mut buf) - a_pre))[i])
         .collect();
-    let force_lag = fit_lag(oe_b, oe_f, h, &reference, &force_acc, i)?;
-    let accel_lag = fit_lag(oe_b, oe_f, h, &reference, &accel_acc, i)?;
+    // The lags are sensor properties: they are fitted with the model identified on the whole
+    // record (both steps), whose acceleration is more accurate than the one-step model's.
+    let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
+    let full = ident::oe(&reference, &position, OeOrders::new(3, 3, 1), &OeOptions::default())
+        .map_err(ident_err)?;
+    let theta_full = full.parameters();
+    let (full_b, full_f) = (
+        [theta_full[0], theta_full[1], theta_full[2]],
+        [theta_full[3], theta_full[4], theta_full[5]],
+    );
     Ok(AxisFit {
         dc_gain: dc_gain(&oe),
         oe,
         fit_validation,
         residual_rms,
-        force_lag,
-        accel_lag,
+        lag_record: LagRecord {
+            oe_b: full_b,
+            oe_f: full_f,
+            reference,
+            force_acc,
+            accel_acc,
+        },
     })
 }
 
@@ -815,9 +842,16 @@ pub fn calibrate(
     let mut stiffness_source = [StiffnessSource::Contact; 3];
     let mut dc_gains = [(1.0, 0.0); 3];
     let mut warnings = Vec::new();
-    for i in 0..3 {
-        let step = &seg.steps[i];
-        let fit = identify_axis(log, step, h, mass, &fusion)?;
+    let fits: Vec<AxisFit> = seg
+        .steps
+        .iter()
+        .map(|step| identify_axis(log, step, h, mass, &fusion))
+        .collect::<Result<_, _>>()?;
+    // One lag per sensor chain, from the three step records together.
+    let lag_records: Vec<LagRecord> = fits.iter().map(|f| f.lag_record.clone()).collect();
+    let force_lag = fit_lag(&lag_records, h, |r| &r.force_acc)?;
+    let accel_lag = fit_lag(&lag_records, h, |r| &r.accel_acc)?;
+    for (i, fit) in fits.iter().enumerate() {
         dc_gains[i] = fit.dc_gain;
         let contact = seg.contacts.iter().find(|c| c.axis == i);
         let (k_servo, k_std) = match (contact, settings.servo_stiffness_n_per_m) {
@@ -858,8 +892,8 @@ pub fn calibrate(
             oe_f,
             servo_stiffness: k_design,
             tool_mass: mass,
-            force_sensor_lag: fit.force_lag,
-            accelerometer_lag: fit.accel_lag,
+            force_sensor_lag: force_lag,
+            accelerometer_lag: accel_lag,
         };
         let design = design_axis(&model, &noise, &settings.tuning).map_err(|source| {
             CalibrationError::Design {
@@ -888,8 +922,8 @@ pub fn calibrate(
             oe_fit_estimation_percent: fit.oe.fit_percent,
             servo_stiffness_n_per_m: k_servo,
             servo_stiffness_std_n_per_m: k_std,
-            force_sensor_lag_s: fit.force_lag,
-            accelerometer_lag_s: fit.accel_lag,
+            force_sensor_lag_s: force_lag,
+            accelerometer_lag_s: accel_lag,
             noise,
             observer: ObserverMatrices::from_design(&design),
         });
@@ -996,7 +1030,7 @@ mod tests {
 
     #[test]
     fn golden_section_finds_parabola_minimum() {
-        let x = golden_section(0.0, 5e-3, 1e-9, |x| (x - 7.96e-4).powi(2));
+        let x = golden_section(0.0, 5e-3, 1e-9, &mut |x: f64| (x - 7.96e-4).powi(2));
         assert!((x - 7.96e-4).abs() < 1e-8);
     }
 

@@ -16,8 +16,11 @@
 //!    sensitivities;
 //! 5. fusion variances `P_ij` (28) in free motion;
 //! 6. per world axis: OE(3,3,1) from position reference to position (26) on the first step,
-//!    validated on the step back; the sensor lags; the servo stiffness from the contact hold;
-//!    noise levels; and the observer design ([`design_axis`]).
+//!    validated on the step back; the servo stiffness from the contact hold; noise levels; and
+//!    the observer design ([`design_axis`]);
+//! 7. the force sensor's and the accelerometers' lags, one per sensor chain, each fitted
+//!    (golden section on `[0, 5 ms]`) over the three step records together, with the model
+//!    identified on each whole record (both steps).
 
 pub mod estimate;
 pub mod file;
