@@ -508,7 +508,6 @@ fn dc_gain(model: &ident::OeModel) -> (f64, f64) {
 fn identify_axis(
     log: &Log,
     step: &StepRecord,
-    h: f64,
     mass: f64,
     fusion: &AccelerometerFusion,
 ) -> Result<AxisFit, CalibrationError> {
@@ -845,7 +844,7 @@ pub fn calibrate(
     let fits: Vec<AxisFit> = seg
         .steps
         .iter()
-        .map(|step| identify_axis(log, step, h, mass, &fusion))
+        .map(|step| identify_axis(log, step, mass, &fusion))
         .collect::<Result<_, _>>()?;
     // One lag per sensor chain, from the three step records together.
     let lag_records: Vec<LagRecord> = fits.iter().map(|f| f.lag_record.clone()).collect();

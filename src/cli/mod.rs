@@ -1,5 +1,6 @@
 //! Command-line interface: one file per subcommand.
 
+mod calibrate;
 mod scenario;
 mod simulate;
 
@@ -17,6 +18,8 @@ struct Cli {
 enum Command {
     /// Run a motion program on the simulated cell and write the log (with ground truth).
     Simulate(simulate::SimulateArgs),
+    /// Run the self-calibration procedure on a calibration log and write the calibration file.
+    Calibrate(calibrate::CalibrateArgs),
     /// Print or check scenario files.
     Scenario(scenario::ScenarioArgs),
 }
@@ -27,6 +30,7 @@ pub fn main() -> std::process::ExitCode {
         None => Ok(()),
         Some(Command::Simulate(args)) => simulate::run(&args),
         Some(Command::Scenario(args)) => scenario::run(&args),
+        Some(Command::Calibrate(args)) => calibrate::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

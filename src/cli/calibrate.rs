@@ -1,0 +1,84 @@
+//! `forcefuse calibrate`: the self-calibration procedure on a recorded calibration log.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use forcefuse::calibration::{CalibrationSettings, StiffnessSource, calibrate, render_report};
+use forcefuse::log::read_log;
+
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    /// Calibration log (CSV). `true_` columns, if any, are never read.
+    #[arg(value_name = "LOG.csv")]
+    log: PathBuf,
+    /// Output calibration file (TOML).
+    #[arg(short = 'o', long = "output", value_name = "calibration.toml")]
+    output: PathBuf,
+    /// Also write the Markdown calibration report here.
+    #[arg(long, value_name = "report.md")]
+    report: Option<PathBuf>,
+    /// Overwrite existing outputs.
+    #[arg(long)]
+    force: bool,
+    /// Servo stiffness (N/m) for axes the log has no contact phase for.
+    #[arg(long, value_name = "N_PER_M")]
+    servo_stiffness: Option<f64>,
+    /// Number of accelerometers the cell carries; a log with another count is refused.
+    #[arg(long, value_name = "N")]
+    accelerometers: Option<usize>,
+}
+
+pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
+    for path in std::iter::once(&args.output).chain(args.report.as_ref()) {
+        if path.exists() && !args.force {
+            bail!("{} already exists (use --force to overwrite)", path.display());
+        }
+    }
+    // The ground truth a simulated log carries is dropped here, unread.
+    let (log, _) = read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let settings = CalibrationSettings {
+        servo_stiffness_n_per_m: args.servo_stiffness,
+        expected_accelerometers: args.accelerometers,
+        ..CalibrationSettings::default()
+    };
+    let (cal, prov) = calibrate(&log, &settings)
+        .with_context(|| format!("calibrating from {}", args.log.display()))?;
+    if let Some(k) = args.servo_stiffness {
+        let given: Vec<&str> = ["x", "y", "z"]
+            .into_iter()
+            .zip(prov.stiffness_source)
+            .filter(|(_, s)| *s == StiffnessSource::Given)
+            .map(|(a, _)| a)
+            .collect();
+        if given.is_empty() {
+            eprintln!(
+                "note: --servo-stiffness {k} ignored: the log's contact phases give the stiffness"
+            );
+        } else {
+            eprintln!(
+                "using --servo-stiffness {k} N/m for axis {} (no contact phase in the log)",
+                given.join(", ")
+            );
+        }
+    }
+    cal.save(&args.output, args.force)?;
+    println!("wrote {}", args.output.display());
+    if let Some(path) = &args.report {
+        std::fs::write(path, render_report(&cal, &prov))
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    println!(
+        "mass {:.4} ± {:.4} kg, robot time {:.1} s (paper: ~40 s), OE validation fit {:.3} / {:.3} / {:.3} %",
+        cal.mass_kg,
+        cal.mass_std_kg,
+        cal.robot_time_s,
+        cal.axis.x.oe_fit_percent,
+        cal.axis.y.oe_fit_percent,
+        cal.axis.z.oe_fit_percent
+    );
+    for w in &cal.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
+}
