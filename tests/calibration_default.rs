@@ -48,3 +48,75 @@ fn default_scenario_meets_the_accuracy_bars() {
         assert!((ax.accelerometer_lag_s / tau_a - 1.0).abs() < 0.05);
     }
 }
+
+#[test]
+fn saved_file_gain_is_the_riccati_solution_of_its_matrices() {
+    use forcefuse::calibration::Calibration;
+    use nalgebra::DMatrix;
+    let scenario = Scenario::paper_default();
+    let (log, _) = common::calibration_log(&scenario, true);
+    let (cal, _) = common::calibrate_default(&log);
+    let dir = std::env::temp_dir().join(format!("forcefuse-cal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("calibration.toml");
+    let _ = std::fs::remove_file(&path);
+    cal.save(&path, false).unwrap();
+    assert!(cal.save(&path, false).is_err(), "never overwrites without force");
+    let loaded = Calibration::load(&path).unwrap();
+    assert_eq!(loaded.accelerometer.len(), 2);
+    let m = |v: &Vec<Vec<f64>>| DMatrix::from_fn(v.len(), v[0].len(), |i, j| v[i][j]);
+    for ax in loaded.axis.as_array() {
+        let o = &ax.observer;
+        let k = forcefuse::riccati::kalman_discrete(&m(&o.a), &m(&o.c), &m(&o.q), &m(&o.r))
+            .unwrap();
+        let stored = m(&o.gain);
+        let diff = (&k.filter_gain - &stored).norm() / stored.norm();
+        assert!(diff < 1e-8, "gain differs by {diff:e}");
+    }
+    loaded.observer().expect("the stored observer builds");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn detected_windows_match_the_phase_column() {
+    let scenario = Scenario::paper_default();
+    let (mut log, _) = common::calibration_log(&scenario, true);
+    let (with_phases, _) = common::calibrate_default(&log);
+    log.phase = None;
+    log.phase_names.clear();
+    let (detected, prov) = common::calibrate_default(&log);
+    assert_eq!(
+        prov.segmentation.source,
+        forcefuse::calibration::SegmentSource::Detected
+    );
+    assert_eq!(prov.segmentation.contacts.len(), 3);
+    let hold = (3.0 / scenario.sample_period_s) as usize;
+    let e = common::errors(&scenario, &detected, hold);
+    eprintln!("detected: {e:#?}");
+    assert!(e.mass_rel <= 0.002 && e.sensitivity_rel_worst <= 0.005 && e.bias_worst_n <= 0.1);
+    assert!(e.oe_fit_worst >= 99.5);
+    assert!(e.stiffness_rel_worst.expect("contacts detected") <= 0.02);
+    assert!((detected.mass_kg - with_phases.mass_kg).abs() < 3.0 * with_phases.mass_std_kg);
+}
+
+#[test]
+fn live_calibration_drives_the_cell_through_the_same_code() {
+    use forcefuse::calibration::{CalibrationSettings, calibrate, run_program_and_calibrate};
+    use forcefuse::cell::{RobotCell, Sample};
+    use forcefuse::program::{Calibration as Program, CalibrationOptions, MotionProgram};
+    use forcefuse::sim::Simulator;
+    let scenario = Scenario::paper_default();
+    let mut probe = Simulator::new(&scenario, &[]).unwrap();
+    let mut start = Sample::zeros(probe.accelerometer_count());
+    probe.read(&mut start).unwrap();
+    let mut program = Program::new(&start, probe.sample_period(), &CalibrationOptions::default())
+        .unwrap();
+    let mut cell = Simulator::new(&scenario, program.screens()).unwrap();
+    let settings = CalibrationSettings::default();
+    let run = run_program_and_calibrate(&mut cell, &mut program, &settings).unwrap();
+    let (from_log, _) = calibrate(&run.log, &settings).unwrap();
+    assert_eq!(run.calibration, from_log);
+    let (recorded, _) = common::calibration_log(&scenario, true);
+    assert_eq!(run.log, recorded, "the live record equals the simulated log");
+    assert!((run.calibration.robot_time_s - 39.2).abs() < 0.5);
+}
