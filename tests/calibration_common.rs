@@ -1,5 +1,5 @@
 //! Helpers shared by the calibration tests (included with `#[path]`; not a test target itself).
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, Provenance, calibrate};
 use forcefuse::log::{Log, Truth};
@@ -113,8 +113,7 @@ pub fn fused_vs_single(cal: &Calibration, log: &Log, truth: &Truth) -> ([f64; 3]
         let e: Vec<f64> = rows
             .iter()
             .map(|&k| {
-                let volts: Vec<Vector3<f64>> =
-                    log.accelerometers.iter().map(|a| a[k]).collect();
+                let volts: Vec<Vector3<f64>> = log.accelerometers.iter().map(|a| a[k]).collect();
                 sensors.fusion.fuse(&volts).expect("fuse")[i] - sf[i][k]
             })
             .collect();

@@ -17,7 +17,11 @@ fn default_scenario_meets_the_accuracy_bars() {
     eprintln!("{e:#?}");
     eprintln!("{}", render_report(&cal, &prov));
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
-    assert!(e.sensitivity_rel_worst <= 0.005, "sens {}", e.sensitivity_rel_worst);
+    assert!(
+        e.sensitivity_rel_worst <= 0.005,
+        "sens {}",
+        e.sensitivity_rel_worst
+    );
     for row in &e.offset {
         for &(err, se3) in row {
             assert!(err <= 0.01f64.max(se3), "offset {err} m/s² (3 se {se3})");
@@ -25,14 +29,20 @@ fn default_scenario_meets_the_accuracy_bars() {
     }
     assert!(e.bias_worst_n <= 0.1, "bias {}", e.bias_worst_n);
     assert!(e.oe_fit_worst >= 99.5, "fit {}", e.oe_fit_worst);
-    let k = e.stiffness_rel_worst.expect("contact phases give a stiffness");
+    let k = e
+        .stiffness_rel_worst
+        .expect("contact phases give a stiffness");
     assert!(k <= 0.02, "stiffness {k}");
 
     let (fused, single) = common::fused_vs_single(&cal, &log, &truth);
     eprintln!("fused {fused:?} single {single:?}");
     for i in 0..3 {
         let best = single.iter().map(|s| s[i]).fold(f64::INFINITY, f64::min);
-        assert!(fused[i] <= best, "axis {i}: fused {} > best single {best}", fused[i]);
+        assert!(
+            fused[i] <= best,
+            "axis {i}: fused {} > best single {best}",
+            fused[i]
+        );
     }
     for ax in cal.axis.as_array() {
         let tau_u = 1.0 / (2.0 * std::f64::consts::PI * 200.0);
@@ -61,14 +71,17 @@ fn saved_file_gain_is_the_riccati_solution_of_its_matrices() {
     let path = dir.join("calibration.toml");
     let _ = std::fs::remove_file(&path);
     cal.save(&path, false).unwrap();
-    assert!(cal.save(&path, false).is_err(), "never overwrites without force");
+    assert!(
+        cal.save(&path, false).is_err(),
+        "never overwrites without force"
+    );
     let loaded = Calibration::load(&path).unwrap();
     assert_eq!(loaded.accelerometer.len(), 2);
     let m = |v: &Vec<Vec<f64>>| DMatrix::from_fn(v.len(), v[0].len(), |i, j| v[i][j]);
     for ax in loaded.axis.as_array() {
         let o = &ax.observer;
-        let k = forcefuse::riccati::kalman_discrete(&m(&o.a), &m(&o.c), &m(&o.q), &m(&o.r))
-            .unwrap();
+        let k =
+            forcefuse::riccati::kalman_discrete(&m(&o.a), &m(&o.c), &m(&o.q), &m(&o.r)).unwrap();
         let stored = m(&o.gain);
         let diff = (&k.filter_gain - &stored).norm() / stored.norm();
         assert!(diff < 1e-8, "gain differs by {diff:e}");
@@ -109,14 +122,21 @@ fn live_calibration_drives_the_cell_through_the_same_code() {
     let mut probe = Simulator::new(&scenario, &[]).unwrap();
     let mut start = Sample::zeros(probe.accelerometer_count());
     probe.read(&mut start).unwrap();
-    let mut program = Program::new(&start, probe.sample_period(), &CalibrationOptions::default())
-        .unwrap();
+    let mut program = Program::new(
+        &start,
+        probe.sample_period(),
+        &CalibrationOptions::default(),
+    )
+    .unwrap();
     let mut cell = Simulator::new(&scenario, program.screens()).unwrap();
     let settings = CalibrationSettings::default();
     let run = run_program_and_calibrate(&mut cell, &mut program, &settings).unwrap();
     let (from_log, _) = calibrate(&run.log, &settings).unwrap();
     assert_eq!(run.calibration, from_log);
     let (recorded, _) = common::calibration_log(&scenario, true);
-    assert_eq!(run.log, recorded, "the live record equals the simulated log");
+    assert_eq!(
+        run.log, recorded,
+        "the live record equals the simulated log"
+    );
     assert!((run.calibration.robot_time_s - 39.2).abs() < 0.5);
 }

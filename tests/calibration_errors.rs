@@ -156,7 +156,13 @@ fn accelerometer_count_that_does_not_match() {
     };
     let e = calibrate(base(), &settings).expect_err("must fail");
     assert!(
-        matches!(e, CalibrationError::AccelerometerCount { expected: 3, found: 2 }),
+        matches!(
+            e,
+            CalibrationError::AccelerometerCount {
+                expected: 3,
+                found: 2
+            }
+        ),
         "{e}"
     );
     // An accelerometer column shorter than the log.

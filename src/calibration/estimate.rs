@@ -19,7 +19,7 @@ use crate::observer::design::lagged_acceleration_model;
 use crate::observer::{AxisModel, AxisNoise, ObserverTuning, design_axis};
 
 /// Choices of a calibration run.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct CalibrationSettings {
     /// Servo stiffness per world axis used when the log has no contact phase for that axis,
     /// N/m (the same for every axis).
@@ -28,16 +28,6 @@ pub struct CalibrationSettings {
     pub tuning: ObserverTuning,
     /// Number of accelerometers the cell is known to carry; a log with another count is refused.
     pub expected_accelerometers: Option<usize>,
-}
-
-impl Default for CalibrationSettings {
-    fn default() -> Self {
-        Self {
-            servo_stiffness_n_per_m: None,
-            tuning: ObserverTuning::default(),
-            expected_accelerometers: None,
-        }
-    }
 }
 
 /// Where an axis's servo stiffness came from.
@@ -328,6 +318,32 @@ fn mass_and_bias(
     ))
 }
 
+/// Sensitivity of accelerometer `j`, tool axis `t` from the static holds, when their gravity
+/// along `t` spans at least `g/2`: weighted least squares of `V̄_w = K f_wt + V_0`. Returns
+/// `(K, se)`.
+fn static_sensitivity(holds: &[HoldStats], j: usize, t: usize) -> Option<(f64, f64)> {
+    let hi = holds.iter().map(|s| s.gravity[t]).fold(f64::MIN, f64::max);
+    let lo = holds.iter().map(|s| s.gravity[t]).fold(f64::MAX, f64::min);
+    if hi - lo < 0.5 * STANDARD_GRAVITY {
+        return None;
+    }
+    let (mut sw, mut swx, mut swy, mut swxx, mut swxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for s in holds {
+        let w = s.n as f64 / s.accel_var[j][t].max(VOLT_VAR_FLOOR_V2);
+        let (x, y) = (s.gravity[t], s.accel_mean[j][t]);
+        sw += w;
+        swx += w * x;
+        swy += w * y;
+        swxx += w * x * x;
+        swxy += w * x * y;
+    }
+    let det = sw * swxx - swx * swx;
+    if det <= 0.0 {
+        return None;
+    }
+    Some(((sw * swxy - swx * swy) / det, (sw / det).sqrt()))
+}
+
 /// Errors-in-variables slope of `φ = K y` through the origin (Deming regression), both signals
 /// noisy with per-sample variances `var_phi` and `var_y`. Returns `(K, se(K), correlation)`.
 fn deming_slope(phi: &[f64], y: &[f64], var_phi: f64, var_y: f64) -> (f64, f64, f64) {
@@ -459,12 +475,17 @@ fn fusion_variances(diff_u: &[f64], diff_pair: &DMatrix<f64>, floor: &[f64]) -> 
     }
     let ata = a.transpose() * &a;
     let atd = a.transpose() * d;
-    let x = ata.lu().solve(&atd).unwrap_or_else(|| DVector::zeros(n + 1));
+    let x = ata
+        .lu()
+        .solve(&atd)
+        .unwrap_or_else(|| DVector::zeros(n + 1));
     (0..n).map(|j| x[1 + j].max(floor[j])).collect()
 }
 
 fn variance_of(values: impl Iterator<Item = f64> + Clone) -> f64 {
-    let (n, s) = values.clone().fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
+    let (n, s) = values
+        .clone()
+        .fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
     if n < 2 {
         return 0.0;
     }
@@ -536,9 +557,13 @@ fn identify_axis(
     let yv: Vec<f64> = (v0..end).map(|k| log.position[k][i] - pv).collect();
     let yv_hat = oe.simulate(&uv).map_err(ident_err)?;
     let fit_validation = ident::fit_percent(&yv, &yv_hat).map_err(ident_err)?;
-    let residual_rms =
-        (yv.iter().zip(&yv_hat).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / yv.len() as f64)
-            .sqrt();
+    let residual_rms = (yv
+        .iter()
+        .zip(&yv_hat)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / yv.len() as f64)
+        .sqrt();
 
     // Lags: the whole record, the model driven by the reference from the record's start.
     let pre = &step.pre;
@@ -549,10 +574,7 @@ fn identify_axis(
         // The count matches by construction (same log).
         fusion.fuse(buf).unwrap_or_else(|_| V3::zeros())
     };
-    let a_pre = (pre.start..pre.end)
-        .map(|k| fused(k, &mut buf))
-        .sum::<V3>()
-        / pre.len() as f64;
+    let a_pre = (pre.start..pre.end).map(|k| fused(k, &mut buf)).sum::<V3>() / pre.len() as f64;
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let force_acc: Vec<f64> = (s0..end)
         .map(|k| (log.orientation[k] * ((log.force[k] - u_pre) / mass))[i])
@@ -563,8 +585,13 @@ fn identify_axis(
     // The lags are sensor properties: they are fitted with the model identified on the whole
     // record (both steps), whose acceleration is more accurate than the one-step model's.
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
-    let full = ident::oe(&reference, &position, OeOrders::new(3, 3, 1), &OeOptions::default())
-        .map_err(ident_err)?;
+    let full = ident::oe(
+        &reference,
+        &position,
+        OeOrders::new(3, 3, 1),
+        &OeOptions::default(),
+    )
+    .map_err(ident_err)?;
     let theta_full = full.parameters();
     let (full_b, full_f) = (
         [theta_full[0], theta_full[1], theta_full[2]],
@@ -683,9 +710,9 @@ pub fn calibrate(
     let two_pose_mass_kg = {
         let find = |name: &str| seg.statics.iter().position(|w| w.phase == name);
         match (find("pose_a"), find("pose_b")) {
-            (Some(a), Some(b)) if seg.source == SegmentSource::PhaseColumn => Some(
-                (holds[b].force_mean.z - holds[a].force_mean.z).abs() / STANDARD_GRAVITY,
-            ),
+            (Some(a), Some(b)) if seg.source == SegmentSource::PhaseColumn => {
+                Some((holds[b].force_mean.z - holds[a].force_mean.z).abs() / STANDARD_GRAVITY)
+            }
             _ => None,
         }
     };
@@ -738,14 +765,25 @@ pub fn calibrate(
                 return Err(dead("its output is constant through the step".to_string()));
             }
             let (k, se, rho) = deming_slope(&phi, &y, volt_var[j][t], force_var[t] / mass / mass);
-            if rho < DEAD_CORRELATION || !(k > 0.0) {
+            if rho < DEAD_CORRELATION || k.is_nan() || k <= 0.0 {
                 return Err(dead(format!(
                     "its output does not follow the force sensor's inertial signal \
                      (correlation {rho:.2})"
                 )));
             }
+            let se_dyn = (se * se + (k * mass_std / mass).powi(2)).sqrt();
+            // Axes whose gravity changes between the holds also give `K` from the statics:
+            // weighted regression of the hold means on the gravity, combined by inverse
+            // variance with the dynamic estimate.
+            let (k, se_k) = match static_sensitivity(&holds, j, t) {
+                Some((ks, ss)) => {
+                    let (wd, ws) = (1.0 / (se_dyn * se_dyn), 1.0 / (ss * ss));
+                    ((wd * k + ws * ks) / (wd + ws), (1.0 / (wd + ws)).sqrt())
+                }
+                None => (k, se_dyn),
+            };
             sens[j][t] = k;
-            sens_std[j][t] = (se * se + (k * mass_std / mass).powi(2)).sqrt();
+            sens_std[j][t] = se_k;
         }
     }
 
@@ -790,7 +828,9 @@ pub fn calibrate(
                 .collect::<Vec<_>>()
         };
         let rows = rows();
-        let cal = |j: usize, k: usize| accelerometers[j].specific_force_tool(&log.accelerometers[j][k])[t];
+        let cal = |j: usize, k: usize| {
+            accelerometers[j].specific_force_tool(&log.accelerometers[j][k])[t]
+        };
         for j in 0..n_acc {
             diff_u[j] = variance_of(
                 rows.iter()
@@ -874,7 +914,11 @@ pub fn calibrate(
             .unwrap_or(f64::NAN);
         // Tool axis that carries world axis i in this record's pose.
         let t = (0..3)
-            .max_by(|&a, &b| step_rot[i][(i, a)].abs().total_cmp(&step_rot[i][(i, b)].abs()))
+            .max_by(|&a, &b| {
+                step_rot[i][(i, a)]
+                    .abs()
+                    .total_cmp(&step_rot[i][(i, b)].abs())
+            })
             .unwrap_or(i);
         let noise = AxisNoise {
             position_std_m: position_var[i].sqrt().max(POSITION_NOISE_FLOOR_M),
@@ -884,7 +928,10 @@ pub fn calibrate(
                 .max(POSITION_NOISE_FLOOR_M),
         };
         let theta = fit.oe.parameters();
-        let (oe_b, oe_f) = ([theta[0], theta[1], theta[2]], [theta[3], theta[4], theta[5]]);
+        let (oe_b, oe_f) = (
+            [theta[0], theta[1], theta[2]],
+            [theta[3], theta[4], theta[5]],
+        );
         let model = AxisModel {
             sample_period: h,
             oe_b,
@@ -1024,7 +1071,10 @@ mod tests {
         let ols = phi.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>()
             / y.iter().map(|b| b * b).sum::<f64>();
         assert!((ols / k_true - 1.0).abs() > 0.01, "ols {ols}");
-        assert!((k / k_true - 1.0).abs() < 4.0 * se / k_true + 1e-3, "k {k} se {se}");
+        assert!(
+            (k / k_true - 1.0).abs() < 4.0 * se / k_true + 1e-3,
+            "k {k} se {se}"
+        );
     }
 
     #[test]
@@ -1040,6 +1090,9 @@ mod tests {
         let mut pair = DMatrix::zeros(2, 2);
         pair[(0, 1)] = p1 + p2;
         let p = fusion_variances(&[pu + p1, pu + p2], &pair, &[1e-6, 1e-6]);
-        assert!((p[0] - p1).abs() < 1e-12 && (p[1] - p2).abs() < 1e-12, "{p:?}");
+        assert!(
+            (p[0] - p1).abs() < 1e-12 && (p[1] - p2).abs() < 1e-12,
+            "{p:?}"
+        );
     }
 }

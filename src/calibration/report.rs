@@ -51,14 +51,19 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
     w(String::new());
     w("| parameter | value ± standard error |".into());
     w("|---|---|".into());
-    w(format!("| mass `m`, kg | {} |", pm(cal.mass_kg, cal.mass_std_kg)));
+    w(format!(
+        "| mass `m`, kg | {} |",
+        pm(cal.mass_kg, cal.mass_std_kg)
+    ));
     if let Some(m2) = prov.two_pose_mass_kg {
-        w(format!("| mass by the paper's two-pose formula (24), kg | {m2:.6} |"));
+        w(format!(
+            "| mass by the paper's two-pose formula (24), kg | {m2:.6} |"
+        ));
     }
-    for i in 0..3 {
+    for (i, axis) in AXES.iter().enumerate() {
         w(format!(
             "| force bias `b_{}`, N | {} |",
-            AXES[i],
+            axis,
             pm(cal.force_bias_n[i], cal.force_bias_std_n[i])
         ));
     }

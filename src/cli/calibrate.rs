@@ -31,11 +31,15 @@ pub struct CalibrateArgs {
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     for path in std::iter::once(&args.output).chain(args.report.as_ref()) {
         if path.exists() && !args.force {
-            bail!("{} already exists (use --force to overwrite)", path.display());
+            bail!(
+                "{} already exists (use --force to overwrite)",
+                path.display()
+            );
         }
     }
     // The ground truth a simulated log carries is dropped here, unread.
-    let (log, _) = read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let (log, _) =
+        read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
     let settings = CalibrationSettings {
         servo_stiffness_n_per_m: args.servo_stiffness,
         expected_accelerometers: args.accelerometers,
