@@ -60,10 +60,10 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             "| mass by the paper's two-pose formula (24), kg | {m2:.6} |"
         ));
     }
-    for i in 0..3 {
+    for (i, axis) in AXES.iter().enumerate() {
         w(format!(
             "| force bias `b_{}`, N | {} |",
-            AXES[i],
+            axis,
             pm(cal.force_bias_n[i], cal.force_bias_std_n[i])
         ));
     }

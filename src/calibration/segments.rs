@@ -162,7 +162,7 @@ fn step_record(
     // The robot must follow the step: measured travel at the end of the first hold.
     let jump = log.position_ref[j0][axis] - log.position_ref[j0 - 1][axis];
     let travel = log.position[j1 - 1][axis] - log.position[j0 - 1][axis];
-    if !(travel / jump > 0.5) {
+    if (travel / jump).is_nan() || travel / jump <= 0.5 {
         return Err(no_motion(format!(
             "the reference stepped by {:.4} m along {} but the measured position moved {:.4} m",
             jump, AXIS_NAMES[axis], travel
