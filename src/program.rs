@@ -444,6 +444,10 @@ pub struct CalibrationOptions {
     pub contact_threshold_n: f64,
     /// Force change at which the press stops, N.
     pub press_force_n: f64,
+    /// Cruise speed of the constant-velocity sweeps, m/s.
+    pub sweep_speed_mps: f64,
+    /// Distance the measured position sweeps at cruise speed before slowing down, m.
+    pub sweep_m: f64,
 }
 
 impl Default for CalibrationOptions {
@@ -456,12 +460,14 @@ impl Default for CalibrationOptions {
             approach_speed_mps: 0.015,
             contact_threshold_n: 3.0,
             press_force_n: 30.0,
+            sweep_speed_mps: 0.3,
+            sweep_m: 0.15,
         }
     }
 }
 
 /// Phase names of the [`Calibration`] program.
-pub const CALIBRATION_PHASES: [&str; 12] = [
+pub const CALIBRATION_PHASES: [&str; 15] = [
     "move_to_a",
     "settle_a",
     "pose_a",
@@ -469,8 +475,11 @@ pub const CALIBRATION_PHASES: [&str; 12] = [
     "settle_b",
     "pose_b",
     "step_x",
+    "sweep_x",
     "step_y",
+    "sweep_y",
     "step_z",
+    "sweep_z",
     "contact_x",
     "contact_y",
     "contact_z",
@@ -505,7 +514,9 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
 /// From the start pose: reorient to pose A (`move_to_a`, 3 s), settle (`settle_a`, 1 s), hold
 /// (`pose_a`, 3 s); reorient to pose B (`move_to_b`), settle (`settle_b`), hold (`pose_b`); per
 /// world axis a reference step (`step_x`…: 0.5 s hold, `+step_m`, 1.5 s hold, back, 1.5 s hold —
-/// first step to fit, second to validate); then, with contact, per axis (`contact_x`…): 0.2 s
+/// first step to fit, second to validate) and a constant-velocity sweep (`sweep_x`…: away from
+/// the screens at `sweep_speed_mps` until the measured position has gone `sweep_m`, stop, hold
+/// 0.3 s, return in 1 s, hold 0.5 s); then, with contact, per axis (`contact_x`…): 0.2 s
 /// baseline hold, a guarded move toward the screen until the force changes by the threshold, a
 /// slow press until it has changed by `press_force_n`, a 1.5 s hold, a 1 s retreat to the start.
 /// In pose B the tool points down: the z screen is a floor, the x and y screens are walls on the
@@ -575,6 +586,57 @@ impl Calibration {
                     hold_samples,
                 },
             );
+            // A constant-velocity sweep away from the screens and back: what the sensors sample
+            // while cruising (the ripple of the held reference, through their lags).
+            let phase = ["sweep_x", "sweep_y", "sweep_z"][axis.index()];
+            let dir = if axis == Axis::Z {
+                axis.unit()
+            } else {
+                -axis.unit()
+            };
+            let v = options.sweep_speed_mps;
+            let ramp = seq.secs(0.2);
+            seq.push(
+                phase,
+                Seg::Ramp {
+                    dir,
+                    v0: 0.0,
+                    v1: v,
+                    samples: ramp,
+                },
+            );
+            seq.push(
+                phase,
+                Seg::Constant {
+                    dir,
+                    speed: v,
+                    until: Until::Reach {
+                        point: p0 + dir * options.sweep_m,
+                        max_lead: 0.1,
+                    },
+                },
+            );
+            seq.push(
+                phase,
+                Seg::Ramp {
+                    dir,
+                    v0: v,
+                    v1: 0.0,
+                    samples: ramp,
+                },
+            );
+            let samples = seq.secs(0.3);
+            seq.push(phase, Seg::Hold { samples });
+            let samples = seq.secs(1.0);
+            seq.push(
+                phase,
+                Seg::MoveTo {
+                    to: Target::Absolute(p0),
+                    samples,
+                },
+            );
+            let samples = seq.secs(0.5);
+            seq.push(phase, Seg::Hold { samples });
         }
         let mut screens = Vec::new();
         if options.contact {

@@ -15,7 +15,7 @@ use crate::frames::{STANDARD_GRAVITY, gravity_world};
 use crate::ident::{self, OeOptions, OeOrders};
 use crate::log::Log;
 use crate::lti::SisoSimulator;
-use crate::observer::design::lagged_acceleration_model;
+use crate::observer::design::{lagged_acceleration_model, lagged_velocity_model};
 use crate::observer::{AxisModel, AxisNoise, ObserverTuning, design_axis};
 
 /// Choices of a calibration run.
@@ -444,6 +444,81 @@ fn fit_lag(
         total
     };
     Ok(golden_section(0.0, MAX_LAG_S, 1e-7, &mut cost))
+}
+
+/// Ripple gain (1/s) of one sensor channel on one axis, with its standard error: on the
+/// cruise of a constant-velocity sweep (rows `rows`, reference `reference` relative to its start),
+/// the least-squares slope of the channel's residual against the identified model's lagged
+/// acceleration, regressed on the model's lagged velocity. `measured(k)` is the channel's
+/// acceleration (m/s², dynamic part) at row `k`.
+fn fit_ripple(
+    log: &Log,
+    rows: std::ops::Range<usize>,
+    axis: usize,
+    oe: ([f64; 3], [f64; 3]),
+    h: f64,
+    lag: f64,
+    measured: impl Fn(usize) -> f64,
+) -> Result<(f64, f64), CalibrationError> {
+    let design_err = |source| CalibrationError::Design {
+        axis: AXIS_CHARS[axis],
+        source,
+    };
+    let r0 = log.position_ref[rows.start][axis];
+    let reference: Vec<f64> = rows
+        .clone()
+        .map(|k| log.position_ref[k][axis] - r0)
+        .collect();
+    let simulate = |model: crate::lti::StateSpace| -> Result<Vec<f64>, CalibrationError> {
+        let mut out = vec![0.0; reference.len()];
+        SisoSimulator::new(&model)
+            .and_then(|mut sim| sim.run(&reference, &mut out))
+            .map_err(|e| design_err(e.into()))?;
+        Ok(out)
+    };
+    let acc = simulate(lagged_acceleration_model(oe.0, oe.1, h, lag).map_err(design_err)?)?;
+    let vel = simulate(lagged_velocity_model(oe.0, oe.1, h, lag).map_err(design_err)?)?;
+    // Cruise: the longest run of rows over which the reference advances by the same non-zero
+    // step, from 0.1 s after it starts.
+    let incr: Vec<f64> = reference.windows(2).map(|w| w[1] - w[0]).collect();
+    let same = |a: f64, b: f64| a != 0.0 && (a - b).abs() <= 1e-9 * a.abs();
+    let (mut best, mut run_start) = ((0, 0), 0);
+    for i in 1..=incr.len() {
+        if i == incr.len() || !same(incr[i], incr[i - 1]) {
+            if i - run_start > best.1 - best.0 {
+                best = (run_start, i);
+            }
+            run_start = i;
+        }
+    }
+    let settle = (0.1 / h).round() as usize;
+    let rows_used: Vec<usize> = (best.0 + 1 + settle..best.1).collect();
+    let phase = format!("sweep_{}", AXIS_CHARS[axis]);
+    if rows_used.len() < 10 {
+        return Err(CalibrationError::Degenerate {
+            phase,
+            reason: "the sweep has no constant-velocity cruise to measure the ripple on".into(),
+        });
+    }
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for &i in &rows_used {
+        let res = measured(rows.start + i) - acc[i];
+        sxy += res * vel[i];
+        sxx += vel[i] * vel[i];
+    }
+    if sxx <= 0.0 {
+        return Err(CalibrationError::Degenerate {
+            phase,
+            reason: "the model predicts no velocity on the sweep".into(),
+        });
+    }
+    let gamma = sxy / sxx;
+    let sse: f64 = rows_used
+        .iter()
+        .map(|&i| (measured(rows.start + i) - acc[i] - gamma * vel[i]).powi(2))
+        .sum();
+    let se = (sse / (rows_used.len() as f64 - 1.0) / sxx).sqrt();
+    Ok((gamma, se))
 }
 
 /// Fusion variances `P_j` of one tool axis from the pairwise difference variances in free
@@ -890,6 +965,45 @@ pub fn calibrate(
     let lag_records: Vec<LagRecord> = fits.iter().map(|f| f.lag_record.clone()).collect();
     let force_lag = fit_lag(&lag_records, h, |r| &r.force_acc)?;
     let accel_lag = fit_lag(&lag_records, h, |r| &r.accel_acc)?;
+    // Ripple gains per axis from the constant-velocity sweeps (zero, with a warning, without).
+    let mut ripple = [((0.0, 0.0), (0.0, 0.0)); 3];
+    let segments = log.segments();
+    for (i, fit) in fits.iter().enumerate() {
+        let name = format!("sweep_{}", AXIS_CHARS[i]);
+        let Some(sweep) = segments.iter().find(|s| s.name == name) else {
+            warnings.push(format!(
+                "no {name} phase: the observer cannot correct the sensors' constant-velocity \
+                 ripple on axis {} (expect a small velocity-proportional bias)",
+                AXIS_CHARS[i]
+            ));
+            continue;
+        };
+        let pre = sweep.start.saturating_sub((0.3 / h).round() as usize)..sweep.start;
+        let world = |k: usize| -> (V3, V3) {
+            let rot = log.orientation[k];
+            let force = (rot * (log.force[k] - bias) + gravity_world() * mass) / mass;
+            let mut b = Vec::with_capacity(n_acc);
+            gather(log, k, &mut b);
+            let acc = rot * fusion.fuse(&b).unwrap_or_else(|_| V3::zeros()) + gravity_world();
+            (force, acc)
+        };
+        let n_pre = pre.len().max(1) as f64;
+        let (f0, a0) = pre.clone().fold((0.0, 0.0), |(f, a), k| {
+            let (fw, aw) = world(k);
+            (f + fw[i] / n_pre, a + aw[i] / n_pre)
+        });
+        let theta = fit.oe.parameters();
+        let oe = (
+            [theta[0], theta[1], theta[2]],
+            [theta[3], theta[4], theta[5]],
+        );
+        let rows = sweep.start..sweep.end;
+        let force_gamma = fit_ripple(log, rows.clone(), i, oe, h, force_lag, |k| {
+            world(k).0[i] - f0
+        })?;
+        let accel_gamma = fit_ripple(log, rows, i, oe, h, accel_lag, |k| world(k).1[i] - a0)?;
+        ripple[i] = (force_gamma, accel_gamma);
+    }
     for (i, fit) in fits.iter().enumerate() {
         dc_gains[i] = fit.dc_gain;
         let contact = seg.contacts.iter().find(|c| c.axis == i);
@@ -940,6 +1054,8 @@ pub fn calibrate(
             tool_mass: mass,
             force_sensor_lag: force_lag,
             accelerometer_lag: accel_lag,
+            force_sensor_ripple: ripple[i].0.0,
+            accelerometer_ripple: ripple[i].1.0,
         };
         let design = design_axis(&model, &noise, &settings.tuning).map_err(|source| {
             CalibrationError::Design {
@@ -970,6 +1086,8 @@ pub fn calibrate(
             servo_stiffness_std_n_per_m: k_std,
             force_sensor_lag_s: force_lag,
             accelerometer_lag_s: accel_lag,
+            force_sensor_ripple_per_s: ripple[i].0.0,
+            accelerometer_ripple_per_s: ripple[i].1.0,
             noise,
             observer: ObserverMatrices::from_design(&design),
         });

@@ -138,6 +138,13 @@ pub struct AxisCalibration {
     pub force_sensor_lag_s: f64,
     /// Lag of the accelerometers' signal chain, s.
     pub accelerometer_lag_s: f64,
+    /// Ripple gain of the force sensor's channel at constant velocity, 1/s (see
+    /// `observer::AxisModel::force_sensor_ripple`).
+    #[serde(default)]
+    pub force_sensor_ripple_per_s: f64,
+    /// Ripple gain of the accelerometers' channel, 1/s.
+    #[serde(default)]
+    pub accelerometer_ripple_per_s: f64,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -317,6 +324,8 @@ impl AxisCalibration {
             tool_mass,
             force_sensor_lag: self.force_sensor_lag_s,
             accelerometer_lag: self.accelerometer_lag_s,
+            force_sensor_ripple: self.force_sensor_ripple_per_s,
+            accelerometer_ripple: self.accelerometer_ripple_per_s,
         }
     }
 }

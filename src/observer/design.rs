@@ -100,6 +100,12 @@ pub struct AxisModel {
     pub force_sensor_lag: f64,
     /// First-order lag of the accelerometers' signal chain, s.
     pub accelerometer_lag: f64,
+    /// Ripple gain of the force sensor's channel, 1/s: what the sensor samples while the robot
+    /// moves at constant velocity `ẏ`, beyond what the identified model predicts, is
+    /// `γ_u ẏ` (m/s²). Calibrated on the constant-velocity sweeps; zero when not calibrated.
+    pub force_sensor_ripple: f64,
+    /// Ripple gain of the accelerometers' channel, 1/s (as `force_sensor_ripple`).
+    pub accelerometer_ripple: f64,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -213,21 +219,27 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let tf = TransferFunction::new(vec![0.0, b1, b2, b3], vec![1.0, f1, f2, f3], h)?;
     let cont = tf.to_state_space().d2c_zoh()?;
     let (ac, bc, cc) = (cont.a(), cont.b(), cont.c());
-    // Acceleration of the model output: y'' = C A² x + C A B v (C B = 0 for a model of relative
-    // degree ≥ 2; kept general).
+    // Acceleration of the model output: ÿ = C A² x + C A B v (C B = 0 for a model of relative
+    // degree ≥ 2; kept general); velocity ẏ = C A x + C B v. Both vanish at rest (A x + B v = 0).
     let ca = cc * ac * ac;
     let da = (cc * ac * bc)[(0, 0)];
+    let cv = cc * ac;
+    let dv = (cc * bc)[(0, 0)];
     let mut a = DMatrix::zeros(5, 5);
     let mut b = DMatrix::zeros(5, 1);
     a.view_mut((0, 0), (3, 3)).copy_from(ac);
     b.view_mut((0, 0), (3, 1)).copy_from(bc);
-    for (row, lag) in [(3, model.force_sensor_lag), (4, model.accelerometer_lag)] {
+    // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
+    for (row, lag, ripple) in [
+        (3, model.force_sensor_lag, model.force_sensor_ripple),
+        (4, model.accelerometer_lag, model.accelerometer_ripple),
+    ] {
         let tau = lag.max(MIN_LAG_S);
         for j in 0..3 {
-            a[(row, j)] = ca[(0, j)] / tau;
+            a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
         }
         a[(row, row)] = -1.0 / tau;
-        b[(row, 0)] = da / tau;
+        b[(row, 0)] = (da + ripple * dv) / tau;
     }
     let mut c = DMatrix::zeros(1, 5);
     c.view_mut((0, 0), (1, 3)).copy_from(cc);
@@ -243,6 +255,42 @@ pub fn lagged_acceleration_model(
     h: f64,
     lag: f64,
 ) -> Result<StateSpace, DesignError> {
+    lagged_sensor_model(oe_b, oe_f, h, lag, 0.0)
+}
+
+/// The identified model's velocity through a first-order lag `lag` (s): a discrete model from
+/// the position reference (m) to it (m/s). Calibration regresses the sensors' constant-velocity
+/// residual on it to find the ripple gains.
+pub fn lagged_velocity_model(
+    oe_b: [f64; 3],
+    oe_f: [f64; 3],
+    h: f64,
+    lag: f64,
+) -> Result<StateSpace, DesignError> {
+    // ÿ + γ ẏ is linear in γ: the velocity channel is the difference of two sensor models.
+    let with = lagged_sensor_model(oe_b, oe_f, h, lag, 1.0)?;
+    let without = lagged_sensor_model(oe_b, oe_f, h, lag, 0.0)?;
+    let n = with.n_states();
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    a.view_mut((0, 0), (n, n)).copy_from(with.a());
+    a.view_mut((n, n), (n, n)).copy_from(without.a());
+    let mut b = DMatrix::zeros(2 * n, 1);
+    b.view_mut((0, 0), (n, 1)).copy_from(with.b());
+    b.view_mut((n, 0), (n, 1)).copy_from(without.b());
+    let mut c = DMatrix::zeros(1, 2 * n);
+    c.view_mut((0, 0), (1, n)).copy_from(with.c());
+    c.view_mut((0, n), (1, n)).copy_from(&(-without.c()));
+    Ok(StateSpace::discrete(a, b, c, DMatrix::zeros(1, 1), h)?)
+}
+
+/// The lagged `ÿ + γ ẏ` of the identified model, discrete, from the position reference.
+fn lagged_sensor_model(
+    oe_b: [f64; 3],
+    oe_f: [f64; 3],
+    h: f64,
+    lag: f64,
+    ripple: f64,
+) -> Result<StateSpace, DesignError> {
     let model = AxisModel {
         sample_period: h,
         oe_b,
@@ -251,6 +299,8 @@ pub fn lagged_acceleration_model(
         tool_mass: 1.0,
         force_sensor_lag: lag,
         accelerometer_lag: lag,
+        force_sensor_ripple: ripple,
+        accelerometer_ripple: ripple,
     };
     let cont = continuous_augmented(&model)?;
     let mut c = DMatrix::zeros(1, 5);
@@ -295,6 +345,16 @@ fn validate(
     check("mass_kg", model.tool_mass, true)?;
     check("force_sensor_lag_s", model.force_sensor_lag, false)?;
     check("accelerometer_lag_s", model.accelerometer_lag, false)?;
+    check(
+        "force_sensor_ripple_per_s",
+        model.force_sensor_ripple.abs(),
+        false,
+    )?;
+    check(
+        "accelerometer_ripple_per_s",
+        model.accelerometer_ripple.abs(),
+        false,
+    )?;
     check("position_std_m", noise.position_std_m, true)?;
     check("acceleration_std_mps2", noise.acceleration_std_mps2, true)?;
     check("force_std_n", noise.force_std_n, true)?;
@@ -621,6 +681,8 @@ pub mod tests_support {
             tool_mass,
             force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
             accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
+            force_sensor_ripple: 0.0,
+            accelerometer_ripple: 0.0,
         }
     }
 
