@@ -7,7 +7,9 @@
 //! no system fonts. Non-finite points (and non-positive ones on a log axis) are skipped: the
 //! line breaks there. [`markdown_table`] renders tables for the Markdown report.
 
+pub mod demo;
 mod figure;
+pub mod paper_figures;
 mod ticks;
 
 pub use figure::{Colour, Figure, LegendPosition, PALETTE, Panel, Series};

@@ -1,5 +1,6 @@
 //! Command-line interface: one file per subcommand.
 
+mod demo;
 mod scenario;
 mod simulate;
 
@@ -15,6 +16,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The demo (the default): simulated self-calibration, the paper's experiments, figures and
+    /// a report in one directory.
+    Demo(demo::DemoArgs),
     /// Run a motion program on the simulated cell and write the log (with ground truth).
     Simulate(simulate::SimulateArgs),
     /// Print or check scenario files.
@@ -24,7 +28,8 @@ enum Command {
 pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
-        None => Ok(()),
+        None => demo::run(&demo::DemoArgs::defaults()),
+        Some(Command::Demo(args)) => demo::run(&args),
         Some(Command::Simulate(args)) => simulate::run(&args),
         Some(Command::Scenario(args)) => scenario::run(&args),
     };
