@@ -985,9 +985,9 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
          includes the tool's weight and inertia).\n",
     );
     let figures = [
-        ("x", Some((files::FIG3, "Fig. 3 (x): sensor force, observer output, tool acceleration and the observer's compensation u − b − F̂ (the part it removed), next to m·f̂ from the accelerometers."))),
+        ("x", Some((files::FIG3, "Fig. 3 (x): sensor force, observer output, tool acceleration and the observer's compensation u − b − F_obs (the part it removed), next to m·f_acc from the accelerometers."))),
         ("y", Some((files::FIG4, "Fig. 4 (y): observer vs sensor; the desired position, the reference the impedance controller commanded, and the measured position."))),
-        ("z", Some((files::FIG5, "Fig. 5 (z): sensor and observer; Welch PSD of the naive compensation u − b − m·f̂₁ and of the observer output, and of their errors."))),
+        ("z", Some((files::FIG5, "Fig. 5 (z): sensor and observer; Welch PSD of the naive compensation u − b − m·f_acc1 and of the observer output, and of their errors."))),
         ("oblique", Some((files::FIG_OBLIQUE, "The oblique impact, 30° from the tool z axis: force magnitude, observer components, path, and the impact magnified with the baselines."))),
     ];
     for (exp, (name, fig)) in metrics.experiments.iter().zip(figures) {

@@ -78,7 +78,7 @@ pub struct ExperimentView<'a> {
 struct Signals {
     /// `u − b`, N.
     sensor: Vec<Vector3<f64>>,
-    /// Fused calibrated specific force `f̂`, m/s².
+    /// Fused calibrated specific force `f_acc`, m/s².
     specific_force: Vec<Vector3<f64>>,
 }
 
@@ -188,7 +188,7 @@ fn truth_series(view: &ExperimentView<'_>, i: usize) -> Series {
 }
 
 /// Fig. 3 (experiment along x): sensor force, observer output, tool acceleration and the
-/// observer's compensation `u − b − F̂` next to the accelerometers' inertial force `m·f̂`.
+/// observer's compensation `u − b − F_obs` next to the accelerometers' inertial force `m·f_acc`.
 pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     view.check()?;
     let (i, name) = view.axis();
@@ -215,39 +215,39 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     let observer_panel = view
         .phases(
             Panel::new(
-                format!("Observer output F̂ (tool {name})"),
+                format!("Observer output F_obs (tool {name})"),
                 "t (s)",
                 &force_label,
             ),
             true,
         )
-        .line(Series::new("observer F̂", t, &hat).colour(Colour::BLUE))
+        .line(Series::new("observer F_obs", t, &hat).colour(Colour::BLUE))
         .line(truth_series(view, i));
     let accel_panel = view
         .phases(
             Panel::new(
                 format!("Tool acceleration (fused accelerometers, tool {name})"),
                 "t (s)",
-                format!("specific force f̂, tool {name} (m/s²)"),
+                format!("specific force f_acc, tool {name} (m/s²)"),
             ),
             false,
         )
         .line(
-            Series::new("fused accelerometers f̂", t, &component(&s.specific_force, i))
+            Series::new("fused accelerometers f_acc", t, &component(&s.specific_force, i))
                 .colour(Colour::GREEN),
         );
     let comp_panel = view
         .phases(
             Panel::new(
-                format!("Observer compensation u − b − F̂ (tool {name})"),
+                format!("Observer compensation u − b − F_obs (tool {name})"),
                 "t (s)",
                 &force_label,
             ),
             false,
         )
-        .line(Series::new("observer compensation u − b − F̂", t, &compensation).colour(Colour::PURPLE))
+        .line(Series::new("observer compensation u − b − F_obs", t, &compensation).colour(Colour::PURPLE))
         .line(
-            Series::new("inertial force m·f̂ (accelerometers)", t, &inertial)
+            Series::new("inertial force m·f_acc (accelerometers)", t, &inertial)
                 .colour(Colour::BLACK)
                 .dashed()
                 .width(1),
@@ -288,7 +288,7 @@ pub fn fig4(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             true,
         )
         .line(Series::new("force sensor u − b", t, &component(&s.sensor, i)).colour(Colour::VERMILION))
-        .line(Series::new("observer F̂", t, &component(observer, i)).colour(Colour::BLUE))
+        .line(Series::new("observer F_obs", t, &component(observer, i)).colour(Colour::BLUE))
         .line(truth_series(view, i));
     let position = view
         .phases(
@@ -330,7 +330,7 @@ pub fn fig4(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
 }
 
 /// Fig. 5 (experiment along z): sensor, observer, and the power spectral densities (Welch) of
-/// the naive compensation `u − b − m·f̂₁` and of the observer output, and of their errors.
+/// the naive compensation `u − b − m·f_acc1` and of the observer output, and of their errors.
 pub fn fig5(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     view.check()?;
     let (i, name) = view.axis();
@@ -350,10 +350,10 @@ pub fn fig5(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         .line(truth_series(view, i));
     let observer_panel = view
         .phases(
-            Panel::new(format!("Observer output F̂ (tool {name})"), "t (s)", &force_label),
+            Panel::new(format!("Observer output F_obs (tool {name})"), "t (s)", &force_label),
             true,
         )
-        .line(Series::new("observer F̂", t, &observer).colour(Colour::BLUE))
+        .line(Series::new("observer F_obs", t, &observer).colour(Colour::BLUE))
         .line(truth_series(view, i));
     let (freq, psd_naive) = psd_welch(&naive, h, PSD_SEGMENT)?;
     let (_, psd_observer) = psd_welch(&observer, h, PSD_SEGMENT)?;
@@ -367,8 +367,8 @@ pub fn fig5(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         psd_unit,
     )
     .log_y()
-    .line(Series::new("naive u − b − m·f̂₁", &freq, &psd_naive).colour(Colour::VERMILION))
-    .line(Series::new("observer F̂", &freq, &psd_observer).colour(Colour::BLUE));
+    .line(Series::new("naive u − b − m·f_acc1", &freq, &psd_naive).colour(Colour::VERMILION))
+    .line(Series::new("observer F_obs", &freq, &psd_observer).colour(Colour::BLUE));
     let psd_err = Panel::new(
         format!("PSD of the estimation error (tool {name})"),
         "frequency (Hz)",
@@ -404,7 +404,7 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             true,
         )
         .line(Series::new("force sensor |u − b|", t, &norm(&s.sensor)).colour(Colour::VERMILION))
-        .line(Series::new("observer |F̂|", t, &norm(observer)).colour(Colour::BLUE))
+        .line(Series::new("observer |F_obs|", t, &norm(observer)).colour(Colour::BLUE))
         .line(
             Series::new("true |F| (simulator)", t, &norm(&view.truth.contact_force))
                 .colour(Colour::BLACK)
@@ -420,26 +420,37 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         .enumerate()
     {
         components = components
-            .line(Series::new(format!("F̂ tool {name}"), t, &component(observer, i)).colour(c))
+            .line(Series::new(format!("F_obs tool {name}"), t, &component(observer, i)).colour(c))
             .line(
-                Series::new("", t, &component(&view.truth.contact_force, i))
+                Series::new(
+                    if i == 0 { "true force (simulator)" } else { "" },
+                    t,
+                    &component(&view.truth.contact_force, i),
+                )
                     .colour(Colour::BLACK)
                     .dashed()
                     .width(1),
             );
     }
-    let mm = |w: usize, v: &[Vector3<f64>]| -> Vec<f64> { v.iter().map(|p| p[w] * 1e3).collect() };
-    let desired_x = column(view.log, DESIRED_COLUMNS[0])?;
-    let desired_z = column(view.log, DESIRED_COLUMNS[2])?;
+    let p0 = view.log.position.first().copied().unwrap_or_default();
+    let rel = |w: usize, v: &[f64]| -> Vec<f64> { v.iter().map(|p| (p - p0[w]) * 1e3).collect() };
+    let measured = |w: usize| rel(w, &component(&view.log.position, w));
+    let desired = |w: usize| -> Result<Vec<f64>, PaperFigureError> {
+        Ok(rel(w, column(view.log, DESIRED_COLUMNS[w])?))
+    };
     let path = view
         .phases(
-            Panel::new("Reference vs real position", "t (s)", "position (mm)"),
+            Panel::new(
+                "Desired vs real position (world frame)",
+                "t (s)",
+                "position − start (mm)",
+            ),
             false,
         )
-        .line(Series::new("desired x", t, &scaled(desired_x, 1e3)).colour(Colour::BLACK).dashed())
-        .line(Series::new("measured x", t, &mm(0, &view.log.position)).colour(Colour::BLUE))
-        .line(Series::new("desired z", t, &scaled(desired_z, 1e3)).colour(Colour::GREY).dashed())
-        .line(Series::new("measured z", t, &mm(2, &view.log.position)).colour(Colour::VERMILION));
+        .line(Series::new("desired x", t, &desired(0)?).colour(Colour::BLACK).dashed())
+        .line(Series::new("measured x", t, &measured(0)).colour(Colour::BLUE))
+        .line(Series::new("desired z", t, &desired(2)?).colour(Colour::GREY).dashed())
+        .line(Series::new("measured z", t, &measured(2)).colour(Colour::VERMILION));
     let (a, b) = (view.t_on_s - 0.3, view.t_on_s + 0.5);
     let window = t.partition_point(|&x| x < a)..t.partition_point(|&x| x <= b);
     let tw = &t[window.clone()];
@@ -449,8 +460,8 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         "t (s)",
         "|force| (N)",
     )
-    .line(Series::new("observer |F̂|", tw, &zoomed(observer)).colour(Colour::BLUE))
-    .line(Series::new("naive-fused |u − b − m·f̂|", tw, &zoomed(naive)).colour(Colour::VERMILION))
+    .line(Series::new("observer |F_obs|", tw, &zoomed(observer)).colour(Colour::BLUE))
+    .line(Series::new("naive-fused |u − b − m·f_acc|", tw, &zoomed(naive)).colour(Colour::VERMILION))
     .line(Series::new("low-pass 20 Hz", tw, &zoomed(lowpass)).colour(Colour::ORANGE))
     .line(
         Series::new("true |F| (simulator)", tw, &zoomed(&view.truth.contact_force))
@@ -515,14 +526,7 @@ pub fn calibration_program(log: &Log) -> Result<Figure, PaperFigureError> {
     );
     for (i, (c, n)) in axes.iter().enumerate() {
         let rel: Vec<f64> = log.position.iter().map(|p| (p[i] - p0[i]) * 1e3).collect();
-        let reference: Vec<f64> = log
-            .position_ref
-            .iter()
-            .map(|p| (p[i] - p0[i]) * 1e3)
-            .collect();
-        position = position
-            .line(Series::new(format!("p {n}"), t, &rel).colour(*c))
-            .line(Series::new("", t, &reference).colour(*c).dashed().width(1));
+        position = position.line(Series::new(format!("p {n}"), t, &rel).colour(*c));
     }
     Ok(Figure::new(
         "The self-calibration program (poses A and B, identification steps, contact phases)",
