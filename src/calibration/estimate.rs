@@ -409,7 +409,9 @@ fn fit_lag(
             .map(|(a, b)| (a - b) * (a - b))
             .sum()
     };
-    Ok(golden_section(0.0, MAX_LAG_S, 1e-7, |lag| cost(lag, &mut out)))
+    Ok(golden_section(0.0, MAX_LAG_S, 1e-7, |lag| {
+        cost(lag, &mut out)
+    }))
 }
 
 /// Fusion variances `P_j` of one tool axis from the pairwise difference variances in free
@@ -441,12 +443,17 @@ fn fusion_variances(diff_u: &[f64], diff_pair: &DMatrix<f64>, floor: &[f64]) -> 
     }
     let ata = a.transpose() * &a;
     let atd = a.transpose() * d;
-    let x = ata.lu().solve(&atd).unwrap_or_else(|| DVector::zeros(n + 1));
+    let x = ata
+        .lu()
+        .solve(&atd)
+        .unwrap_or_else(|| DVector::zeros(n + 1));
     (0..n).map(|j| x[1 + j].max(floor[j])).collect()
 }
 
 fn variance_of(values: impl Iterator<Item = f64> + Clone) -> f64 {
-    let (n, s) = values.clone().fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
+    let (n, s) = values
+        .clone()
+        .fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
     if n < 2 {
         return 0.0;
     }
@@ -520,9 +527,13 @@ fn identify_axis(
     let yv: Vec<f64> = (v0..end).map(|k| log.position[k][i] - pv).collect();
     let yv_hat = oe.simulate(&uv).map_err(ident_err)?;
     let fit_validation = ident::fit_percent(&yv, &yv_hat).map_err(ident_err)?;
-    let residual_rms =
-        (yv.iter().zip(&yv_hat).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / yv.len() as f64)
-            .sqrt();
+    let residual_rms = (yv
+        .iter()
+        .zip(&yv_hat)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / yv.len() as f64)
+        .sqrt();
     let theta = oe.parameters();
     let oe_b = [theta[0], theta[1], theta[2]];
     let oe_f = [theta[3], theta[4], theta[5]];
@@ -536,10 +547,7 @@ fn identify_axis(
         // The count matches by construction (same log).
         fusion.fuse(buf).unwrap_or_else(|_| V3::zeros())
     };
-    let a_pre = (pre.start..pre.end)
-        .map(|k| fused(k, &mut buf))
-        .sum::<V3>()
-        / pre.len() as f64;
+    let a_pre = (pre.start..pre.end).map(|k| fused(k, &mut buf)).sum::<V3>() / pre.len() as f64;
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let force_acc: Vec<f64> = (s0..end)
         .map(|k| (log.orientation[k] * ((log.force[k] - u_pre) / mass))[i])
@@ -657,9 +665,9 @@ pub fn calibrate(
     let two_pose_mass_kg = {
         let find = |name: &str| seg.statics.iter().position(|w| w.phase == name);
         match (find("pose_a"), find("pose_b")) {
-            (Some(a), Some(b)) if seg.source == SegmentSource::PhaseColumn => Some(
-                (holds[b].force_mean.z - holds[a].force_mean.z).abs() / STANDARD_GRAVITY,
-            ),
+            (Some(a), Some(b)) if seg.source == SegmentSource::PhaseColumn => {
+                Some((holds[b].force_mean.z - holds[a].force_mean.z).abs() / STANDARD_GRAVITY)
+            }
             _ => None,
         }
     };
@@ -764,7 +772,9 @@ pub fn calibrate(
                 .collect::<Vec<_>>()
         };
         let rows = rows();
-        let cal = |j: usize, k: usize| accelerometers[j].specific_force_tool(&log.accelerometers[j][k])[t];
+        let cal = |j: usize, k: usize| {
+            accelerometers[j].specific_force_tool(&log.accelerometers[j][k])[t]
+        };
         for j in 0..n_acc {
             diff_u[j] = variance_of(
                 rows.iter()
@@ -841,7 +851,11 @@ pub fn calibrate(
             .unwrap_or(f64::NAN);
         // Tool axis that carries world axis i in this record's pose.
         let t = (0..3)
-            .max_by(|&a, &b| step_rot[i][(i, a)].abs().total_cmp(&step_rot[i][(i, b)].abs()))
+            .max_by(|&a, &b| {
+                step_rot[i][(i, a)]
+                    .abs()
+                    .total_cmp(&step_rot[i][(i, b)].abs())
+            })
             .unwrap_or(i);
         let noise = AxisNoise {
             position_std_m: position_var[i].sqrt().max(POSITION_NOISE_FLOOR_M),
@@ -851,7 +865,10 @@ pub fn calibrate(
                 .max(POSITION_NOISE_FLOOR_M),
         };
         let theta = fit.oe.parameters();
-        let (oe_b, oe_f) = ([theta[0], theta[1], theta[2]], [theta[3], theta[4], theta[5]]);
+        let (oe_b, oe_f) = (
+            [theta[0], theta[1], theta[2]],
+            [theta[3], theta[4], theta[5]],
+        );
         let model = AxisModel {
             sample_period: h,
             oe_b,
@@ -991,7 +1008,10 @@ mod tests {
         let ols = phi.iter().zip(&y).map(|(a, b)| a * b).sum::<f64>()
             / y.iter().map(|b| b * b).sum::<f64>();
         assert!((ols / k_true - 1.0).abs() > 0.01, "ols {ols}");
-        assert!((k / k_true - 1.0).abs() < 4.0 * se / k_true + 1e-3, "k {k} se {se}");
+        assert!(
+            (k / k_true - 1.0).abs() < 4.0 * se / k_true + 1e-3,
+            "k {k} se {se}"
+        );
     }
 
     #[test]
@@ -1007,6 +1027,9 @@ mod tests {
         let mut pair = DMatrix::zeros(2, 2);
         pair[(0, 1)] = p1 + p2;
         let p = fusion_variances(&[pu + p1, pu + p2], &pair, &[1e-6, 1e-6]);
-        assert!((p[0] - p1).abs() < 1e-12 && (p[1] - p2).abs() < 1e-12, "{p:?}");
+        assert!(
+            (p[0] - p1).abs() < 1e-12 && (p[1] - p2).abs() < 1e-12,
+            "{p:?}"
+        );
     }
 }

@@ -2,9 +2,9 @@
 //! into a [`Log`] and calibrate that log with [`calibrate`] — the same code path as a recorded
 //! log.
 
+use super::CalibrationError;
 use super::estimate::{CalibrationSettings, Provenance, calibrate};
 use super::file::Calibration;
-use super::CalibrationError;
 use crate::cell::{RobotCell, Sample};
 use crate::log::{Log, LogBuilder};
 use crate::program::{self, CalibrationOptions, MotionProgram};

@@ -51,9 +51,14 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
     w(String::new());
     w("| parameter | value ± standard error |".into());
     w("|---|---|".into());
-    w(format!("| mass `m`, kg | {} |", pm(cal.mass_kg, cal.mass_std_kg)));
+    w(format!(
+        "| mass `m`, kg | {} |",
+        pm(cal.mass_kg, cal.mass_std_kg)
+    ));
     if let Some(m2) = prov.two_pose_mass_kg {
-        w(format!("| mass by the paper's two-pose formula (24), kg | {m2:.6} |"));
+        w(format!(
+            "| mass by the paper's two-pose formula (24), kg | {m2:.6} |"
+        ));
     }
     for i in 0..3 {
         w(format!(

@@ -399,9 +399,8 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
 
     // Contacts: a constant run of at least 0.5 s after a slow move (no jump), in the same
     // orientation, whose force moved by more than 5 N from the rest (at least 0.15 s) before it.
-    let mean = |a: usize, b: usize| {
-        (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64
-    };
+    let mean =
+        |a: usize, b: usize| (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64;
     let min_rest = (0.15 / h).round() as usize;
     let mut contacts: Vec<ContactRecord> = Vec::new();
     let mut contact_runs: Vec<usize> = Vec::new();

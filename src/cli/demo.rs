@@ -111,9 +111,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
     };
     let sink = |p: &Progress| reporter.report(p);
-    let outcome = demo::run(request, &sink).and_then(|mut results| {
-        demo::write_outputs(&mut results, &out, &sink)
-    });
+    let outcome = demo::run(request, &sink)
+        .and_then(|mut results| demo::write_outputs(&mut results, &out, &sink));
     reporter.finish();
     let metrics = outcome?;
     print!("{}", demo::summary_text(&metrics, &out));

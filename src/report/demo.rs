@@ -164,7 +164,10 @@ impl DemoRequest {
     pub fn command(&self) -> String {
         let mut cmd = String::from("forcefuse demo");
         if let Some(p) = &self.scenario_path {
-            cmd.push_str(&format!(" --scenario {}", shell_word(&p.display().to_string())));
+            cmd.push_str(&format!(
+                " --scenario {}",
+                shell_word(&p.display().to_string())
+            ));
         }
         cmd.push_str(&format!(" --seed {}", self.scenario.seed));
         cmd.push_str(&format!(
@@ -213,11 +216,15 @@ impl CalibrationErrors {
         let mass_relative = (calibration.mass_kg - scenario.tool.mass_kg) / scenario.tool.mass_kg;
         let mut sensitivity_relative_worst: f64 = 0.0;
         let mut offset_worst_mps2: f64 = 0.0;
-        for (est, truth) in calibration.accelerometer.iter().zip(&scenario.accelerometer) {
+        for (est, truth) in calibration
+            .accelerometer
+            .iter()
+            .zip(&scenario.accelerometer)
+        {
             for i in 0..3 {
                 let k = truth.sensitivity_v_per_mps2[i];
-                sensitivity_relative_worst = sensitivity_relative_worst
-                    .max(((est.sensitivity_v_per_mps2[i] - k) / k).abs());
+                sensitivity_relative_worst =
+                    sensitivity_relative_worst.max(((est.sensitivity_v_per_mps2[i] - k) / k).abs());
                 offset_worst_mps2 =
                     offset_worst_mps2.max(((est.offset_v[i] - truth.offset_v[i]) / k).abs());
             }
@@ -314,10 +321,7 @@ pub fn experiment_seed(scenario_seed: u64, index: usize) -> u64 {
 }
 
 /// Runs the calibration program, the calibration and the four experiments.
-pub fn run(
-    request: DemoRequest,
-    progress: &ProgressSink<'_>,
-) -> Result<DemoResults, DemoError> {
+pub fn run(request: DemoRequest, progress: &ProgressSink<'_>) -> Result<DemoResults, DemoError> {
     let started = Instant::now();
     let tracker = Tracker {
         done: AtomicUsize::new(0),
@@ -691,10 +695,22 @@ fn write_figures(
             .ok_or(missing(name))
     };
     let jobs: Vec<(&'static str, Build<'_>)> = vec![
-        (files::FIG3, Box::new(move || paper_figures::fig3(&exp("x")?))),
-        (files::FIG4, Box::new(move || paper_figures::fig4(&exp("y")?))),
-        (files::FIG5, Box::new(move || paper_figures::fig5(&exp("z")?))),
-        (files::FIG_OBLIQUE, Box::new(move || paper_figures::oblique(&exp("oblique")?))),
+        (
+            files::FIG3,
+            Box::new(move || paper_figures::fig3(&exp("x")?)),
+        ),
+        (
+            files::FIG4,
+            Box::new(move || paper_figures::fig4(&exp("y")?)),
+        ),
+        (
+            files::FIG5,
+            Box::new(move || paper_figures::fig5(&exp("z")?)),
+        ),
+        (
+            files::FIG_OBLIQUE,
+            Box::new(move || paper_figures::oblique(&exp("oblique")?)),
+        ),
         (
             files::FIG_CALIBRATION,
             Box::new(|| paper_figures::calibration_program(&results.calibration_log)),
@@ -770,7 +786,11 @@ pub fn write_outputs(
         }
         handles
             .into_iter()
-            .map(|h| h.join().map_err(|_| DemoError::Worker("log writer"))?.map_err(DemoError::from))
+            .map(|h| {
+                h.join()
+                    .map_err(|_| DemoError::Worker("log writer"))?
+                    .map_err(DemoError::from)
+            })
             .collect::<Result<Vec<()>, DemoError>>()
     })?;
     tracker.tick("logs and calibration written");
@@ -860,7 +880,11 @@ fn calibration_table(results: &DemoResults) -> Result<String, ReportError> {
             let n = ["x", "y", "z"][i];
             rows.push(vec![
                 format!("accelerometer {} sensitivity {n} (V/(m/s²))", j + 1),
-                pm(a.sensitivity_v_per_mps2[i], a.sensitivity_std_v_per_mps2[i], 5),
+                pm(
+                    a.sensitivity_v_per_mps2[i],
+                    a.sensitivity_std_v_per_mps2[i],
+                    5,
+                ),
                 format!("{:.5}", t.sensitivity_v_per_mps2[i]),
             ]);
         }
@@ -958,7 +982,10 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
             e.force_bias_worst_n,
             e.oe_validation_fit_worst_percent,
             e.stiffness_relative_worst
-                .map_or("— (no contact phase)".to_string(), |v| format!("{:.2} %", v * 100.0)),
+                .map_or("— (no contact phase)".to_string(), |v| format!(
+                    "{:.2} %",
+                    v * 100.0
+                )),
         ),
     );
     push(&mut md, &calibration_table(results)?);
@@ -969,7 +996,10 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
             push(&mut md, &format!("- {w}"));
         }
     }
-    push(&mut md, &format!("\n![calibration program]({})\n", files::FIG_CALIBRATION));
+    push(
+        &mut md,
+        &format!("\n![calibration program]({})\n", files::FIG_CALIBRATION),
+    );
     push(
         &mut md,
         "*The calibration program: raw force, raw accelerometer 1 and position (solid) with its \
@@ -985,10 +1015,34 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
          includes the tool's weight and inertia).\n",
     );
     let figures = [
-        ("x", Some((files::FIG3, "Fig. 3 (x): sensor force, observer output, tool acceleration and the observer's compensation u − b − F_obs (the part it removed), next to m·f_acc from the accelerometers."))),
-        ("y", Some((files::FIG4, "Fig. 4 (y): observer vs sensor; the desired position, the reference the impedance controller commanded, and the measured position."))),
-        ("z", Some((files::FIG5, "Fig. 5 (z): sensor and observer; Welch PSD of the naive compensation u − b − m·f_acc1 and of the observer output, and of their errors."))),
-        ("oblique", Some((files::FIG_OBLIQUE, "The oblique impact, 30° from the tool z axis: force magnitude, observer components, path, and the impact magnified with the baselines."))),
+        (
+            "x",
+            Some((
+                files::FIG3,
+                "Fig. 3 (x): sensor force, observer output, tool acceleration and the observer's compensation u − b − F_obs (the part it removed), next to m·f_acc from the accelerometers.",
+            )),
+        ),
+        (
+            "y",
+            Some((
+                files::FIG4,
+                "Fig. 4 (y): observer vs sensor; the desired position, the reference the impedance controller commanded, and the measured position.",
+            )),
+        ),
+        (
+            "z",
+            Some((
+                files::FIG5,
+                "Fig. 5 (z): sensor and observer; Welch PSD of the naive compensation u − b − m·f_acc1 and of the observer output, and of their errors.",
+            )),
+        ),
+        (
+            "oblique",
+            Some((
+                files::FIG_OBLIQUE,
+                "The oblique impact, 30° from the tool z axis: force magnitude, observer components, path, and the impact magnified with the baselines.",
+            )),
+        ),
     ];
     for (exp, (name, fig)) in metrics.experiments.iter().zip(figures) {
         push(
@@ -1013,13 +1067,34 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
         &markdown_table(
             &["step", "time (s)"],
             &[
-                vec!["robot time, calibration program".into(), format!("{:.1}", metrics.timing.calibration_robot_time_s)],
-                vec!["robot time, four experiments".into(), format!("{:.1}", metrics.timing.experiments_robot_time_s)],
-                vec!["computation: simulate calibration".into(), format!("{:.3}", c.simulate_calibration_s)],
-                vec!["computation: calibrate".into(), format!("{:.3}", c.calibrate_s)],
-                vec!["computation: experiments + scoring (parallel)".into(), format!("{:.3}", c.experiments_s)],
-                vec!["computation: figures (parallel)".into(), format!("{:.3}", c.figures_s)],
-                vec!["computation: writing logs".into(), format!("{:.3}", c.write_s)],
+                vec![
+                    "robot time, calibration program".into(),
+                    format!("{:.1}", metrics.timing.calibration_robot_time_s),
+                ],
+                vec![
+                    "robot time, four experiments".into(),
+                    format!("{:.1}", metrics.timing.experiments_robot_time_s),
+                ],
+                vec![
+                    "computation: simulate calibration".into(),
+                    format!("{:.3}", c.simulate_calibration_s),
+                ],
+                vec![
+                    "computation: calibrate".into(),
+                    format!("{:.3}", c.calibrate_s),
+                ],
+                vec![
+                    "computation: experiments + scoring (parallel)".into(),
+                    format!("{:.3}", c.experiments_s),
+                ],
+                vec![
+                    "computation: figures (parallel)".into(),
+                    format!("{:.3}", c.figures_s),
+                ],
+                vec![
+                    "computation: writing logs".into(),
+                    format!("{:.3}", c.write_s),
+                ],
                 vec!["computation: total".into(), format!("{:.3}", c.total_s)],
             ],
         )?,
@@ -1044,7 +1119,10 @@ pub fn summary_text(metrics: &DemoMetrics, out: &OutputDir) -> String {
         e.force_bias_worst_n,
         e.oe_validation_fit_worst_percent,
         e.stiffness_relative_worst
-            .map_or("— (no contact phase)".to_string(), |v| format!("{:.2} %", v * 100.0)),
+            .map_or("— (no contact phase)".to_string(), |v| format!(
+                "{:.2} %",
+                v * 100.0
+            )),
     ));
     s.push_str("RMS error on the axis of interest (N)\n");
     let names: Vec<&str> = metrics

@@ -129,7 +129,12 @@ impl<'a> ExperimentView<'a> {
                 })?;
             specific_force.push(f);
         }
-        let sensor = self.log.force.iter().map(|u| u - sensors.force_bias).collect();
+        let sensor = self
+            .log
+            .force
+            .iter()
+            .map(|u| u - sensors.force_bias)
+            .collect();
         Ok(Signals {
             sensor,
             specific_force,
@@ -233,8 +238,12 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             false,
         )
         .line(
-            Series::new("fused accelerometers f_acc", t, &component(&s.specific_force, i))
-                .colour(Colour::GREEN),
+            Series::new(
+                "fused accelerometers f_acc",
+                t,
+                &component(&s.specific_force, i),
+            )
+            .colour(Colour::GREEN),
         );
     let comp_panel = view
         .phases(
@@ -245,7 +254,10 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             ),
             false,
         )
-        .line(Series::new("observer compensation u − b − F_obs", t, &compensation).colour(Colour::PURPLE))
+        .line(
+            Series::new("observer compensation u − b − F_obs", t, &compensation)
+                .colour(Colour::PURPLE),
+        )
         .line(
             Series::new("inertial force m·f_acc (accelerometers)", t, &inertial)
                 .colour(Colour::BLACK)
@@ -253,7 +265,10 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
                 .width(1),
         );
     Ok(Figure::new(
-        format!("Fig. 3 — impedance-controlled impact along x ({} kg tool, 300 mm/s)", fmt_mass(m)),
+        format!(
+            "Fig. 3 — impedance-controlled impact along x ({} kg tool, 300 mm/s)",
+            fmt_mass(m)
+        ),
         2,
         2,
     )
@@ -287,7 +302,10 @@ pub fn fig4(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             ),
             true,
         )
-        .line(Series::new("force sensor u − b", t, &component(&s.sensor, i)).colour(Colour::VERMILION))
+        .line(
+            Series::new("force sensor u − b", t, &component(&s.sensor, i))
+                .colour(Colour::VERMILION),
+        )
         .line(Series::new("observer F_obs", t, &component(observer, i)).colour(Colour::BLUE))
         .line(truth_series(view, i));
     let position = view
@@ -320,13 +338,11 @@ pub fn fig4(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             )
             .colour(Colour::BLUE),
         );
-    Ok(Figure::new(
-        "Fig. 4 — impedance-controlled impact along y",
-        2,
-        1,
+    Ok(
+        Figure::new("Fig. 4 — impedance-controlled impact along y", 2, 1)
+            .panel(0, 0, force)
+            .panel(1, 0, position),
     )
-    .panel(0, 0, force)
-    .panel(1, 0, position))
 }
 
 /// Fig. 5 (experiment along z): sensor, observer, and the power spectral densities (Welch) of
@@ -343,14 +359,25 @@ pub fn fig5(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     let force_label = format!("force, tool {name} (N)");
     let sensor_panel = view
         .phases(
-            Panel::new(format!("Sensor force u − b (tool {name})"), "t (s)", &force_label),
+            Panel::new(
+                format!("Sensor force u − b (tool {name})"),
+                "t (s)",
+                &force_label,
+            ),
             true,
         )
-        .line(Series::new("force sensor u − b", t, &component(&s.sensor, i)).colour(Colour::VERMILION))
+        .line(
+            Series::new("force sensor u − b", t, &component(&s.sensor, i))
+                .colour(Colour::VERMILION),
+        )
         .line(truth_series(view, i));
     let observer_panel = view
         .phases(
-            Panel::new(format!("Observer output F_obs (tool {name})"), "t (s)", &force_label),
+            Panel::new(
+                format!("Observer output F_obs (tool {name})"),
+                "t (s)",
+                &force_label,
+            ),
             true,
         )
         .line(Series::new("observer F_obs", t, &observer).colour(Colour::BLUE))
@@ -415,9 +442,13 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         Panel::new("Observer components (tool frame)", "t (s)", "force (N)"),
         false,
     );
-    for (i, (c, name)) in [(Colour::BLUE, "x"), (Colour::GREEN, "y"), (Colour::PURPLE, "z")]
-        .into_iter()
-        .enumerate()
+    for (i, (c, name)) in [
+        (Colour::BLUE, "x"),
+        (Colour::GREEN, "y"),
+        (Colour::PURPLE, "z"),
+    ]
+    .into_iter()
+    .enumerate()
     {
         components = components
             .line(Series::new(format!("F_obs tool {name}"), t, &component(observer, i)).colour(c))
@@ -427,9 +458,9 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
                     t,
                     &component(&view.truth.contact_force, i),
                 )
-                    .colour(Colour::BLACK)
-                    .dashed()
-                    .width(1),
+                .colour(Colour::BLACK)
+                .dashed()
+                .width(1),
             );
     }
     let p0 = view.log.position.first().copied().unwrap_or_default();
@@ -447,9 +478,17 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             ),
             false,
         )
-        .line(Series::new("desired x", t, &desired(0)?).colour(Colour::BLACK).dashed())
+        .line(
+            Series::new("desired x", t, &desired(0)?)
+                .colour(Colour::BLACK)
+                .dashed(),
+        )
         .line(Series::new("measured x", t, &measured(0)).colour(Colour::BLUE))
-        .line(Series::new("desired z", t, &desired(2)?).colour(Colour::GREY).dashed())
+        .line(
+            Series::new("desired z", t, &desired(2)?)
+                .colour(Colour::GREY)
+                .dashed(),
+        )
         .line(Series::new("measured z", t, &measured(2)).colour(Colour::VERMILION));
     let (a, b) = (view.t_on_s - 0.3, view.t_on_s + 0.5);
     let window = t.partition_point(|&x| x < a)..t.partition_point(|&x| x <= b);
@@ -461,19 +500,27 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         "|force| (N)",
     )
     .line(Series::new("observer |F_obs|", tw, &zoomed(observer)).colour(Colour::BLUE))
-    .line(Series::new("naive-fused |u − b − m·f_acc|", tw, &zoomed(naive)).colour(Colour::VERMILION))
+    .line(
+        Series::new("naive-fused |u − b − m·f_acc|", tw, &zoomed(naive)).colour(Colour::VERMILION),
+    )
     .line(Series::new("low-pass 20 Hz", tw, &zoomed(lowpass)).colour(Colour::ORANGE))
     .line(
-        Series::new("true |F| (simulator)", tw, &zoomed(&view.truth.contact_force))
-            .colour(Colour::BLACK)
-            .dashed()
-            .width(1),
+        Series::new(
+            "true |F| (simulator)",
+            tw,
+            &zoomed(&view.truth.contact_force),
+        )
+        .colour(Colour::BLACK)
+        .dashed()
+        .width(1),
     );
-    Ok(Figure::new("Oblique impact, 30° from the tool z axis", 2, 2)
-        .panel(0, 0, magnitude)
-        .panel(0, 1, components)
-        .panel(1, 0, path)
-        .panel(1, 1, zoom))
+    Ok(
+        Figure::new("Oblique impact, 30° from the tool z axis", 2, 2)
+            .panel(0, 0, magnitude)
+            .panel(0, 1, components)
+            .panel(1, 0, path)
+            .panel(1, 1, zoom),
+    )
 }
 
 /// The calibration program: force, accelerometer and position signals, phases as labelled spans.
@@ -489,16 +536,28 @@ pub fn calibration_program(log: &Log) -> Result<Figure, PaperFigureError> {
             let start = t[seg.start];
             let end = t[(seg.end).min(t.len() - 1)];
             if end > start {
-                let colour = if k % 2 == 0 { Colour::SKY } else { Colour::YELLOW };
+                let colour = if k % 2 == 0 {
+                    Colour::SKY
+                } else {
+                    Colour::YELLOW
+                };
                 let label = if labelled { seg.name.as_str() } else { "" };
                 panel = panel.span(start, end, label, colour);
             }
         }
         panel
     };
-    let axes = [(Colour::BLUE, "x"), (Colour::VERMILION, "y"), (Colour::GREEN, "z")];
+    let axes = [
+        (Colour::BLUE, "x"),
+        (Colour::VERMILION, "y"),
+        (Colour::GREEN, "z"),
+    ];
     let mut force = shade(
-        Panel::new("Force sensor (raw, bias included)", "t (s)", "force, tool frame (N)"),
+        Panel::new(
+            "Force sensor (raw, bias included)",
+            "t (s)",
+            "force, tool frame (N)",
+        ),
         true,
     );
     for (i, (c, n)) in axes.iter().enumerate() {
