@@ -1102,6 +1102,9 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
     Ok(md)
 }
 
+/// Reads one number of an [`EstimatorSummary`].
+type SummaryField = fn(&EstimatorSummary) -> Option<f64>;
+
 /// The one-screen summary printed at the end.
 pub fn summary_text(metrics: &DemoMetrics, out: &OutputDir) -> String {
     let e = &metrics.calibration.errors;
@@ -1136,7 +1139,7 @@ pub fn summary_text(metrics: &DemoMetrics, out: &OutputDir) -> String {
     }
     s.push('\n');
     for exp in &metrics.experiments {
-        let rows: [(&str, fn(&EstimatorSummary) -> Option<f64>); 4] = [
+        let rows: [(&str, SummaryField); 4] = [
             ("free", |s| s.free_rms_n),
             ("transition", |s| s.transition_rms_n),
             ("contact", |s| s.contact_rms_n),
