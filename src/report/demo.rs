@@ -1002,8 +1002,8 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
     );
     push(
         &mut md,
-        "*The calibration program: raw force, raw accelerometer 1 and position (solid) with its \
-         reference (dashed); shaded spans are the program's phases.*\n",
+        "*The calibration program: raw force, raw accelerometer 1 and position relative to the \
+         start; shaded spans are the program's phases.*\n",
     );
     push(&mut md, "## Experiments: observer vs baselines\n");
     push(
