@@ -1,6 +1,8 @@
 //! Command-line interface: one file per subcommand.
 
+mod calibrate;
 mod demo;
+mod observe;
 mod scenario;
 mod simulate;
 
@@ -21,8 +23,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Run a motion program on the simulated cell and write the log (with ground truth).
     Simulate(simulate::SimulateArgs),
+    /// Run the self-calibration procedure on a calibration log and write the calibration file.
+    Calibrate(calibrate::CalibrateArgs),
     /// Print or check scenario files.
     Scenario(scenario::ScenarioArgs),
+    /// Estimate the contact force offline over a log: the observer and every baseline.
+    Observe(observe::ObserveArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -32,6 +38,8 @@ pub fn main() -> std::process::ExitCode {
         Some(Command::Demo(args)) => demo::run(&args),
         Some(Command::Simulate(args)) => simulate::run(&args),
         Some(Command::Scenario(args)) => scenario::run(&args),
+        Some(Command::Calibrate(args)) => calibrate::run(&args),
+        Some(Command::Observe(args)) => observe::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
