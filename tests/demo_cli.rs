@@ -89,3 +89,109 @@ fn a_bad_scenario_fails_with_a_message_and_writes_nothing() {
     );
     assert!(!out.exists(), "nothing written for a bad scenario");
 }
+
+/// `metrics.json` agrees with `forcefuse observe` on the demo's own files: the observe CLI's
+/// estimates, scored with the SPEC §9 metrics against the log's `true_` columns, give the same
+/// numbers for every estimator and experiment.
+#[test]
+fn metrics_json_matches_forcefuse_observe_on_the_written_logs() {
+    use forcefuse::metrics::{Axis, MetricsConfig, Phase, evaluate};
+    use nalgebra::Vector3;
+
+    let dir = temp_dir("observe");
+    let out = dir.join("demo");
+    let run = forcefuse()
+        .args(["demo", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let experiments = metrics["experiments"].as_array().unwrap();
+    assert_eq!(experiments.len(), 4);
+    let mut compared = 0;
+    for exp in experiments {
+        let log_path = out.join(exp["log"].as_str().unwrap());
+        let est_path = dir.join(format!("est_{}.csv", exp["approach"].as_str().unwrap()));
+        let observe = forcefuse()
+            .arg("observe")
+            .arg("--calibration")
+            .arg(out.join("calibration.toml"))
+            .arg(&log_path)
+            .arg("-o")
+            .arg(&est_path)
+            .output()
+            .unwrap();
+        assert!(
+            observe.status.success(),
+            "{}",
+            String::from_utf8_lossy(&observe.stderr)
+        );
+
+        let (log, truth) = forcefuse::log::read_log(&log_path).unwrap();
+        let truth = truth.unwrap();
+        let mut reader = csv::Reader::from_path(&est_path).unwrap();
+        let header: Vec<String> = reader.headers().unwrap().iter().map(String::from).collect();
+        let rows: Vec<Vec<f64>> = reader
+            .records()
+            .map(|r| r.unwrap().iter().map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), log.len());
+        // Columns `fx_<suffix> fy_<suffix> fz_<suffix>`.
+        let series = |suffix: &str| -> Vec<Vector3<f64>> {
+            let col = |c: char| {
+                let name = format!("f{c}_{suffix}");
+                header
+                    .iter()
+                    .position(|h| *h == name)
+                    .expect("estimate column")
+            };
+            let (ix, iy, iz) = (col('x'), col('y'), col('z'));
+            rows.iter()
+                .map(|r| Vector3::new(r[ix], r[iy], r[iz]))
+                .collect()
+        };
+        let axis = match exp["axis"].as_str().unwrap() {
+            "x" => Axis::X,
+            "y" => Axis::Y,
+            _ => Axis::Z,
+        };
+        for summary in exp["summary"].as_array().unwrap() {
+            let name = summary["name"].as_str().unwrap();
+            let est = series(if name == "observer" { "hat" } else { name });
+            let m = evaluate(
+                &log.t,
+                &est,
+                &truth.contact_force,
+                axis,
+                &MetricsConfig::default(),
+            )
+            .unwrap();
+            for (key, value) in [
+                ("free_rms_n", m.rms_n(Phase::Free)),
+                ("transition_rms_n", m.rms_n(Phase::Transition)),
+                ("contact_rms_n", m.rms_n(Phase::Contact)),
+                ("hf_noise_n", m.hf_noise_axis_n()),
+                ("onset_delay_s", m.onset_delay_s),
+            ] {
+                let json = summary[key].as_f64();
+                match (json, value) {
+                    (Some(a), Some(b)) => assert!(
+                        (a - b).abs() <= 1e-9 * (1.0 + a.abs()),
+                        "{} {name} {key}: metrics.json {a} vs observe {b}",
+                        exp["approach"]
+                    ),
+                    (None, None) => {}
+                    other => panic!("{} {name} {key}: {other:?}", exp["approach"]),
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, 4 * 5 * 5);
+}
