@@ -159,9 +159,9 @@ fn observer_rms_matches_spec_definition_on_the_online_estimate_columns() {
         let t_on = log.t[k_on - 1] + (5.0 - m0) / (m1 - m0) * (log.t[k_on] - log.t[k_on - 1]);
         close(exp.t_on_s, t_on, "t_on");
         let mut sums = [(0.0, 0usize); 3];
-        for k in 0..log.len() {
-            let e = online[k] - truth.contact_force[k][i];
-            let dt = log.t[k] - t_on;
+        for ((&f_hat, f_true), &t) in online.iter().zip(&truth.contact_force).zip(&log.t) {
+            let e = f_hat - f_true[i];
+            let dt = t - t_on;
             let phase = if dt < -0.25 {
                 0
             } else if dt > 0.25 {

@@ -26,6 +26,8 @@ fn step_does_not_allocate() {
         tool_mass: 13.0,
         force_sensor_lag: 8e-4,
         accelerometer_lag: 3e-4,
+        force_sensor_ripple: -0.05,
+        accelerometer_ripple: 0.02,
     };
     let noise = AxisNoise {
         position_std_m: 1e-6,
