@@ -49,6 +49,13 @@ pub fn pose_b() -> UnitQuaternion<f64> {
     rot_x(std::f64::consts::PI)
 }
 
+/// Pose C (beyond the paper): `Rot(X, π/2)`, the tool y axis vertical (up). Poses A and B leave
+/// tool y horizontal in both; pose C gives it a gravity change, so its accelerometer sensitivity
+/// and the force bias along it are determined by statics too.
+pub fn pose_c() -> UnitQuaternion<f64> {
+    rot_x(std::f64::consts::FRAC_PI_2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -57,6 +64,12 @@ mod tests {
     fn pose_a_has_tool_x_vertical() {
         let x_in_world = pose_a() * Vector3::x();
         assert!((x_in_world.z.abs() - 1.0).abs() < 1e-12, "{x_in_world}");
+    }
+
+    #[test]
+    fn pose_c_has_tool_y_vertical() {
+        let y_in_world = pose_c() * Vector3::y();
+        assert!((y_in_world.z - 1.0).abs() < 1e-12, "{y_in_world}");
     }
 
     #[test]

@@ -17,7 +17,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::cell::{CellError, Command, RobotCell, Sample};
-use crate::frames::{pose_a, pose_b};
+use crate::frames::{pose_a, pose_b, pose_c};
 
 /// A screen where a program expects one: a plane in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -467,10 +467,13 @@ impl Default for CalibrationOptions {
 }
 
 /// Phase names of the [`Calibration`] program.
-pub const CALIBRATION_PHASES: [&str; 15] = [
+pub const CALIBRATION_PHASES: [&str; 18] = [
     "move_to_a",
     "settle_a",
     "pose_a",
+    "move_to_c",
+    "settle_c",
+    "pose_c",
     "move_to_b",
     "settle_b",
     "pose_b",
@@ -511,12 +514,13 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
 
 /// The self-calibration motion program (SPEC §5).
 ///
-/// From the start pose: reorient to pose A (`move_to_a`, 3 s), settle (`settle_a`, 1 s), hold
-/// (`pose_a`, 3 s); reorient to pose B (`move_to_b`), settle (`settle_b`), hold (`pose_b`); per
-/// world axis a reference step (`step_x`…: 0.5 s hold, `+step_m`, 1.5 s hold, back, 1.5 s hold —
+/// From the start pose: reorient to pose A (`move_to_a`, 2.5 s), settle (`settle_a`, 0.7 s), hold
+/// (`pose_a`, 2 s); the same to pose C (tool y vertical, beyond the paper: it gives tool y a
+/// gravity change) and to pose B; per world axis a reference step (`step_x`…: 0.5 s hold,
+/// `+step_m`, 1.2 s hold, back, 1.2 s hold —
 /// first step to fit, second to validate) and a constant-velocity sweep (`sweep_x`…: away from
 /// the screens at `sweep_speed_mps` until the measured position has gone `sweep_m`, stop, hold
-/// 0.3 s, return in 1 s, hold 0.5 s); then, with contact, per axis (`contact_x`…): 0.2 s
+/// 0.2 s, return in 0.8 s, hold 0.5 s); then, with contact, per axis (`contact_x`…): 0.2 s
 /// baseline hold, a guarded move toward the screen until the force changes by the threshold, a
 /// slow press until it has changed by `press_force_n`, a 1.5 s hold, a 1 s retreat to the start.
 /// In pose B the tool points down: the z screen is a floor, the x and y screens are walls on the
@@ -536,6 +540,8 @@ impl Calibration {
         positive_param("approach_speed_mps", options.approach_speed_mps)?;
         positive_param("contact_threshold_n", options.contact_threshold_n)?;
         positive_param("press_force_n", options.press_force_n)?;
+        positive_param("sweep_speed_mps", options.sweep_speed_mps)?;
+        positive_param("sweep_m", options.sweep_m)?;
         if options.press_force_n <= options.contact_threshold_n {
             return Err(ProgramError::InvalidParameter {
                 name: "press_force_n",
@@ -550,28 +556,25 @@ impl Calibration {
         }
         let mut seq = Sequencer::new(h, &CALIBRATION_PHASES)?;
         let p0 = start.position;
-        let reorient = seq.secs(3.0);
-        let settle = seq.secs(1.0);
-        let hold = seq.secs(3.0);
-        seq.push(
-            "move_to_a",
-            Seg::Reorient {
-                to: pose_a(),
-                samples: reorient,
-            },
-        );
-        seq.push("settle_a", Seg::Hold { samples: settle });
-        seq.push("pose_a", Seg::Hold { samples: hold });
-        seq.push(
-            "move_to_b",
-            Seg::Reorient {
-                to: pose_b(),
-                samples: reorient,
-            },
-        );
-        seq.push("settle_b", Seg::Hold { samples: settle });
-        seq.push("pose_b", Seg::Hold { samples: hold });
-        let step_hold = seq.secs(1.5);
+        let reorient = seq.secs(2.5);
+        let settle = seq.secs(0.7);
+        let hold = seq.secs(2.0);
+        for (mv, st, pose, to) in [
+            ("move_to_a", "settle_a", "pose_a", pose_a()),
+            ("move_to_c", "settle_c", "pose_c", pose_c()),
+            ("move_to_b", "settle_b", "pose_b", pose_b()),
+        ] {
+            seq.push(
+                mv,
+                Seg::Reorient {
+                    to,
+                    samples: reorient,
+                },
+            );
+            seq.push(st, Seg::Hold { samples: settle });
+            seq.push(pose, Seg::Hold { samples: hold });
+        }
+        let step_hold = seq.secs(1.2);
         for axis in Axis::ALL {
             let phase = ["step_x", "step_y", "step_z"][axis.index()];
             let samples = seq.secs(0.5);
@@ -625,9 +628,9 @@ impl Calibration {
                     samples: ramp,
                 },
             );
-            let samples = seq.secs(0.3);
+            let samples = seq.secs(0.2);
             seq.push(phase, Seg::Hold { samples });
-            let samples = seq.secs(1.0);
+            let samples = seq.secs(0.8);
             seq.push(
                 phase,
                 Seg::MoveTo {

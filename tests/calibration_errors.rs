@@ -82,14 +82,16 @@ fn pose_missing() {
 #[test]
 fn pose_without_gravity_change() {
     let mut log = base().clone();
-    // Pose A's hold replaced by pose B's readings: two holds, one gravity direction.
-    let a = rows_of(&log, "pose_a");
+    // Poses A's and C's holds replaced by pose B's readings: every hold has one gravity
+    // direction.
     let b = rows_of(&log, "pose_b");
-    for (ka, kb) in a.zip(b) {
-        log.orientation[ka] = log.orientation[kb];
-        log.force[ka] = log.force[kb];
-        for acc in &mut log.accelerometers {
-            acc[ka] = acc[kb];
+    for pose in ["pose_a", "pose_c"] {
+        for (ka, kb) in rows_of(&log, pose).zip(b.clone()) {
+            log.orientation[ka] = log.orientation[kb];
+            log.force[ka] = log.force[kb];
+            for acc in &mut log.accelerometers {
+                acc[ka] = acc[kb];
+            }
         }
     }
     let e = run(&log);

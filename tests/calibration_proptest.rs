@@ -75,8 +75,6 @@ proptest! {
     })]
 
     #[test]
-    #[ignore = "the 0.5 % sensitivity bar is not met for light (≈2 kg), noisy tools at h = 4 ms: \
-                measured 0.56–1.5 % worst axis; run with --ignored"]
     fn calibration_meets_the_bars_on_random_scenarios(d in draw()) {
         let s = scenario(&d);
         let (log, truth) = common::calibration_log(&s, true);

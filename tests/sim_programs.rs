@@ -40,7 +40,8 @@ fn calibration_program_phases_timing_and_contact() {
     let names: Vec<_> = run.log.segments().into_iter().map(|g| g.name).collect();
     assert_eq!(names, CALIBRATION_PHASES.to_vec());
     let duration = run.summary.duration_s;
-    assert!((35.0..45.0).contains(&duration), "duration {duration} s");
+    // Near the paper's ~40 s: poses A, B (and C, beyond the paper), steps, sweeps, contacts.
+    assert!((38.0..48.0).contains(&duration), "duration {duration} s");
     let peak = peak_accel(&run);
     assert!(peak > 5.0 && peak < 15.0, "peak acceleration {peak}");
     // No accelerometer saturates.
@@ -79,12 +80,12 @@ fn calibration_program_phases_timing_and_contact() {
     }
     // Pose holds are still: the reference does not move and the orientation has settled.
     for seg in run.log.segments() {
-        if seg.name == "pose_a" || seg.name == "pose_b" {
-            let target = if seg.name == "pose_a" {
-                forcefuse::frames::pose_a()
-            } else {
-                forcefuse::frames::pose_b()
-            };
+        if let Some(target) = match seg.name.as_str() {
+            "pose_a" => Some(forcefuse::frames::pose_a()),
+            "pose_b" => Some(forcefuse::frames::pose_b()),
+            "pose_c" => Some(forcefuse::frames::pose_c()),
+            _ => None,
+        } {
             for k in seg.start..seg.end {
                 assert!(run.log.orientation[k].angle_to(&target) < 1e-3);
                 assert_eq!(run.log.position_ref[k], run.log.position_ref[seg.start]);
@@ -96,9 +97,12 @@ fn calibration_program_phases_timing_and_contact() {
 #[test]
 fn calibration_without_contact_has_no_contact_phases() {
     let run = calibration(&Scenario::paper_default(), false);
-    assert_eq!(run.log.phase_names, CALIBRATION_PHASES[..9].to_vec());
+    assert_eq!(
+        run.log.phase_names,
+        CALIBRATION_PHASES[..CALIBRATION_PHASES.len() - 3].to_vec()
+    );
     assert!(run.truth.contact_force.iter().all(|f| f.norm() == 0.0));
-    assert!(run.summary.duration_s > 20.0 && run.summary.duration_s < 30.0);
+    assert!(run.summary.duration_s > 25.0 && run.summary.duration_s < 35.0);
 }
 
 #[test]
