@@ -102,7 +102,12 @@ fn noise_has_the_configured_standard_deviation() {
         sd(&fx)
     );
     let a2: Vec<f64> = samples.iter().map(|x| x.accelerometers[1].y).collect();
-    assert!((sd(&a2) / 0.006 - 1.0).abs() < 0.05, "acc2 sd {}", sd(&a2));
+    let expected = s.accelerometer[1].noise_std_v;
+    assert!(
+        (sd(&a2) / expected - 1.0).abs() < 0.05,
+        "acc2 sd {} (configured {expected})",
+        sd(&a2)
+    );
     let px: Vec<f64> = samples.iter().map(|x| x.position.x).collect();
     assert!(
         (sd(&px) / 1e-6 - 1.0).abs() < 0.05,
