@@ -247,10 +247,20 @@ pub fn estimate_offline(
             Baseline::new(kind, sensors.clone(), h).map_err(ExperimentError::Metrics)?,
         ));
     }
-    let mut out: NamedEstimates = estimators
-        .iter()
-        .map(|e| (e.name(), Vec::with_capacity(log.len())))
-        .collect();
+    let mut out: NamedEstimates = Vec::with_capacity(estimators.len());
+    for est in &mut estimators {
+        out.push((est.name(), run_estimator(log, est.as_mut())?));
+    }
+    Ok(out)
+}
+
+/// Runs one estimator over every row of a log (from its current state): the estimate per row,
+/// tool frame, N.
+pub fn run_estimator(
+    log: &Log,
+    estimator: &mut dyn ContactForceEstimator,
+) -> Result<Vec<Vector3<f64>>, ExperimentError> {
+    let mut out = Vec::with_capacity(log.len());
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
         for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
@@ -264,9 +274,7 @@ pub fn estimate_offline(
             force: &log.force[k],
             accelerometers: &volts,
         };
-        for (est, (_, series)) in estimators.iter_mut().zip(out.iter_mut()) {
-            series.push(est.estimate(&input)?);
-        }
+        out.push(estimator.estimate(&input)?);
     }
     Ok(out)
 }

@@ -5,8 +5,8 @@
 //! it (guarded moves stop on a force change). [`run`] is the generic loop.
 //!
 //! Programs here:
-//! - [`Calibration`]: SPEC §5, poses A and B, one reference step per axis, and (optionally) one
-//!   guarded contact per axis against a screen;
+//! - [`Calibration`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity
+//!   sweep per axis, and (optionally) one guarded contact per axis against a screen;
 //! - [`FreeContact`]: in pose B, free motion at 300 mm/s toward a screen across one axis, the
 //!   impact, and motion in contact (position controlled).
 //!

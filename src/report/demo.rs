@@ -940,8 +940,9 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
     push(
         &mut md,
         &format!(
-            "1. The self-calibration motion program (SPEC §5: poses A and B, one identification \
-             step per axis, one guarded contact per axis) ran on the simulated cell \
+            "1. The self-calibration motion program (SPEC §5: poses A and B, plus pose C with the \
+             tool y axis vertical; one identification step and one constant-velocity sweep per \
+             axis; one guarded contact per axis) ran on the simulated cell \
              (scenario: {}, seed {}): {:.1} s of robot time (the paper: about 40 s). Log: \
              [`{}`]({}).\n\
              2. The calibration procedure estimated tool mass, force-sensor bias, accelerometer \

@@ -588,7 +588,7 @@ pub fn calibration_program(log: &Log) -> Result<Figure, PaperFigureError> {
         position = position.line(Series::new(format!("p {n}"), t, &rel).colour(*c));
     }
     Ok(Figure::new(
-        "The self-calibration program (poses A and B, identification steps, contact phases)",
+        "The self-calibration program (poses A, C, B; identification steps; sweeps; contact phases)",
         3,
         1,
     )
