@@ -7,7 +7,7 @@
 //! its calibrated axis-`i` signal against the force sensor's inertial signal, measured in free
 //! motion during calibration: `â_i = Σ_j (â_ij / P_ij) / Σ_j (1 / P_ij)`.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// Errors in accelerometer parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,8 +54,13 @@ pub struct Accelerometer {
     pub sensitivity: Vector3<f64>,
     /// Zero offset `V_0` per axis, V.
     pub offset: Vector3<f64>,
-    /// Mounting rotation `R_TA` (accelerometer frame → tool frame).
-    pub mounting: UnitQuaternion<f64>,
+    /// Mounting rotation `R_TA` (accelerometer frame → tool frame); set with
+    /// [`Accelerometer::with_mounting`].
+    mounting: UnitQuaternion<f64>,
+    /// `1 / K_g` per axis, (m/s²)/V (precomputed: the real-time path multiplies).
+    inverse_sensitivity: Vector3<f64>,
+    /// `R_TA` as a matrix, `None` for the identity (precomputed).
+    mounting_matrix: Option<Matrix3<f64>>,
 }
 
 impl Accelerometer {
@@ -86,14 +91,32 @@ impl Accelerometer {
             sensitivity,
             offset,
             mounting: UnitQuaternion::identity(),
+            inverse_sensitivity: sensitivity.map(|k| 1.0 / k),
+            mounting_matrix: None,
         })
+    }
+
+    /// Mounting rotation `R_TA`.
+    pub fn mounting(&self) -> UnitQuaternion<f64> {
+        self.mounting
+    }
+
+    /// The same accelerometer mounted with rotation `r_ta` (accelerometer frame → tool frame).
+    pub fn with_mounting(mut self, r_ta: UnitQuaternion<f64>) -> Self {
+        self.mounting = r_ta;
+        self.mounting_matrix =
+            (r_ta.angle() != 0.0).then(|| r_ta.to_rotation_matrix().into_inner());
+        self
     }
 
     /// Specific force in the tool frame, m/s², from this accelerometer's output `volts` (V).
     #[inline]
     pub fn specific_force_tool(&self, volts: &Vector3<f64>) -> Vector3<f64> {
-        let f_a = (volts - self.offset).component_div(&self.sensitivity);
-        self.mounting * f_a
+        let f_a = (volts - self.offset).component_mul(&self.inverse_sensitivity);
+        match &self.mounting_matrix {
+            Some(r) => r * f_a,
+            None => f_a,
+        }
     }
 }
 
@@ -199,6 +222,16 @@ mod tests {
         let f = Vector3::new(1.0, -2.0, 9.81);
         let v = a.offset + a.sensitivity.component_mul(&f);
         assert!((a.specific_force_tool(&v) - f).norm() < 1e-12);
+    }
+
+    #[test]
+    fn mounting_rotation_is_applied() {
+        let r_ta = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let a = acc(0.05, 2.5).with_mounting(r_ta);
+        let f_a = Vector3::new(1.0, 2.0, 3.0);
+        let v = a.offset + a.sensitivity.component_mul(&f_a);
+        assert!((a.specific_force_tool(&v) - r_ta * f_a).norm() < 1e-12);
+        assert_eq!(a.mounting(), r_ta);
     }
 
     #[test]

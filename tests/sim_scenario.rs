@@ -46,7 +46,7 @@ fn minimal_spec_file_is_valid_with_defaults() {
     let s = Scenario::from_toml_str(MINIMAL).unwrap();
     assert_eq!(s.accelerometer.len(), 1);
     assert_eq!(s.force_sensor.quantum_n, 0.025);
-    assert_eq!(s.force_sensor.cutoff_hz, 100.0);
+    assert_eq!(s.force_sensor.cutoff_hz, 200.0);
     assert_eq!(s.accelerometer[0].bandwidth_hz, 500.0);
     assert_eq!(s.accelerometer[0].adc_bits, 16);
     assert!(s.tool.com_offset_m.is_none() && s.tool.x_compliance.is_none());

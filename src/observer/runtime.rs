@@ -117,7 +117,16 @@ impl SensorModel {
         &self,
         input: &EstimatorInput<'_>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
-        let rot = input.orientation;
+        self.world_signals_with(input, input.orientation.to_rotation_matrix().matrix())
+    }
+
+    /// [`world_signals`](Self::world_signals) with `R_WT` already as a matrix.
+    #[inline]
+    fn world_signals_with(
+        &self,
+        input: &EstimatorInput<'_>,
+        rot: &nalgebra::Matrix3<f64>,
+    ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
         let g = gravity_world();
         let acc_w = rot * self.specific_force(input)? + g;
         let force_w = rot * self.force_unbiased(input) + g * self.mass;
@@ -279,12 +288,13 @@ impl ForceObserver {
         input: &EstimatorInput<'_>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
         input.check()?;
-        let (acc_w, force_w) = self.sensors.world_signals(input)?;
+        let rot = input.orientation.to_rotation_matrix().into_inner();
+        let (acc_w, force_w) = self.sensors.world_signals_with(input, &rot)?;
         let mut f_w = Vector3::zeros();
         for (i, axis) in self.axes.iter_mut().enumerate() {
             f_w[i] = axis.update(input.position[i], acc_w[i], force_w[i]);
         }
-        Ok((input.orientation.inverse_transform_vector(&f_w), f_w))
+        Ok((rot.transpose() * f_w, f_w))
     }
 
     /// Time update with the position reference (world, m) applied over the coming period.
