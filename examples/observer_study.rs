@@ -144,7 +144,10 @@ fn main() {
         })
         .collect();
 
-    println!("## Results against the baselines (default scenario, seed {})\n", s.seed);
+    println!(
+        "## Results against the baselines (default scenario, seed {})\n",
+        s.seed
+    );
     for (approach, run) in &runs {
         let scores = score(&run.log, &run.truth, &cal, *approach).expect("score");
         println!(
@@ -172,11 +175,22 @@ fn main() {
         println!("**{}**:\n\n{HEADER}", approach.name());
         let mut discrete = cal.redesigned_observer(&steady_only, 1.0).expect("design");
         let d = run_estimator(&run.log, &mut discrete).expect("run");
-        println!("{}", row("discrete (DARE), filter form", &evaluate(run, *approach, &d), h));
+        println!(
+            "{}",
+            row(
+                "discrete (DARE), filter form",
+                &evaluate(run, *approach, &d),
+                h
+            )
+        );
         let c = continuous_estimates(&cal, run);
         println!(
             "{}",
-            row("continuous (CARE) (13)–(14), ZOH-discretised", &evaluate(run, *approach, &c), h)
+            row(
+                "continuous (CARE) (13)–(14), ZOH-discretised",
+                &evaluate(run, *approach, &c),
+                h
+            )
         );
         println!();
     }
@@ -186,10 +200,17 @@ fn main() {
     let variants: Vec<(&str, Calibration, ObserverTuning)> = {
         let mut no_lags = cal.clone();
         let mut no_ripple = cal.clone();
-        for (a, b) in [&mut no_lags.axis.x, &mut no_lags.axis.y, &mut no_lags.axis.z]
-            .into_iter()
-            .zip([&mut no_ripple.axis.x, &mut no_ripple.axis.y, &mut no_ripple.axis.z])
-        {
+        for (a, b) in [
+            &mut no_lags.axis.x,
+            &mut no_lags.axis.y,
+            &mut no_lags.axis.z,
+        ]
+        .into_iter()
+        .zip([
+            &mut no_ripple.axis.x,
+            &mut no_ripple.axis.y,
+            &mut no_ripple.axis.z,
+        ]) {
             a.force_sensor_lag_s = 0.0;
             a.accelerometer_lag_s = 0.0;
             a.force_sensor_ripple_per_s = 0.0;
@@ -204,10 +225,7 @@ fn main() {
             ("without sensor lags and ripple gains", no_lags, cal.tuning),
         ]
     };
-    let mask_stats = |est: &[Vector3<f64>]| {
-        let sc = evaluate(run, *approach, est);
-        sc
-    };
+    let mask_stats = |est: &[Vector3<f64>]| evaluate(run, *approach, est);
     let mut bias_rows = Vec::new();
     for (label, c, tuning) in &variants {
         let mut obs = c.redesigned_observer(tuning, 1.0).expect("design");
@@ -218,7 +236,9 @@ fn main() {
             let phase = run.log.phase.as_ref().expect("phases");
             let name = |k: usize| run.log.phase_names[phase[k] as usize].as_str();
             let t_on = mask_stats(e).t_on_s;
-            let start = (0..run.log.len()).find(|&k| name(k) == "cruise").expect("cruise");
+            let start = (0..run.log.len())
+                .find(|&k| name(k) == "cruise")
+                .expect("cruise");
             let mask: Vec<bool> = (0..run.log.len())
                 .map(|k| {
                     name(k) == "cruise"
