@@ -1,5 +1,5 @@
 //! Criterion benchmark of the whole calibration computation on the default calibration log
-//! (see BENCHMARKS-calibration.md).
+//! (see BENCHMARKS.md).
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::calibration::{CalibrationSettings, calibrate};
 use forcefuse::program::{Calibration, CalibrationOptions};
