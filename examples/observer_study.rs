@@ -9,11 +9,12 @@
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
 use forcefuse::experiment::{
-    ExperimentOptions, ExperimentRun, axis_of_interest, run_estimator, run_simulated, score,
+    ExperimentOptions, ExperimentRun, axis_of_interest, log_row, run_estimator, run_simulated,
+    score,
 };
 use forcefuse::lti::StateSpace;
 use forcefuse::metrics::{self, MetricsConfig, ObserverMetrics, Phase};
-use forcefuse::observer::{EstimatorInput, ObserverTuning, design_axis_continuous};
+use forcefuse::observer::{ObserverTuning, design_axis_continuous};
 use forcefuse::program::{Approach, Axis, CalibrationOptions};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
@@ -72,17 +73,7 @@ fn continuous_estimates(cal: &Calibration, run: &ExperimentRun) -> Vec<Vector3<f
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     let mut world = Vec::with_capacity(n);
     for k in 0..n {
-        for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
-            *v = acc[k];
-        }
-        let input = EstimatorInput {
-            t: log.t[k],
-            position_ref: &log.position_ref[k],
-            position: &log.position[k],
-            orientation: &log.orientation[k],
-            force: &log.force[k],
-            accelerometers: &volts,
-        };
+        let input = log_row(log, k, &mut volts);
         world.push(sensors.world_signals(&input).expect("signals"));
     }
     let mut f_world = vec![Vector3::zeros(); n];

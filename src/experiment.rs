@@ -263,20 +263,25 @@ pub fn run_estimator(
     let mut out = Vec::with_capacity(log.len());
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
-        for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
-            *v = acc[k];
-        }
-        let input = EstimatorInput {
-            t: log.t[k],
-            position_ref: &log.position_ref[k],
-            position: &log.position[k],
-            orientation: &log.orientation[k],
-            force: &log.force[k],
-            accelerometers: &volts,
-        };
-        out.push(estimator.estimate(&input)?);
+        out.push(estimator.estimate(&log_row(log, k, &mut volts))?);
     }
     Ok(out)
+}
+
+/// Row `k` of a log as an estimator sees it; `volts` (one entry per accelerometer) is filled with
+/// the row's accelerometer outputs.
+pub fn log_row<'a>(log: &'a Log, k: usize, volts: &'a mut [Vector3<f64>]) -> EstimatorInput<'a> {
+    for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
+        *v = acc[k];
+    }
+    EstimatorInput {
+        t: log.t[k],
+        position_ref: &log.position_ref[k],
+        position: &log.position[k],
+        orientation: &log.orientation[k],
+        force: &log.force[k],
+        accelerometers: volts,
+    }
 }
 
 /// The tool-frame axis whose force an experiment along `approach` mostly loads.

@@ -22,7 +22,7 @@
 //! per fit. The OE loss is not convex: for systems with near pole-zero cancellations the search
 //! can end in a local minimum.
 
-use nalgebra::{Complex, DMatrix, DVector, Schur};
+use nalgebra::{Complex, DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -644,23 +644,6 @@ fn is_stable(f: &[f64], scratch: &mut [f64]) -> bool {
     true
 }
 
-/// Roots of `z^n + c1 z^{n-1} + … + cn` (eigenvalues of the companion matrix).
-fn poly_roots(c: &[f64]) -> Option<Vec<Complex<f64>>> {
-    let n = c.len();
-    if n == 0 {
-        return Some(Vec::new());
-    }
-    let mut comp = DMatrix::zeros(n, n);
-    for (j, &cj) in c.iter().enumerate() {
-        comp[(0, j)] = -cj;
-    }
-    for i in 1..n {
-        comp[(i, i - 1)] = 1.0;
-    }
-    let schur = Schur::try_new(comp, f64::EPSILON, 10_000)?;
-    Some(schur.complex_eigenvalues().iter().copied().collect())
-}
-
 /// Returns `theta` with `F` made stable: roots outside the unit circle reflected to `1/z̄`,
 /// roots on or within 1e-3 of it pulled to radius 0.999. `None` if that fails.
 fn stabilize(theta: &[f64], nb: usize) -> Option<Vec<f64>> {
@@ -669,7 +652,11 @@ fn stabilize(theta: &[f64], nb: usize) -> Option<Vec<f64>> {
     if is_stable(f, &mut scratch) {
         return Some(theta.to_vec());
     }
-    let roots = poly_roots(f)?;
+    // Roots of z^n + f1 z^(n-1) + … + fn, the poles of 1/F.
+    let mut monic = Vec::with_capacity(f.len() + 1);
+    monic.push(1.0);
+    monic.extend_from_slice(f);
+    let roots = crate::lti::poly_roots(&monic).ok()?;
     let mut poly = vec![Complex::new(1.0, 0.0)];
     for r in roots {
         let radius = r.norm();
