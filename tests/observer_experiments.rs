@@ -108,6 +108,23 @@ fn run_all(scenario: &Scenario) -> Vec<String> {
 }
 
 #[test]
+fn offline_estimate_reproduces_the_online_one_exactly() {
+    let s = Scenario::paper_default();
+    let cal = calibrated(&s);
+    // Through the TOML file, as `forcefuse observe` reads it.
+    let reloaded: Calibration = toml::from_str(&cal.to_toml()).expect("calibration reloads");
+    let run = run_simulated(&s, &cal, &ExperimentOptions::paper(Approach::OBLIQUE_30))
+        .expect("experiment runs");
+    let offline = forcefuse::experiment::estimate_offline(&run.log, &reloaded).expect("offline");
+    assert_eq!(offline[0].0, "observer");
+    for (i, name) in forcefuse::experiment::ESTIMATE_COLUMNS.iter().enumerate() {
+        let online = run.log.extra(name).expect("online column");
+        let again: Vec<f64> = offline[0].1.iter().map(|f| f[i]).collect();
+        assert_eq!(online, again.as_slice(), "{name}");
+    }
+}
+
+#[test]
 fn default_scenario_meets_every_bar_on_every_axis() {
     let v = run_all(&Scenario::paper_default());
     assert!(v.is_empty(), "{v:#?}");

@@ -404,6 +404,23 @@ impl Calibration {
         })
     }
 
+    /// One note per axis whose servo stiffness was given, not measured (no contact phase in
+    /// the calibration log): what the observer's contact coupling then rests on.
+    pub fn stiffness_notes(&self) -> Vec<String> {
+        ["x", "y", "z"]
+            .iter()
+            .zip(self.axis.as_array())
+            .filter(|(_, a)| a.servo_stiffness_n_per_m.is_none())
+            .map(|(name, a)| {
+                format!(
+                    "axis {name}: servo stiffness not measured (no contact phase); the observer uses \
+                     the given {:.4e} N/m",
+                    a.observer.servo_stiffness_n_per_m
+                )
+            })
+            .collect()
+    }
+
     /// The observer as stored in the file.
     pub fn observer(&self) -> Result<ForceObserver, CalibrationFileError> {
         let h = self.sample_period_s;

@@ -33,6 +33,9 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
         );
     }
     let calibration = Calibration::load(&args.calibration)?;
+    for note in calibration.stiffness_notes() {
+        eprintln!("note: {note}");
+    }
     let (log, _truth) =
         read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
     let estimates = estimate_offline(&log, &calibration)?;

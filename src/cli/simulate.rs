@@ -104,6 +104,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                     bail!("--program experiment needs --calibration calibration.toml");
                 };
                 let calibration = forcefuse::calibration::Calibration::load(path)?;
+                for note in calibration.stiffness_notes() {
+                    eprintln!("note: {note}");
+                }
                 let mut options = ExperimentOptions::paper(approach);
                 options.trajectory.tool_tip = tool_tip;
                 let run = run_simulated(&scenario, &calibration, &options)?;
