@@ -9,11 +9,11 @@
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
 use forcefuse::experiment::{
-    ExperimentOptions, ExperimentRun, axis_of_interest, log_row, run_estimator, run_simulated,
-    score,
+    EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, log_row, run_estimator,
+    run_simulated, score, score_estimate,
 };
 use forcefuse::lti::StateSpace;
-use forcefuse::metrics::{self, MetricsConfig, ObserverMetrics, Phase};
+use forcefuse::metrics::Phase;
 use forcefuse::observer::{ObserverTuning, design_axis_continuous};
 use forcefuse::program::{Approach, Axis, CalibrationOptions};
 use forcefuse::scenario::Scenario;
@@ -37,30 +37,26 @@ fn calibrated(s: &Scenario) -> Calibration {
         .0
 }
 
-fn evaluate(run: &ExperimentRun, approach: Approach, est: &[Vector3<f64>]) -> ObserverMetrics {
-    metrics::evaluate(
-        &run.log.t,
-        est,
-        &run.truth.contact_force,
-        axis_of_interest(approach),
-        &MetricsConfig::default(),
-    )
-    .expect("metrics")
+fn evaluate(run: &ExperimentRun, approach: Approach, est: &[Vector3<f64>]) -> EstimatorScore {
+    score_estimate(&run.log, &run.truth, approach, "", est).expect("score")
 }
 
-fn row(label: &str, m: &ObserverMetrics, h: f64) -> String {
+fn row(label: &str, sc: &EstimatorScore, h: f64) -> String {
+    let m = &sc.metrics;
     format!(
-        "| {label} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+        "| {label} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.3} | {:.3} |",
         m.rms_n(Phase::Free).unwrap_or(f64::NAN),
         m.rms_n(Phase::Transition).unwrap_or(f64::NAN),
         m.rms_n(Phase::Contact).unwrap_or(f64::NAN),
         m.hf_noise_axis_n().unwrap_or(f64::NAN),
         m.onset_delay_s
             .map_or("—".to_string(), |d| format!("{:.2}", d / h)),
+        sc.bias.cruise_mean_n,
+        sc.bias.steady_contact_mean_n,
     )
 }
 
-const HEADER: &str = "| design | free RMS, N | transition RMS, N | contact RMS, N | HF noise > 25 Hz, N | onset delay, samples |\n|---|---:|---:|---:|---:|---:|";
+const HEADER: &str = "| design | free RMS, N | transition RMS, N | contact RMS, N | HF noise > 25 Hz, N | onset delay, samples | cruise bias, N | steady-contact bias, N |\n|---|---:|---:|---:|---:|---:|---:|---:|";
 
 /// The discretised continuous design run offline over a log (per world axis, then rotated to
 /// the tool frame).
@@ -142,17 +138,13 @@ fn main() {
     for (approach, run) in &runs {
         let scores = score(&run.log, &run.truth, &cal, *approach).expect("score");
         println!(
-            "**{}** (tool axis {:?}):\n\n| estimator | free RMS, N | transition RMS, N | contact RMS, N | HF noise > 25 Hz, N | onset delay, samples | cruise bias, N | steady-contact bias, N |\n|---|---:|---:|---:|---:|---:|---:|---:|",
+            "**{}** (tool axis {:?}):\n\n{}",
             approach.name(),
-            axis_of_interest(*approach)
+            axis_of_interest(*approach),
+            HEADER.replacen("design", "estimator", 1)
         );
         for sc in &scores {
-            println!(
-                "{} {:.3} | {:.3} |",
-                row(&sc.name, &sc.metrics, h),
-                sc.bias.cruise_mean_n,
-                sc.bias.steady_contact_mean_n
-            );
+            println!("{}", row(&sc.name, sc, h));
         }
         println!();
     }
@@ -216,39 +208,11 @@ fn main() {
             ("without sensor lags and ripple gains", no_lags, cal.tuning),
         ]
     };
-    let mask_stats = |est: &[Vector3<f64>]| evaluate(run, *approach, est);
-    let mut bias_rows = Vec::new();
     for (label, c, tuning) in &variants {
         let mut obs = c.redesigned_observer(tuning, 1.0).expect("design");
         let est = run_estimator(&run.log, &mut obs).expect("run");
-        println!("{}", row(label, &mask_stats(&est), h));
-        // Cruise bias over the same window as `experiment::score`.
-        let scores_of = |e: &[Vector3<f64>]| {
-            let phase = run.log.phase.as_ref().expect("phases");
-            let name = |k: usize| run.log.phase_names[phase[k] as usize].as_str();
-            let t_on = mask_stats(e).t_on_s;
-            let start = (0..run.log.len())
-                .find(|&k| name(k) == "cruise")
-                .expect("cruise");
-            let mask: Vec<bool> = (0..run.log.len())
-                .map(|k| {
-                    name(k) == "cruise"
-                        && run.log.t[k] > run.log.t[start] + 0.3
-                        && run.log.t[k] < t_on - 0.25
-                })
-                .collect();
-            metrics::masked_error_stats(&run.log.t, e, &run.truth.contact_force, &mask)
-                .expect("stats")
-                .mean_n
-                .x
-        };
-        bias_rows.push((label.to_string(), scores_of(&est)));
+        println!("{}", row(label, &evaluate(run, *approach, &est), h));
     }
-    println!("\n| design | cruise bias (x), N |\n|---|---:|");
-    for (label, b) in bias_rows {
-        println!("| {label} | {b:.3} |");
-    }
-
     println!("\n## Sensitivity to the contact coupling (x experiment)\n\n{HEADER}");
     for scale in [0.5, 0.75, 1.0, 1.25, 1.5] {
         let mut obs = cal.redesigned_observer(&cal.tuning, scale).expect("design");

@@ -342,6 +342,37 @@ fn bias_masks(log: &Log, t_on: f64) -> Result<(Vec<bool>, Vec<bool>), Experiment
     Ok((cruise, steady))
 }
 
+/// Scores one estimate (tool frame, N, one per row) of an experiment log along `approach`.
+pub fn score_estimate(
+    log: &Log,
+    truth: &Truth,
+    approach: Approach,
+    name: &str,
+    estimate: &[Vector3<f64>],
+) -> Result<EstimatorScore, ExperimentError> {
+    let axis = axis_of_interest(approach);
+    let m = metrics::evaluate(
+        &log.t,
+        estimate,
+        &truth.contact_force,
+        axis,
+        &MetricsConfig::default(),
+    )?;
+    let (cruise, steady) = bias_masks(log, m.t_on_s)?;
+    let mean = |mask: &[bool]| -> Result<f64, ExperimentError> {
+        let s = metrics::masked_error_stats(&log.t, estimate, &truth.contact_force, mask)?;
+        Ok(s.mean_n.get(axis))
+    };
+    Ok(EstimatorScore {
+        name: name.to_string(),
+        bias: BiasStats {
+            cruise_mean_n: mean(&cruise)?,
+            steady_contact_mean_n: mean(&steady)?,
+        },
+        metrics: m,
+    })
+}
+
 /// Scores the observer and every baseline on an experiment log along `approach`.
 pub fn score(
     log: &Log,
@@ -349,29 +380,10 @@ pub fn score(
     calibration: &Calibration,
     approach: Approach,
 ) -> Result<Vec<EstimatorScore>, ExperimentError> {
-    let axis = axis_of_interest(approach);
-    let config = MetricsConfig::default();
     let estimates = estimate_offline(log, calibration)?;
     let mut out = Vec::with_capacity(estimates.len());
-    let mut masks = None;
     for (name, est) in estimates {
-        let m = metrics::evaluate(&log.t, &est, &truth.contact_force, axis, &config)?;
-        if masks.is_none() {
-            masks = Some(bias_masks(log, m.t_on_s)?);
-        }
-        let (cruise, steady) = masks.as_ref().expect("masks were just set");
-        let mean = |mask: &[bool]| -> Result<f64, ExperimentError> {
-            let s = metrics::masked_error_stats(&log.t, &est, &truth.contact_force, mask)?;
-            Ok(s.mean_n.get(axis))
-        };
-        out.push(EstimatorScore {
-            name: name.to_string(),
-            bias: BiasStats {
-                cruise_mean_n: mean(cruise)?,
-                steady_contact_mean_n: mean(steady)?,
-            },
-            metrics: m,
-        });
+        out.push(score_estimate(log, truth, approach, name, &est)?);
     }
     Ok(out)
 }

@@ -127,3 +127,22 @@ fn bad_parameters_are_errors() {
     m.oe_f = [0.5, 0.0, 0.0]; // pole at z = −0.5: no continuous equivalent
     assert!(design_axis(&m, &noise(), &ObserverTuning::default()).is_err());
 }
+
+#[test]
+fn paper_continuous_design_is_stable_and_honours_newton_at_rest() {
+    let d = forcefuse::observer::design_axis_continuous(
+        &model(0.004, 13.0),
+        &noise(),
+        &ObserverTuning::default(),
+    )
+    .unwrap();
+    let (obs, _gain) = d;
+    assert!(obs.is_stable().unwrap());
+    let g = obs.dc_gain().unwrap();
+    // Inputs [r, p, â, u'].
+    assert!((g[(0, 3)] - 1.0).abs() < 1e-9, "u' → F̂ {}", g[(0, 3)]);
+    assert!(
+        g[(0, 0)].abs() < 1e-4 && g[(0, 1)].abs() < 1e-4,
+        "r, p → F̂ {g}"
+    );
+}
