@@ -103,6 +103,17 @@ fn run_all(scenario: &Scenario) -> Vec<String> {
         for v in violations(&scores, scenario.sample_period_s) {
             out.push(format!("{}: {v}", approach.name()));
         }
+        // Impedance control keeps contact after the impact: no bouncing off the screen.
+        let t_on = scores[0].metrics.t_on_s;
+        if let Some(k) = (0..run.log.len())
+            .find(|&k| run.log.t[k] > t_on && run.truth.contact_force[k].norm() == 0.0)
+        {
+            out.push(format!(
+                "{}: contact lost at t = {:.3} s (impact at {t_on:.3} s)",
+                approach.name(),
+                run.log.t[k]
+            ));
+        }
     }
     out
 }
