@@ -1,7 +1,7 @@
 //! The calibration on the default scenario (the paper's cell): accuracy against the scenario's
 //! truth, the sensor lags, the fusion, the saved file.
 
-#[path = "calibration_common.rs"]
+#[path = "support/calibration_common.rs"]
 mod common;
 
 use forcefuse::calibration::render_report;

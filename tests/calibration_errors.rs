@@ -1,6 +1,6 @@
 //! Degenerate calibration logs fail with a typed error naming the cause and the phase.
 
-#[path = "calibration_common.rs"]
+#[path = "support/calibration_common.rs"]
 mod common;
 
 use std::sync::OnceLock;

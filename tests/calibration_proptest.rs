@@ -2,7 +2,7 @@
 //! accelerometers with sensitivities ±30 % and offsets ±0.2 V around nominal, noise ×0.5–3,
 //! h ∈ {1, 2, 4} ms, random force bias). Only this test compares with the scenario's truth.
 
-#[path = "calibration_common.rs"]
+#[path = "support/calibration_common.rs"]
 mod common;
 
 use forcefuse::scenario::{Accelerometer, Scenario};

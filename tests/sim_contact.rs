@@ -1,7 +1,7 @@
 //! Compliant screens: steady contact force equals `k_e · penetration`, and the servo deflects by
 //! `F / K`.
 
-#[path = "sim_common.rs"]
+#[path = "support/sim_common.rs"]
 mod common;
 
 use forcefuse::cell::Command;

@@ -1,7 +1,7 @@
 //! At rest in any orientation the sensors read gravity through the tool: mean force
 //! `m·R_WTᵀ(−g_W) + b`, accelerometer `j` mean `K_g ∘ (R_TAᵀ f) + V_0`, torque `m c × f + b_τ`.
 
-#[path = "sim_common.rs"]
+#[path = "support/sim_common.rs"]
 mod common;
 
 use forcefuse::cell::Command;

@@ -1,7 +1,7 @@
 //! Noise-free free-space step response of each axis equals the exact zero-order-hold
 //! discretisation of `ωn² / ((s² + 2ζωn s + ωn²)(τ s + 1))` at `h`.
 
-#[path = "sim_common.rs"]
+#[path = "support/sim_common.rs"]
 mod common;
 
 use forcefuse::cell::Command;
