@@ -89,6 +89,17 @@ fn violations(scores: &[EstimatorScore], h: f64) -> Vec<String> {
     let (cb, sb) = (obs.bias.cruise_mean_n, obs.bias.steady_contact_mean_n);
     check(cb.abs() <= 0.2, format!("cruise bias {cb:.3} N"));
     check(sb.abs() <= 0.2, format!("steady-contact bias {sb:.3} N"));
+    eprintln!(
+        "margins: free/fused {:.3} free/raw {:.4} contact/fused {:.3} HF {:.1} dB transition/lowpass {:.3} delay {:.2} samples cruise {:+.3} N steady {:+.3} N",
+        of / ff,
+        of / rf,
+        oc / fc,
+        db,
+        ot / lt,
+        delay,
+        cb,
+        sb
+    );
     v
 }
 
@@ -173,10 +184,10 @@ fn random_scenario(rng: &mut ChaCha8Rng) -> Scenario {
 #[test]
 fn random_scenarios_meet_every_bar_on_every_axis() {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
-    let scenarios: Vec<Scenario> = (0..20).map(|_| random_scenario(&mut rng)).collect();
+    let scenarios: Vec<Scenario> = (0..40).map(|_| random_scenario(&mut rng)).collect();
     let failures: Vec<String> = std::thread::scope(|scope| {
         let chunks: Vec<_> = scenarios
-            .chunks(10)
+            .chunks(20)
             .map(|chunk| {
                 scope.spawn(move || {
                     chunk

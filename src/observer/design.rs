@@ -147,7 +147,7 @@ impl Default for ObserverTuning {
     fn default() -> Self {
         Self {
             force_rate_steady_n2_per_s: 2.5,
-            force_rate_transient_n2_per_s: 2500.0,
+            force_rate_transient_n2_per_s: 10000.0,
             transient_disturbance_factor: 100.0,
             position_offset_rate_m2_per_s: 2.5e-12,
             transient_threshold_sigma: 5.0,
