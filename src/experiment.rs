@@ -24,7 +24,7 @@ use crate::observer::{
     Baseline, BaselineKind, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver,
 };
 use crate::program::{
-    Approach, FreeContact, FreeContactOptions, MotionProgram, Plane, ProgramError,
+    Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, Plane, ProgramError,
 };
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate_program};
@@ -285,12 +285,11 @@ pub fn log_row<'a>(log: &'a Log, k: usize, volts: &'a mut [Vector3<f64>]) -> Est
 }
 
 /// The tool-frame axis whose force an experiment along `approach` mostly loads.
-pub fn axis_of_interest(approach: Approach) -> metrics::Axis {
-    use crate::program::Axis as W;
+/// In pose B the tool axes are the world axes up to sign; the oblique approach loads tool z most.
+pub fn axis_of_interest(approach: Approach) -> Axis {
     match approach {
-        Approach::Axis(W::X) => metrics::Axis::X,
-        Approach::Axis(W::Y) => metrics::Axis::Y,
-        Approach::Axis(W::Z) | Approach::Oblique { .. } => metrics::Axis::Z,
+        Approach::Axis(axis) => axis,
+        Approach::Oblique { .. } => Axis::Z,
     }
 }
 

@@ -7,6 +7,57 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+/// A Cartesian axis: x, y or z of whichever frame the context names (world axes for motion,
+/// tool axes for forces).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// x.
+    X,
+    /// y.
+    Y,
+    /// z.
+    Z,
+}
+
+impl Axis {
+    /// The three axes in order.
+    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+
+    /// Component index (x = 0, y = 1, z = 2).
+    pub fn index(self) -> usize {
+        match self {
+            Axis::X => 0,
+            Axis::Y => 1,
+            Axis::Z => 2,
+        }
+    }
+
+    /// Unit vector along the axis.
+    pub fn unit(self) -> Vector3<f64> {
+        let mut v = Vector3::zeros();
+        v[self.index()] = 1.0;
+        v
+    }
+
+    /// Lower-case name, `"x"`, `"y"` or `"z"`.
+    pub fn name(self) -> &'static str {
+        ["x", "y", "z"][self.index()]
+    }
+}
+
+impl std::str::FromStr for Axis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "x" | "X" => Ok(Axis::X),
+            "y" | "Y" => Ok(Axis::Y),
+            "z" | "Z" => Ok(Axis::Z),
+            _ => Err(format!("axis must be x, y or z, got `{s}`")),
+        }
+    }
+}
+
 /// Standard gravity magnitude, m/s².
 pub const STANDARD_GRAVITY: f64 = 9.81;
 

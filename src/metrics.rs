@@ -117,40 +117,7 @@ pub enum MetricsError {
     Fft(String),
 }
 
-/// A tool-frame axis.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Axis {
-    /// Tool x.
-    X,
-    /// Tool y.
-    Y,
-    /// Tool z.
-    Z,
-}
-
-impl Axis {
-    /// The three axes in order.
-    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
-
-    /// Component index (x = 0, y = 1, z = 2).
-    pub fn index(self) -> usize {
-        match self {
-            Axis::X => 0,
-            Axis::Y => 1,
-            Axis::Z => 2,
-        }
-    }
-
-    /// Lower-case name, `"x"`, `"y"` or `"z"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Axis::X => "x",
-            Axis::Y => "y",
-            Axis::Z => "z",
-        }
-    }
-}
+pub use crate::frames::Axis;
 
 /// One value per tool axis (serialises as `{"x": .., "y": .., "z": ..}`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -28,51 +28,7 @@ pub struct Plane {
     pub normal: Vector3<f64>,
 }
 
-/// A Cartesian axis of the world frame.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Axis {
-    X,
-    Y,
-    Z,
-}
-
-impl Axis {
-    /// All three, in order.
-    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
-
-    /// Index 0, 1, 2.
-    pub fn index(self) -> usize {
-        match self {
-            Axis::X => 0,
-            Axis::Y => 1,
-            Axis::Z => 2,
-        }
-    }
-
-    /// Unit vector along the axis.
-    pub fn unit(self) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
-        v[self.index()] = 1.0;
-        v
-    }
-
-    /// Name `x`, `y` or `z`.
-    pub fn name(self) -> &'static str {
-        ["x", "y", "z"][self.index()]
-    }
-}
-
-impl std::str::FromStr for Axis {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "x" | "X" => Ok(Axis::X),
-            "y" | "Y" => Ok(Axis::Y),
-            "z" | "Z" => Ok(Axis::Z),
-            _ => Err(format!("axis must be x, y or z, got `{s}`")),
-        }
-    }
-}
+pub use crate::frames::Axis;
 
 /// Errors a motion program reports.
 #[derive(Debug, thiserror::Error)]
