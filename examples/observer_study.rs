@@ -9,23 +9,16 @@
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
 use forcefuse::experiment::{
-    EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, log_row, run_estimator,
-    run_simulated, score, score_estimate,
+    APPROACHES, EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, log_row,
+    run_estimator, run_simulated, score, score_estimate,
 };
 use forcefuse::lti::StateSpace;
 use forcefuse::metrics::Phase;
 use forcefuse::observer::{ObserverTuning, design_axis_continuous};
-use forcefuse::program::{Approach, Axis, CalibrationOptions};
+use forcefuse::program::{Approach, CalibrationOptions};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use nalgebra::{DMatrix, Vector3};
-
-const APPROACHES: [Approach; 4] = [
-    Approach::Axis(Axis::X),
-    Approach::Axis(Axis::Y),
-    Approach::Axis(Axis::Z),
-    Approach::OBLIQUE_30,
-];
 
 fn calibrated(s: &Scenario) -> Calibration {
     let run = simulate(s, |start, h| {

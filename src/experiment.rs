@@ -55,6 +55,14 @@ pub enum ExperimentError {
     Log(String),
 }
 
+/// The paper's experiments: along world x, y, z and the oblique impact at 30° from tool z.
+pub const APPROACHES: [Approach; 4] = [
+    Approach::Axis(Axis::X),
+    Approach::Axis(Axis::Y),
+    Approach::Axis(Axis::Z),
+    Approach::OBLIQUE_30,
+];
+
 /// What to run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExperimentOptions {

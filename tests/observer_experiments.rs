@@ -3,20 +3,13 @@
 //! simulated calibration log (never given the truth). Only the scoring reads the truth.
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
-use forcefuse::experiment::{EstimatorScore, ExperimentOptions, run_simulated, score};
+use forcefuse::experiment::{APPROACHES, EstimatorScore, ExperimentOptions, run_simulated, score};
 use forcefuse::metrics::Phase;
-use forcefuse::program::{Approach, Axis, CalibrationOptions};
+use forcefuse::program::{Approach, CalibrationOptions};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-const APPROACHES: [Approach; 4] = [
-    Approach::Axis(Axis::X),
-    Approach::Axis(Axis::Y),
-    Approach::Axis(Axis::Z),
-    Approach::OBLIQUE_30,
-];
 
 fn calibrated(scenario: &Scenario) -> Calibration {
     let tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);

@@ -28,13 +28,7 @@ use crate::program::{self, Approach, CalibrationOptions};
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate};
 
-/// The experiments the demo runs, in order.
-pub const APPROACHES: [Approach; 4] = [
-    Approach::Axis(program::Axis::X),
-    Approach::Axis(program::Axis::Y),
-    Approach::Axis(program::Axis::Z),
-    Approach::OBLIQUE_30,
-];
+pub use crate::experiment::APPROACHES;
 
 /// Figure size, px.
 const FIGURE_SIZE: (u32, u32) = (1400, 1000);
