@@ -5,21 +5,14 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::lti::StateSpace;
 use forcefuse::riccati::{solve_care, solve_dare};
-use nalgebra::DMatrix;
 use std::hint::black_box;
 
-fn mat(v: &serde_json::Value) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).expect("matrix as list of rows");
-    DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
-}
+#[path = "../tests/support/reference_vectors.rs"]
+mod reference_vectors;
+use reference_vectors::{load, mat};
 
 fn numerics(c: &mut Criterion) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/reference_vectors/bench_system.json"
-    );
-    let text = std::fs::read_to_string(path).expect("bench_system.json");
-    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let v = load("bench_system.json");
     let (a, ad, cm, q, r) = (
         mat(&v["a"]),
         mat(&v["ad"]),

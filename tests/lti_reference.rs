@@ -9,33 +9,12 @@ use nalgebra::{Complex, DMatrix, DVector};
 use proptest::prelude::*;
 use serde_json::Value;
 
-fn load(name: &str) -> Value {
-    let path = format!(
-        "{}/tests/reference_vectors/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn mat(v: &Value) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).expect("matrix as list of rows");
-    let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
-    DMatrix::from_fn(r, c, |i, j| rows[i][j])
-}
-
-fn vec_f64(v: &Value) -> Vec<f64> {
-    serde_json::from_value(v.clone()).expect("list of numbers")
-}
-
-fn rel_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    (a - b).norm() / b.norm().max(f64::MIN_POSITIVE)
-}
+#[path = "support/reference_vectors.rs"]
+mod reference_vectors;
+use reference_vectors::{load, mat, rel_diff, vec_f64};
 
 fn c2d_cases() -> Vec<Value> {
-    let cases = load("c2d.json")["cases"].as_array().expect("cases").clone();
-    assert!(cases.len() >= 20);
-    cases
+    reference_vectors::cases("c2d.json")
 }
 
 fn continuous(c: &Value) -> StateSpace {

@@ -8,33 +8,10 @@ use forcefuse::riccati::{
 };
 use nalgebra::DMatrix;
 use proptest::prelude::*;
-use serde_json::Value;
 
-fn load(name: &str) -> Value {
-    let path = format!(
-        "{}/tests/reference_vectors/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn mat(v: &Value) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).expect("matrix as list of rows");
-    let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
-    DMatrix::from_fn(r, c, |i, j| rows[i][j])
-}
-
-fn cases(file: &str) -> Vec<Value> {
-    let v = load(file);
-    let cases = v["cases"].as_array().expect("cases").clone();
-    assert!(cases.len() >= 20, "{file}: only {} cases", cases.len());
-    cases
-}
-
-fn rel_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    (a - b).norm() / b.norm().max(f64::MIN_POSITIVE)
-}
+#[path = "support/reference_vectors.rs"]
+mod reference_vectors;
+use reference_vectors::{cases, mat, rel_diff};
 
 fn care_residual(
     a: &DMatrix<f64>,
