@@ -192,6 +192,29 @@ fn truth_series(view: &ExperimentView<'_>, i: usize) -> Series {
     .width(1)
 }
 
+/// The top row of Fig. 3 and Fig. 5: one panel of the sensor force `u − b` and one of the
+/// observer output, on the experiment's axis, each over the true contact force.
+fn force_panels(view: &ExperimentView<'_>, sensor: &[f64], observer: &[f64]) -> (Panel, Panel) {
+    let (i, name) = view.axis();
+    let t = &view.log.t;
+    let label = format!("force, tool {name} (N)");
+    let panel = |title: String, series: Series| {
+        view.phases(Panel::new(title, "t (s)", &label), true)
+            .line(series)
+            .line(truth_series(view, i))
+    };
+    (
+        panel(
+            format!("Sensor force u − b (tool {name})"),
+            Series::new("force sensor u − b", t, sensor).colour(Colour::VERMILION),
+        ),
+        panel(
+            format!("Observer output F_obs (tool {name})"),
+            Series::new("observer F_obs", t, observer).colour(Colour::BLUE),
+        ),
+    )
+}
+
 /// Fig. 3 (experiment along x): sensor force, observer output, tool acceleration and the
 /// observer's compensation `u − b − F_obs` next to the accelerometers' inertial force `m·f_acc`.
 pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
@@ -205,29 +228,7 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     let hat = component(observer, i);
     let compensation: Vec<f64> = sensor.iter().zip(&hat).map(|(u, f)| u - f).collect();
     let inertial = scaled(&component(&s.specific_force, i), m);
-    let force_label = format!("force, tool {name} (N)");
-    let sensor_panel = view
-        .phases(
-            Panel::new(
-                format!("Sensor force u − b (tool {name})"),
-                "t (s)",
-                &force_label,
-            ),
-            true,
-        )
-        .line(Series::new("force sensor u − b", t, &sensor).colour(Colour::VERMILION))
-        .line(truth_series(view, i));
-    let observer_panel = view
-        .phases(
-            Panel::new(
-                format!("Observer output F_obs (tool {name})"),
-                "t (s)",
-                &force_label,
-            ),
-            true,
-        )
-        .line(Series::new("observer F_obs", t, &hat).colour(Colour::BLUE))
-        .line(truth_series(view, i));
+    let (sensor_panel, observer_panel) = force_panels(view, &sensor, &hat);
     let accel_panel = view
         .phases(
             Panel::new(
@@ -250,7 +251,7 @@ pub fn fig3(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
             Panel::new(
                 format!("Observer compensation u − b − F_obs (tool {name})"),
                 "t (s)",
-                &force_label,
+                format!("force, tool {name} (N)"),
             ),
             false,
         )
@@ -354,34 +355,8 @@ pub fn fig5(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
     let observer = component(view.estimate("observer")?, i);
     let naive = component(view.estimate("naive")?, i);
     let truth = component(&view.truth.contact_force, i);
-    let t = &view.log.t;
     let h = view.calibration.sample_period_s;
-    let force_label = format!("force, tool {name} (N)");
-    let sensor_panel = view
-        .phases(
-            Panel::new(
-                format!("Sensor force u − b (tool {name})"),
-                "t (s)",
-                &force_label,
-            ),
-            true,
-        )
-        .line(
-            Series::new("force sensor u − b", t, &component(&s.sensor, i))
-                .colour(Colour::VERMILION),
-        )
-        .line(truth_series(view, i));
-    let observer_panel = view
-        .phases(
-            Panel::new(
-                format!("Observer output F_obs (tool {name})"),
-                "t (s)",
-                &force_label,
-            ),
-            true,
-        )
-        .line(Series::new("observer F_obs", t, &observer).colour(Colour::BLUE))
-        .line(truth_series(view, i));
+    let (sensor_panel, observer_panel) = force_panels(view, &component(&s.sensor, i), &observer);
     let (freq, psd_naive) = psd_welch(&naive, h, PSD_SEGMENT)?;
     let (_, psd_observer) = psd_welch(&observer, h, PSD_SEGMENT)?;
     let err = |e: &[f64]| -> Vec<f64> { e.iter().zip(&truth).map(|(a, b)| a - b).collect() };
