@@ -1062,36 +1062,34 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
         &markdown_table(
             &["step", "time (s)"],
             &[
-                vec![
-                    "robot time, calibration program".into(),
-                    format!("{:.1}", metrics.timing.calibration_robot_time_s),
-                ],
-                vec![
-                    "robot time, four experiments".into(),
-                    format!("{:.1}", metrics.timing.experiments_robot_time_s),
-                ],
-                vec![
-                    "computation: simulate calibration".into(),
-                    format!("{:.3}", c.simulate_calibration_s),
-                ],
-                vec![
-                    "computation: calibrate".into(),
-                    format!("{:.3}", c.calibrate_s),
-                ],
-                vec![
-                    "computation: experiments + scoring (parallel)".into(),
-                    format!("{:.3}", c.experiments_s),
-                ],
-                vec![
-                    "computation: figures (parallel)".into(),
-                    format!("{:.3}", c.figures_s),
-                ],
-                vec![
-                    "computation: writing logs".into(),
-                    format!("{:.3}", c.write_s),
-                ],
-                vec!["computation: total".into(), format!("{:.3}", c.total_s)],
-            ],
+                (
+                    "robot time, calibration program",
+                    metrics.timing.calibration_robot_time_s,
+                    1,
+                ),
+                (
+                    "robot time, four experiments",
+                    metrics.timing.experiments_robot_time_s,
+                    1,
+                ),
+                (
+                    "computation: simulate calibration",
+                    c.simulate_calibration_s,
+                    3,
+                ),
+                ("computation: calibrate", c.calibrate_s, 3),
+                (
+                    "computation: experiments + scoring (parallel)",
+                    c.experiments_s,
+                    3,
+                ),
+                ("computation: figures (parallel)", c.figures_s, 3),
+                ("computation: writing logs", c.write_s, 3),
+                ("computation: total", c.total_s, 3),
+            ]
+            .map(|(step, seconds, decimals)| {
+                vec![step.to_string(), format!("{seconds:.decimals$}")]
+            }),
         )?,
     );
     Ok(md)
