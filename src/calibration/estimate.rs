@@ -449,8 +449,8 @@ fn fit_lag(
 /// Ripple gain (1/s) of one sensor channel on one axis, with its standard error: on the
 /// cruise of a constant-velocity sweep (rows `rows`, reference `reference` relative to its start),
 /// the least-squares slope of the channel's residual against the identified model's lagged
-/// acceleration, regressed on the model's lagged velocity. `measured(k)` is the channel's
-/// acceleration (m/s², dynamic part) at row `k`.
+/// acceleration, regressed on the model's lagged velocity. `measured` is the channel's
+/// acceleration (m/s², dynamic part) over `rows`.
 fn fit_ripple(
     log: &Log,
     rows: std::ops::Range<usize>,
@@ -458,7 +458,7 @@ fn fit_ripple(
     oe: ([f64; 3], [f64; 3]),
     h: f64,
     lag: f64,
-    measured: impl Fn(usize) -> f64,
+    measured: &[f64],
 ) -> Result<(f64, f64), CalibrationError> {
     let design_err = |source| CalibrationError::Design {
         axis: AXIS_CHARS[axis],
@@ -502,7 +502,7 @@ fn fit_ripple(
     }
     let (mut sxy, mut sxx) = (0.0, 0.0);
     for &i in &rows_used {
-        let res = measured(rows.start + i) - acc[i];
+        let res = measured[i] - acc[i];
         sxy += res * vel[i];
         sxx += vel[i] * vel[i];
     }
@@ -515,7 +515,7 @@ fn fit_ripple(
     let gamma = sxy / sxx;
     let sse: f64 = rows_used
         .iter()
-        .map(|&i| (measured(rows.start + i) - acc[i] - gamma * vel[i]).powi(2))
+        .map(|&i| (measured[i] - acc[i] - gamma * vel[i]).powi(2))
         .sum();
     let se = (sse / (rows_used.len() as f64 - 1.0) / sxx).sqrt();
     Ok((gamma, se))
@@ -574,6 +574,36 @@ fn gather(log: &Log, k: usize, buf: &mut Vec<V3>) {
     buf.extend(log.accelerometers.iter().map(|a| a[k]));
 }
 
+/// Dynamic part of the force sensor's inertial signal `(u − ū)/m` and of the fused calibrated
+/// accelerometers `f̂ − f̄`, rotated to world axis `i`, over `rows` (m/s²); `ū`, `f̄` are the means
+/// over the static window `pre`.
+fn dynamic_accelerations(
+    log: &Log,
+    pre: &Window,
+    rows: std::ops::Range<usize>,
+    i: usize,
+    mass: f64,
+    fusion: &AccelerometerFusion,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut buf = Vec::with_capacity(log.accelerometer_count());
+    let mut fused = |k: usize| -> V3 {
+        gather(log, k, &mut buf);
+        // The count matches by construction (same log).
+        fusion.fuse(&buf).unwrap_or_else(|_| V3::zeros())
+    };
+    let n_pre = pre.len() as f64;
+    let u_pre = (pre.start..pre.end).map(|k| log.force[k]).sum::<V3>() / n_pre;
+    let a_pre = (pre.start..pre.end).map(&mut fused).sum::<V3>() / n_pre;
+    let force = rows
+        .clone()
+        .map(|k| (log.orientation[k] * ((log.force[k] - u_pre) / mass))[i])
+        .collect();
+    let accel = rows
+        .map(|k| (log.orientation[k] * (fused(k) - a_pre))[i])
+        .collect();
+    (force, accel)
+}
+
 /// Everything identified for one world axis (before the observer design).
 struct AxisFit {
     oe: ident::OeModel,
@@ -581,6 +611,14 @@ struct AxisFit {
     residual_rms: f64,
     dc_gain: (f64, f64),
     lag_record: LagRecord,
+}
+
+impl AxisFit {
+    /// The identified `([b1, b2, b3], [f1, f2, f3])`.
+    fn polynomials(&self) -> ([f64; 3], [f64; 3]) {
+        let t = self.oe.parameters();
+        ([t[0], t[1], t[2]], [t[3], t[4], t[5]])
+    }
 }
 
 /// DC gain `B(1)/F(1)` and its standard error from the parameter covariance.
@@ -641,22 +679,8 @@ fn identify_axis(
         .sqrt();
 
     // Lags: the whole record, the model driven by the reference from the record's start.
-    let pre = &step.pre;
-    let u_pre = (pre.start..pre.end).map(|k| log.force[k]).sum::<V3>() / pre.len() as f64;
-    let mut buf = Vec::with_capacity(log.accelerometer_count());
-    let fused = |k: usize, buf: &mut Vec<V3>| -> V3 {
-        gather(log, k, buf);
-        // The count matches by construction (same log).
-        fusion.fuse(buf).unwrap_or_else(|_| V3::zeros())
-    };
-    let a_pre = (pre.start..pre.end).map(|k| fused(k, &mut buf)).sum::<V3>() / pre.len() as f64;
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
-    let force_acc: Vec<f64> = (s0..end)
-        .map(|k| (log.orientation[k] * ((log.force[k] - u_pre) / mass))[i])
-        .collect();
-    let accel_acc: Vec<f64> = (s0..end)
-        .map(|k| (log.orientation[k] * (fused(k, &mut buf) - a_pre))[i])
-        .collect();
+    let (force_acc, accel_acc) = dynamic_accelerations(log, &step.pre, s0..end, i, mass, fusion);
     // The lags are sensor properties: they are fitted with the model identified on the whole
     // record (both steps), whose acceleration is more accurate than the one-step model's.
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
@@ -978,30 +1002,17 @@ pub fn calibrate(
             ));
             continue;
         };
-        let pre = sweep.start.saturating_sub((0.3 / h).round() as usize)..sweep.start;
-        let world = |k: usize| -> (V3, V3) {
-            let rot = log.orientation[k];
-            let force = (rot * (log.force[k] - bias) + gravity_world() * mass) / mass;
-            let mut b = Vec::with_capacity(n_acc);
-            gather(log, k, &mut b);
-            let acc = rot * fusion.fuse(&b).unwrap_or_else(|_| V3::zeros()) + gravity_world();
-            (force, acc)
+        let pre = Window {
+            phase: name.clone(),
+            start: sweep.start.saturating_sub((0.3 / h).round() as usize),
+            end: sweep.start,
         };
-        let n_pre = pre.len().max(1) as f64;
-        let (f0, a0) = pre.clone().fold((0.0, 0.0), |(f, a), k| {
-            let (fw, aw) = world(k);
-            (f + fw[i] / n_pre, a + aw[i] / n_pre)
-        });
-        let theta = fit.oe.parameters();
-        let oe = (
-            [theta[0], theta[1], theta[2]],
-            [theta[3], theta[4], theta[5]],
-        );
         let rows = sweep.start..sweep.end;
-        let force_gamma = fit_ripple(log, rows.clone(), i, oe, h, force_lag, |k| {
-            world(k).0[i] - f0
-        })?;
-        let accel_gamma = fit_ripple(log, rows, i, oe, h, accel_lag, |k| world(k).1[i] - a0)?;
+        let (force_acc, accel_acc) =
+            dynamic_accelerations(log, &pre, rows.clone(), i, mass, &fusion);
+        let oe = fit.polynomials();
+        let force_gamma = fit_ripple(log, rows.clone(), i, oe, h, force_lag, &force_acc)?;
+        let accel_gamma = fit_ripple(log, rows, i, oe, h, accel_lag, &accel_acc)?;
         ripple[i] = (force_gamma, accel_gamma);
     }
     for (i, fit) in fits.iter().enumerate() {
@@ -1041,11 +1052,7 @@ pub fn calibrate(
             model_disturbance_std_m: (MODEL_DISTURBANCE_FACTOR * fit.residual_rms)
                 .max(POSITION_NOISE_FLOOR_M),
         };
-        let theta = fit.oe.parameters();
-        let (oe_b, oe_f) = (
-            [theta[0], theta[1], theta[2]],
-            [theta[3], theta[4], theta[5]],
-        );
+        let (oe_b, oe_f) = fit.polynomials();
         let model = AxisModel {
             sample_period: h,
             oe_b,
