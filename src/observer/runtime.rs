@@ -145,12 +145,19 @@ pub struct AxisObserver {
     filtered: StateVector,
     transient_left: u32,
     started: bool,
+    /// Force-innovation thresholds (N) under the steady and the transient gains, from the design.
+    thresholds: (f64, f64),
 }
 
 impl AxisObserver {
     /// An observer at rest; it initialises itself from its first sample.
     pub fn new(design: AxisObserverDesign) -> Self {
+        let sigma = design.transient_threshold_sigma;
         Self {
+            thresholds: (
+                sigma * design.steady.force_innovation_std(),
+                sigma * design.transient.force_innovation_std(),
+            ),
             design,
             predicted: StateVector::zeros(),
             filtered: StateVector::zeros(),
@@ -212,12 +219,11 @@ impl AxisObserver {
         // The test compares the innovation with what the gains that made this prediction expect:
         // the transient gains expect larger innovations, so a transient ends once the force is
         // quiet again instead of re-triggering itself.
-        let running = if self.transient_left > 0 {
-            &d.transient
+        let threshold = if self.transient_left > 0 {
+            self.thresholds.1
         } else {
-            &d.steady
+            self.thresholds.0
         };
-        let threshold = d.transient_threshold_sigma * running.force_innovation_std();
         if innovation[FORCE_MEASUREMENT].abs() > threshold {
             self.transient_left = d.transient_hold_samples.max(1);
         }
