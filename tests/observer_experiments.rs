@@ -2,28 +2,20 @@
 //! the default scenario and on random scenarios, each calibrated by the procedure from its own
 //! simulated calibration log (never given the truth). Only the scoring reads the truth.
 
-use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
+use forcefuse::calibration::Calibration;
 use forcefuse::experiment::{APPROACHES, EstimatorScore, ExperimentOptions, run_simulated, score};
 use forcefuse::metrics::Phase;
-use forcefuse::program::{Approach, CalibrationOptions};
+use forcefuse::program::Approach;
 use forcefuse::scenario::Scenario;
-use forcefuse::sim::simulate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+#[path = "support/calibration_common.rs"]
+mod common;
+
 fn calibrated(scenario: &Scenario) -> Calibration {
-    let tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
-    let options = CalibrationOptions {
-        tool_tip: tip,
-        ..CalibrationOptions::default()
-    };
-    let run = simulate(scenario, |start, h| {
-        forcefuse::program::Calibration::new(start, h, &options)
-    })
-    .expect("calibration program runs");
-    calibrate(&run.log, &CalibrationSettings::default())
-        .expect("calibration succeeds")
-        .0
+    let (log, _truth) = common::calibration_log(scenario, true);
+    common::calibrate_default(&log).0
 }
 
 fn by_name<'a>(scores: &'a [EstimatorScore], name: &str) -> &'a EstimatorScore {
