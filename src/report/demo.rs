@@ -205,6 +205,14 @@ pub struct CalibrationErrors {
 }
 
 impl CalibrationErrors {
+    /// The worst servo-stiffness error as text (`—` without a contact phase).
+    fn stiffness_text(&self) -> String {
+        self.stiffness_relative_worst
+            .map_or("— (no contact phase)".to_string(), |v| {
+                format!("{:.2} %", v * 100.0)
+            })
+    }
+
     /// Compares `calibration` with the truth of `scenario`.
     pub fn of(calibration: &Calibration, scenario: &Scenario) -> Self {
         let mass_relative = (calibration.mass_kg - scenario.tool.mass_kg) / scenario.tool.mass_kg;
@@ -976,11 +984,7 @@ fn report_markdown(results: &DemoResults, metrics: &DemoMetrics) -> Result<Strin
             e.offset_worst_mps2,
             e.force_bias_worst_n,
             e.oe_validation_fit_worst_percent,
-            e.stiffness_relative_worst
-                .map_or("— (no contact phase)".to_string(), |v| format!(
-                    "{:.2} %",
-                    v * 100.0
-                )),
+            e.stiffness_text(),
         ),
     );
     push(&mut md, &calibration_table(results)?);
@@ -1114,11 +1118,7 @@ pub fn summary_text(metrics: &DemoMetrics, out: &OutputDir) -> String {
         e.offset_worst_mps2,
         e.force_bias_worst_n,
         e.oe_validation_fit_worst_percent,
-        e.stiffness_relative_worst
-            .map_or("— (no contact phase)".to_string(), |v| format!(
-                "{:.2} %",
-                v * 100.0
-            )),
+        e.stiffness_text(),
     ));
     s.push_str("RMS error on the axis of interest (N)\n");
     let names: Vec<&str> = metrics
