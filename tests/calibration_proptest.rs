@@ -4,10 +4,11 @@
 
 #[path = "support/calibration_common.rs"]
 mod common;
+#[path = "support/randomised.rs"]
+mod randomised;
 
 use forcefuse::scenario::{Accelerometer, Scenario};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
 
 #[derive(Clone, Debug)]
 struct Draw {
@@ -68,11 +69,7 @@ fn scenario(d: &Draw) -> Scenario {
 }
 
 proptest! {
-    #![proptest_config(Config {
-        cases: 50,
-        failure_persistence: Some(Box::new(FileFailurePersistence::Off)),
-        ..Config::default()
-    })]
+    #![proptest_config(randomised::proptest_config(50))]
 
     #[test]
     fn calibration_meets_the_bars_on_random_scenarios(d in draw()) {

@@ -13,6 +13,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+#[path = "support/randomised.rs"]
+mod randomised;
+
 /// Monic F from a complex pair (radius r, angle w) and a real pole p.
 fn f_from_poles(r: f64, w: f64, p: f64) -> Vec<f64> {
     let (c1, c2) = (-2.0 * r * w.cos(), r * r);
@@ -52,7 +55,7 @@ fn mse(y: &[f64], y_hat: &[f64]) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(randomised::proptest_config(64))]
 
     #[test]
     fn oe_recovers_random_stable_systems(
@@ -95,6 +98,7 @@ proptest! {
         let loss_true = mse(&y, &y0);
         let within = z_max <= 5.0;
         let better_than_truth = model.loss <= loss_true * (1.0 + 1e-9);
+        eprintln!("margin z_max {z_max:.3} loss/truth {:.9}", model.loss / loss_true);
         prop_assert!(
             within || better_than_truth,
             "max |θ̂−θ|/σ = {z_max:.2}, loss {:.6e} vs at truth {loss_true:.6e}, {:?}",

@@ -9,6 +9,8 @@ use nalgebra::{Complex, DMatrix, DVector};
 use proptest::prelude::*;
 use serde_json::Value;
 
+#[path = "support/randomised.rs"]
+mod randomised;
 #[path = "support/reference_vectors.rs"]
 mod reference_vectors;
 use reference_vectors::{load, mat, rel_diff, vec_f64};
@@ -407,7 +409,7 @@ fn mimo_simulation_matches_step_by_step_recursion() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(randomised::proptest_config(64))]
 
     /// c2d then d2c recovers random stable continuous models (poles below Nyquist).
     #[test]
@@ -430,6 +432,7 @@ proptest! {
         let back = disc.d2c_zoh().unwrap();
         let ea = rel_diff(back.a(), &a);
         let eb = rel_diff(back.b(), &b);
+        eprintln!("margin c2d-d2c {:.3e} of 1e-9", ea.max(eb) / 1e-9);
         prop_assert!(ea <= 1e-9 && eb <= 1e-9, "A err {ea:e}, B err {eb:e}");
     }
 
@@ -443,12 +446,16 @@ proptest! {
         let m = DMatrix::from_fn(4, 4, |i, j| entries[i * 4 + j] * 0.8);
         let e = expm(&m).unwrap();
         let l = logm(&e).unwrap();
-        prop_assert!(rel_diff(&l, &m) <= 1e-10 * (1.0 + 1.0 / m.norm()));
+        let tol = 1e-10 * (1.0 + 1.0 / m.norm());
+        eprintln!("margin logm {:.3e} of tolerance", rel_diff(&l, &m) / tol);
+        prop_assert!(rel_diff(&l, &m) <= tol);
         let cr: Vec<Complex<f64>> = roots.iter().map(|&r| Complex::new(r, 0.0)).collect();
         let p = forcefuse::lti::poly_from_roots(&cr);
         let got = poly_roots(&p).unwrap();
         // Root sensitivity grows for clustered roots: compare the re-expanded polynomial.
         let back = forcefuse::lti::poly_from_roots(&got);
+        let worst = back.iter().zip(&p).map(|(x, y)| (x - y).abs() / (1e-9 * (1.0 + y.abs()))).fold(0.0, f64::max);
+        eprintln!("margin roots {worst:.3e} of tolerance");
         for (x, y) in back.iter().zip(&p) {
             prop_assert!((x - y).abs() <= 1e-9 * (1.0 + y.abs()), "{x} vs {y}");
         }

@@ -12,6 +12,8 @@ use rand_chacha::ChaCha8Rng;
 
 #[path = "support/calibration_common.rs"]
 mod common;
+#[path = "support/randomised.rs"]
+mod randomised;
 
 fn calibrated(scenario: &Scenario) -> Calibration {
     let (log, _truth) = common::calibration_log(scenario, true);
@@ -168,7 +170,7 @@ fn random_scenario(rng: &mut ChaCha8Rng) -> Scenario {
 
 #[test]
 fn random_scenarios_meet_every_bar_on_every_axis() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let mut rng = ChaCha8Rng::seed_from_u64(randomised::test_seed(2026));
     let scenarios: Vec<Scenario> = (0..40).map(|_| random_scenario(&mut rng)).collect();
     let failures: Vec<String> = std::thread::scope(|scope| {
         let chunks: Vec<_> = scenarios

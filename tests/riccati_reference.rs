@@ -9,9 +9,51 @@ use forcefuse::riccati::{
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 
+#[path = "support/randomised.rs"]
+mod randomised;
 #[path = "support/reference_vectors.rs"]
 mod reference_vectors;
 use reference_vectors::{cases, mat, rel_diff};
+
+/// `|M|`, entry by entry.
+fn abs(m: &DMatrix<f64>) -> DMatrix<f64> {
+    m.map(f64::abs)
+}
+
+/// Unit roundoff of `f64`.
+const UNIT_ROUNDOFF: f64 = f64::EPSILON / 2.0;
+
+/// `γ_k = k u / (1 − k u)`, the bound on the relative error of a length-`k` chain of
+/// floating-point multiply-adds (Higham, *Accuracy and Stability of Numerical Algorithms*,
+/// Lemma 3.1; for a product, `|fl(AB) − AB| ≤ γ_n |A||B|`, Eq. 3.13).
+fn gamma(k: usize) -> f64 {
+    let ku = k as f64 * UNIT_ROUNDOFF;
+    ku / (1.0 - ku)
+}
+
+/// A Riccati residual `‖Res(X)‖_F` and its rounding floor `γ_k ‖S‖_F`. `S` adds, entry by entry
+/// in absolute values, (1) every term of the equation (`|A|ᵀ|X||A|`, `|X|`, …), which bounds
+/// how far the residual computed in floating point can be from the exact one, and (2) the
+/// linearised equation applied to `|X|` (`|Ac|ᵀ|X||Ac| + |X|` for the DARE, `|Ac|ᵀ|X| + |X||Ac|`
+/// for the CARE, `Ac` the closed loop), which bounds the exact residual of the true solution
+/// rounded to double precision (entries off by `u|X*|`); `k` is the longest chain of products
+/// and additions that forms a term. Even the correctly rounded solution is only guaranteed to
+/// this floor, and a solver refining `X` with Newton corrections from a computed residual cannot
+/// certify anything below it. When the terms cancel (unstable `A`, `‖X‖ ≫ ‖Q‖`), `‖S‖` exceeds the largest term by orders
+/// of magnitude: on the case recorded in `riccati_reference.proptest-regressions` (n = 6, ‖X‖ =
+/// 2.2e7, ‖Q‖ = 35) by 554×, and the relative error of `X` against a 60-digit solution is
+/// 2.3e-11 — the solution is right, a bound of 1e-12 on the largest term was not.
+struct Residual {
+    norm: f64,
+    floor: f64,
+}
+
+impl Residual {
+    /// `‖Res‖` relative to `‖Q‖`.
+    fn relative_to(&self, q: &DMatrix<f64>) -> f64 {
+        self.norm / q.norm()
+    }
+}
 
 fn care_residual(
     a: &DMatrix<f64>,
@@ -19,7 +61,7 @@ fn care_residual(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     x: &DMatrix<f64>,
-) -> f64 {
+) -> Residual {
     // X B R⁻¹ Bᵀ X = ZᵀZ with Z = L⁻¹ BᵀX, R = LLᵀ: accurate even for ill-conditioned R.
     let l = nalgebra::Cholesky::new(r.clone())
         .expect("R positive definite")
@@ -27,8 +69,18 @@ fn care_residual(
     let z = l
         .solve_lower_triangular(&(b.transpose() * x))
         .expect("L invertible");
-    let res = a.transpose() * x + x * a - z.transpose() * z + q;
-    res.norm() / q.norm()
+    let res = a.transpose() * x + x * a - z.transpose() * &z + q;
+    let (n, m) = (a.nrows(), b.ncols());
+    let ax = abs(&a.transpose()) * abs(x);
+    // X itself is known to u|X| at best: the linearised equation maps that into |Ac|ᵀ|X| + |X||Ac|.
+    let gain = l.tr_solve_lower_triangular(&z).expect("L invertible");
+    let acx = abs(&(a - b * gain).transpose()) * abs(x);
+    let terms =
+        &ax + ax.transpose() + abs(&z).transpose() * abs(&z) + abs(q) + &acx + acx.transpose();
+    Residual {
+        norm: res.norm(),
+        floor: gamma(2 * n + m + 3) * terms.norm(),
+    }
 }
 
 fn dare_residual(
@@ -37,14 +89,26 @@ fn dare_residual(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
     x: &DMatrix<f64>,
-) -> f64 {
+) -> Residual {
     let atxb = a.transpose() * x * b;
-    let s = (r + b.transpose() * x * b)
+    let k = (r + b.transpose() * x * b)
         .lu()
-        .solve(&atxb.transpose())
+        .solve(&(b.transpose() * x * a))
         .expect("R + BᵀXB invertible");
-    let res = a.transpose() * x * a - x - &atxb * s + q;
-    res.norm() / q.norm()
+    let res = a.transpose() * x * a - x - &atxb * &k + q;
+    let (n, m) = (a.nrows(), b.ncols());
+    let atx = abs(&a.transpose()) * abs(x);
+    // X itself is known to u|X| at best: the linearised equation maps that into |Ac|ᵀ|X||Ac| + |X|.
+    let ac = abs(&(a - b * &k));
+    let terms = &atx * abs(a)
+        + abs(x) * 2.0
+        + &atx * abs(b) * abs(&k)
+        + abs(q)
+        + ac.transpose() * abs(x) * ac;
+    Residual {
+        norm: res.norm(),
+        floor: gamma(2 * n + m + 3) * terms.norm(),
+    }
 }
 
 /// Agreement tolerance with SciPy (relative, Frobenius); SciPy's own residual is recorded in the
@@ -64,7 +128,7 @@ fn care_matches_scipy_and_has_small_residual() {
             mat(&c["x"]),
         );
         let sol = solve_care(&a, &b, &q, &r).unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
-        let res = care_residual(&a, &b, &q, &r, &sol.x);
+        let res = care_residual(&a, &b, &q, &r, &sol.x).relative_to(&q);
         let diff = rel_diff(&sol.x, &xs);
         println!(
             "{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}",
@@ -98,7 +162,7 @@ fn dare_matches_scipy_and_has_small_residual() {
             mat(&c["x"]),
         );
         let sol = solve_dare(&a, &b, &q, &r).unwrap_or_else(|e| panic!("{}: {e}", c["name"]));
-        let res = dare_residual(&a, &b, &q, &r, &sol.x);
+        let res = dare_residual(&a, &b, &q, &r, &sol.x).relative_to(&q);
         let diff = rel_diff(&sol.x, &xs);
         println!(
             "{:32} residual {res:.2e} (scipy {:.2e})  vs scipy {diff:.2e}  iters {}",
@@ -316,12 +380,13 @@ fn spectral_radius(a: &DMatrix<f64>) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(randomised::proptest_config(64))]
 
     /// Random stable systems: both solvers return stabilising solutions with residual ≤ 1e-10
-    /// relative to ‖Q‖. Unstable variants of the same systems: residual at rounding level
-    /// relative to the equation's largest term (‖X‖ can exceed ‖Q‖ by 10⁵ there, so a bound
-    /// relative to ‖Q‖ alone is below double-precision resolution).
+    /// relative to ‖Q‖. Unstable variants of the same systems: residual within the rounding
+    /// floor of the equation ([`Residual`]); ‖X‖ can exceed ‖Q‖ by 10⁵ there, so a bound
+    /// relative to ‖Q‖, or to the largest term, can sit below double-precision resolution.
+    /// Every case prints its residual over the floor (`--nocapture`).
     #[test]
     fn riccati_residuals_on_random_systems(
         n in 1usize..7, m in 1usize..4,
@@ -341,22 +406,34 @@ proptest! {
         prop_assert!(sol.is_ok(), "CARE: {:?}", sol.err());
         let sol = sol.unwrap();
         let res = care_residual(&a, &b, &q, &r, &sol.x);
-        prop_assert!(res <= RESIDUAL, "CARE residual {res:e}, ‖X‖/‖Q‖ {:e}", sol.x.norm() / q.norm());
+        eprintln!("margin CARE stable {:.3e} of 1e-10·‖Q‖, {:.3} of floor", res.relative_to(&q) / RESIDUAL, res.norm / res.floor);
+        prop_assert!(res.relative_to(&q) <= RESIDUAL, "CARE residual {:e}, ‖X‖/‖Q‖ {:e}", res.relative_to(&q), sol.x.norm() / q.norm());
         prop_assert!(sol.closed_loop_poles.iter().all(|p| p.re < 0.0));
 
         let sol = solve_dare(&ad, &b, &q, &r);
         prop_assert!(sol.is_ok(), "DARE: {:?}", sol.err());
         let sol = sol.unwrap();
         let res = dare_residual(&ad, &b, &q, &r, &sol.x);
-        prop_assert!(res <= RESIDUAL, "DARE residual {res:e}, ‖X‖/‖Q‖ {:e}", sol.x.norm() / q.norm());
+        eprintln!("margin DARE stable {:.3e} of 1e-10·‖Q‖, {:.3} of floor", res.relative_to(&q) / RESIDUAL, res.norm / res.floor);
+        prop_assert!(res.relative_to(&q) <= RESIDUAL, "DARE residual {:e}, ‖X‖/‖Q‖ {:e}", res.relative_to(&q), sol.x.norm() / q.norm());
         prop_assert!(sol.closed_loop_poles.iter().all(|p| p.norm() < 1.0));
 
         // Unstable versions (stabilisable: B has full column rank on the identity part).
         let au = &a + DMatrix::identity(n, n) * (2.0 * margin + 0.5);
         let adu = &ad * 1.3;
-        for (sol, what) in [(solve_care(&au, &b, &q, &r), "CARE"), (solve_dare(&adu, &b, &q, &r), "DARE")] {
-            match sol {
-                Ok(sol) => prop_assert!(sol.relative_residual <= 1e-12, "{what} unstable: {:e}", sol.relative_residual),
+        let unstable = [
+            ("CARE", solve_care(&au, &b, &q, &r).map(|s| care_residual(&au, &b, &q, &r, &s.x))),
+            ("DARE", solve_dare(&adu, &b, &q, &r).map(|s| dare_residual(&adu, &b, &q, &r, &s.x))),
+        ];
+        for (what, res) in unstable {
+            match res {
+                Ok(res) => {
+                    eprintln!("margin {what} unstable {:.3} of floor", res.norm / res.floor);
+                    prop_assert!(
+                        res.norm <= res.floor,
+                        "{what} unstable: residual {:e} above its rounding floor {:e}", res.norm, res.floor
+                    );
+                }
                 // Only a genuinely uncontrollable unstable mode may fail, and it must say so.
                 Err(e) => prop_assert!(matches!(e, RiccatiError::NotStabilisable { .. }), "{what} unstable: {e}"),
             }
