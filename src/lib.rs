@@ -31,6 +31,7 @@ pub mod accel;
 pub mod calibration;
 pub mod cell;
 pub mod control;
+#[cfg(feature = "sim")]
 pub mod experiment;
 pub mod frames;
 pub mod ident;
@@ -39,7 +40,10 @@ pub mod lti;
 pub mod metrics;
 pub mod observer;
 pub mod program;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod riccati;
+#[cfg(feature = "sim")]
 pub mod scenario;
+#[cfg(feature = "sim")]
 pub mod sim;
