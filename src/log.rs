@@ -594,150 +594,201 @@ enum Slot {
     Phase,
 }
 
-/// Read a CSV log. Returns the measured signals and, when the file has `true_` columns, the
-/// ground truth apart. See [`LogError`] for what is rejected.
-pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>), LogError> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(input);
-    let header = reader
-        .headers()
-        .map_err(|e| LogError::Csv(e.to_string()))?
-        .clone();
-    let names: Vec<&str> = header.iter().collect();
-    for (i, name) in names.iter().enumerate() {
-        if names[..i].contains(name) {
-            return Err(LogError::DuplicateColumn(name.to_string()));
-        }
-    }
+/// The columns of a log's header, each classified into its [`Slot`].
+struct Header {
+    names: Vec<String>,
+    slots: Vec<Slot>,
+    accel_count: usize,
+    truth_names: Vec<String>,
+    extra_names: Vec<String>,
+}
 
-    let mut slots = Vec::with_capacity(names.len());
-    let mut accel_count = 0usize;
-    let mut truth_names: Vec<String> = Vec::new();
-    let mut extra_names: Vec<String> = Vec::new();
-    for name in &names {
-        let slot = if let Some(i) = BASE_COLUMNS.iter().position(|c| c == name) {
-            Slot::Base(i)
-        } else if let Some(i) = TORQUE_COLUMNS.iter().position(|c| c == name) {
-            Slot::Torque(i)
-        } else if let Some(parsed) = parse_accel_column(name) {
-            let (j, axis) = parsed?;
-            accel_count = accel_count.max(j + 1);
-            Slot::Accel(j, axis)
-        } else if let Some(i) = CONTACT_TRUTH_COLUMNS.iter().position(|c| c == name) {
-            Slot::ContactTruth(i)
-        } else if name.starts_with("true_") {
-            truth_names.push(name.to_string());
-            Slot::Truth(truth_names.len() - 1)
-        } else if *name == "phase" {
-            Slot::Phase
-        } else {
-            if name.is_empty() {
-                return Err(LogError::Header("empty column name".to_string()));
+impl Header {
+    /// Classifies every column; rejects duplicate, empty and malformed accelerometer names.
+    fn parse(names: Vec<String>) -> Result<Self, LogError> {
+        for (i, name) in names.iter().enumerate() {
+            if names[..i].contains(name) {
+                return Err(LogError::DuplicateColumn(name.clone()));
             }
-            extra_names.push(name.to_string());
-            Slot::Extra(extra_names.len() - 1)
+        }
+        let mut header = Header {
+            slots: Vec::with_capacity(names.len()),
+            names: Vec::new(),
+            accel_count: 0,
+            truth_names: Vec::new(),
+            extra_names: Vec::new(),
         };
-        slots.push(slot);
+        for name in &names {
+            let slot = header.classify(name)?;
+            header.slots.push(slot);
+        }
+        header.names = names;
+        Ok(header)
     }
 
-    let hint = if extra_names.is_empty() {
-        String::new()
-    } else {
-        format!(
-            " (unrecognised columns: {})",
-            extra_names
-                .iter()
-                .map(|n| format!("`{n}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
+    fn classify(&mut self, name: &str) -> Result<Slot, LogError> {
+        Ok(
+            if let Some(i) = BASE_COLUMNS.iter().position(|c| *c == name) {
+                Slot::Base(i)
+            } else if let Some(i) = TORQUE_COLUMNS.iter().position(|c| *c == name) {
+                Slot::Torque(i)
+            } else if let Some(parsed) = parse_accel_column(name) {
+                let (j, axis) = parsed?;
+                self.accel_count = self.accel_count.max(j + 1);
+                Slot::Accel(j, axis)
+            } else if let Some(i) = CONTACT_TRUTH_COLUMNS.iter().position(|c| *c == name) {
+                Slot::ContactTruth(i)
+            } else if name.starts_with("true_") {
+                self.truth_names.push(name.to_string());
+                Slot::Truth(self.truth_names.len() - 1)
+            } else if name == "phase" {
+                Slot::Phase
+            } else {
+                if name.is_empty() {
+                    return Err(LogError::Header("empty column name".to_string()));
+                }
+                self.extra_names.push(name.to_string());
+                Slot::Extra(self.extra_names.len() - 1)
+            },
         )
-    };
-    let missing = |column: String| LogError::MissingColumn {
-        column,
-        hint: hint.clone(),
-    };
-    let has = |n: &str| names.contains(&n);
-    for c in BASE_COLUMNS {
-        if !has(c) {
+    }
+
+    fn has(&self, name: &str) -> bool {
+        self.names.iter().any(|n| n == name)
+    }
+
+    fn with_torque(&self) -> bool {
+        TORQUE_COLUMNS.iter().any(|c| self.has(c))
+    }
+
+    fn with_truth(&self) -> bool {
+        !self.truth_names.is_empty() || CONTACT_TRUTH_COLUMNS.iter().any(|c| self.has(c))
+    }
+
+    /// Every required column is present: the base columns, all three of each accelerometer,
+    /// and all of a group (torques, contact truth) once one of it is.
+    fn check_complete(&self) -> Result<(), LogError> {
+        let missing = |column: String| LogError::MissingColumn {
+            column,
+            hint: self.unrecognised_hint(),
+        };
+        if let Some(c) = self.first_missing(&BASE_COLUMNS) {
             return Err(missing(c.to_string()));
         }
-    }
-    let with_torque = TORQUE_COLUMNS.iter().any(|c| has(c));
-    if with_torque && let Some(c) = TORQUE_COLUMNS.iter().find(|c| !has(c)) {
-        return Err(missing(c.to_string()));
-    }
-    if accel_count == 0 {
-        return Err(missing(accel_column(0, 0)));
-    }
-    for j in 0..accel_count {
-        for i in 0..3 {
-            let c = accel_column(j, i);
-            if !has(&c) {
-                return Err(missing(c));
+        if self.with_torque()
+            && let Some(c) = self.first_missing(&TORQUE_COLUMNS)
+        {
+            return Err(missing(c.to_string()));
+        }
+        if self.accel_count == 0 {
+            return Err(missing(accel_column(0, 0)));
+        }
+        for j in 0..self.accel_count {
+            for i in 0..3 {
+                let c = accel_column(j, i);
+                if !self.has(&c) {
+                    return Err(missing(c));
+                }
             }
         }
-    }
-    let with_truth = !truth_names.is_empty() || CONTACT_TRUTH_COLUMNS.iter().any(|c| has(c));
-    if with_truth && let Some(c) = CONTACT_TRUTH_COLUMNS.iter().find(|c| !has(c)) {
-        return Err(missing(c.to_string()));
+        if self.with_truth()
+            && let Some(c) = self.first_missing(&CONTACT_TRUTH_COLUMNS)
+        {
+            return Err(missing(c.to_string()));
+        }
+        Ok(())
     }
 
-    let mut base = [0.0f64; 14];
-    let mut torque = [0.0f64; 3];
-    let mut accel = vec![Vector3::zeros(); accel_count];
-    let mut contact = Vector3::zeros();
-    let mut log = Log {
-        torque: with_torque.then(Vec::new),
-        accelerometers: vec![Vec::new(); accel_count],
-        phase: slots
-            .iter()
-            .any(|s| matches!(s, Slot::Phase))
-            .then(Vec::new),
-        extra: extra_names.into_iter().map(|n| (n, Vec::new())).collect(),
-        ..Log::default()
-    };
-    let mut truth = with_truth.then(|| Truth {
-        contact_force: Vec::new(),
-        columns: truth_names.into_iter().map(|n| (n, Vec::new())).collect(),
-    });
+    /// The first of `columns` that the header lacks.
+    fn first_missing(&self, columns: &[&'static str]) -> Option<&'static str> {
+        columns.iter().find(|c| !self.has(c)).copied()
+    }
 
-    for (k, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| LogError::Csv(format!("data row {}: {e}", k + 1)))?;
-        let mut phase_index = 0u16;
-        for ((field, slot), name) in record.iter().zip(&slots).zip(&names) {
+    /// `" (unrecognised columns: `a`, `b`)"`, or empty: a hint for a misnamed column.
+    fn unrecognised_hint(&self) -> String {
+        if self.extra_names.is_empty() {
+            return String::new();
+        }
+        let listed: Vec<String> = self.extra_names.iter().map(|n| format!("`{n}`")).collect();
+        format!(" (unrecognised columns: {})", listed.join(", "))
+    }
+
+    /// An empty log (and truth, when the header has `true_` columns) with these columns.
+    fn empty_log(&self) -> (Log, Option<Truth>) {
+        let log = Log {
+            torque: self.with_torque().then(Vec::new),
+            accelerometers: vec![Vec::new(); self.accel_count],
+            phase: self
+                .slots
+                .iter()
+                .any(|s| matches!(s, Slot::Phase))
+                .then(Vec::new),
+            extra: self
+                .extra_names
+                .iter()
+                .map(|n| (n.clone(), Vec::new()))
+                .collect(),
+            ..Log::default()
+        };
+        let truth = self.with_truth().then(|| Truth {
+            contact_force: Vec::new(),
+            columns: self
+                .truth_names
+                .iter()
+                .map(|n| (n.clone(), Vec::new()))
+                .collect(),
+        });
+        (log, truth)
+    }
+}
+
+/// One data row's fixed-size values, refilled for every row.
+struct Row {
+    base: [f64; 14],
+    torque: [f64; 3],
+    accel: Vec<Vector3<f64>>,
+    contact: Vector3<f64>,
+    phase: u16,
+}
+
+impl Row {
+    fn new(accel_count: usize) -> Self {
+        Row {
+            base: [0.0; 14],
+            torque: [0.0; 3],
+            accel: vec![Vector3::zeros(); accel_count],
+            contact: Vector3::zeros(),
+            phase: 0,
+        }
+    }
+
+    /// Parses data row `k` (0-based) into `self`; the variable-length columns (extra, `true_`)
+    /// go straight to `log` and `truth`, and a new phase name to `log.phase_names`.
+    fn parse(
+        &mut self,
+        record: &csv::StringRecord,
+        k: usize,
+        header: &Header,
+        log: &mut Log,
+        truth: &mut Option<Truth>,
+    ) -> Result<(), LogError> {
+        self.phase = 0;
+        for ((field, slot), name) in record.iter().zip(&header.slots).zip(&header.names) {
             if let Slot::Phase = slot {
-                if !plain_token(field) {
-                    return Err(LogError::Value {
-                        row: k + 1,
-                        column: "phase".to_string(),
-                        reason: format!("invalid phase name `{field}`"),
-                    });
-                }
-                let i = match log.phase_names.iter().position(|n| n == field) {
-                    Some(i) => i,
-                    None => {
-                        log.phase_names.push(field.to_string());
-                        log.phase_names.len() - 1
-                    }
-                };
-                phase_index = u16::try_from(i).map_err(|_| {
-                    LogError::Header("more than 65535 distinct phase names".to_string())
-                })?;
+                self.phase = phase_index(field, k, &mut log.phase_names)?;
                 continue;
             }
             let v: f64 = field.parse().map_err(|_| LogError::Value {
                 row: k + 1,
-                column: name.to_string(),
+                column: name.clone(),
                 reason: format!("not a number: `{field}`"),
             })?;
             check_finite(k, name, v)?;
             match *slot {
-                Slot::Base(i) => base[i] = v,
-                Slot::Torque(i) => torque[i] = v,
-                Slot::Accel(j, i) => accel[j][i] = v,
-                Slot::ContactTruth(i) => contact[i] = v,
+                Slot::Base(i) => self.base[i] = v,
+                Slot::Torque(i) => self.torque[i] = v,
+                Slot::Accel(j, i) => self.accel[j][i] = v,
+                Slot::ContactTruth(i) => self.contact[i] = v,
                 Slot::Truth(i) => {
                     if let Some(tr) = truth.as_mut() {
                         tr.columns[i].1.push(v);
@@ -747,6 +798,12 @@ pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>),
                 Slot::Phase => {}
             }
         }
+        Ok(())
+    }
+
+    /// Appends the parsed row to the log's fixed columns (and the contact truth).
+    fn push(&self, log: &mut Log, truth: &mut Option<Truth>) {
+        let base = &self.base;
         let v3 = |i: usize| Vector3::new(base[i], base[i + 1], base[i + 2]);
         log.t.push(base[0]);
         log.position_ref.push(v3(1));
@@ -757,17 +814,61 @@ pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>),
             )));
         log.force.push(v3(11));
         if let Some(col) = log.torque.as_mut() {
-            col.push(Vector3::from(torque));
+            col.push(Vector3::from(self.torque));
         }
-        for (col, v) in log.accelerometers.iter_mut().zip(&accel) {
+        for (col, v) in log.accelerometers.iter_mut().zip(&self.accel) {
             col.push(*v);
         }
         if let Some(p) = log.phase.as_mut() {
-            p.push(phase_index);
+            p.push(self.phase);
         }
         if let Some(tr) = truth.as_mut() {
-            tr.contact_force.push(contact);
+            tr.contact_force.push(self.contact);
         }
+    }
+}
+
+/// Index of phase name `field` (data row `k`, 0-based) in `names`, appended when new.
+fn phase_index(field: &str, k: usize, names: &mut Vec<String>) -> Result<u16, LogError> {
+    if !plain_token(field) {
+        return Err(LogError::Value {
+            row: k + 1,
+            column: "phase".to_string(),
+            reason: format!("invalid phase name `{field}`"),
+        });
+    }
+    let i = match names.iter().position(|n| n == field) {
+        Some(i) => i,
+        None => {
+            names.push(field.to_string());
+            names.len() - 1
+        }
+    };
+    u16::try_from(i)
+        .map_err(|_| LogError::Header("more than 65535 distinct phase names".to_string()))
+}
+
+/// Read a CSV log. Returns the measured signals and, when the file has `true_` columns, the
+/// ground truth apart. See [`LogError`] for what is rejected.
+pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>), LogError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(input);
+    let names = reader
+        .headers()
+        .map_err(|e| LogError::Csv(e.to_string()))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let header = Header::parse(names)?;
+    header.check_complete()?;
+    let (mut log, mut truth) = header.empty_log();
+    let mut row = Row::new(header.accel_count);
+    for (k, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| LogError::Csv(format!("data row {}: {e}", k + 1)))?;
+        row.parse(&record, k, &header, &mut log, &mut truth)?;
+        row.push(&mut log, &mut truth);
     }
     log.validate()?;
     if let Some(tr) = &truth {

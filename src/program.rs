@@ -266,110 +266,9 @@ impl Sequencer {
                 return Ok(None);
             };
             if !self.entered {
-                self.entered = true;
-                self.k = 0;
-                self.seg_start_pos = self.pos;
-                self.seg_start_q = self.q;
-                if let Seg::Baseline { .. } = seg {
-                    self.anchor = self.pos;
-                    self.baseline_sum = Vector3::zeros();
-                }
-                if let Seg::StepTo { to, .. } = seg {
-                    self.pos = to;
-                }
+                self.enter(seg);
             }
-            let done = match seg {
-                Seg::Hold { samples } => self.k >= samples,
-                Seg::StepTo { hold_samples, .. } => self.k >= hold_samples,
-                Seg::Baseline { samples } => {
-                    if self.k > 0 {
-                        // The reading at the start of sample k reflects the hold so far.
-                        self.baseline_sum += last.force;
-                    }
-                    if self.k >= samples {
-                        self.baseline = self.baseline_sum / samples as f64;
-                        true
-                    } else {
-                        false
-                    }
-                }
-                Seg::MoveTo { to, samples } => {
-                    if self.k >= samples {
-                        true
-                    } else {
-                        let target = match to {
-                            Target::Absolute(p) => p,
-                            Target::Anchor => self.anchor,
-                        };
-                        let s = smoothstep((self.k + 1) as f64 / samples as f64);
-                        self.pos = self.seg_start_pos + (target - self.seg_start_pos) * s;
-                        false
-                    }
-                }
-                Seg::Reorient { to, samples } => {
-                    if self.k >= samples {
-                        true
-                    } else {
-                        let s = smoothstep((self.k + 1) as f64 / samples as f64);
-                        self.q = self.seg_start_q.slerp(&to, s);
-                        false
-                    }
-                }
-                Seg::Ramp {
-                    dir,
-                    v0,
-                    v1,
-                    samples,
-                } => {
-                    if self.k >= samples {
-                        true
-                    } else {
-                        let duration = samples as f64 * self.h;
-                        let x = (self.k + 1) as f64 / samples as f64;
-                        let dist =
-                            v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
-                        self.pos = self.seg_start_pos + dir * dist;
-                        false
-                    }
-                }
-                Seg::Constant { dir, until, .. } => {
-                    let travelled = (self.pos - self.seg_start_pos).dot(&dir);
-                    match until {
-                        Until::ForceChange {
-                            threshold,
-                            max_travel,
-                        } => {
-                            let change = (last.force - self.baseline).norm();
-                            if change >= threshold {
-                                true
-                            } else if travelled >= max_travel {
-                                return Err(ProgramError::NoContact {
-                                    phase: self.phase_names[phase],
-                                    travel_m: travelled,
-                                    force_change_n: change,
-                                    threshold_n: threshold,
-                                });
-                            } else {
-                                false
-                            }
-                        }
-                        Until::Reach { point, max_lead } => {
-                            let lead = (self.pos - point).dot(&dir);
-                            if (last.position - point).dot(&dir) >= 0.0 {
-                                true
-                            } else if lead > max_lead {
-                                return Err(ProgramError::TargetNotReached {
-                                    phase: self.phase_names[phase],
-                                    lead_m: lead,
-                                });
-                            } else {
-                                false
-                            }
-                        }
-                    }
-                }
-            };
-            if done {
+            if self.advance(seg, phase, last)? {
                 self.index += 1;
                 self.entered = false;
                 continue;
@@ -379,6 +278,120 @@ impl Sequencer {
             }
             self.k += 1;
             return Ok(Some((self.command(), phase)));
+        }
+    }
+
+    /// Starts segment `seg` from the current reference.
+    fn enter(&mut self, seg: Seg) {
+        self.entered = true;
+        self.k = 0;
+        self.seg_start_pos = self.pos;
+        self.seg_start_q = self.q;
+        if let Seg::Baseline { .. } = seg {
+            self.anchor = self.pos;
+            self.baseline_sum = Vector3::zeros();
+        }
+        if let Seg::StepTo { to, .. } = seg {
+            self.pos = to;
+        }
+    }
+
+    /// Moves the reference along `seg` for sample `k`, given the reading `last`; true when the
+    /// segment has ended (nothing issued).
+    fn advance(&mut self, seg: Seg, phase: usize, last: &Sample) -> Result<bool, ProgramError> {
+        // Fraction of a timed segment reached after this sample.
+        let x = |samples: usize| (self.k + 1) as f64 / samples as f64;
+        Ok(match seg {
+            Seg::Hold { samples } => self.k >= samples,
+            Seg::StepTo { hold_samples, .. } => self.k >= hold_samples,
+            Seg::Baseline { samples } => {
+                if self.k > 0 {
+                    // The reading at the start of sample k reflects the hold so far.
+                    self.baseline_sum += last.force;
+                }
+                if self.k >= samples {
+                    self.baseline = self.baseline_sum / samples as f64;
+                }
+                self.k >= samples
+            }
+            Seg::MoveTo { samples, .. }
+            | Seg::Reorient { samples, .. }
+            | Seg::Ramp { samples, .. }
+                if self.k >= samples =>
+            {
+                true
+            }
+            Seg::MoveTo { to, samples } => {
+                let target = match to {
+                    Target::Absolute(p) => p,
+                    Target::Anchor => self.anchor,
+                };
+                let s = smoothstep(x(samples));
+                self.pos = self.seg_start_pos + (target - self.seg_start_pos) * s;
+                false
+            }
+            Seg::Reorient { to, samples } => {
+                self.q = self.seg_start_q.slerp(&to, smoothstep(x(samples)));
+                false
+            }
+            Seg::Ramp {
+                dir,
+                v0,
+                v1,
+                samples,
+            } => {
+                let duration = samples as f64 * self.h;
+                let x = x(samples);
+                let dist = v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
+                self.pos = self.seg_start_pos + dir * dist;
+                false
+            }
+            Seg::Constant { dir, until, .. } => self.constant_done(dir, until, phase, last)?,
+        })
+    }
+
+    /// Whether a constant-speed move along `dir` has met its condition `until`; an error when it
+    /// cannot meet it.
+    fn constant_done(
+        &self,
+        dir: Vector3<f64>,
+        until: Until,
+        phase: usize,
+        last: &Sample,
+    ) -> Result<bool, ProgramError> {
+        match until {
+            Until::ForceChange {
+                threshold,
+                max_travel,
+            } => {
+                let travelled = (self.pos - self.seg_start_pos).dot(&dir);
+                let change = (last.force - self.baseline).norm();
+                if change >= threshold {
+                    Ok(true)
+                } else if travelled >= max_travel {
+                    Err(ProgramError::NoContact {
+                        phase: self.phase_names[phase],
+                        travel_m: travelled,
+                        force_change_n: change,
+                        threshold_n: threshold,
+                    })
+                } else {
+                    Ok(false)
+                }
+            }
+            Until::Reach { point, max_lead } => {
+                let lead = (self.pos - point).dot(&dir);
+                if (last.position - point).dot(&dir) >= 0.0 {
+                    Ok(true)
+                } else if lead > max_lead {
+                    Err(ProgramError::TargetNotReached {
+                        phase: self.phase_names[phase],
+                        lead_m: lead,
+                    })
+                } else {
+                    Ok(false)
+                }
+            }
         }
     }
 }
@@ -491,25 +504,7 @@ impl Calibration {
     /// The program for a cell whose current reading is `start`, sampled at `h` s.
     pub fn new(start: &Sample, h: f64, options: &CalibrationOptions) -> Result<Self, ProgramError> {
         check_start(start, &options.tool_tip)?;
-        positive_param("step_m", options.step_m)?;
-        positive_param("screen_distance_m", options.screen_distance_m)?;
-        positive_param("approach_speed_mps", options.approach_speed_mps)?;
-        positive_param("contact_threshold_n", options.contact_threshold_n)?;
-        positive_param("press_force_n", options.press_force_n)?;
-        positive_param("sweep_speed_mps", options.sweep_speed_mps)?;
-        positive_param("sweep_m", options.sweep_m)?;
-        if options.press_force_n <= options.contact_threshold_n {
-            return Err(ProgramError::InvalidParameter {
-                name: "press_force_n",
-                reason: "must exceed contact_threshold_n".to_string(),
-            });
-        }
-        if options.step_m >= options.screen_distance_m {
-            return Err(ProgramError::InvalidParameter {
-                name: "step_m",
-                reason: "the identification step would reach the screen".to_string(),
-            });
-        }
+        options.validate()?;
         let mut seq = Sequencer::new(h, &CALIBRATION_PHASES)?;
         let p0 = start.position;
         let reorient = seq.secs(2.5);
@@ -530,135 +525,174 @@ impl Calibration {
             seq.push(st, Seg::Hold { samples: settle });
             seq.push(pose, Seg::Hold { samples: hold });
         }
-        let step_hold = seq.secs(1.2);
         for axis in Axis::ALL {
-            let phase = ["step_x", "step_y", "step_z"][axis.index()];
-            let samples = seq.secs(0.5);
-            seq.push(phase, Seg::Hold { samples });
-            let to = p0 + axis.unit() * options.step_m;
-            let hold_samples = step_hold;
-            seq.push(phase, Seg::StepTo { to, hold_samples });
-            seq.push(
-                phase,
-                Seg::StepTo {
-                    to: p0,
-                    hold_samples,
-                },
-            );
-            // A constant-velocity sweep away from the screens and back: what the sensors sample
-            // while cruising (the ripple of the held reference, through their lags).
-            let phase = ["sweep_x", "sweep_y", "sweep_z"][axis.index()];
-            let dir = if axis == Axis::Z {
-                axis.unit()
-            } else {
-                -axis.unit()
-            };
-            let v = options.sweep_speed_mps;
-            let ramp = seq.secs(0.2);
-            seq.push(
-                phase,
-                Seg::Ramp {
-                    dir,
-                    v0: 0.0,
-                    v1: v,
-                    samples: ramp,
-                },
-            );
-            seq.push(
-                phase,
-                Seg::Constant {
-                    dir,
-                    speed: v,
-                    until: Until::Reach {
-                        point: p0 + dir * options.sweep_m,
-                        max_lead: 0.1,
-                    },
-                },
-            );
-            seq.push(
-                phase,
-                Seg::Ramp {
-                    dir,
-                    v0: v,
-                    v1: 0.0,
-                    samples: ramp,
-                },
-            );
-            let samples = seq.secs(0.2);
-            seq.push(phase, Seg::Hold { samples });
-            let samples = seq.secs(0.8);
-            seq.push(
-                phase,
-                Seg::MoveTo {
-                    to: Target::Absolute(p0),
-                    samples,
-                },
-            );
-            let samples = seq.secs(0.5);
-            seq.push(phase, Seg::Hold { samples });
+            push_step(&mut seq, axis, p0, options.step_m);
+            push_sweep(&mut seq, axis, p0, options);
         }
         let mut screens = Vec::new();
         if options.contact {
             let tip_b = p0 + pose_b() * options.tool_tip;
             for axis in Axis::ALL {
-                let phase = ["contact_x", "contact_y", "contact_z"][axis.index()];
-                // Walls on +x and +y, a floor under the tool for z.
-                let dir = if axis == Axis::Z {
-                    -axis.unit()
-                } else {
-                    axis.unit()
-                };
-                screens.push(Plane {
-                    point: tip_b + dir * options.screen_distance_m,
-                    normal: -dir,
-                });
-                let v = options.approach_speed_mps;
-                let samples = seq.secs(0.2);
-                seq.push(phase, Seg::Baseline { samples });
-                seq.push(
-                    phase,
-                    Seg::Ramp {
-                        dir,
-                        v0: 0.0,
-                        v1: v,
-                        samples,
-                    },
-                );
-                let max_travel = 2.0 * options.screen_distance_m;
-                seq.push(
-                    phase,
-                    Seg::Constant {
-                        dir,
-                        speed: v,
-                        until: Until::ForceChange {
-                            threshold: options.contact_threshold_n,
-                            max_travel,
-                        },
-                    },
-                );
-                seq.push(
-                    phase,
-                    Seg::Constant {
-                        dir,
-                        speed: v,
-                        until: Until::ForceChange {
-                            threshold: options.press_force_n,
-                            max_travel,
-                        },
-                    },
-                );
-                seq.push(phase, Seg::Hold { samples: step_hold });
-                let samples = seq.secs(1.0);
-                seq.push(
-                    phase,
-                    Seg::MoveTo {
-                        to: Target::Anchor,
-                        samples,
-                    },
-                );
+                screens.push(push_contact(&mut seq, axis, tip_b, options));
             }
         }
         Ok(Self { seq, screens })
+    }
+}
+
+impl CalibrationOptions {
+    fn validate(&self) -> Result<(), ProgramError> {
+        positive_param("step_m", self.step_m)?;
+        positive_param("screen_distance_m", self.screen_distance_m)?;
+        positive_param("approach_speed_mps", self.approach_speed_mps)?;
+        positive_param("contact_threshold_n", self.contact_threshold_n)?;
+        positive_param("press_force_n", self.press_force_n)?;
+        positive_param("sweep_speed_mps", self.sweep_speed_mps)?;
+        positive_param("sweep_m", self.sweep_m)?;
+        if self.press_force_n <= self.contact_threshold_n {
+            return Err(ProgramError::InvalidParameter {
+                name: "press_force_n",
+                reason: "must exceed contact_threshold_n".to_string(),
+            });
+        }
+        if self.step_m >= self.screen_distance_m {
+            return Err(ProgramError::InvalidParameter {
+                name: "step_m",
+                reason: "the identification step would reach the screen".to_string(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Hold time after each identification step, s (also the contact hold).
+const STEP_HOLD_S: f64 = 1.2;
+
+/// The identification step along `axis` from `p0`: 0.5 s hold, `+step_m`, hold, back, hold.
+fn push_step(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, step_m: f64) {
+    let phase = ["step_x", "step_y", "step_z"][axis.index()];
+    let samples = seq.secs(0.5);
+    seq.push(phase, Seg::Hold { samples });
+    let to = p0 + axis.unit() * step_m;
+    let hold_samples = seq.secs(STEP_HOLD_S);
+    seq.push(phase, Seg::StepTo { to, hold_samples });
+    seq.push(
+        phase,
+        Seg::StepTo {
+            to: p0,
+            hold_samples,
+        },
+    );
+}
+
+/// A constant-velocity sweep along `axis`, away from the screens and back to `p0`: what the
+/// sensors sample while cruising (the ripple of the held reference, through their lags).
+fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &CalibrationOptions) {
+    let phase = ["sweep_x", "sweep_y", "sweep_z"][axis.index()];
+    let dir = if axis == Axis::Z {
+        axis.unit()
+    } else {
+        -axis.unit()
+    };
+    let v = options.sweep_speed_mps;
+    let ramp = seq.secs(0.2);
+    seq.push(
+        phase,
+        Seg::Ramp {
+            dir,
+            v0: 0.0,
+            v1: v,
+            samples: ramp,
+        },
+    );
+    seq.push(
+        phase,
+        Seg::Constant {
+            dir,
+            speed: v,
+            until: Until::Reach {
+                point: p0 + dir * options.sweep_m,
+                max_lead: 0.1,
+            },
+        },
+    );
+    seq.push(
+        phase,
+        Seg::Ramp {
+            dir,
+            v0: v,
+            v1: 0.0,
+            samples: ramp,
+        },
+    );
+    let samples = seq.secs(0.2);
+    seq.push(phase, Seg::Hold { samples });
+    let samples = seq.secs(0.8);
+    seq.push(
+        phase,
+        Seg::MoveTo {
+            to: Target::Absolute(p0),
+            samples,
+        },
+    );
+    let samples = seq.secs(0.5);
+    seq.push(phase, Seg::Hold { samples });
+}
+
+/// The guarded contact along `axis` with the tool tip at `tip_b` (pose B): baseline hold,
+/// guarded approach, press, hold, retreat. Returns the screen it expects: walls on `+x` and
+/// `+y`, a floor under the tool for z.
+fn push_contact(
+    seq: &mut Sequencer,
+    axis: Axis,
+    tip_b: Vector3<f64>,
+    options: &CalibrationOptions,
+) -> Plane {
+    let phase = ["contact_x", "contact_y", "contact_z"][axis.index()];
+    let dir = if axis == Axis::Z {
+        -axis.unit()
+    } else {
+        axis.unit()
+    };
+    let v = options.approach_speed_mps;
+    let samples = seq.secs(0.2);
+    seq.push(phase, Seg::Baseline { samples });
+    seq.push(
+        phase,
+        Seg::Ramp {
+            dir,
+            v0: 0.0,
+            v1: v,
+            samples,
+        },
+    );
+    let max_travel = 2.0 * options.screen_distance_m;
+    for threshold in [options.contact_threshold_n, options.press_force_n] {
+        seq.push(
+            phase,
+            Seg::Constant {
+                dir,
+                speed: v,
+                until: Until::ForceChange {
+                    threshold,
+                    max_travel,
+                },
+            },
+        );
+    }
+    let samples = seq.secs(STEP_HOLD_S);
+    seq.push(phase, Seg::Hold { samples });
+    let samples = seq.secs(1.0);
+    seq.push(
+        phase,
+        Seg::MoveTo {
+            to: Target::Anchor,
+            samples,
+        },
+    );
+    Plane {
+        point: tip_b + dir * options.screen_distance_m,
+        normal: -dir,
     }
 }
 

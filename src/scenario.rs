@@ -292,15 +292,34 @@ impl Scenario {
         if self.substeps == 0 {
             return Err(invalid("substeps", "must be ≥ 1"));
         }
-        let h_sub = self.sample_period_s / f64::from(self.substeps);
+        self.validate_tool()?;
+        self.validate_force_sensor()?;
+        if self.accelerometer.is_empty() {
+            return Err(invalid(
+                "accelerometer",
+                "at least one [[accelerometer]] table is required",
+            ));
+        }
+        for (j, a) in self.accelerometer.iter().enumerate() {
+            a.validate(j)?;
+        }
+        self.validate_robot()?;
+        positive("screen.stiffness_n_per_m", self.screen.stiffness_n_per_m)?;
+        non_negative("screen.damping_ns_per_m", self.screen.damping_ns_per_m)?;
+        self.validate_compliance()?;
+        self.validate_substeps()
+    }
 
+    fn validate_tool(&self) -> Result<(), ScenarioError> {
         let tool = &self.tool;
         positive("tool.mass_kg", tool.mass_kg)?;
         if let Some(c) = &tool.com_offset_m {
             each("tool.com_offset_m", c, finite)?;
         }
-        each("tool.tip_offset_m", &tool.tip_offset_m, finite)?;
+        each("tool.tip_offset_m", &tool.tip_offset_m, finite)
+    }
 
+    fn validate_force_sensor(&self) -> Result<(), ScenarioError> {
         let fs = &self.force_sensor;
         each("force_sensor.bias_n", &fs.bias_n, finite)?;
         non_negative("force_sensor.noise_std_n", fs.noise_std_n)?;
@@ -309,46 +328,10 @@ impl Scenario {
         each("force_sensor.torque_bias_nm", &fs.torque_bias_nm, finite)?;
         non_negative("force_sensor.torque_noise_std_nm", fs.torque_noise_std_nm)?;
         non_negative("force_sensor.torque_quantum_nm", fs.torque_quantum_nm)?;
+        Ok(())
+    }
 
-        if self.accelerometer.is_empty() {
-            return Err(invalid(
-                "accelerometer",
-                "at least one [[accelerometer]] table is required",
-            ));
-        }
-        for (j, a) in self.accelerometer.iter().enumerate() {
-            let key = |name: &str| format!("accelerometer[{j}].{name}");
-            for (i, &k) in a.sensitivity_v_per_mps2.iter().enumerate() {
-                let name = format!("{}[{i}]", key("sensitivity_v_per_mps2"));
-                if finite(&name, k)? == 0.0 {
-                    return Err(invalid(&name, "must be non-zero"));
-                }
-            }
-            non_negative(&key("noise_std_v"), a.noise_std_v)?;
-            positive(&key("bandwidth_hz"), a.bandwidth_hz)?;
-            if a.adc_bits > 32 {
-                return Err(invalid(
-                    &key("adc_bits"),
-                    format!("must be ≤ 32, got {}", a.adc_bits),
-                ));
-            }
-            each(&key("range_v"), &a.range_v, finite)?;
-            let [lo, hi] = a.range_v;
-            if lo >= hi {
-                return Err(invalid(
-                    &key("range_v"),
-                    format!("low end {lo} must be below high end {hi}"),
-                ));
-            }
-            for (i, &v0) in a.offset_v.iter().enumerate() {
-                let name = format!("{}[{i}]", key("offset_v"));
-                if !(lo..=hi).contains(&finite(&name, v0)?) {
-                    return Err(invalid(&name, format!("{v0} V lies outside range_v")));
-                }
-            }
-            each(&key("mounting_rpy_rad"), &a.mounting_rpy_rad, finite)?;
-        }
-
+    fn validate_robot(&self) -> Result<(), ScenarioError> {
         let r = &self.robot;
         each("robot.natural_freq_hz", &r.natural_freq_hz, positive)?;
         each("robot.damping_ratio", &r.damping_ratio, positive)?;
@@ -378,28 +361,34 @@ impl Scenario {
                 format!("must be a unit quaternion, norm is {qn}"),
             ));
         }
+        Ok(())
+    }
 
-        positive("screen.stiffness_n_per_m", self.screen.stiffness_n_per_m)?;
-        non_negative("screen.damping_ns_per_m", self.screen.damping_ns_per_m)?;
-
-        if let Some(c) = &tool.x_compliance {
-            positive("tool.x_compliance.stiffness_n_per_m", c.stiffness_n_per_m)?;
-            positive("tool.x_compliance.damping_ns_per_m", c.damping_ns_per_m)?;
-            // The flange side keeps a positive mass: M − m > 0 on every axis.
-            for (i, &m_eff) in r.effective_mass_kg.iter().enumerate() {
-                if m_eff <= tool.mass_kg {
-                    return Err(invalid(
-                        &format!("robot.effective_mass_kg[{i}]"),
-                        format!(
-                            "must exceed tool.mass_kg ({}) when tool.x_compliance is on",
-                            tool.mass_kg
-                        ),
-                    ));
-                }
+    fn validate_compliance(&self) -> Result<(), ScenarioError> {
+        let Some(c) = &self.tool.x_compliance else {
+            return Ok(());
+        };
+        positive("tool.x_compliance.stiffness_n_per_m", c.stiffness_n_per_m)?;
+        positive("tool.x_compliance.damping_ns_per_m", c.damping_ns_per_m)?;
+        // The flange side keeps a positive mass: M − m > 0 on every axis.
+        for (i, &m_eff) in self.robot.effective_mass_kg.iter().enumerate() {
+            if m_eff <= self.tool.mass_kg {
+                return Err(invalid(
+                    &format!("robot.effective_mass_kg[{i}]"),
+                    format!(
+                        "must exceed tool.mass_kg ({}) when tool.x_compliance is on",
+                        self.tool.mass_kg
+                    ),
+                ));
             }
         }
+        Ok(())
+    }
 
-        // The integration must resolve the fastest mode of the cell.
+    /// The integration must resolve the fastest mode of the cell.
+    fn validate_substeps(&self) -> Result<(), ScenarioError> {
+        let (r, tool) = (&self.robot, &self.tool);
+        let h_sub = self.sample_period_s / f64::from(self.substeps);
         let mut omega_max = 2.0 * std::f64::consts::PI * r.orientation_freq_hz;
         for i in 0..3 {
             let wn = 2.0 * std::f64::consts::PI * r.natural_freq_hz[i];
@@ -427,5 +416,42 @@ impl Scenario {
             ));
         }
         Ok(())
+    }
+}
+
+impl Accelerometer {
+    /// Check accelerometer `j`'s values; the error names the key `accelerometer[j].…`.
+    fn validate(&self, j: usize) -> Result<(), ScenarioError> {
+        let a = self;
+        let key = |name: &str| format!("accelerometer[{j}].{name}");
+        for (i, &k) in a.sensitivity_v_per_mps2.iter().enumerate() {
+            let name = format!("{}[{i}]", key("sensitivity_v_per_mps2"));
+            if finite(&name, k)? == 0.0 {
+                return Err(invalid(&name, "must be non-zero"));
+            }
+        }
+        non_negative(&key("noise_std_v"), a.noise_std_v)?;
+        positive(&key("bandwidth_hz"), a.bandwidth_hz)?;
+        if a.adc_bits > 32 {
+            return Err(invalid(
+                &key("adc_bits"),
+                format!("must be ≤ 32, got {}", a.adc_bits),
+            ));
+        }
+        each(&key("range_v"), &a.range_v, finite)?;
+        let [lo, hi] = a.range_v;
+        if lo >= hi {
+            return Err(invalid(
+                &key("range_v"),
+                format!("low end {lo} must be below high end {hi}"),
+            ));
+        }
+        for (i, &v0) in a.offset_v.iter().enumerate() {
+            let name = format!("{}[{i}]", key("offset_v"));
+            if !(lo..=hi).contains(&finite(&name, v0)?) {
+                return Err(invalid(&name, format!("{v0} V lies outside range_v")));
+            }
+        }
+        each(&key("mounting_rpy_rad"), &a.mounting_rpy_rad, finite)
     }
 }

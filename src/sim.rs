@@ -212,29 +212,63 @@ pub struct Simulator {
     rng: ChaCha8Rng,
 }
 
+/// The screens with their normals made unit; a non-finite or zero normal is an error naming
+/// the screen.
+fn unit_normal_screens(screens: &[Plane]) -> Result<Vec<Plane>, SimError> {
+    let mut planes = Vec::with_capacity(screens.len());
+    for (index, s) in screens.iter().enumerate() {
+        let bad = |reason: &str| SimError::InvalidScreen {
+            index,
+            reason: reason.to_string(),
+        };
+        if !(s.point.iter().all(|v| v.is_finite()) && s.normal.iter().all(|v| v.is_finite())) {
+            return Err(bad("non-finite point or normal"));
+        }
+        let n = s.normal.norm();
+        if n < 1e-9 {
+            return Err(bad("zero normal"));
+        }
+        planes.push(Plane {
+            point: s.point,
+            normal: s.normal / n,
+        });
+    }
+    Ok(planes)
+}
+
+impl AccelModel {
+    /// The model of scenario accelerometer `a`, integrated at substep `h_sub`, s.
+    fn new(a: &crate::scenario::Accelerometer, h_sub: f64) -> Self {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let [roll, pitch, yaw] = a.mounting_rpy_rad;
+        let span = a.range_v[1] - a.range_v[0];
+        AccelModel {
+            gain: Vector3::from(a.sensitivity_v_per_mps2),
+            offset: Vector3::from(a.offset_v),
+            mounting_t: (a.mounting_rpy_rad != [0.0; 3]).then(|| {
+                (rot_z(yaw) * rot_y(pitch) * rot_x(roll))
+                    .to_rotation_matrix()
+                    .into_inner()
+                    .transpose()
+            }),
+            filter: FirstOrder::new(two_pi * a.bandwidth_hz, h_sub),
+            noise_std: a.noise_std_v,
+            quantum: if a.adc_bits == 0 {
+                0.0
+            } else {
+                span / ((2f64).powi(a.adc_bits as i32) - 1.0)
+            },
+            range: a.range_v,
+        }
+    }
+}
+
 impl Simulator {
     /// A simulator of `scenario` at rest at its initial pose, with the given screens, seeded with
     /// `scenario.seed`.
     pub fn new(scenario: &Scenario, screens: &[Plane]) -> Result<Self, SimError> {
         scenario.validate()?;
-        let mut planes = Vec::with_capacity(screens.len());
-        for (index, s) in screens.iter().enumerate() {
-            let bad = |reason: &str| SimError::InvalidScreen {
-                index,
-                reason: reason.to_string(),
-            };
-            if !(s.point.iter().all(|v| v.is_finite()) && s.normal.iter().all(|v| v.is_finite())) {
-                return Err(bad("non-finite point or normal"));
-            }
-            let n = s.normal.norm();
-            if n < 1e-9 {
-                return Err(bad("zero normal"));
-            }
-            planes.push(Plane {
-                point: s.point,
-                normal: s.normal / n,
-            });
-        }
+        let planes = unit_normal_screens(screens)?;
 
         let r = &scenario.robot;
         let two_pi = 2.0 * std::f64::consts::PI;
@@ -248,28 +282,7 @@ impl Simulator {
         let accels: Vec<AccelModel> = scenario
             .accelerometer
             .iter()
-            .map(|a| {
-                let [roll, pitch, yaw] = a.mounting_rpy_rad;
-                let span = a.range_v[1] - a.range_v[0];
-                AccelModel {
-                    gain: Vector3::from(a.sensitivity_v_per_mps2),
-                    offset: Vector3::from(a.offset_v),
-                    mounting_t: (a.mounting_rpy_rad != [0.0; 3]).then(|| {
-                        (rot_z(yaw) * rot_y(pitch) * rot_x(roll))
-                            .to_rotation_matrix()
-                            .into_inner()
-                            .transpose()
-                    }),
-                    filter: FirstOrder::new(two_pi * a.bandwidth_hz, h_sub),
-                    noise_std: a.noise_std_v,
-                    quantum: if a.adc_bits == 0 {
-                        0.0
-                    } else {
-                        span / ((2f64).powi(a.adc_bits as i32) - 1.0)
-                    },
-                    range: a.range_v,
-                }
-            })
+            .map(|a| AccelModel::new(a, h_sub))
             .collect();
         let n_a = accels.len();
         let q0 = scenario.initial_orientation();
