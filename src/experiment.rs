@@ -24,7 +24,7 @@ use crate::observer::{
     Baseline, BaselineKind, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver,
 };
 use crate::program::{
-    Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, Plane, ProgramError,
+    Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, Phase, Plane, ProgramError,
 };
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate_program};
@@ -132,15 +132,11 @@ impl Experiment {
 }
 
 impl MotionProgram for Experiment {
-    fn phase_names(&self) -> &[&'static str] {
-        self.desired.phase_names()
-    }
-
     fn screens(&self) -> &[Plane] {
         self.desired.screens()
     }
 
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
         let Some((desired, phase)) = self.desired.next(last)? else {
             return Ok(None);
         };

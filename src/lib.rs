@@ -15,6 +15,7 @@
 //! | [`cell`] | the robot-cell interface that the calibration and experiments drive |
 //! | [`scenario`] | the simulated cell's scenario file |
 //! | [`sim`] | the simulated robot cell (one implementation of [`cell::RobotCell`]) |
+//! | [`phase`] | the programs' phases: the protocol of a log's `phase` column |
 //! | [`program`] | motion programs (calibration, free/contact motion) |
 //! | [`log`] | CSV logs: the contract between tools |
 //! | [`calibration`] | the self-calibration procedure |
@@ -39,6 +40,7 @@ pub mod log;
 pub mod lti;
 pub mod metrics;
 pub mod observer;
+pub mod phase;
 pub mod program;
 #[cfg(feature = "report")]
 pub mod report;

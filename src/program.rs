@@ -17,7 +17,8 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::cell::{CellError, Command, RobotCell, Sample};
-use crate::frames::{pose_a, pose_b, pose_c};
+use crate::frames::pose_b;
+pub use crate::phase::{Phase, Pose};
 
 /// A screen where a program expects one: a plane in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,7 +43,7 @@ pub enum ProgramError {
          travel (threshold {threshold_n} N); is there a screen? (omit contact phases otherwise)"
     )]
     NoContact {
-        phase: &'static str,
+        phase: Phase,
         travel_m: f64,
         force_change_n: f64,
         threshold_n: f64,
@@ -52,7 +53,7 @@ pub enum ProgramError {
         "phase {phase}: the reference leads the measured position by {lead_m:.4} m past the \
          target; is the robot blocked?"
     )]
-    TargetNotReached { phase: &'static str, lead_m: f64 },
+    TargetNotReached { phase: Phase, lead_m: f64 },
     /// The cell returned a non-finite reading.
     #[error("non-finite reading at t = {t:.4} s")]
     NonFiniteReading { t: f64 },
@@ -63,13 +64,11 @@ pub enum ProgramError {
 
 /// A motion program.
 pub trait MotionProgram {
-    /// Names of the program's phases; [`MotionProgram::next`] returns indices into this list.
-    fn phase_names(&self) -> &[&'static str];
     /// Where the program expects screens (world frame). A simulator is given these.
     fn screens(&self) -> &[Plane];
-    /// The command for the coming period and the current phase index, given the reading at the
+    /// The command for the coming period and the current phase, given the reading at the
     /// current instant; `None` when the program has finished.
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError>;
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError>;
 }
 
 /// What [`run`] did.
@@ -87,7 +86,7 @@ pub struct RunSummary {
 pub fn run<C, P, E>(
     cell: &mut C,
     program: &mut P,
-    mut on_row: impl FnMut(&C, &Sample, &Command, usize) -> Result<(), E>,
+    mut on_row: impl FnMut(&C, &Sample, &Command, Phase) -> Result<(), E>,
 ) -> Result<RunSummary, E>
 where
     C: RobotCell,
@@ -180,8 +179,7 @@ enum Seg {
 #[derive(Clone, Debug)]
 struct Sequencer {
     h: f64,
-    segs: Vec<(Seg, usize)>,
-    phase_names: &'static [&'static str],
+    segs: Vec<(Seg, Phase)>,
     index: usize,
     /// Samples issued in the current segment.
     k: usize,
@@ -202,7 +200,7 @@ fn samples_for(h: f64, seconds: f64) -> usize {
 }
 
 impl Sequencer {
-    fn new(h: f64, phase_names: &'static [&'static str]) -> Result<Self, ProgramError> {
+    fn new(h: f64) -> Result<Self, ProgramError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(ProgramError::InvalidParameter {
                 name: "sample_period",
@@ -212,7 +210,6 @@ impl Sequencer {
         Ok(Self {
             h,
             segs: Vec::new(),
-            phase_names,
             index: 0,
             k: 0,
             entered: false,
@@ -227,16 +224,8 @@ impl Sequencer {
         })
     }
 
-    fn phase(&self, name: &str) -> usize {
-        self.phase_names
-            .iter()
-            .position(|n| *n == name)
-            .unwrap_or_else(|| panic!("phase `{name}` is not in the program's list"))
-    }
-
-    fn push(&mut self, phase: &str, seg: Seg) {
-        let p = self.phase(phase);
-        self.segs.push((seg, p));
+    fn push(&mut self, phase: Phase, seg: Seg) {
+        self.segs.push((seg, phase));
     }
 
     fn secs(&self, seconds: f64) -> usize {
@@ -250,7 +239,7 @@ impl Sequencer {
         }
     }
 
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
         if !(last.force.iter().all(|v| v.is_finite())
             && last.position.iter().all(|v| v.is_finite()))
         {
@@ -298,7 +287,7 @@ impl Sequencer {
 
     /// Moves the reference along `seg` for sample `k`, given the reading `last`; true when the
     /// segment has ended (nothing issued).
-    fn advance(&mut self, seg: Seg, phase: usize, last: &Sample) -> Result<bool, ProgramError> {
+    fn advance(&mut self, seg: Seg, phase: Phase, last: &Sample) -> Result<bool, ProgramError> {
         // Fraction of a timed segment reached after this sample.
         let x = |samples: usize| (self.k + 1) as f64 / samples as f64;
         Ok(match seg {
@@ -356,7 +345,7 @@ impl Sequencer {
         &self,
         dir: Vector3<f64>,
         until: Until,
-        phase: usize,
+        phase: Phase,
         last: &Sample,
     ) -> Result<bool, ProgramError> {
         match until {
@@ -370,7 +359,7 @@ impl Sequencer {
                     Ok(true)
                 } else if travelled >= max_travel {
                     Err(ProgramError::NoContact {
-                        phase: self.phase_names[phase],
+                        phase,
                         travel_m: travelled,
                         force_change_n: change,
                         threshold_n: threshold,
@@ -385,7 +374,7 @@ impl Sequencer {
                     Ok(true)
                 } else if lead > max_lead {
                     Err(ProgramError::TargetNotReached {
-                        phase: self.phase_names[phase],
+                        phase,
                         lead_m: lead,
                     })
                 } else {
@@ -435,26 +424,26 @@ impl Default for CalibrationOptions {
     }
 }
 
-/// Phase names of the [`Calibration`] program.
-pub const CALIBRATION_PHASES: [&str; 18] = [
-    "move_to_a",
-    "settle_a",
-    "pose_a",
-    "move_to_c",
-    "settle_c",
-    "pose_c",
-    "move_to_b",
-    "settle_b",
-    "pose_b",
-    "step_x",
-    "sweep_x",
-    "step_y",
-    "sweep_y",
-    "step_z",
-    "sweep_z",
-    "contact_x",
-    "contact_y",
-    "contact_z",
+/// Phases of the [`Calibration`] program, in order (the last three only with contact).
+pub const CALIBRATION_PHASES: [Phase; 18] = [
+    Phase::MoveTo(Pose::A),
+    Phase::Settle(Pose::A),
+    Phase::Hold(Pose::A),
+    Phase::MoveTo(Pose::C),
+    Phase::Settle(Pose::C),
+    Phase::Hold(Pose::C),
+    Phase::MoveTo(Pose::B),
+    Phase::Settle(Pose::B),
+    Phase::Hold(Pose::B),
+    Phase::Step(Axis::X),
+    Phase::Sweep(Axis::X),
+    Phase::Step(Axis::Y),
+    Phase::Sweep(Axis::Y),
+    Phase::Step(Axis::Z),
+    Phase::Sweep(Axis::Z),
+    Phase::Contact(Axis::X),
+    Phase::Contact(Axis::Y),
+    Phase::Contact(Axis::Z),
 ];
 
 fn positive_param(name: &'static str, v: f64) -> Result<f64, ProgramError> {
@@ -505,25 +494,21 @@ impl Calibration {
     pub fn new(start: &Sample, h: f64, options: &CalibrationOptions) -> Result<Self, ProgramError> {
         check_start(start, &options.tool_tip)?;
         options.validate()?;
-        let mut seq = Sequencer::new(h, &CALIBRATION_PHASES)?;
+        let mut seq = Sequencer::new(h)?;
         let p0 = start.position;
         let reorient = seq.secs(2.5);
         let settle = seq.secs(0.7);
         let hold = seq.secs(2.0);
-        for (mv, st, pose, to) in [
-            ("move_to_a", "settle_a", "pose_a", pose_a()),
-            ("move_to_c", "settle_c", "pose_c", pose_c()),
-            ("move_to_b", "settle_b", "pose_b", pose_b()),
-        ] {
+        for pose in [Pose::A, Pose::C, Pose::B] {
             seq.push(
-                mv,
+                Phase::MoveTo(pose),
                 Seg::Reorient {
-                    to,
+                    to: pose.orientation(),
                     samples: reorient,
                 },
             );
-            seq.push(st, Seg::Hold { samples: settle });
-            seq.push(pose, Seg::Hold { samples: hold });
+            seq.push(Phase::Settle(pose), Seg::Hold { samples: settle });
+            seq.push(Phase::Hold(pose), Seg::Hold { samples: hold });
         }
         for axis in Axis::ALL {
             push_step(&mut seq, axis, p0, options.step_m);
@@ -570,7 +555,7 @@ const STEP_HOLD_S: f64 = 1.2;
 
 /// The identification step along `axis` from `p0`: 0.5 s hold, `+step_m`, hold, back, hold.
 fn push_step(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, step_m: f64) {
-    let phase = ["step_x", "step_y", "step_z"][axis.index()];
+    let phase = Phase::Step(axis);
     let samples = seq.secs(0.5);
     seq.push(phase, Seg::Hold { samples });
     let to = p0 + axis.unit() * step_m;
@@ -588,7 +573,7 @@ fn push_step(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, step_m: f64) {
 /// A constant-velocity sweep along `axis`, away from the screens and back to `p0`: what the
 /// sensors sample while cruising (the ripple of the held reference, through their lags).
 fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &CalibrationOptions) {
-    let phase = ["sweep_x", "sweep_y", "sweep_z"][axis.index()];
+    let phase = Phase::Sweep(axis);
     let dir = if axis == Axis::Z {
         axis.unit()
     } else {
@@ -648,7 +633,7 @@ fn push_contact(
     tip_b: Vector3<f64>,
     options: &CalibrationOptions,
 ) -> Plane {
-    let phase = ["contact_x", "contact_y", "contact_z"][axis.index()];
+    let phase = Phase::Contact(axis);
     let dir = if axis == Axis::Z {
         -axis.unit()
     } else {
@@ -697,13 +682,10 @@ fn push_contact(
 }
 
 impl MotionProgram for Calibration {
-    fn phase_names(&self) -> &[&'static str] {
-        self.seq.phase_names
-    }
     fn screens(&self) -> &[Plane] {
         &self.screens
     }
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
         self.seq.next(last)
     }
 }
@@ -803,20 +785,6 @@ impl FreeContactOptions {
     }
 }
 
-/// Phase names of the [`FreeContact`] program.
-pub const FREE_CONTACT_PHASES: [&str; 10] = [
-    "move_to_b",
-    "settle_b",
-    "accelerate",
-    "cruise",
-    "press",
-    "contact",
-    "slide",
-    "slide_back",
-    "contact_hold",
-    "retreat",
-];
-
 /// Free motion toward a screen, impact, and motion in contact (SPEC §6), position controlled.
 ///
 /// In pose B (reoriented first if the start is not pose B): accelerate smoothly to the cruise
@@ -841,12 +809,12 @@ impl FreeContact {
         positive_param("cruise_time_s", options.cruise_time_s)?;
         positive_param("stop_depth_m", options.stop_depth_m)?;
         positive_param("slide_m", options.slide_m)?;
-        let mut seq = Sequencer::new(h, &FREE_CONTACT_PHASES)?;
+        let mut seq = Sequencer::new(h)?;
         let p0 = start.position;
         if start.orientation.angle_to(&pose_b()) > 1e-6 {
             let samples = seq.secs(3.0);
             seq.push(
-                "move_to_b",
+                Phase::MoveTo(Pose::B),
                 Seg::Reorient {
                     to: pose_b(),
                     samples,
@@ -854,7 +822,7 @@ impl FreeContact {
             );
         }
         let samples = seq.secs(0.5);
-        seq.push("settle_b", Seg::Hold { samples });
+        seq.push(Phase::Settle(Pose::B), Seg::Hold { samples });
 
         let (dir, tangent) = options.approach.directions();
         let accel_samples = seq.secs(options.accel_time_s);
@@ -867,7 +835,7 @@ impl FreeContact {
             normal: -dir,
         };
         seq.push(
-            "accelerate",
+            Phase::Accelerate,
             Seg::Ramp {
                 dir,
                 v0: 0.0,
@@ -876,7 +844,7 @@ impl FreeContact {
             },
         );
         seq.push(
-            "cruise",
+            Phase::Cruise,
             Seg::Constant {
                 dir,
                 speed: v,
@@ -888,7 +856,7 @@ impl FreeContact {
         );
         let samples = seq.secs(0.04);
         seq.push(
-            "press",
+            Phase::Press,
             Seg::Ramp {
                 dir,
                 v0: v,
@@ -899,35 +867,35 @@ impl FreeContact {
         let stop = p0 + dir * (surface_dist + options.stop_depth_m);
         let samples = seq.secs(0.3);
         seq.push(
-            "press",
+            Phase::Press,
             Seg::MoveTo {
                 to: Target::Absolute(stop),
                 samples,
             },
         );
         let samples = seq.secs(0.75);
-        seq.push("contact", Seg::Hold { samples });
+        seq.push(Phase::InContact, Seg::Hold { samples });
         let samples = seq.secs(1.0);
         seq.push(
-            "slide",
+            Phase::Slide,
             Seg::MoveTo {
                 to: Target::Absolute(stop + tangent * options.slide_m),
                 samples,
             },
         );
         seq.push(
-            "slide_back",
+            Phase::SlideBack,
             Seg::MoveTo {
                 to: Target::Absolute(stop),
                 samples,
             },
         );
         let samples = seq.secs(0.5);
-        seq.push("contact_hold", Seg::Hold { samples });
+        seq.push(Phase::ContactHold, Seg::Hold { samples });
         if options.retreat {
             let samples = seq.secs(0.8);
             seq.push(
-                "retreat",
+                Phase::Retreat,
                 Seg::MoveTo {
                     to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
                     samples,
@@ -942,13 +910,10 @@ impl FreeContact {
 }
 
 impl MotionProgram for FreeContact {
-    fn phase_names(&self) -> &[&'static str] {
-        self.seq.phase_names
-    }
     fn screens(&self) -> &[Plane] {
         &self.screens
     }
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, usize)>, ProgramError> {
+    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
         self.seq.next(last)
     }
 }

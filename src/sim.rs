@@ -655,17 +655,13 @@ where
     probe.read(&mut start)?;
     let mut program = make_program(&start, probe.sample_period())?;
     let mut sim = Simulator::new(scenario, program.screens())?;
-    let phase_names: Vec<&'static str> = program.phase_names().to_vec();
     let mut builder = crate::log::LogBuilder::new(
         sim.accelerometer_count(),
         scenario.tool.com_offset_m.is_some(),
     );
     let mut truth = GroundTruth::empty_truth();
     let summary = crate::program::run(&mut sim, &mut program, |cell, sample, command, phase| {
-        let name = phase_names.get(phase).copied().ok_or_else(|| {
-            crate::log::LogError::Inconsistent(format!("program phase index {phase} out of range"))
-        })?;
-        builder.push(sample, command, name)?;
+        builder.push(sample, command, phase.name())?;
         cell.truth().push_to(&mut truth);
         Ok::<(), SimulateError>(())
     })?;

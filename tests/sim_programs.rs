@@ -5,7 +5,7 @@ use forcefuse::cell::{RobotCell, Sample};
 use forcefuse::log::write_log_to;
 use forcefuse::program::{
     self, Axis, CALIBRATION_PHASES, Calibration, CalibrationOptions, FreeContact,
-    FreeContactOptions, ProgramError,
+    FreeContactOptions, Phase, ProgramError,
 };
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::{SimulateError, SimulatedRun, Simulator, simulate};
@@ -38,7 +38,7 @@ fn calibration_program_phases_timing_and_contact() {
     let s = Scenario::paper_default();
     let run = calibration(&s, true);
     let names: Vec<_> = run.log.segments().into_iter().map(|g| g.name).collect();
-    assert_eq!(names, CALIBRATION_PHASES.to_vec());
+    assert_eq!(names, CALIBRATION_PHASES.map(Phase::name).to_vec());
     let duration = run.summary.duration_s;
     // Near the paper's ~40 s: poses A, B (and C, beyond the paper), steps, sweeps, contacts.
     assert!((38.0..48.0).contains(&duration), "duration {duration} s");
@@ -99,7 +99,10 @@ fn calibration_without_contact_has_no_contact_phases() {
     let run = calibration(&Scenario::paper_default(), false);
     assert_eq!(
         run.log.phase_names,
-        CALIBRATION_PHASES[..CALIBRATION_PHASES.len() - 3].to_vec()
+        CALIBRATION_PHASES[..CALIBRATION_PHASES.len() - 3]
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
     );
     assert!(run.truth.contact_force.iter().all(|f| f.norm() == 0.0));
     assert!(run.summary.duration_s > 25.0 && run.summary.duration_s < 35.0);
@@ -120,7 +123,7 @@ fn guarded_move_without_screen_is_an_error() {
     );
     match result {
         Err(SimulateError::Program(ProgramError::NoContact { phase, .. })) => {
-            assert_eq!(phase, "contact_x")
+            assert_eq!(phase, Phase::Contact(Axis::X))
         }
         other => panic!("expected NoContact, got {other:?}"),
     }

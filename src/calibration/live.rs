@@ -26,15 +26,11 @@ pub fn run_program_and_calibrate<C: RobotCell, P: MotionProgram>(
     program: &mut P,
     settings: &CalibrationSettings,
 ) -> Result<CalibrationRun, CalibrationError> {
-    let names: Vec<&'static str> = program.phase_names().to_vec();
     let mut probe = Sample::zeros(cell.accelerometer_count());
     cell.read(&mut probe)?;
     let mut builder = LogBuilder::new(cell.accelerometer_count(), probe.torque.is_some());
     program::run(cell, program, |_, sample, command, phase| {
-        let name = names.get(phase).copied().ok_or_else(|| {
-            CalibrationError::Run(format!("program phase index {phase} out of range"))
-        })?;
-        builder.push(sample, command, name)?;
+        builder.push(sample, command, phase.name())?;
         Ok::<(), CalibrationError>(())
     })?;
     let log = builder.finish();
