@@ -50,6 +50,9 @@ pub enum ExperimentError {
     /// The metrics cannot be computed.
     #[error(transparent)]
     Metrics(#[from] MetricsError),
+    /// A baseline cannot be built.
+    #[error(transparent)]
+    Baseline(#[from] crate::lti::LtiError),
     /// The log is not an experiment log of this calibration.
     #[error("{0}")]
     Log(String),
@@ -252,7 +255,7 @@ pub fn estimate_offline(
         vec![Box::new(calibration.observer()?)];
     for kind in BaselineKind::ALL {
         estimators.push(Box::new(
-            Baseline::new(kind, sensors.clone(), h).map_err(ExperimentError::Metrics)?,
+            Baseline::new(kind, sensors.clone(), h)?,
         ));
     }
     let mut out: NamedEstimates = Vec::with_capacity(estimators.len());

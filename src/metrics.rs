@@ -20,10 +20,8 @@
 //!   estimate already above the threshold there crosses at that sample (delay ≈ −w). `None` when
 //!   the estimate never crosses.
 
-mod butterworth;
 mod spectral;
 
-pub use butterworth::Butterworth2;
 pub use spectral::{Detrend, band_rms_above, psd_welch};
 
 use nalgebra::Vector3;

@@ -1,6 +1,7 @@
 //! Welch PSD, band RMS and the Butterworth low-pass against known answers and SciPy.
 
-use forcefuse::metrics::{Butterworth2, Detrend, MetricsError, band_rms_above, psd_welch};
+use forcefuse::lti::{Butterworth2, LtiError};
+use forcefuse::metrics::{Detrend, MetricsError, band_rms_above, psd_welch};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -273,7 +274,7 @@ fn butterworth_rejects_bad_design_parameters() {
         assert!(
             matches!(
                 Butterworth2::new(fc, h),
-                Err(MetricsError::InvalidParameter { .. })
+                Err(LtiError::InvalidParameter { .. })
             ),
             "fc {fc}, h {h}"
         );

@@ -8,11 +8,14 @@
 //!   [`StateSpace::d2c_zoh`] (block matrix logarithm); [`expm`], [`logm`], [`poly_roots`].
 //! - Simulation: [`StateSpace::simulate`] (any size), [`SisoSimulator`] (allocation-free
 //!   per-sample stepping in plain `f64`), [`TransferFunction::filter`].
+//! - [`Butterworth2`]: the 2nd-order Butterworth low-pass of the SPEC §9 low-pass baseline.
 
+mod butterworth;
 mod matfun;
 mod poly;
 mod tf;
 
+pub use butterworth::Butterworth2;
 pub(crate) use matfun::norm1;
 pub use matfun::{expm, logm};
 pub use poly::{poly_from_roots, poly_roots};
@@ -71,6 +74,13 @@ pub enum LtiError {
     /// An iteration failed to converge.
     #[error("{what} did not converge")]
     NoConvergence { what: &'static str },
+    /// A design parameter is out of its domain.
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    InvalidParameter {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
     /// The static gain is infinite (a pole at s = 0 or z = 1).
     #[error("infinite DC gain: pole at s = 0 (continuous) or z = 1 (discrete)")]
     InfiniteDcGain,

@@ -10,7 +10,7 @@
 use nalgebra::Vector3;
 
 use super::runtime::{ContactForceEstimator, EstimatorError, EstimatorInput, SensorModel};
-use crate::metrics::{Butterworth2, MetricsError};
+use crate::lti::{Butterworth2, LtiError};
 
 /// Cutoff of the low-pass baseline, Hz.
 pub const LOW_PASS_CUTOFF_HZ: f64 = 20.0;
@@ -59,7 +59,7 @@ pub struct Baseline {
 
 impl Baseline {
     /// A baseline of `kind` on the calibrated sensors, at sample period `h` (s).
-    pub fn new(kind: BaselineKind, sensors: SensorModel, h: f64) -> Result<Self, MetricsError> {
+    pub fn new(kind: BaselineKind, sensors: SensorModel, h: f64) -> Result<Self, LtiError> {
         let filters = if kind == BaselineKind::LowPass {
             let f = Butterworth2::new(LOW_PASS_CUTOFF_HZ, h)?;
             Some([f.clone(), f.clone(), f])

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::MetricsError;
+use super::LtiError;
 
 /// Discrete 2nd-order Butterworth low-pass, designed by the bilinear transform with the cutoff
 /// prewarped, so that the discrete filter is exactly −3 dB at `cutoff_hz` and has unit DC gain.
@@ -24,9 +24,9 @@ pub struct Butterworth2 {
 impl Butterworth2 {
     /// Designs the filter for a cutoff `cutoff_hz` (Hz) at sample period `h` (s). The cutoff must
     /// lie strictly between 0 and the Nyquist frequency `1/(2h)`. The state starts at rest (zero).
-    pub fn new(cutoff_hz: f64, h: f64) -> Result<Self, MetricsError> {
+    pub fn new(cutoff_hz: f64, h: f64) -> Result<Self, LtiError> {
         if !(h.is_finite() && h > 0.0) {
-            return Err(MetricsError::InvalidParameter {
+            return Err(LtiError::InvalidParameter {
                 name: "sample period h",
                 value: h,
                 reason: "must be finite and > 0 s",
@@ -34,7 +34,7 @@ impl Butterworth2 {
         }
         let nyquist = 0.5 / h;
         if !(cutoff_hz.is_finite() && cutoff_hz > 0.0 && cutoff_hz < nyquist) {
-            return Err(MetricsError::InvalidParameter {
+            return Err(LtiError::InvalidParameter {
                 name: "cutoff_hz",
                 value: cutoff_hz,
                 reason: "must lie strictly between 0 and the Nyquist frequency 1/(2h)",
