@@ -2,7 +2,7 @@
 //! (the default scenario), free motion with a moving reference and a screen contact.
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::cell::{Command, RobotCell, Sample};
-use forcefuse::program::Plane;
+use forcefuse::cell::Plane;
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;

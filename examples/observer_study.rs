@@ -9,12 +9,14 @@
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
 use forcefuse::experiment::{
-    APPROACHES, EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, log_row,
-    run_estimator, run_simulated, score, score_estimate,
+    APPROACHES, EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, run_simulated,
+    score, score_estimate,
 };
 use forcefuse::lti::StateSpace;
 use forcefuse::metrics::Phase;
-use forcefuse::observer::{ObserverTuning, design_axis_continuous};
+use forcefuse::observer::{
+    ObserverTuning, design_axis_continuous, estimate_offline, log_row, run_estimator,
+};
 use forcefuse::program::{Approach, CalibrationOptions};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
@@ -129,7 +131,8 @@ fn main() {
         s.seed
     );
     for (approach, run) in &runs {
-        let scores = score(&run.log, &run.truth, &cal, *approach).expect("score");
+        let estimates = estimate_offline(&run.log, cal.observer().expect("observer")).expect("estimates");
+        let scores = score(&run.log, &run.truth, *approach, &estimates).expect("score");
         println!(
             "**{}** (tool axis {:?}):\n\n{}",
             approach.name(),

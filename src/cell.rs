@@ -7,6 +7,15 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+/// A screen where a program expects one: a plane in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// A point of the plane, world, m.
+    pub point: Vector3<f64>,
+    /// Normal pointing into free space, world (unit length once given to the simulator).
+    pub normal: Vector3<f64>,
+}
+
 /// What the controller sends to the robot for one sample period.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Command {

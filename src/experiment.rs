@@ -9,22 +9,21 @@
 //! kept for the log (`fx_hat fy_hat fz_hat`, tool frame) with the desired position
 //! (`pdes_x pdes_y pdes_z`, world).
 //!
-//! [`score`] measures an experiment log with the SPEC §9 metrics, for the observer (recomputed
-//! offline from the log, which reproduces the online estimate exactly) and every baseline.
+//! [`score`] measures estimates of an experiment log with the SPEC §9 metrics: the observer's
+//! (recomputed offline from the log by [`crate::observer::estimate_offline`], which reproduces
+//! the online estimate exactly) and every baseline's.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::{Calibration, CalibrationFileError};
-use crate::cell::{Command, Sample};
+use crate::cell::{Command, Plane, Sample};
 use crate::control::{ControlError, ImpedanceController, ImpedanceSettings};
 use crate::log::{Log, Truth};
 use crate::metrics::{self, MetricsConfig, MetricsError, ObserverMetrics};
-use crate::observer::{
-    Baseline, BaselineKind, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver,
-};
+use crate::observer::{ESTIMATE_COLUMNS, EstimatorInput, ForceObserver};
 use crate::program::{
-    Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, Plane, ProgramError,
+    Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, ProgramError,
 };
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate_program};
@@ -44,18 +43,15 @@ pub enum ExperimentError {
     /// The simulation failed.
     #[error(transparent)]
     Simulate(#[from] SimulateError),
-    /// An estimator rejected a sample.
-    #[error(transparent)]
-    Estimator(#[from] EstimatorError),
     /// The metrics cannot be computed.
     #[error(transparent)]
     Metrics(#[from] MetricsError),
-    /// A baseline cannot be built.
-    #[error(transparent)]
-    Baseline(#[from] crate::lti::LtiError),
-    /// The log is not an experiment log of this calibration.
-    #[error("{0}")]
-    Log(String),
+    /// The log has no phase column.
+    #[error("the log has no phase column")]
+    NoPhaseColumn,
+    /// The log lacks a phase the scoring needs.
+    #[error("the log has no `{0}` phase")]
+    MissingPhase(&'static str),
 }
 
 /// The paper's experiments: along world x, y, z and the oblique impact at 30° from tool z.
@@ -110,12 +106,21 @@ impl Experiment {
         calibration: &Calibration,
         options: &ExperimentOptions,
     ) -> Result<Self, ExperimentError> {
-        let observer = calibration.observer()?;
-        let [x, y, z] = observer.axes();
-        let controller =
-            ImpedanceController::new([x.design(), y.design(), z.design()], &options.impedance)?;
+        let (observer, controller) = closed_loop(calibration, &options.impedance)?;
+        Ok(Self::with_loop(start, h, observer, controller, &options.trajectory)?)
+    }
+
+    /// The experiment with a ready observer and controller: only the desired trajectory is left
+    /// to build from the cell's reading `start` (sampled at `h`, s).
+    fn with_loop(
+        start: &Sample,
+        h: f64,
+        observer: ForceObserver,
+        controller: ImpedanceController,
+        trajectory: &FreeContactOptions,
+    ) -> Result<Self, ProgramError> {
         Ok(Self {
-            desired: FreeContact::new(start, h, &options.trajectory)?,
+            desired: FreeContact::new(start, h, trajectory)?,
             observer,
             controller,
             estimates: Vec::new(),
@@ -132,6 +137,17 @@ impl Experiment {
     pub fn desired_positions(&self) -> &[Vector3<f64>] {
         &self.desired_positions
     }
+}
+
+/// The observer of `calibration` and the impedance controller designed on its axis models.
+fn closed_loop(
+    calibration: &Calibration,
+    impedance: &ImpedanceSettings,
+) -> Result<(ForceObserver, ImpedanceController), ExperimentError> {
+    let observer = calibration.observer()?;
+    let [x, y, z] = observer.axes();
+    let controller = ImpedanceController::new([x.design(), y.design(), z.design()], impedance)?;
+    Ok((observer, controller))
 }
 
 impl MotionProgram for Experiment {
@@ -155,10 +171,7 @@ impl MotionProgram for Experiment {
             force: &last.force,
             accelerometers: &last.accelerometers,
         };
-        let (f_tool, f_world) = self
-            .observer
-            .update(&input)
-            .map_err(|e| ProgramError::Estimator(e.to_string()))?;
+        let (f_tool, f_world) = self.observer.update(&input)?;
         let states = self.observer.axes().each_ref().map(|a| {
             let s = a.state();
             Vector3::new(s[0], s[1], s[2])
@@ -179,8 +192,6 @@ impl MotionProgram for Experiment {
     }
 }
 
-/// Names of the online-estimate columns.
-pub const ESTIMATE_COLUMNS: [&str; 3] = ["fx_hat", "fy_hat", "fz_hat"];
 /// Names of the desired-position columns.
 pub const DESIRED_COLUMNS: [&str; 3] = ["pdes_x", "pdes_y", "pdes_z"];
 
@@ -201,18 +212,10 @@ pub fn run_simulated(
     calibration: &Calibration,
     options: &ExperimentOptions,
 ) -> Result<ExperimentRun, ExperimentError> {
-    let mut setup_error = None;
-    let result = simulate_program(scenario, |start, h| {
-        Experiment::new(start, h, calibration, options).map_err(|e| {
-            let msg = e.to_string();
-            setup_error = Some(e);
-            ProgramError::Estimator(msg)
-        })
-    });
-    let (run, program) = match (result, setup_error) {
-        (_, Some(e)) => return Err(e),
-        (r, None) => r?,
-    };
+    let (observer, controller) = closed_loop(calibration, &options.impedance)?;
+    let (run, program) = simulate_program(scenario, |start, h| {
+        Experiment::with_loop(start, h, observer, controller, &options.trajectory)
+    })?;
     let mut log = run.log;
     for (i, name) in ESTIMATE_COLUMNS.iter().enumerate() {
         log.extra.push((
@@ -231,68 +234,6 @@ pub fn run_simulated(
         truth: run.truth,
         duration_s: run.summary.duration_s,
     })
-}
-
-/// Named estimate series: `(estimator name, estimate per row, tool frame, N)`.
-pub type NamedEstimates = Vec<(&'static str, Vec<Vector3<f64>>)>;
-
-/// Every estimator of SPEC §9 run offline over a log: the observer first, then the baselines,
-/// each as `(name, estimate per row, tool frame, N)`.
-pub fn estimate_offline(
-    log: &Log,
-    calibration: &Calibration,
-) -> Result<NamedEstimates, ExperimentError> {
-    if log.accelerometer_count() != calibration.accelerometer.len() {
-        return Err(ExperimentError::Log(format!(
-            "the log has {} accelerometers, the calibration {}",
-            log.accelerometer_count(),
-            calibration.accelerometer.len()
-        )));
-    }
-    let h = calibration.sample_period_s;
-    let sensors = calibration.sensor_model()?;
-    let mut estimators: Vec<Box<dyn ContactForceEstimator>> =
-        vec![Box::new(calibration.observer()?)];
-    for kind in BaselineKind::ALL {
-        estimators.push(Box::new(
-            Baseline::new(kind, sensors.clone(), h)?,
-        ));
-    }
-    let mut out: NamedEstimates = Vec::with_capacity(estimators.len());
-    for est in &mut estimators {
-        out.push((est.name(), run_estimator(log, est.as_mut())?));
-    }
-    Ok(out)
-}
-
-/// Runs one estimator over every row of a log (from its current state): the estimate per row,
-/// tool frame, N.
-pub fn run_estimator(
-    log: &Log,
-    estimator: &mut dyn ContactForceEstimator,
-) -> Result<Vec<Vector3<f64>>, ExperimentError> {
-    let mut out = Vec::with_capacity(log.len());
-    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
-    for k in 0..log.len() {
-        out.push(estimator.estimate(&log_row(log, k, &mut volts))?);
-    }
-    Ok(out)
-}
-
-/// Row `k` of a log as an estimator sees it; `volts` (one entry per accelerometer) is filled with
-/// the row's accelerometer outputs.
-pub fn log_row<'a>(log: &'a Log, k: usize, volts: &'a mut [Vector3<f64>]) -> EstimatorInput<'a> {
-    for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
-        *v = acc[k];
-    }
-    EstimatorInput {
-        t: log.t[k],
-        position_ref: &log.position_ref[k],
-        position: &log.position[k],
-        orientation: &log.orientation[k],
-        force: &log.force[k],
-        accelerometers: volts,
-    }
 }
 
 /// The tool-frame axis whose force an experiment along `approach` mostly loads.
@@ -332,17 +273,15 @@ fn bias_masks(log: &Log, t_on: f64) -> Result<(Vec<bool>, Vec<bool>), Experiment
     let phase = log
         .phase
         .as_ref()
-        .ok_or_else(|| ExperimentError::Log("the log has no phase column".into()))?;
+        .ok_or(ExperimentError::NoPhaseColumn)?;
     let name_of = |k: usize| log.phase_names[phase[k] as usize].as_str();
     let start_of = |name: &str| {
         (0..log.len())
             .find(|&k| name_of(k) == name)
             .map(|k| log.t[k])
     };
-    let cruise_start = start_of("cruise")
-        .ok_or_else(|| ExperimentError::Log("the log has no `cruise` phase".into()))?;
-    let contact_start = start_of("contact")
-        .ok_or_else(|| ExperimentError::Log("the log has no `contact` phase".into()))?;
+    let cruise_start = start_of("cruise").ok_or(ExperimentError::MissingPhase("cruise"))?;
+    let contact_start = start_of("contact").ok_or(ExperimentError::MissingPhase("contact"))?;
     let cruise = (0..log.len())
         .map(|k| name_of(k) == "cruise" && log.t[k] > cruise_start + 0.3 && log.t[k] < t_on - 0.25)
         .collect();
@@ -383,17 +322,16 @@ pub fn score_estimate(
     })
 }
 
-/// Scores the observer and every baseline on an experiment log along `approach`.
+/// Scores named estimates of an experiment log along `approach` (e.g. the observer and every
+/// baseline, from [`crate::observer::estimate_offline`]), in their order.
 pub fn score(
     log: &Log,
     truth: &Truth,
-    calibration: &Calibration,
     approach: Approach,
+    estimates: &[(&'static str, Vec<Vector3<f64>>)],
 ) -> Result<Vec<EstimatorScore>, ExperimentError> {
-    let estimates = estimate_offline(log, calibration)?;
-    let mut out = Vec::with_capacity(estimates.len());
-    for (name, est) in estimates {
-        out.push(score_estimate(log, truth, approach, name, &est)?);
-    }
-    Ok(out)
+    estimates
+        .iter()
+        .map(|(name, est)| score_estimate(log, truth, approach, name, est))
+        .collect()
 }

@@ -16,17 +16,9 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::cell::{CellError, Command, RobotCell, Sample};
+use crate::cell::{CellError, Command, Plane, RobotCell, Sample};
 use crate::frames::{pose_a, pose_b, pose_c};
-
-/// A screen where a program expects one: a plane in the world frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Plane {
-    /// A point of the plane, world, m.
-    pub point: Vector3<f64>,
-    /// Normal pointing into free space, world (unit length once given to the simulator).
-    pub normal: Vector3<f64>,
-}
+use crate::observer::EstimatorError;
 
 pub use crate::frames::Axis;
 
@@ -56,9 +48,9 @@ pub enum ProgramError {
     /// The cell returned a non-finite reading.
     #[error("non-finite reading at t = {t:.4} s")]
     NonFiniteReading { t: f64 },
-    /// An estimator or controller inside a closed-loop program failed.
+    /// An estimator inside a closed-loop program rejected a reading.
     #[error("closed loop: {0}")]
-    Estimator(String),
+    Estimator(#[from] EstimatorError),
 }
 
 /// A motion program.

@@ -37,7 +37,7 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::cell::{CellError, Command, RobotCell, Sample};
 use crate::frames::{gravity_world, rot_x, rot_y, rot_z};
 use crate::log::Truth;
-use crate::program::Plane;
+use crate::cell::Plane;
 use crate::scenario::{Scenario, ScenarioError};
 
 /// Rotation error (rad) and angular velocity (rad/s) below which the orientation has settled.

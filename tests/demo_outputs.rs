@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use forcefuse::calibration::Calibration;
-use forcefuse::experiment::{ESTIMATE_COLUMNS, axis_of_interest, estimate_offline, score};
+use forcefuse::experiment::{axis_of_interest, score};
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 use forcefuse::log::read_log;
 use forcefuse::report::demo::{
     self, APPROACHES, DemoMetrics, DemoRequest, OutputDir, Progress, files, prepare_output_dir,
@@ -66,7 +67,8 @@ fn metrics_json_matches_scoring_the_written_logs_and_calibration() {
         assert_eq!(exp.approach, approach.name());
         let (log, truth) = read_log(&out.path.join(&exp.log)).expect("log reads");
         let truth = truth.expect("experiment logs carry true_ columns");
-        let rescored = score(&log, &truth, &cal, approach).expect("scores");
+        let estimates = estimate_offline(&log, cal.observer().unwrap()).unwrap();
+        let rescored = score(&log, &truth, approach, &estimates).expect("scores");
         let names: Vec<&str> = rescored.iter().map(|s| s.name.as_str()).collect();
         assert_eq!(
             names,
@@ -132,7 +134,7 @@ fn observer_rms_matches_spec_definition_on_the_online_estimate_columns() {
             .extra(ESTIMATE_COLUMNS[i])
             .expect("online estimate column");
         // The online estimate is what `forcefuse observe` (offline) recomputes.
-        let offline = estimate_offline(&log, &cal).unwrap();
+        let offline = estimate_offline(&log, cal.observer().unwrap()).unwrap();
         assert_eq!(offline[0].0, "observer");
         let worst = online
             .iter()

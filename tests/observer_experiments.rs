@@ -5,6 +5,7 @@
 use forcefuse::calibration::Calibration;
 use forcefuse::experiment::{APPROACHES, EstimatorScore, ExperimentOptions, run_simulated, score};
 use forcefuse::metrics::Phase;
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 use forcefuse::program::Approach;
 use forcefuse::scenario::Scenario;
 use rand::{RngExt, SeedableRng};
@@ -97,7 +98,8 @@ fn run_all(scenario: &Scenario) -> Vec<String> {
         let mut options = ExperimentOptions::paper(approach);
         options.trajectory.tool_tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
         let run = run_simulated(scenario, &cal, &options).expect("experiment runs");
-        let scores = score(&run.log, &run.truth, &cal, approach).expect("scored");
+        let estimates = estimate_offline(&run.log, cal.observer().unwrap()).expect("offline");
+        let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
         for v in violations(&scores, scenario.sample_period_s) {
             out.push(format!("{}: {v}", approach.name()));
         }
@@ -124,9 +126,9 @@ fn offline_estimate_reproduces_the_online_one_exactly() {
     let reloaded: Calibration = toml::from_str(&cal.to_toml()).expect("calibration reloads");
     let run = run_simulated(&s, &cal, &ExperimentOptions::paper(Approach::OBLIQUE_30))
         .expect("experiment runs");
-    let offline = forcefuse::experiment::estimate_offline(&run.log, &reloaded).expect("offline");
+    let offline = estimate_offline(&run.log, reloaded.observer().unwrap()).expect("offline");
     assert_eq!(offline[0].0, "observer");
-    for (i, name) in forcefuse::experiment::ESTIMATE_COLUMNS.iter().enumerate() {
+    for (i, name) in ESTIMATE_COLUMNS.iter().enumerate() {
         let online = run.log.extra(name).expect("online column");
         let again: Vec<f64> = offline[0].1.iter().map(|f| f[i]).collect();
         assert_eq!(online, again.as_slice(), "{name}");

@@ -4,7 +4,7 @@
 mod counting_alloc;
 
 use forcefuse::cell::{Command, RobotCell, Sample};
-use forcefuse::program::Plane;
+use forcefuse::cell::Plane;
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;

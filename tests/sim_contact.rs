@@ -5,7 +5,7 @@
 mod common;
 
 use forcefuse::cell::Command;
-use forcefuse::program::Plane;
+use forcefuse::cell::Plane;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;
 

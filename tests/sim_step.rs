@@ -93,7 +93,7 @@ fn noise_free_sensors_obey_newton() {
         a.bandwidth_hz = 1e5;
     }
     let p0 = s.initial_position();
-    let floor = forcefuse::program::Plane {
+    let floor = forcefuse::cell::Plane {
         point: p0 - Vector3::new(0.0, 0.0, 0.004),
         normal: Vector3::z(),
     };

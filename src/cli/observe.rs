@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use forcefuse::calibration::Calibration;
-use forcefuse::experiment::{ESTIMATE_COLUMNS, estimate_offline};
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 use forcefuse::log::read_log;
 
 #[derive(clap::Args, Debug)]
@@ -38,7 +38,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     }
     let (log, _truth) =
         read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
-    let estimates = estimate_offline(&log, &calibration)?;
+    let estimates = estimate_offline(&log, calibration.observer()?)?;
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {

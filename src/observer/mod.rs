@@ -6,17 +6,23 @@
 //!   I/O.
 //! - [`baselines`]: raw, naive, naive-fused and low-pass, behind the same
 //!   [`ContactForceEstimator`] interface.
+//! - [`offline`]: the observer and every baseline run over a recorded log
+//!   ([`estimate_offline`]).
 //!
 //! The derivation is written down in `docs/observer.md`.
 
 pub mod baselines;
 pub mod design;
+pub mod offline;
 pub mod runtime;
 
 pub use baselines::{Baseline, BaselineKind};
 pub use design::{
     AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, design_axis,
     design_axis_continuous,
+};
+pub use offline::{
+    ESTIMATE_COLUMNS, NamedEstimates, OfflineError, estimate_offline, log_row, run_estimator,
 };
 pub use runtime::{
     AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver, SensorModel,

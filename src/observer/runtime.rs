@@ -285,6 +285,11 @@ impl ForceObserver {
         &self.sensors
     }
 
+    /// Sample period of the axis designs, s.
+    pub fn sample_period(&self) -> f64 {
+        self.axes[0].design().sample_period
+    }
+
     /// Measurement update: the estimate in both frames `(F̂_T, F̂_W)`, N. The position
     /// reference of `input` is not used here; call [`ForceObserver::propagate`] with the
     /// reference applied from this sample (a controller computes it from this estimate).

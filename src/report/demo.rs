@@ -19,9 +19,9 @@ use super::paper_figures::{self, ExperimentView, PaperFigureError};
 use super::{ReportError, format_value, markdown_table};
 use crate::calibration::Calibration;
 use crate::experiment::{
-    EstimatorScore, ExperimentError, ExperimentOptions, NamedEstimates, axis_of_interest,
-    estimate_offline, run_simulated, score,
+    EstimatorScore, ExperimentError, ExperimentOptions, axis_of_interest, run_simulated, score,
 };
+use crate::observer::{NamedEstimates, OfflineError, estimate_offline};
 use crate::log::{Log, LogError, Truth, write_log};
 use crate::metrics::{Axis, Phase};
 use crate::program::{self, Approach, CalibrationOptions};
@@ -49,6 +49,14 @@ pub enum DemoError {
         approach: &'static str,
         /// Cause.
         source: ExperimentError,
+    },
+    /// The offline estimation of an experiment log failed.
+    #[error("experiment {approach}, offline estimation: {source}")]
+    Offline {
+        /// Approach name.
+        approach: &'static str,
+        /// Cause.
+        source: OfflineError,
     },
     /// A figure could not be built.
     #[error("figure {name}: {source}")]
@@ -406,8 +414,12 @@ fn run_experiment(
     let mut options = ExperimentOptions::paper(approach);
     options.trajectory.tool_tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
     let run = run_simulated(&scenario, calibration, &options).map_err(wrap)?;
-    let estimates = estimate_offline(&run.log, calibration).map_err(wrap)?;
-    let scores = score(&run.log, &run.truth, calibration, approach).map_err(wrap)?;
+    let observer = calibration.observer().map_err(|e| wrap(e.into()))?;
+    let estimates = estimate_offline(&run.log, observer).map_err(|source| DemoError::Offline {
+        approach: approach.name(),
+        source,
+    })?;
+    let scores = score(&run.log, &run.truth, approach, &estimates).map_err(wrap)?;
     Ok(ExperimentResult {
         approach,
         seed: scenario.seed,

@@ -9,7 +9,8 @@ use nalgebra::Vector3;
 
 use super::{Colour, Figure, LegendPosition, Panel, ReportError, Series};
 use crate::calibration::Calibration;
-use crate::experiment::{DESIRED_COLUMNS, NamedEstimates, axis_of_interest};
+use crate::experiment::{DESIRED_COLUMNS, axis_of_interest};
+use crate::observer::NamedEstimates;
 use crate::log::{Log, Truth};
 use crate::metrics::psd_welch;
 use crate::program::Approach;

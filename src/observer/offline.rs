@@ -1,0 +1,89 @@
+//! Offline estimation: the observer and every baseline of SPEC §9 run over a recorded
+//! [`Log`], row by row, exactly as they would run online (the offline observer reproduces the
+//! online estimate of an experiment log to the last bit).
+
+use nalgebra::Vector3;
+
+use super::baselines::{Baseline, BaselineKind};
+use super::runtime::{ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver};
+use crate::log::Log;
+use crate::lti::LtiError;
+
+/// Names of the online-estimate columns of an experiment log (tool frame, N).
+pub const ESTIMATE_COLUMNS: [&str; 3] = ["fx_hat", "fy_hat", "fz_hat"];
+
+/// Named estimate series: `(estimator name, estimate per row, tool frame, N)`.
+pub type NamedEstimates = Vec<(&'static str, Vec<Vector3<f64>>)>;
+
+/// Errors of offline estimation.
+#[derive(Debug, thiserror::Error)]
+pub enum OfflineError {
+    /// The log does not carry the observer's accelerometers.
+    #[error("the log has {log} accelerometers, the calibration {observer}")]
+    AccelerometerCount {
+        /// Accelerometers in the log.
+        log: usize,
+        /// Accelerometers of the observer's sensor model.
+        observer: usize,
+    },
+    /// A baseline cannot be built.
+    #[error(transparent)]
+    Baseline(#[from] LtiError),
+    /// An estimator rejected a row.
+    #[error(transparent)]
+    Estimator(#[from] EstimatorError),
+}
+
+/// Every estimator of SPEC §9 run offline over a log: `observer` first (from its current
+/// state), then the baselines on its sensor model and sample period, each as
+/// `(name, estimate per row, tool frame, N)`.
+pub fn estimate_offline(log: &Log, observer: ForceObserver) -> Result<NamedEstimates, OfflineError> {
+    let sensors = observer.sensors().clone();
+    let expected = sensors.fusion.accelerometers().len();
+    if log.accelerometer_count() != expected {
+        return Err(OfflineError::AccelerometerCount {
+            log: log.accelerometer_count(),
+            observer: expected,
+        });
+    }
+    let h = observer.sample_period();
+    let mut estimators: Vec<Box<dyn ContactForceEstimator>> = vec![Box::new(observer)];
+    for kind in BaselineKind::ALL {
+        estimators.push(Box::new(Baseline::new(kind, sensors.clone(), h)?));
+    }
+    let mut out: NamedEstimates = Vec::with_capacity(estimators.len());
+    for est in &mut estimators {
+        out.push((est.name(), run_estimator(log, est.as_mut())?));
+    }
+    Ok(out)
+}
+
+/// Runs one estimator over every row of a log (from its current state): the estimate per row,
+/// tool frame, N.
+pub fn run_estimator(
+    log: &Log,
+    estimator: &mut dyn ContactForceEstimator,
+) -> Result<Vec<Vector3<f64>>, EstimatorError> {
+    let mut out = Vec::with_capacity(log.len());
+    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
+    for k in 0..log.len() {
+        out.push(estimator.estimate(&log_row(log, k, &mut volts))?);
+    }
+    Ok(out)
+}
+
+/// Row `k` of a log as an estimator sees it; `volts` (one entry per accelerometer) is filled with
+/// the row's accelerometer outputs.
+pub fn log_row<'a>(log: &'a Log, k: usize, volts: &'a mut [Vector3<f64>]) -> EstimatorInput<'a> {
+    for (v, acc) in volts.iter_mut().zip(&log.accelerometers) {
+        *v = acc[k];
+    }
+    EstimatorInput {
+        t: log.t[k],
+        position_ref: &log.position_ref[k],
+        position: &log.position[k],
+        orientation: &log.orientation[k],
+        force: &log.force[k],
+        accelerometers: volts,
+    }
+}
