@@ -1,8 +1,8 @@
 //! Simulator throughput: 60 s of simulated time at h = 4 ms, 16 substeps, two accelerometers
 //! (the default scenario), free motion with a moving reference and a screen contact.
 use criterion::{Criterion, criterion_group, criterion_main};
-use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::cell::Plane;
+use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;

@@ -131,7 +131,8 @@ fn main() {
         s.seed
     );
     for (approach, run) in &runs {
-        let estimates = estimate_offline(&run.log, cal.observer().expect("observer")).expect("estimates");
+        let estimates =
+            estimate_offline(&run.log, cal.observer().expect("observer")).expect("estimates");
         let scores = score(&run.log, &run.truth, *approach, &estimates).expect("score");
         println!(
             "**{}** (tool axis {:?}):\n\n{}",

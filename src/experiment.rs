@@ -107,7 +107,13 @@ impl Experiment {
         options: &ExperimentOptions,
     ) -> Result<Self, ExperimentError> {
         let (observer, controller) = closed_loop(calibration, &options.impedance)?;
-        Ok(Self::with_loop(start, h, observer, controller, &options.trajectory)?)
+        Ok(Self::with_loop(
+            start,
+            h,
+            observer,
+            controller,
+            &options.trajectory,
+        )?)
     }
 
     /// The experiment with a ready observer and controller: only the desired trajectory is left
@@ -270,10 +276,7 @@ pub struct EstimatorScore {
 /// cruise speed, before the transition window) and of steady contact (phase `contact`, after
 /// the transition window and 0.25 s of settling).
 fn bias_masks(log: &Log, t_on: f64) -> Result<(Vec<bool>, Vec<bool>), ExperimentError> {
-    let phase = log
-        .phase
-        .as_ref()
-        .ok_or(ExperimentError::NoPhaseColumn)?;
+    let phase = log.phase.as_ref().ok_or(ExperimentError::NoPhaseColumn)?;
     let name_of = |k: usize| log.phase_names[phase[k] as usize].as_str();
     let start_of = |name: &str| {
         (0..log.len())

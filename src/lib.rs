@@ -31,6 +31,7 @@ pub mod accel;
 pub mod calibration;
 pub mod cell;
 pub mod control;
+pub mod demo;
 pub mod experiment;
 pub mod frames;
 pub mod ident;

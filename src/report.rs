@@ -7,7 +7,7 @@
 //! no system fonts. Non-finite points (and non-positive ones on a log axis) are skipped: the
 //! line breaks there. [`markdown_table`] renders tables for the Markdown report.
 
-pub mod demo;
+pub mod demo_report;
 mod figure;
 pub mod paper_figures;
 mod ticks;

@@ -34,10 +34,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::cell::Plane;
 use crate::cell::{CellError, Command, RobotCell, Sample};
 use crate::frames::{gravity_world, rot_x, rot_y, rot_z};
 use crate::log::Truth;
-use crate::cell::Plane;
 use crate::scenario::{Scenario, ScenarioError};
 
 /// Rotation error (rad) and angular velocity (rad/s) below which the orientation has settled.

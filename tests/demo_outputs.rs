@@ -6,12 +6,12 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use forcefuse::calibration::Calibration;
-use forcefuse::experiment::{axis_of_interest, score};
-use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
-use forcefuse::log::read_log;
-use forcefuse::report::demo::{
+use forcefuse::demo::{
     self, APPROACHES, DemoMetrics, DemoRequest, OutputDir, Progress, files, prepare_output_dir,
 };
+use forcefuse::experiment::{axis_of_interest, score};
+use forcefuse::log::read_log;
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 use forcefuse::scenario::Scenario;
 
 fn temp_dir(name: &str) -> PathBuf {

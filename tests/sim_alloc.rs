@@ -3,8 +3,8 @@
 #[path = "support/counting_alloc.rs"]
 mod counting_alloc;
 
-use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::cell::Plane;
+use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::Simulator;
 use nalgebra::Vector3;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 
 use anyhow::Context;
-use forcefuse::report::demo::{self, DemoRequest, PROGRESS_UNITS, Progress};
+use forcefuse::demo::{self, DemoRequest, PROGRESS_UNITS, Progress};
 use forcefuse::scenario::Scenario;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use forcefuse::calibration::Calibration;
-use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 use forcefuse::log::read_log;
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 
 #[derive(clap::Args, Debug)]
 pub struct ObserveArgs {

@@ -37,7 +37,10 @@ pub enum OfflineError {
 /// Every estimator of SPEC §9 run offline over a log: `observer` first (from its current
 /// state), then the baselines on its sensor model and sample period, each as
 /// `(name, estimate per row, tool frame, N)`.
-pub fn estimate_offline(log: &Log, observer: ForceObserver) -> Result<NamedEstimates, OfflineError> {
+pub fn estimate_offline(
+    log: &Log,
+    observer: ForceObserver,
+) -> Result<NamedEstimates, OfflineError> {
     let sensors = observer.sensors().clone();
     let expected = sensors.fusion.accelerometers().len();
     if log.accelerometer_count() != expected {

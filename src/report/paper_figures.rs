@@ -10,9 +10,9 @@ use nalgebra::Vector3;
 use super::{Colour, Figure, LegendPosition, Panel, ReportError, Series};
 use crate::calibration::Calibration;
 use crate::experiment::{DESIRED_COLUMNS, axis_of_interest};
-use crate::observer::NamedEstimates;
 use crate::log::{Log, Truth};
 use crate::metrics::psd_welch;
+use crate::observer::NamedEstimates;
 use crate::program::Approach;
 
 /// Half-width of the SPEC §9 transition window, s (shaded in the experiment figures).
