@@ -126,6 +126,12 @@ fn calibration_table(cal: &Calibration, s: &Scenario) -> Result<String, ReportEr
     markdown_table(&["parameter", "estimate ± std", "scenario truth"], &rows)
 }
 
+/// Appends `s` and a newline to `md`.
+fn push(md: &mut String, s: &str) {
+    md.push_str(s);
+    md.push('\n');
+}
+
 /// The text of `report.md`: what was done, the calibration of `calibration` against `scenario`,
 /// the experiments' tables and figures, and the times, from the `metrics.json` content.
 pub fn report_markdown(
@@ -133,24 +139,28 @@ pub fn report_markdown(
     calibration: &Calibration,
     scenario: &Scenario,
 ) -> Result<String, ReportError> {
-    let e = &metrics.calibration.errors;
     let mut md = String::new();
-    let push = |md: &mut String, s: &str| {
-        md.push_str(s);
-        md.push('\n');
-    };
-    push(&mut md, "# forcefuse demo report\n");
+    push_introduction(&mut md, metrics);
+    push_calibration(&mut md, metrics, calibration, scenario)?;
+    push_experiments(&mut md, metrics)?;
+    push_times(&mut md, metrics)?;
+    Ok(md)
+}
+
+/// The title, the reproduce command and what was done.
+fn push_introduction(md: &mut String, metrics: &DemoMetrics) {
+    push(md, "# forcefuse demo report\n");
     push(
-        &mut md,
+        md,
         &format!(
             "Reproduce with `{}` (or `cargo run --release -- {}`).\n",
             metrics.command,
             metrics.command.trim_start_matches("forcefuse ")
         ),
     );
-    push(&mut md, "## What was done\n");
+    push(md, "## What was done\n");
     push(
-        &mut md,
+        md,
         &format!(
             "1. The self-calibration motion program (SPEC §5: poses A and B, plus pose C with the \
              tool y axis vertical; one identification step and one constant-velocity sweep per \
@@ -182,9 +192,20 @@ pub fn report_markdown(
             files::CALIBRATION_REPORT,
         ),
     );
-    push(&mut md, "## Calibration\n");
+}
+
+/// The calibration against the scenario's truth: the worst errors, the parameter table, the
+/// calibration's warnings and the calibration-program figure.
+fn push_calibration(
+    md: &mut String,
+    metrics: &DemoMetrics,
+    calibration: &Calibration,
+    scenario: &Scenario,
+) -> Result<(), ReportError> {
+    let e = &metrics.calibration.errors;
+    push(md, "## Calibration\n");
     push(
-        &mut md,
+        md,
         &format!(
             "Against the scenario's truth: mass error {:+.3} %, worst sensitivity error \
              {:.3} %, worst offset error {:.4} m/s², worst bias error {:.3} N, OE validation \
@@ -197,26 +218,31 @@ pub fn report_markdown(
             stiffness_text(e),
         ),
     );
-    push(&mut md, &calibration_table(calibration, scenario)?);
+    push(md, &calibration_table(calibration, scenario)?);
     let warnings = &calibration.warnings;
     if !warnings.is_empty() {
-        push(&mut md, "\nWarnings of the calibration:\n");
+        push(md, "\nWarnings of the calibration:\n");
         for w in warnings {
-            push(&mut md, &format!("- {w}"));
+            push(md, &format!("- {w}"));
         }
     }
     push(
-        &mut md,
+        md,
         &format!("\n![calibration program]({})\n", files::FIG_CALIBRATION),
     );
     push(
-        &mut md,
+        md,
         "*The calibration program: raw force, raw accelerometer 1 and position relative to the \
          start; shaded spans are the program's phases.*\n",
     );
-    push(&mut md, "## Experiments: observer vs baselines\n");
+    Ok(())
+}
+
+/// One section per experiment: its estimators' table and its figure.
+fn push_experiments(md: &mut String, metrics: &DemoMetrics) -> Result<(), ReportError> {
+    push(md, "## Experiments: observer vs baselines\n");
     push(
-        &mut md,
+        md,
         "Errors `F̂ − F_true` on the experiment's tool axis of interest; phases around the \
          true contact onset `t_on` (|F| > 5 N): free `t < t_on − 0.25 s`, transition \
          `|t − t_on| ≤ 0.25 s`, contact `t > t_on + 0.25 s`. Onset delay: first time the \
@@ -255,7 +281,7 @@ pub fn report_markdown(
     ];
     for (exp, (name, fig)) in metrics.experiments.iter().zip(figures) {
         push(
-            &mut md,
+            md,
             &format!(
                 "### Along {name} (tool axis {}, t_on = {:.3} s, log [`{}`]({}))\n",
                 exp.axis.name(),
@@ -264,15 +290,20 @@ pub fn report_markdown(
                 exp.log
             ),
         );
-        push(&mut md, &experiment_table(exp)?);
+        push(md, &experiment_table(exp)?);
         if let Some((path, caption)) = fig {
-            push(&mut md, &format!("\n![{name}]({path})\n\n*{caption}*\n"));
+            push(md, &format!("\n![{name}]({path})\n\n*{caption}*\n"));
         }
     }
-    push(&mut md, "## Time\n");
+    Ok(())
+}
+
+/// Robot and computation times.
+fn push_times(md: &mut String, metrics: &DemoMetrics) -> Result<(), ReportError> {
+    push(md, "## Time\n");
     let c = &metrics.timing.computation;
     push(
-        &mut md,
+        md,
         &markdown_table(
             &["step", "time (s)"],
             &[
@@ -306,7 +337,7 @@ pub fn report_markdown(
             }),
         )?,
     );
-    Ok(md)
+    Ok(())
 }
 
 /// Reads one number of an [`EstimatorSummary`].
