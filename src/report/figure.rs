@@ -589,40 +589,34 @@ fn place_legend(
     (Some(fixed), 0.0)
 }
 
-fn draw_panel(
-    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+/// A panel's chart: both axes are [`TickAxis`].
+type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<TickAxis, TickAxis>>;
+
+/// Tick positions and label formatters of a panel's axes.
+struct PanelTicks {
+    x: Vec<f64>,
+    x_fmt: TickFormatter,
+    y: Vec<f64>,
+    y_minor: Vec<f64>,
+    y_fmt: TickFormatter,
+}
+
+/// Ticks over the data range of a panel whose inner area is `inner_w × inner_h` px; `px`
+/// scales a length in reference pixels.
+fn panel_ticks(
     prep: &Prepared<'_>,
-    scale: f64,
-) -> Result<(), ReportError> {
-    let panel = prep.panel;
-    let px = |v: f64| (v * scale).round() as u32;
-    let font = |size: f64| (FONT_FAMILY, size * scale).into_font();
-    let tick_style = TextStyle::from(font(13.0));
-    let legend_style = TextStyle::from(font(13.0));
-    let text_w =
-        |text: &str, style: &TextStyle| area.estimate_text_size(text, style).map_or(0, |(w, _)| w);
-
-    let inner = if panel.title.is_empty() {
-        area.clone()
-    } else {
-        area.titled(
-            &panel.title,
-            font(16.0).style(FontStyle::Bold).color(&BLACK),
-        )
-        .map_err(draw_err)?
-    };
-    let (inner_w, inner_h) = inner.dim_in_pixel();
-    let (margin, margin_right, x_area) = (px(10.0), px(18.0), px(48.0));
-
-    // Ticks over the data range (computed first: the y label area must fit the widest label).
-    let (x_ticks, x_dec) = linear_ticks(
+    inner_w: u32,
+    inner_h: u32,
+    px: impl Fn(f64) -> u32,
+) -> PanelTicks {
+    let (x, x_dec) = linear_ticks(
         prep.x.0,
         prep.x.1,
         (inner_w / px(85.0)).clamp(3, 10) as usize,
     );
     let x_sci = needs_scientific(prep.x.0, prep.x.1, x_dec);
-    let x_fmt = move |v: &f64| linear_label(*v, x_dec, x_sci);
-    let (y_ticks, y_minor, y_fmt): (Vec<f64>, Vec<f64>, TickFormatter) = if panel.log_y {
+    let x_fmt: TickFormatter = Box::new(move |v: &f64| linear_label(*v, x_dec, x_sci));
+    let (y, y_minor, y_fmt): (Vec<f64>, Vec<f64>, TickFormatter) = if prep.panel.log_y {
         let (major, minor) = log_ticks(prep.y.0, prep.y.1);
         let plain = log_labels_plain(&major);
         (major, minor, Box::new(move |v: &f64| log_label(*v, plain)))
@@ -639,20 +633,42 @@ fn draw_panel(
             Box::new(move |v: &f64| linear_label(*v, d, sci)),
         )
     };
-    let widest_y = y_ticks
-        .iter()
-        .map(|v| text_w(&y_fmt(v), &tick_style))
-        .max()
-        .unwrap_or(0);
-    let y_area = widest_y + px(36.0);
+    PanelTicks {
+        x,
+        x_fmt,
+        y,
+        y_minor,
+        y_fmt,
+    }
+}
 
-    // Layout: a band under the data for span labels, and room above it for the legend if needed.
-    let plot_w = f64::from(
-        inner_w
-            .saturating_sub(margin + margin_right + y_area)
-            .max(1),
-    );
-    let plot_h = f64::from(inner_h.saturating_sub(2 * margin + x_area).max(1));
+/// Where a panel's shaded spans, their labels and its legend go.
+struct PanelLayout<'p> {
+    /// The spans clipped to the displayed x range: `(start, end, span)`.
+    spans: Vec<(f64, f64, &'p Span)>,
+    /// Rows of span labels in the band under the data (0, 1 or 2).
+    label_rows: f64,
+    /// Height of one label row, px.
+    row_px: f64,
+    /// Legend corner, if any.
+    legend_at: Option<SeriesLabelPosition>,
+    /// The y range of the chart, with the label band below and the legend room above the data.
+    y: (f64, f64),
+}
+
+/// Lays out a panel whose plot area is `plot_w × plot_h` px: a band under the data for span
+/// labels, and room above it for the legend if needed. `text_w` measures a text, px.
+fn panel_layout<'p>(
+    prep: &Prepared<'p>,
+    plot_w: f64,
+    plot_h: f64,
+    scale: f64,
+    label_style: &TextStyle,
+    legend_style: &TextStyle,
+    text_w: &dyn Fn(&str, &TextStyle) -> u32,
+) -> PanelLayout<'p> {
+    let panel = prep.panel;
+    let px = |v: f64| (v * scale).round() as u32;
     let spans: Vec<(f64, f64, &Span)> = panel
         .spans
         .iter()
@@ -661,11 +677,9 @@ fn draw_panel(
             (a < b).then_some((a, b, s))
         })
         .collect();
-    let label_font = font(12.0);
-    let label_style = TextStyle::from(label_font.clone());
     let narrow = spans.iter().any(|(a, b, s)| {
         let span_px = (b - a) / (prep.x.1 - prep.x.0) * plot_w;
-        f64::from(text_w(&s.label, &label_style) + px(6.0)) > span_px
+        f64::from(text_w(&s.label, label_style) + px(6.0)) > span_px
     });
     let label_rows = if spans.iter().any(|(_, _, s)| !s.label.is_empty()) {
         if narrow { 2.0 } else { 1.0 }
@@ -682,7 +696,7 @@ fn draw_panel(
     let longest = panel
         .series
         .iter()
-        .map(|s| text_w(&s.label, &legend_style))
+        .map(|s| text_w(&s.label, legend_style))
         .max()
         .unwrap_or(0);
     let legend_w = (f64::from(longest) + 50.0 * scale) / plot_w;
@@ -690,42 +704,25 @@ fn draw_panel(
         place_legend(prep, entries, legend_w.min(1.0), plot_h, band_px, scale);
     let (d0, d1) = prep.y;
     let per_px = (d1 - d0) / (plot_h - band_px - headroom_px).max(1.0);
-    let (y0, y1) = (d0 - band_px * per_px, d1 + headroom_px * per_px);
+    PanelLayout {
+        spans,
+        label_rows,
+        row_px,
+        legend_at,
+        y: (d0 - band_px * per_px, d1 + headroom_px * per_px),
+    }
+}
 
-    let x_axis = TickAxis {
-        inner: (prep.x.0..prep.x.1).into(),
-        major: x_ticks,
-        minor: Vec::new(),
-    };
-    let y_axis = TickAxis {
-        inner: (y0..y1).into(),
-        major: y_ticks,
-        minor: y_minor,
-    };
-    let mut chart = ChartBuilder::on(&inner)
-        .margin(margin)
-        .margin_right(margin_right)
-        .x_label_area_size(x_area)
-        .y_label_area_size(y_area)
-        .build_cartesian_2d(x_axis, y_axis)
-        .map_err(draw_err)?;
-    chart
-        .configure_mesh()
-        .x_desc(panel.x_label.as_str())
-        .y_desc(panel.y_label.as_str())
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt)
-        .label_style(tick_style.clone())
-        .axis_desc_style(font(14.0))
-        .bold_line_style(RGBColor(215, 215, 215))
-        .light_line_style(RGBColor(240, 240, 240))
-        .axis_style(RGBColor(90, 90, 90))
-        .draw()
-        .map_err(draw_err)?;
-
-    // Shaded spans under the data; labels in the band at the bottom, alternating between two
-    // rows when a span is too narrow for its label.
-    for (i, (a, b, span)) in spans.iter().enumerate() {
+/// Shaded spans under the data; labels in the band at the bottom, alternating between two
+/// rows when a span is too narrow for its label.
+fn draw_spans(
+    chart: &mut Chart<'_, '_>,
+    layout: &PanelLayout<'_>,
+    label_font: &FontDesc<'_>,
+    scale: f64,
+) -> Result<(), ReportError> {
+    let (y0, y1) = layout.y;
+    for (i, (a, b, span)) in layout.spans.iter().enumerate() {
         let c = span.colour.rgb();
         chart
             .draw_series(std::iter::once(Rectangle::new(
@@ -742,12 +739,12 @@ fn draw_panel(
             let style = label_font
                 .color(&dark)
                 .pos(Pos::new(HPos::Center, VPos::Bottom));
-            let row = if label_rows > 1.0 {
+            let row = if layout.label_rows > 1.0 {
                 (i % 2) as f64
             } else {
                 0.0
             };
-            let offset = -((3.0 * scale + row * row_px).round() as i32);
+            let offset = -((3.0 * scale + row * layout.row_px).round() as i32);
             chart
                 .draw_series(std::iter::once(
                     EmptyElement::at((0.5 * (a + b), y0))
@@ -756,9 +753,19 @@ fn draw_panel(
                 .map_err(draw_err)?;
         }
     }
+    Ok(())
+}
 
+/// Draws every series (lines, dashed lines, single points) with its legend sample; returns
+/// how many series carry a legend entry.
+fn draw_series<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    prep: &Prepared<'_>,
+    scale: f64,
+) -> Result<usize, ReportError> {
+    let px = |v: f64| (v * scale).round() as u32;
     let mut labelled = 0usize;
-    for (i, (s, runs)) in panel.series.iter().zip(&prep.runs).enumerate() {
+    for (i, (s, runs)) in prep.panel.series.iter().zip(&prep.runs).enumerate() {
         let colour = s.colour.unwrap_or(PALETTE[i % PALETTE.len()]).rgb();
         let style = ShapeStyle {
             color: colour.to_rgba(),
@@ -796,8 +803,96 @@ fn draw_panel(
             }
         }
     }
+    Ok(labelled)
+}
 
-    if let Some(position) = legend_at.filter(|_| labelled > 0) {
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    prep: &Prepared<'_>,
+    scale: f64,
+) -> Result<(), ReportError> {
+    let panel = prep.panel;
+    let px = |v: f64| (v * scale).round() as u32;
+    let font = |size: f64| (FONT_FAMILY, size * scale).into_font();
+    let tick_style = TextStyle::from(font(13.0));
+    let legend_style = TextStyle::from(font(13.0));
+    let text_w =
+        |text: &str, style: &TextStyle| area.estimate_text_size(text, style).map_or(0, |(w, _)| w);
+
+    let inner = if panel.title.is_empty() {
+        area.clone()
+    } else {
+        area.titled(
+            &panel.title,
+            font(16.0).style(FontStyle::Bold).color(&BLACK),
+        )
+        .map_err(draw_err)?
+    };
+    let (inner_w, inner_h) = inner.dim_in_pixel();
+    let (margin, margin_right, x_area) = (px(10.0), px(18.0), px(48.0));
+
+    // Ticks first: the y label area must fit the widest label.
+    let ticks = panel_ticks(prep, inner_w, inner_h, px);
+    let widest_y = ticks
+        .y
+        .iter()
+        .map(|v| text_w(&(ticks.y_fmt)(v), &tick_style))
+        .max()
+        .unwrap_or(0);
+    let y_area = widest_y + px(36.0);
+
+    let plot_w = f64::from(
+        inner_w
+            .saturating_sub(margin + margin_right + y_area)
+            .max(1),
+    );
+    let plot_h = f64::from(inner_h.saturating_sub(2 * margin + x_area).max(1));
+    let label_font = font(12.0);
+    let label_style = TextStyle::from(label_font.clone());
+    let layout = panel_layout(
+        prep,
+        plot_w,
+        plot_h,
+        scale,
+        &label_style,
+        &legend_style,
+        &text_w,
+    );
+
+    let x_axis = TickAxis {
+        inner: (prep.x.0..prep.x.1).into(),
+        major: ticks.x,
+        minor: Vec::new(),
+    };
+    let y_axis = TickAxis {
+        inner: (layout.y.0..layout.y.1).into(),
+        major: ticks.y,
+        minor: ticks.y_minor,
+    };
+    let mut chart = ChartBuilder::on(&inner)
+        .margin(margin)
+        .margin_right(margin_right)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(x_axis, y_axis)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .x_label_formatter(&ticks.x_fmt)
+        .y_label_formatter(&ticks.y_fmt)
+        .label_style(tick_style.clone())
+        .axis_desc_style(font(14.0))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .light_line_style(RGBColor(240, 240, 240))
+        .axis_style(RGBColor(90, 90, 90))
+        .draw()
+        .map_err(draw_err)?;
+
+    draw_spans(&mut chart, &layout, &label_font, scale)?;
+    let labelled = draw_series(&mut chart, prep, scale)?;
+    if let Some(position) = layout.legend_at.filter(|_| labelled > 0) {
         chart
             .configure_series_labels()
             .position(position)
