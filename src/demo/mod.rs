@@ -84,13 +84,25 @@ pub enum DemoError {
     /// The calibration file could not be written.
     #[error(transparent)]
     CalibrationFile(#[from] crate::calibration::CalibrationFileError),
-    /// The output directory is unusable.
-    #[error("{path}: {message}")]
-    OutputDir {
+    /// The output directory asked for is a file.
+    #[error("{path}: exists and is not a directory")]
+    NotADirectory {
+        /// The path asked for.
+        path: String,
+    },
+    /// Every `run-N` subfolder name is taken.
+    #[error("{path}: holds run-2 … run-9999 already")]
+    NoFreeRunFolder {
+        /// The directory asked for.
+        path: String,
+    },
+    /// A directory could not be created or read.
+    #[error("{path}: {source}")]
+    Dir {
         /// Directory.
         path: String,
         /// Cause.
-        message: String,
+        source: std::io::Error,
     },
     /// A file could not be written.
     #[error("cannot write {path}: {source}")]
@@ -99,6 +111,14 @@ pub enum DemoError {
         path: String,
         /// Cause.
         source: std::io::Error,
+    },
+    /// `metrics.json` could not be serialised.
+    #[error("cannot write {path}: {source}")]
+    Json {
+        /// File.
+        path: String,
+        /// Cause.
+        source: serde_json::Error,
     },
     /// A worker thread panicked (a bug).
     #[error("the {0} worker thread panicked")]

@@ -27,21 +27,23 @@ pub struct OutputDir {
 /// new `requested/run-N` (the smallest free `N ≥ 2`), so an earlier run is never overwritten.
 /// Errors when `requested` is a file or a directory cannot be created.
 pub fn prepare_output_dir(requested: &Path) -> Result<OutputDir, DemoError> {
-    let err = |path: &Path, message: String| DemoError::OutputDir {
-        path: path.display().to_string(),
-        message,
+    let err = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| DemoError::Dir { path, source }
     };
     if requested.exists() && !requested.is_dir() {
-        return Err(err(requested, "exists and is not a directory".into()));
+        return Err(DemoError::NotADirectory {
+            path: requested.display().to_string(),
+        });
     }
     if !requested.exists() {
-        std::fs::create_dir_all(requested).map_err(|e| err(requested, e.to_string()))?;
+        std::fs::create_dir_all(requested).map_err(err(requested))?;
         return Ok(OutputDir {
             path: requested.to_path_buf(),
             fresh_subfolder: false,
         });
     }
-    let mut entries = std::fs::read_dir(requested).map_err(|e| err(requested, e.to_string()))?;
+    let mut entries = std::fs::read_dir(requested).map_err(err(requested))?;
     if entries.next().is_none() {
         return Ok(OutputDir {
             path: requested.to_path_buf(),
@@ -59,10 +61,12 @@ pub fn prepare_output_dir(requested: &Path) -> Result<OutputDir, DemoError> {
                 });
             }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(err(&candidate, e.to_string())),
+            Err(e) => return Err(err(&candidate)(e)),
         }
     }
-    Err(err(requested, "holds run-2 … run-9999 already".into()))
+    Err(DemoError::NoFreeRunFolder {
+        path: requested.display().to_string(),
+    })
 }
 
 /// Relative paths of the files the demo writes.
@@ -103,9 +107,9 @@ fn write_text(dir: &Path, name: &str, text: &str) -> Result<(), DemoError> {
 }
 
 fn create_dir(path: &Path) -> Result<(), DemoError> {
-    std::fs::create_dir_all(path).map_err(|e| DemoError::OutputDir {
+    std::fs::create_dir_all(path).map_err(|source| DemoError::Dir {
         path: path.display().to_string(),
-        message: e.to_string(),
+        source,
     })
 }
 
@@ -234,9 +238,9 @@ pub fn write_outputs(
         &results.request.scenario,
     )?;
     write_text(dir, files::REPORT, &report)?;
-    let json = serde_json::to_string_pretty(&metrics).map_err(|e| DemoError::Io {
+    let json = serde_json::to_string_pretty(&metrics).map_err(|source| DemoError::Json {
         path: dir.join(files::METRICS).display().to_string(),
-        source: std::io::Error::other(e),
+        source,
     })?;
     write_text(dir, files::METRICS, &json)?;
     tracker.tick("report.md and metrics.json written");

@@ -43,12 +43,12 @@ pub enum PaperFigureError {
     #[error(transparent)]
     Calibration(#[from] crate::calibration::CalibrationFileError),
     /// The accelerometers cannot be fused on a row.
-    #[error("row {row}: {message}")]
+    #[error("row {row}: {source}")]
     Fusion {
         /// Row index.
         row: usize,
         /// Cause.
-        message: String,
+        source: crate::accel::AccelError,
     },
     /// A PSD cannot be computed.
     #[error(transparent)]
@@ -124,10 +124,7 @@ impl<'a> ExperimentView<'a> {
             let f = sensors
                 .fusion
                 .fuse(&volts)
-                .map_err(|e| PaperFigureError::Fusion {
-                    row: k,
-                    message: e.to_string(),
-                })?;
+                .map_err(|source| PaperFigureError::Fusion { row: k, source })?;
             specific_force.push(f);
         }
         let sensor = self
