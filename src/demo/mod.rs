@@ -10,15 +10,18 @@
 //! ([`CalibrationErrors`]) — the demo owns the simulator, the estimation code does not.
 //!
 //! - [`calibration`]: the calibration step and its errors against the scenario;
+//! - [`experiments`]: one experiment run on the simulator, estimated offline and scored;
 //! - [`metrics`]: the content of `metrics.json`;
 //! - [`output`]: the output directory and the files written (figures and `report.md` are
 //!   rendered by [`crate::report`]).
 
 pub mod calibration;
+pub mod experiments;
 pub mod metrics;
 pub mod output;
 
 pub use calibration::{CalibrationErrors, CalibrationOutcome, calibrate_log};
+pub use experiments::{ExperimentResult, experiment_seed};
 pub use metrics::{
     CalibrationMetrics, ComputeTimes, DemoMetrics, EstimatorSummary, ExperimentMetrics, Timing,
 };
@@ -28,15 +31,12 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use crate::calibration::Calibration;
-use crate::experiment::{
-    EstimatorScore, ExperimentError, ExperimentOptions, ExperimentRun, run_simulated, score,
-};
+use crate::experiment::ExperimentError;
 use crate::log::{Log, LogError, Truth};
-use crate::observer::{NamedEstimates, OfflineError, estimate_offline};
-use crate::program::{self, Approach, CalibrationOptions};
+use crate::observer::OfflineError;
+use crate::program::{self, CalibrationOptions};
 use crate::report::ReportError;
-use crate::report::paper_figures::{ExperimentView, PaperFigureError};
+use crate::report::paper_figures::PaperFigureError;
 use crate::scenario::Scenario;
 use crate::sim::{SimulateError, simulate};
 
@@ -199,21 +199,6 @@ fn shell_word(s: &str) -> String {
     }
 }
 
-/// One experiment's run and scores.
-#[derive(Clone, Debug)]
-pub struct ExperimentResult {
-    /// Its approach.
-    pub approach: Approach,
-    /// Noise seed of its simulation.
-    pub seed: u64,
-    /// Log (with `*_hat`, `pdes_*`) and truth.
-    pub run: ExperimentRun,
-    /// Offline estimates of every estimator (observer first).
-    pub estimates: NamedEstimates,
-    /// SPEC §9 scores, observer first.
-    pub scores: Vec<EstimatorScore>,
-}
-
 /// Everything the demo computed.
 #[derive(Clone, Debug)]
 pub struct DemoResults {
@@ -234,12 +219,6 @@ pub struct DemoResults {
     /// Computation times so far.
     pub times: ComputeTimes,
     started: Instant,
-}
-
-/// Noise seed of experiment `index` (0-based): the scenario's seed plus `index + 1`, so the
-/// calibration and each experiment draw independent noise.
-pub fn experiment_seed(scenario_seed: u64, index: usize) -> u64 {
-    scenario_seed.wrapping_add(index as u64 + 1)
 }
 
 /// Runs the calibration program, the calibration and the four experiments.
@@ -278,7 +257,7 @@ pub fn run(request: DemoRequest, progress: &ProgressSink<'_>) -> Result<DemoResu
             .map(|(k, &approach)| {
                 let tracker = &tracker;
                 s.spawn(move || {
-                    let result = run_experiment(scenario, calibration, approach, k);
+                    let result = experiments::run(scenario, calibration, approach, k);
                     if result.is_ok() {
                         tracker.tick(format!("experiment {} done", approach.name()));
                     }
@@ -309,51 +288,4 @@ pub fn run(request: DemoRequest, progress: &ProgressSink<'_>) -> Result<DemoResu
         request,
         started,
     })
-}
-
-fn run_experiment(
-    scenario: &Scenario,
-    calibration: &Calibration,
-    approach: Approach,
-    index: usize,
-) -> Result<ExperimentResult, DemoError> {
-    let wrap = |source| DemoError::Experiment {
-        approach: approach.name(),
-        source,
-    };
-    let mut scenario = scenario.clone();
-    scenario.seed = experiment_seed(scenario.seed, index);
-    let mut options = ExperimentOptions::paper(approach);
-    options.trajectory.tool_tip = nalgebra::Vector3::from(scenario.tool.tip_offset_m);
-    let run = run_simulated(&scenario, calibration, &options).map_err(wrap)?;
-    let observer = calibration.observer().map_err(|e| wrap(e.into()))?;
-    let estimates = estimate_offline(&run.log, observer).map_err(|source| DemoError::Offline {
-        approach: approach.name(),
-        source,
-    })?;
-    let scores = score(&run.log, &run.truth, approach, &estimates).map_err(wrap)?;
-    Ok(ExperimentResult {
-        approach,
-        seed: scenario.seed,
-        run,
-        estimates,
-        scores,
-    })
-}
-
-impl DemoResults {
-    fn view<'a>(&'a self, e: &'a ExperimentResult) -> ExperimentView<'a> {
-        ExperimentView {
-            approach: e.approach,
-            log: &e.run.log,
-            truth: &e.run.truth,
-            estimates: &e.estimates,
-            calibration: &self.calibration.calibration,
-            t_on_s: e.scores.first().map_or(0.0, |s| s.metrics.t_on_s),
-        }
-    }
-
-    fn experiment(&self, name: &str) -> Option<&ExperimentResult> {
-        self.experiments.iter().find(|e| e.approach.name() == name)
-    }
 }

@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use super::metrics::DemoMetrics;
-use super::{DemoError, DemoResults, ProgressSink, Tracker};
+use super::{DemoError, DemoResults, ExperimentResult, ProgressSink, Tracker};
 use crate::log::write_log;
 use crate::report::paper_figures::{self, ExperimentView, PaperFigureError};
 use crate::report::{Figure, demo_report};
@@ -95,6 +95,23 @@ pub mod files {
     /// The log of the experiment along `approach` (`x`, `y`, `z`, `oblique`).
     pub fn experiment_log(approach: &str) -> String {
         format!("logs/experiment_{approach}.csv")
+    }
+}
+
+impl DemoResults {
+    fn view<'a>(&'a self, e: &'a ExperimentResult) -> ExperimentView<'a> {
+        ExperimentView {
+            approach: e.approach,
+            log: &e.run.log,
+            truth: &e.run.truth,
+            estimates: &e.estimates,
+            calibration: &self.calibration.calibration,
+            t_on_s: e.scores.first().map_or(0.0, |s| s.metrics.t_on_s),
+        }
+    }
+
+    fn experiment(&self, name: &str) -> Option<&ExperimentResult> {
+        self.experiments.iter().find(|e| e.approach.name() == name)
     }
 }
 
