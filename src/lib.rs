@@ -32,6 +32,8 @@ pub mod accel;
 pub mod calibration;
 pub mod cell;
 pub mod control;
+#[cfg(feature = "report")]
+pub mod demo;
 #[cfg(feature = "sim")]
 pub mod experiment;
 pub mod frames;
