@@ -43,3 +43,4 @@ pub mod report;
 pub mod riccati;
 pub mod scenario;
 pub mod sim;
+pub mod stats;
