@@ -6,6 +6,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::CalibrationError;
 use crate::log::Log;
+use crate::stats::variance_of;
 
 /// A run of rows `[start, end)` of one log.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -259,26 +260,22 @@ pub fn from_phases(log: &Log) -> Result<Segmentation, CalibrationError> {
             end: s.end,
         });
     }
-    let mut steps = Vec::with_capacity(3);
-    for (axis, name) in ["step_x", "step_y", "step_z"].iter().enumerate() {
+    let names = ["step_x", "step_y", "step_z"];
+    let step = |axis: usize| {
+        let name = names[axis];
         let s = find(name).ok_or_else(|| CalibrationError::MissingPhase {
             phase: name.to_string(),
         })?;
-        let rec = step_record(log, name, axis, s.start, s.end, h)?;
-        statics.push(rec.pre.clone());
-        steps.push(rec);
-    }
+        step_record(log, name, axis, s.start, s.end, h)
+    };
+    let steps = [step(0)?, step(1)?, step(2)?];
+    statics.extend(steps.iter().map(|s| s.pre.clone()));
     let mut contacts = Vec::new();
     for (axis, name) in ["contact_x", "contact_y", "contact_z"].iter().enumerate() {
         if let Some(s) = find(name) {
             contacts.push(contact_record(log, name, axis, s.start, s.end, h)?);
         }
     }
-    let steps: [StepRecord; 3] = steps
-        .try_into()
-        .map_err(|_| CalibrationError::MissingPhase {
-            phase: "step_x".to_string(),
-        })?;
     Ok(Segmentation {
         source: SegmentSource::PhaseColumn,
         statics,
@@ -287,69 +284,50 @@ pub fn from_phases(log: &Log) -> Result<Segmentation, CalibrationError> {
     })
 }
 
-/// Sample variance of one scalar signal over rows `[a, b)`.
-fn variance(a: usize, b: usize, f: impl Fn(usize) -> f64) -> f64 {
-    let n = (b - a) as f64;
-    let mean = (a..b).map(&f).sum::<f64>() / n;
-    (a..b).map(|k| (f(k) - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)
-}
-
 /// Activity of the sensors over rows `[a, b)`: the largest variance among the force axes (N²)
 /// and the accelerometer axes (V², scaled to be comparable across runs by the same measure).
 fn activity(log: &Log, a: usize, b: usize) -> (f64, f64) {
     let force = (0..3)
-        .map(|i| variance(a, b, |k| log.force[k][i]))
+        .map(|i| variance_of((a..b).map(|k| log.force[k][i])))
         .fold(0.0, f64::max);
     let accel = log
         .accelerometers
         .iter()
-        .flat_map(|acc| (0..3).map(move |i| variance(a, b, |k| acc[k][i])))
+        .flat_map(|acc| (0..3).map(move |i| variance_of((a..b).map(|k| acc[k][i]))))
         .fold(0.0, f64::max);
     (force, accel)
 }
 
-/// Windows detected without a `phase` column.
-///
-/// - Static holds: runs of constant reference of at least 0.5 s, the first 0.3 s dropped for
-///   settling, whose force and accelerometer variances are at noise level (at most 4× the
-///   quietest such run's).
-/// - Steps: a reference jump along one axis (more than half the largest jump in the log, and
-///   more than 1 mm) followed by a jump back; the hold before the first is the record's start.
-/// - Contacts: after a slow move, a constant-reference run whose force differs from the rest
-///   before the move by more than 5 N.
-///
-/// The poses are told apart by orientation (see [`super::pose_label`]).
-pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
-    let h = sample_period(log);
-    let n = log.len();
-    let runs = constant_runs(log, 0, n);
-    let settle = (0.3 / h).round() as usize;
-    let min_len = (0.5 / h).round() as usize;
-    let long: Vec<(usize, usize)> = runs
+/// Whether rows `[a, b)` lie in a step record after its first jump.
+fn in_step(steps: &[StepRecord; 3], a: usize, b: usize) -> bool {
+    steps
         .iter()
-        .copied()
-        .filter(|(a, b)| b - a >= min_len)
-        .collect();
-    let acts: Vec<(f64, f64)> = long
-        .iter()
-        .map(|&(a, b)| activity(log, a + settle, b))
-        .collect();
-    let quiet_f = acts.iter().map(|a| a.0).fold(f64::INFINITY, f64::min);
-    let quiet_a = acts.iter().map(|a| a.1).fold(f64::INFINITY, f64::min);
-    let is_static = |i: usize| {
-        let (f, a) = acts[i];
-        f <= 4.0 * quiet_f.max(1e-12) && a <= 4.0 * quiet_a.max(1e-12)
-    };
+        .any(|s| a >= s.record.start && b <= s.record.end && a >= s.jumps[0])
+}
 
-    // Jumps of the reference: largest single-sample changes.
+/// Rows at which the reference jumps: single-sample changes larger than half the largest one
+/// (and the largest more than 1 mm).
+fn reference_jumps(log: &Log) -> Vec<usize> {
+    let n = log.len();
     let largest = (1..n).map(|k| ref_step(log, k).norm()).fold(0.0, f64::max);
-    let jumps: Vec<usize> = if largest > 1e-3 {
+    if largest > 1e-3 {
         (1..n)
             .filter(|&k| ref_step(log, k).norm() > 0.5 * largest)
             .collect()
     } else {
         Vec::new()
-    };
+    }
+}
+
+/// One step record per world axis: the first pair of reference jumps along the axis, there
+/// and back, each record from the start of the constant run before the first jump to the end
+/// of the run after the second.
+fn detect_steps(
+    log: &Log,
+    runs: &[(usize, usize)],
+    jumps: &[usize],
+    h: f64,
+) -> Result<[StepRecord; 3], CalibrationError> {
     let mut steps: [Option<StepRecord>; 3] = [None, None, None];
     let mut i = 0;
     while i + 1 < jumps.len() {
@@ -358,8 +336,6 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
         let axis = d.iamax();
         let back = ref_step(log, j1);
         if back.iamax() == axis && back[axis] * d[axis] < 0.0 {
-            // The record: from the start of the constant run before j0 to the end of the run
-            // after j1.
             let pre = runs.iter().find(|(a, b)| *a < j0 && *b == j0);
             let post = runs.iter().find(|(a, _)| *a == j1);
             if let (Some(&(a, _)), Some(&(_, b))) = (pre, post)
@@ -373,39 +349,40 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
             i += 1;
         }
     }
-    let mut found = Vec::with_capacity(3);
-    for (axis, s) in steps.into_iter().enumerate() {
-        match s {
-            Some(s) => found.push(s),
-            None => {
-                return Err(CalibrationError::NoMotion {
-                    phase: format!("step_{} (detected)", AXIS_NAMES[axis]),
-                    reason: format!(
-                        "no reference step along {} and back was found",
-                        AXIS_NAMES[axis]
-                    ),
-                });
-            }
-        }
-    }
-    let steps: [StepRecord; 3] = found
-        .try_into()
-        .map_err(|_| CalibrationError::Segmentation("three step records".to_string()))?;
-    let in_step = |a: usize, b: usize| {
-        steps
-            .iter()
-            .any(|s| a >= s.record.start && b <= s.record.end && a >= s.jumps[0])
+    let missing = |axis: usize| CalibrationError::NoMotion {
+        phase: format!("step_{} (detected)", AXIS_NAMES[axis]),
+        reason: format!(
+            "no reference step along {} and back was found",
+            AXIS_NAMES[axis]
+        ),
     };
+    let [x, y, z] = steps;
+    Ok([
+        x.ok_or_else(|| missing(0))?,
+        y.ok_or_else(|| missing(1))?,
+        z.ok_or_else(|| missing(2))?,
+    ])
+}
 
-    // Contacts: a constant run of at least 0.5 s after a slow move (no jump), in the same
-    // orientation, whose force moved by more than 5 N from the rest (at least 0.15 s) before it.
+/// Contact records, at most one per world axis, sorted by axis, and the start rows of every
+/// constant run taken for a contact hold: a constant run of at least `min_len` rows after a
+/// slow move (no jump), in the same orientation, whose force moved by more than 5 N from the
+/// rest (at least 0.15 s) before it.
+fn detect_contacts(
+    log: &Log,
+    runs: &[(usize, usize)],
+    jumps: &[usize],
+    steps: &[StepRecord; 3],
+    min_len: usize,
+    h: f64,
+) -> (Vec<ContactRecord>, Vec<usize>) {
     let mean =
         |a: usize, b: usize| (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64;
     let min_rest = (0.15 / h).round() as usize;
     let mut contacts: Vec<ContactRecord> = Vec::new();
     let mut contact_runs: Vec<usize> = Vec::new();
     for (ci, &(c0, c1)) in runs.iter().enumerate() {
-        if c1 - c0 < min_len || in_step(c0, c1) {
+        if c1 - c0 < min_len || in_step(steps, c0, c1) {
             continue;
         }
         let Some(&(a0, a1)) = runs[..ci].iter().rev().find(|(a, b)| b - a >= min_rest) else {
@@ -436,10 +413,46 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
             }
         }
     }
+    contacts.sort_by_key(|c| c.axis);
+    (contacts, contact_runs)
+}
 
+/// Windows detected without a `phase` column.
+///
+/// - Static holds: runs of constant reference of at least 0.5 s, the first 0.3 s dropped for
+///   settling, whose force and accelerometer variances are at noise level (at most 4× the
+///   quietest such run's), outside the step records and the contact holds.
+/// - Steps: a reference jump along one axis (more than half the largest jump in the log, and
+///   more than 1 mm) followed by a jump back; the hold before the first is the record's start.
+/// - Contacts: after a slow move, a constant-reference run whose force differs from the rest
+///   before the move by more than 5 N.
+///
+/// The poses are told apart by orientation (see [`super::pose_label`]).
+pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
+    let h = sample_period(log);
+    let runs = constant_runs(log, 0, log.len());
+    let settle = (0.3 / h).round() as usize;
+    let min_len = (0.5 / h).round() as usize;
+    let jumps = reference_jumps(log);
+    let steps = detect_steps(log, &runs, &jumps, h)?;
+    let (contacts, contact_runs) = detect_contacts(log, &runs, &jumps, &steps, min_len, h);
+
+    let long: Vec<(usize, usize)> = runs
+        .iter()
+        .copied()
+        .filter(|(a, b)| b - a >= min_len)
+        .collect();
+    let acts: Vec<(f64, f64)> = long
+        .iter()
+        .map(|&(a, b)| activity(log, a + settle, b))
+        .collect();
+    let quiet_f = acts.iter().map(|a| a.0).fold(f64::INFINITY, f64::min);
+    let quiet_a = acts.iter().map(|a| a.1).fold(f64::INFINITY, f64::min);
+    let is_static =
+        |(f, a): (f64, f64)| f <= 4.0 * quiet_f.max(1e-12) && a <= 4.0 * quiet_a.max(1e-12);
     let mut statics = Vec::new();
-    for (idx, &(a, b)) in long.iter().enumerate() {
-        if is_static(idx) && !in_step(a, b) && !contact_runs.contains(&a) {
+    for (&(a, b), &act) in long.iter().zip(&acts) {
+        if is_static(act) && !in_step(&steps, a, b) && !contact_runs.contains(&a) {
             statics.push(Window {
                 phase: format!("static_{}", statics.len() + 1),
                 start: a + settle,
@@ -447,7 +460,6 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
             });
         }
     }
-    contacts.sort_by_key(|c| c.axis);
     Ok(Segmentation {
         source: SegmentSource::Detected,
         statics,
