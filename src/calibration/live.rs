@@ -31,9 +31,10 @@ pub fn run_program_and_calibrate<C: RobotCell, P: MotionProgram>(
     cell.read(&mut probe)?;
     let mut builder = LogBuilder::new(cell.accelerometer_count(), probe.torque.is_some());
     program::run(cell, program, |_, sample, command, phase| {
-        let name = names.get(phase).copied().ok_or_else(|| {
-            CalibrationError::Run(format!("program phase index {phase} out of range"))
-        })?;
+        let name = names
+            .get(phase)
+            .copied()
+            .ok_or(CalibrationError::PhaseIndex { index: phase })?;
         builder.push(sample, command, name)?;
         Ok::<(), CalibrationError>(())
     })?;

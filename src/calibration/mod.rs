@@ -3,30 +3,45 @@
 //! [`calibrate`] takes a recorded calibration [`Log`] (never ground truth) and returns a
 //! [`Calibration`]; [`calibrate_cell`] drives a [`RobotCell`] with the
 //! [`program::Calibration`] motion program, records the run with [`LogBuilder`] and calibrates
-//! that log, through the same code. The steps (module [`estimate`]):
+//! that log, through the same code. The pipeline ([`estimate`]), one private module per step:
 //!
 //! 1. windows ([`segments`]): static holds in two or more poses, one step record per world axis,
-//!    optionally one contact record per axis;
-//! 2. mass `m` and force bias `b` by weighted least squares over every static hold,
-//!    `ū_w = m f_w + b` with `f_w = R_wᵀ(−g_W)` from the logged orientation (the paper's (24)
-//!    with two poses is the minimal case);
-//! 3. sensitivities (25) on the dynamic part of each step (static means before the step
-//!    subtracted), as an errors-in-variables fit with the noise variances of the static holds;
-//! 4. offsets (19), (23) by weighted least squares over every static hold given the
-//!    sensitivities;
-//! 5. fusion variances `P_ij` (28) in free motion;
-//! 6. per world axis: OE(3,3,1) from position reference to position (26) on the first step,
-//!    validated on the step back; the servo stiffness from the contact hold; noise levels; and
-//!    the observer design ([`design_axis`]);
-//! 7. the force sensor's and the accelerometers' lags, one per sensor chain, each fitted
-//!    (golden section on `[0, 5 ms]`) over the three step records together, with the model
-//!    identified on each whole record (both steps).
+//!    optionally one contact record per axis; the log is checked first (`checks`);
+//! 2. noise (`noise`): means and variances of every static hold, pooled over the holds;
+//! 3. statics (`statics`): mass `m` and force bias `b` by weighted least squares over every
+//!    static hold, `ū_w = m f_w + b` with `f_w = R_wᵀ(−g_W)` from the logged orientation (the
+//!    paper's (24) with two poses is the minimal case);
+//! 4. sensitivities (`sensitivities`, (25)) on the dynamic part of each step (static means
+//!    before the step subtracted), as an errors-in-variables fit with the noise variances of
+//!    the static holds;
+//! 5. offsets (`offsets`, (19), (23)) by weighted least squares over every static hold given
+//!    the sensitivities;
+//! 6. fusion (`fusion`): variances `P_ij` (28) in free motion;
+//! 7. robot models (`robot_models`): per world axis OE(3,3,1) from position reference to
+//!    position (26) on the first step, validated on the step back;
+//! 8. lags (`lags`): the force sensor's and the accelerometers' lags, one per sensor chain,
+//!    each fitted (golden section on `[0, 5 ms]`) over the three step records together, with
+//!    the model identified on each whole record (both steps);
+//! 9. ripple (`ripple`): per axis the sensor chains' ripple gains on a constant-velocity sweep;
+//! 10. stiffness (`stiffness`): per axis the servo stiffness from the contact hold (or given);
+//! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`].
 
+mod checks;
 pub mod estimate;
 pub mod file;
+mod fusion;
+mod lags;
 pub mod live;
+mod noise;
+mod observer_design;
+mod offsets;
 pub mod report;
+mod ripple;
+mod robot_models;
 pub mod segments;
+mod sensitivities;
+mod statics;
+mod stiffness;
 
 pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
@@ -35,6 +50,7 @@ pub use file::{
 };
 pub use live::{CalibrationRun, calibrate_cell, run_program_and_calibrate};
 pub use report::render_report;
+pub use ripple::AxisRipple;
 pub use segments::{ContactRecord, SegmentSource, Segmentation, StepRecord, Window};
 
 #[cfg(doc)]
@@ -89,9 +105,13 @@ pub enum CalibrationError {
     /// The data cannot determine a parameter.
     #[error("phase {phase}: {reason}")]
     Degenerate { phase: String, reason: String },
-    /// Windows could not be found without a phase column.
-    #[error("no phase column and the windows could not be detected: {0}")]
-    Segmentation(String),
+    /// Calibrated accelerometer parameters are unusable, or the fusion of the calibrated
+    /// accelerometers failed on the log's readings.
+    #[error("phase {phase}: {source}")]
+    Accelerometers {
+        phase: String,
+        source: crate::accel::AccelError,
+    },
     /// The OE identification failed.
     #[error("phase {phase}: OE identification of axis {axis}: {source}")]
     Ident {
@@ -114,22 +134,19 @@ pub enum CalibrationError {
     /// A setting is invalid.
     #[error("calibration setting {name}: {reason}")]
     Setting { name: &'static str, reason: String },
-    /// The live run failed.
+    /// The robot cell failed during the live run.
     #[error("calibration run: {0}")]
-    Run(String),
+    Cell(#[from] crate::cell::CellError),
+    /// The motion program failed during the live run.
+    #[error("calibration run: {0}")]
+    Program(#[from] crate::program::ProgramError),
+    /// The motion program reported a phase index it has no name for.
+    #[error("calibration run: program phase index {index} out of range")]
+    PhaseIndex { index: usize },
 }
 
-impl From<crate::cell::CellError> for CalibrationError {
-    fn from(e: crate::cell::CellError) -> Self {
-        CalibrationError::Run(e.to_string())
-    }
-}
-
-impl From<crate::program::ProgramError> for CalibrationError {
-    fn from(e: crate::program::ProgramError) -> Self {
-        CalibrationError::Run(e.to_string())
-    }
-}
+/// Axis letters of the world and tool axes 0, 1, 2, for messages.
+pub(crate) const AXIS_CHARS: [char; 3] = ['x', 'y', 'z'];
 
 /// Pose name of an orientation for reports: `A` (tool x vertical), `B` (tool z vertical) or
 /// the rotation angle from pose B.

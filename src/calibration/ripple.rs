@@ -1,0 +1,187 @@
+//! Step: ripple. Per world axis, the ripple gain (1/s) of each sensor chain at constant
+//! velocity, from the axis's `sweep` phase: on the sweep's cruise, the least-squares slope of
+//! the chain's residual (measured minus the identified model's lagged acceleration) against
+//! the model's lagged velocity. Without a sweep the gain is zero and a warning says so.
+
+use std::ops::Range;
+
+use super::fusion::Fusion;
+use super::lags::{Lags, dynamic_accelerations};
+use super::robot_models::{OePolynomials, RobotModels};
+use super::segments::Window;
+use super::{AXIS_CHARS, CalibrationError};
+use crate::log::Log;
+use crate::lti::{SisoSimulator, StateSpace};
+use crate::observer::design::{lagged_acceleration_model, lagged_velocity_model};
+use crate::stats::Estimate;
+
+/// The ripple gains of one world axis, 1/s, with their standard errors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisRipple {
+    /// The force sensor's chain.
+    pub force_sensor: Estimate,
+    /// The accelerometers' chain.
+    pub accelerometer: Estimate,
+}
+
+/// The ripple gains of the three world axes; `None` for an axis without a sweep phase (the
+/// observer then uses zero).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Ripple {
+    /// World x, y, z.
+    pub axes: [Option<AxisRipple>; 3],
+}
+
+impl Ripple {
+    /// Gains `(force sensor, accelerometer)` of world axis `i` the observer uses, 1/s.
+    pub fn gains(&self, i: usize) -> (f64, f64) {
+        self.axes[i].map_or((0.0, 0.0), |r| {
+            (r.force_sensor.value, r.accelerometer.value)
+        })
+    }
+
+    /// One warning per axis without a sweep phase.
+    pub fn warnings(&self) -> Vec<String> {
+        (0..3)
+            .filter(|&i| self.axes[i].is_none())
+            .map(|i| {
+                format!(
+                    "no {} phase: the observer cannot correct the sensors' constant-velocity \
+                     ripple on axis {} (expect a small velocity-proportional bias)",
+                    sweep_phase(i),
+                    AXIS_CHARS[i]
+                )
+            })
+            .collect()
+    }
+}
+
+fn sweep_phase(i: usize) -> String {
+    format!("sweep_{}", AXIS_CHARS[i])
+}
+
+/// The ripple gains from the log's sweep phases.
+pub(super) fn ripple(
+    log: &Log,
+    models: &RobotModels,
+    fusion: &Fusion,
+    lags: &Lags,
+    mass: f64,
+    h: f64,
+) -> Result<Ripple, CalibrationError> {
+    let segments = log.segments();
+    let mut axes = [None; 3];
+    for (i, fit) in models.axes.iter().enumerate() {
+        let name = sweep_phase(i);
+        let Some(sweep) = segments.iter().find(|s| s.name == name) else {
+            continue;
+        };
+        let pre = Window {
+            phase: name,
+            start: sweep.start.saturating_sub((0.3 / h).round() as usize),
+            end: sweep.start,
+        };
+        let rows = sweep.start..sweep.end;
+        let measured = dynamic_accelerations(log, &pre, rows.clone(), i, mass, fusion)?;
+        let sweep = SweepRecord {
+            log,
+            rows,
+            axis: i,
+            model: fit.polynomials(),
+            h,
+        };
+        axes[i] = Some(AxisRipple {
+            force_sensor: sweep.ripple(lags.force_sensor_s, &measured.force_sensor)?,
+            accelerometer: sweep.ripple(lags.accelerometer_s, &measured.accelerometer)?,
+        });
+    }
+    Ok(Ripple { axes })
+}
+
+/// A constant-velocity sweep along one world axis and the axis's identified model.
+struct SweepRecord<'a> {
+    log: &'a Log,
+    rows: Range<usize>,
+    axis: usize,
+    model: OePolynomials,
+    h: f64,
+}
+
+impl SweepRecord<'_> {
+    fn design_err(&self, source: crate::observer::DesignError) -> CalibrationError {
+        CalibrationError::Design {
+            axis: AXIS_CHARS[self.axis],
+            source,
+        }
+    }
+
+    /// `model` driven by the sweep's reference (relative to its start).
+    fn simulate(&self, model: StateSpace, reference: &[f64]) -> Result<Vec<f64>, CalibrationError> {
+        let mut out = vec![0.0; reference.len()];
+        SisoSimulator::new(&model)
+            .and_then(|mut sim| sim.run(reference, &mut out))
+            .map_err(|e| self.design_err(e.into()))?;
+        Ok(out)
+    }
+
+    /// Ripple gain of a chain with lag `lag` (s) whose measured acceleration over the sweep's
+    /// rows is `measured` (m/s², dynamic part).
+    fn ripple(&self, lag: f64, measured: &[f64]) -> Result<Estimate, CalibrationError> {
+        let (b, f) = self.model;
+        let (log, axis, h) = (self.log, self.axis, self.h);
+        let r0 = log.position_ref[self.rows.start][axis];
+        let reference: Vec<f64> = self
+            .rows
+            .clone()
+            .map(|k| log.position_ref[k][axis] - r0)
+            .collect();
+        let model = lagged_acceleration_model(b, f, h, lag).map_err(|e| self.design_err(e))?;
+        let acc = self.simulate(model, &reference)?;
+        let model = lagged_velocity_model(b, f, h, lag).map_err(|e| self.design_err(e))?;
+        let vel = self.simulate(model, &reference)?;
+        let rows_used = cruise_rows(&reference, h);
+        let degenerate = |reason: &str| CalibrationError::Degenerate {
+            phase: sweep_phase(axis),
+            reason: reason.into(),
+        };
+        if rows_used.len() < 10 {
+            return Err(degenerate(
+                "the sweep has no constant-velocity cruise to measure the ripple on",
+            ));
+        }
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for &i in &rows_used {
+            let res = measured[i] - acc[i];
+            sxy += res * vel[i];
+            sxx += vel[i] * vel[i];
+        }
+        if sxx <= 0.0 {
+            return Err(degenerate("the model predicts no velocity on the sweep"));
+        }
+        let gamma = sxy / sxx;
+        let sse: f64 = rows_used
+            .iter()
+            .map(|&i| (measured[i] - acc[i] - gamma * vel[i]).powi(2))
+            .sum();
+        let se = (sse / (rows_used.len() as f64 - 1.0) / sxx).sqrt();
+        Ok(Estimate::new(gamma, se))
+    }
+}
+
+/// The cruise of a sweep's reference (m, sample period `h` s): the longest run of rows over
+/// which the reference advances by the same non-zero step, from 0.1 s after it starts.
+fn cruise_rows(reference: &[f64], h: f64) -> Vec<usize> {
+    let incr: Vec<f64> = reference.windows(2).map(|w| w[1] - w[0]).collect();
+    let same = |a: f64, b: f64| a != 0.0 && (a - b).abs() <= 1e-9 * a.abs();
+    let (mut best, mut run_start) = ((0, 0), 0);
+    for i in 1..=incr.len() {
+        if i == incr.len() || !same(incr[i], incr[i - 1]) {
+            if i - run_start > best.1 - best.0 {
+                best = (run_start, i);
+            }
+            run_start = i;
+        }
+    }
+    let settle = (0.1 / h).round() as usize;
+    (best.0 + 1 + settle..best.1).collect()
+}

@@ -1,0 +1,118 @@
+//! Step: stiffness (SPEC §5 step 8). Per world axis the servo stiffness `K` (N/m) from the
+//! axis's contact record, `K = F / (Δr − Δp / G(1))` with `F` the contact force along the axis
+//! (bias removed, gravity compensated, world frame); without a contact record the stiffness the
+//! user gave.
+
+use super::estimate::{CalibrationSettings, StiffnessSource};
+use super::robot_models::RobotModels;
+use super::segments::{ContactRecord, Segmentation};
+use super::statics::Statics;
+use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::gravity_world;
+use crate::log::Log;
+use crate::stats::{Estimate, mean_var};
+
+/// The servo stiffness of one world axis.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct AxisStiffness {
+    /// Measured in the contact record, N/m; `None` when the stiffness was given.
+    pub measured: Option<Estimate>,
+    /// The stiffness the observer is designed with, N/m.
+    pub design_n_per_m: f64,
+    /// Where it came from.
+    pub source: StiffnessSource,
+}
+
+/// The servo stiffness of the three world axes.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Stiffness {
+    /// World x, y, z.
+    pub axes: [AxisStiffness; 3],
+}
+
+/// The servo stiffness of every axis, from its contact record or the settings.
+pub(super) fn stiffness(
+    log: &Log,
+    seg: &Segmentation,
+    models: &RobotModels,
+    statics: &Statics,
+    settings: &CalibrationSettings,
+) -> Result<Stiffness, CalibrationError> {
+    let axis = |i: usize| -> Result<AxisStiffness, CalibrationError> {
+        let contact = seg.contacts.iter().find(|c| c.axis == i);
+        match (contact, settings.servo_stiffness_n_per_m) {
+            (Some(c), _) => {
+                let k = servo_stiffness(log, c, statics, models.axes[i].dc_gain)?;
+                Ok(AxisStiffness {
+                    measured: Some(k),
+                    design_n_per_m: k.value,
+                    source: StiffnessSource::Contact,
+                })
+            }
+            (None, Some(given)) => Ok(AxisStiffness {
+                measured: None,
+                design_n_per_m: given,
+                source: StiffnessSource::Given,
+            }),
+            (None, None) => Err(CalibrationError::StiffnessMissing {
+                axis: AXIS_CHARS[i],
+            }),
+        }
+    };
+    Ok(Stiffness {
+        axes: [axis(0)?, axis(1)?, axis(2)?],
+    })
+}
+
+/// Servo stiffness from a contact record, with its standard error from the force's noise, the
+/// bias's and mass's errors, the positions' noise and the DC gain `dc`'s error.
+fn servo_stiffness(
+    log: &Log,
+    c: &ContactRecord,
+    statics: &Statics,
+    dc: Estimate,
+) -> Result<Estimate, CalibrationError> {
+    let i = c.axis;
+    let (mass, mass_std) = (statics.mass.value, statics.mass.std_err);
+    let (bias, bias_std) = (&statics.bias, &statics.bias_std);
+    let hold = || c.hold.start..c.hold.end;
+    let baseline = || c.baseline.start..c.baseline.end;
+    let contact = |k: usize| {
+        let q = &log.orientation[k];
+        let f = q.inverse_transform_vector(&(-gravity_world()));
+        q * (log.force[k] - bias - f * mass)
+    };
+    let (f_mean, f_var) = mean_var(hold(), contact);
+    let (p_hold, p_hold_var) = mean_var(hold(), |k| log.position[k]);
+    let (p_base, p_base_var) = mean_var(baseline(), |k| log.position[k]);
+    let (r_hold, _) = mean_var(hold(), |k| log.position_ref[k]);
+    let (r_base, _) = mean_var(baseline(), |k| log.position_ref[k]);
+    let (g, g_std) = (dc.value, dc.std_err);
+    let force = f_mean[i];
+    let dp = p_hold[i] - p_base[i];
+    let d = (r_hold[i] - r_base[i]) - dp / g;
+    let k = force / d;
+    if !(k.is_finite() && k > 0.0) {
+        return Err(CalibrationError::Degenerate {
+            phase: c.hold.phase.clone(),
+            reason: format!(
+                "contact force {force:.2} N against a servo deflection {d:.3e} m gives no \
+                 positive stiffness"
+            ),
+        });
+    }
+    // Force: hold mean, and the bias and mass errors (tool axes mapped to world by |R|).
+    let r = log.orientation[c.hold.start].to_rotation_matrix();
+    let grav = log.orientation[c.hold.start].inverse_transform_vector(&(-gravity_world()));
+    let mut f_sys = 0.0;
+    for t in 0..3 {
+        let w = r[(i, t)].abs();
+        f_sys += (w * bias_std[t]).powi(2) + (w * grav[t] * mass_std).powi(2);
+    }
+    let f_std = (f_var[i] / c.hold.len() as f64 + f_sys).sqrt();
+    let d_var = (p_hold_var[i] / c.hold.len() as f64 + p_base_var[i] / c.baseline.len() as f64)
+        / (g * g)
+        + (dp * g_std / (g * g)).powi(2);
+    let k_std = ((f_std / d).powi(2) + (k * d_var.sqrt() / d).powi(2)).sqrt();
+    Ok(Estimate::new(k, k_std))
+}
