@@ -1,7 +1,5 @@
 //! The human-readable calibration report (Markdown).
 
-use std::fmt::Write as _;
-
 use super::estimate::{MODEL_DISTURBANCE_FACTOR, Provenance, StiffnessSource};
 use super::file::Calibration;
 use super::segments::SegmentSource;
@@ -18,68 +16,94 @@ fn pm(v: f64, s: f64) -> String {
 /// Markdown report of `cal`: every parameter with its uncertainty, the per-axis model fit,
 /// the windows used and the warnings.
 pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
-    let mut s = String::new();
-    // Writing into a String cannot fail.
-    let mut w = |line: String| {
-        let _ = writeln!(s, "{line}");
-    };
-    w("# Calibration report".into());
-    w(String::new());
-    w(format!(
+    let mut md = Markdown::default();
+    header(&mut md, cal, prov);
+    warnings(&mut md, cal);
+    tool_and_force_sensor(&mut md, cal, prov);
+    accelerometers(&mut md, cal, prov);
+    robot_model_and_observer(&mut md, cal, prov);
+    md.text
+}
+
+/// Markdown text built line by line.
+#[derive(Default)]
+struct Markdown {
+    text: String,
+}
+
+impl Markdown {
+    /// Appends `line` and a line break.
+    fn line(&mut self, line: impl AsRef<str>) {
+        self.text.push_str(line.as_ref());
+        self.text.push('\n');
+    }
+}
+
+fn header(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    md.line("# Calibration report");
+    md.line("");
+    md.line(format!(
         "Robot time of the calibration program: **{:.1} s** (the paper reports about {PAPER_ROBOT_TIME_S:.0} s on the ABB robot). Sample period {:.4} s.",
         cal.robot_time_s, cal.sample_period_s
     ));
-    w(format!(
+    md.line(format!(
         "Windows: {}.",
         match prov.segmentation.source {
             SegmentSource::PhaseColumn => "from the log's `phase` column",
             SegmentSource::Detected => "detected from the signals (the log has no `phase` column)",
         }
     ));
-    w(String::new());
-    w("## Warnings".into());
-    w(String::new());
+    md.line("");
+}
+
+fn warnings(md: &mut Markdown, cal: &Calibration) {
+    md.line("## Warnings");
+    md.line("");
     if cal.warnings.is_empty() {
-        w("None.".into());
+        md.line("None.");
     } else {
         for warning in &cal.warnings {
-            w(format!("- {warning}"));
+            md.line(format!("- {warning}"));
         }
     }
-    w(String::new());
-    w("## Tool and force sensor".into());
-    w(String::new());
-    w("| parameter | value ± standard error |".into());
-    w("|---|---|".into());
-    w(format!(
+    md.line("");
+}
+
+/// Mass, bias, force noise and the static holds used.
+fn tool_and_force_sensor(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    md.line("## Tool and force sensor");
+    md.line("");
+    md.line("| parameter | value ± standard error |");
+    md.line("|---|---|");
+    md.line(format!(
         "| mass `m`, kg | {} |",
         pm(cal.mass_kg, cal.mass_std_kg)
     ));
     if let Some(m2) = prov.two_pose_mass_kg {
-        w(format!(
+        md.line(format!(
             "| mass by the paper's two-pose formula (24), kg | {m2:.6} |"
         ));
     }
     for (i, axis) in AXES.iter().enumerate() {
-        w(format!(
+        md.line(format!(
             "| force bias `b_{}`, N | {} |",
             axis,
             pm(cal.force_bias_n[i], cal.force_bias_std_n[i])
         ));
     }
-    w(format!(
+    md.line(format!(
         "| force noise at rest (x, y, z), N | {:.4}, {:.4}, {:.4} |",
         cal.force_noise_std_n[0], cal.force_noise_std_n[1], cal.force_noise_std_n[2]
     ));
-    w(format!(
+    md.line(format!(
         "| reduced χ² of the static fit | {:.2} |",
         prov.statics_chi2
     ));
-    w(String::new());
-    w("Static holds used:".into());
-    w(String::new());
+    md.line("");
+    md.line("Static holds used:");
+    md.line("");
     for (win, pose) in prov.segmentation.statics.iter().zip(&prov.static_poses) {
-        w(format!(
+        md.line(format!(
             "- `{}` rows {}–{} ({} samples), pose {}",
             win.phase,
             win.start + 1,
@@ -88,18 +112,23 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             pose
         ));
     }
-    w(String::new());
-    w("## Accelerometers".into());
-    w(String::new());
-    w("| accelerometer | axis | sensitivity, V/(m/s²) | offset, V | noise at rest, m/s² | fusion variance `P`, (m/s²)² | fusion weight |".into());
-    w("|---|---|---|---|---|---|---|".into());
-    let weights = cal.sensor_model().map(|m| m.fusion.weights().to_vec()).ok();
+    md.line("");
+}
+
+/// Per accelerometer axis: sensitivity, offset, noise, fusion variance and weight.
+fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    md.line("## Accelerometers");
+    md.line("");
+    md.line("| accelerometer | axis | sensitivity, V/(m/s²) | offset, V | noise at rest, m/s² | fusion variance `P`, (m/s²)² | fusion weight |");
+    md.line("|---|---|---|---|---|---|---|");
+    // A calibration whose accelerometers cannot be fused shows no weights ("–") and says why.
+    let weights = cal.sensor_model().map(|m| m.fusion.weights().to_vec());
     for (j, a) in cal.accelerometer.iter().enumerate() {
         for i in 0..3 {
             let weight = weights
                 .as_ref()
                 .map_or("–".to_string(), |wt| format!("{:.3}", wt[j][i]));
-            w(format!(
+            md.line(format!(
                 "| {} | {} | {} | {} | {:.4} | {:.3e} | {} |",
                 j + 1,
                 AXES[i],
@@ -111,15 +140,22 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             ));
         }
     }
-    w(format!(
+    if let Err(e) = &weights {
+        md.line(format!("\nNo fusion weights: {e}."));
+    }
+    md.line(format!(
         "\nFused specific force noise at rest (tool x, y, z): {:.4}, {:.4}, {:.4} m/s².",
         prov.fused_noise_mps2[0], prov.fused_noise_mps2[1], prov.fused_noise_mps2[2]
     ));
-    w(String::new());
-    w("## Robot model and observer, per world axis".into());
-    w(String::new());
-    w("| axis | OE fit (estimation / validation), % | DC gain G(1) | force-sensor lag, ms | accelerometer lag, ms | servo stiffness, N/m | source |".into());
-    w("|---|---|---|---|---|---|---|".into());
+    md.line("");
+}
+
+/// Per world axis: model fit, lags, stiffness, OE polynomials, ripple gains and noise levels.
+fn robot_model_and_observer(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    md.line("## Robot model and observer, per world axis");
+    md.line("");
+    md.line("| axis | OE fit (estimation / validation), % | DC gain G(1) | force-sensor lag, ms | accelerometer lag, ms | servo stiffness, N/m | source |");
+    md.line("|---|---|---|---|---|---|---|");
     for (i, ax) in cal.axis.as_array().into_iter().enumerate() {
         let (g, gs) = prov.dc_gain[i];
         let stiffness = match (ax.servo_stiffness_n_per_m, ax.servo_stiffness_std_n_per_m) {
@@ -130,7 +166,7 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             StiffnessSource::Contact => "contact phase",
             StiffnessSource::Given => "given by the user",
         };
-        w(format!(
+        md.line(format!(
             "| {} | {:.4} / {:.4} | {} | {:.4} | {:.4} | {} | {} |",
             AXES[i],
             ax.oe_fit_estimation_percent,
@@ -142,29 +178,55 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             source
         ));
     }
-    w(String::new());
-    w("| axis | `b1, b2, b3` (± σ) | `f1, f2, f3` (± σ) |".into());
-    w("|---|---|---|".into());
+    md.line("");
+    oe_polynomials(md, cal);
+    md.line("");
+    ripple(md, prov);
+    md.line("");
+    noise_levels(md, cal);
+}
+
+fn oe_polynomials(md: &mut Markdown, cal: &Calibration) {
+    md.line("| axis | `b1, b2, b3` (± σ) | `f1, f2, f3` (± σ) |");
+    md.line("|---|---|---|");
+    let list = |v: &[f64; 3], e: &[f64; 3]| {
+        (0..3)
+            .map(|k| format!("{:.6e} ± {:.1e}", v[k], e[k]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     for (i, ax) in cal.axis.as_array().into_iter().enumerate() {
-        let list = |v: &[f64; 3], e: &[f64; 3]| {
-            (0..3)
-                .map(|k| format!("{:.6e} ± {:.1e}", v[k], e[k]))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        w(format!(
+        md.line(format!(
             "| {} | {} | {} |",
             AXES[i],
             list(&ax.oe_b, &ax.oe_b_std),
             list(&ax.oe_f, &ax.oe_f_std)
         ));
     }
-    w(String::new());
-    w("| axis | position noise, m | fused acceleration noise, m/s² | force noise, N | model disturbance, m | Riccati residual |".into());
-    w("|---|---|---|---|---|---|".into());
+}
+
+/// The sensor chains' ripple gains with their standard errors (0 without a sweep phase).
+fn ripple(md: &mut Markdown, prov: &Provenance) {
+    md.line("| axis | force-sensor ripple, 1/s | accelerometer ripple, 1/s |");
+    md.line("|---|---|---|");
+    for (i, r) in prov.ripple.iter().enumerate() {
+        let (force, accel) = match r {
+            Some(r) => (
+                pm(r.force_sensor.value, r.force_sensor.std_err),
+                pm(r.accelerometer.value, r.accelerometer.std_err),
+            ),
+            None => ("0 (no sweep)".to_string(), "0 (no sweep)".to_string()),
+        };
+        md.line(format!("| {} | {force} | {accel} |", AXES[i]));
+    }
+}
+
+fn noise_levels(md: &mut Markdown, cal: &Calibration) {
+    md.line("| axis | position noise, m | fused acceleration noise, m/s² | force noise, N | model disturbance, m | Riccati residual |");
+    md.line("|---|---|---|---|---|---|");
     for (i, ax) in cal.axis.as_array().into_iter().enumerate() {
         let n = &ax.noise;
-        w(format!(
+        md.line(format!(
             "| {} | {:.3e} | {:.4} | {:.4} | {:.3e} | {:.1e} |",
             AXES[i],
             n.position_std_m,
@@ -174,8 +236,7 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
             ax.observer.riccati_residual
         ));
     }
-    w(format!(
+    md.line(format!(
         "\nModel disturbance = {MODEL_DISTURBANCE_FACTOR}× the RMS of the OE residual on the validation step (an engineering margin for model error beyond the clean step)."
     ));
-    s
 }
