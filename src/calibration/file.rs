@@ -24,8 +24,11 @@ pub enum CalibrationFileError {
         source: std::io::Error,
     },
     /// The file is not valid TOML for a calibration.
-    #[error("{path}: {message}")]
-    Parse { path: String, message: String },
+    #[error("{path}: {source}")]
+    Parse {
+        path: String,
+        source: Box<toml::de::Error>,
+    },
     /// Writing would overwrite an existing file.
     #[error("{path} exists; pass --force to overwrite it")]
     Exists { path: String },
@@ -340,7 +343,7 @@ impl Calibration {
         })?;
         let cal: Calibration = toml::from_str(&text).map_err(|e| CalibrationFileError::Parse {
             path: p,
-            message: e.to_string(),
+            source: Box::new(e),
         })?;
         cal.validate()?;
         Ok(cal)
@@ -445,13 +448,12 @@ impl Calibration {
     ) -> Result<ForceObserver, CalibrationFileError> {
         let h = self.sample_period_s;
         let m = self.mass_kg;
-        let mut designs = Vec::with_capacity(3);
-        for axis in self.axis.as_array() {
+        let design = |axis: &AxisCalibration| {
             let k = axis.observer.servo_stiffness_n_per_m * stiffness_scale;
-            designs.push(design_axis(&axis.axis_model(h, m, k), &axis.noise, tuning)?);
-        }
-        let [x, y, z]: [AxisObserverDesign; 3] =
-            designs.try_into().expect("three axes were designed");
-        Ok(ForceObserver::new(self.sensor_model()?, [x, y, z]))
+            design_axis(&axis.axis_model(h, m, k), &axis.noise, tuning)
+        };
+        let [x, y, z] = self.axis.as_array();
+        let designs = [design(x)?, design(y)?, design(z)?];
+        Ok(ForceObserver::new(self.sensor_model()?, designs))
     }
 }
