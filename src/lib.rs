@@ -51,3 +51,4 @@ pub mod riccati;
 pub mod scenario;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod stats;
