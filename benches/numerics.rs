@@ -7,7 +7,7 @@ use forcefuse::lti::StateSpace;
 use forcefuse::riccati::{solve_care, solve_dare};
 use std::hint::black_box;
 
-#[path = "../tests/support/reference_vectors.rs"]
+#[path = "../tests/integration/support/reference_vectors.rs"]
 mod reference_vectors;
 use reference_vectors::{load, mat};
 

@@ -1,6 +1,7 @@
 //! A counting global allocator for "does not allocate" tests. Only allocations made by the
 //! calling thread while [`count_allocations`] runs are counted (the test harness allocates on
-//! its own threads concurrently).
+//! its own threads concurrently). Included with `#[path]` by `tests/observer_alloc.rs` and
+//! `tests/sim_alloc.rs`, each its own test binary since a global allocator is process-wide.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -1,8 +1,7 @@
 //! Noise-free free-space step response of each axis equals the exact zero-order-hold
 //! discretisation of `ωn² / ((s² + 2ζωn s + ωn²)(τ s + 1))` at `h`.
 
-#[path = "support/sim_common.rs"]
-mod common;
+use crate::support::sim_common as common;
 
 use forcefuse::cell::Command;
 use forcefuse::sim::Simulator;

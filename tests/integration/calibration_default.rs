@@ -1,8 +1,7 @@
 //! The calibration on the default scenario (the paper's cell): accuracy against the scenario's
 //! truth, the sensor lags, the fusion, the saved file.
 
-#[path = "support/calibration_common.rs"]
-mod common;
+use crate::support::calibration_common as common;
 
 use forcefuse::calibration::render_report;
 use forcefuse::scenario::Scenario;
@@ -58,7 +57,7 @@ fn default_scenario_meets_the_accuracy_bars() {
         // The accelerometers' lag (0.32 ms, 8 % of a sample period) is only weakly identifiable
         // from 4 ms samples: over seeds 1–8 its estimate scatters by 0.3–11 %. Its effect on
         // the observer, a velocity-proportional bias, is calibrated out by the ripple gains
-        // (tests/observer_experiments.rs checks the cruise bias).
+        // (tests/integration/observer_experiments.rs checks the cruise bias).
         assert!((ax.accelerometer_lag_s / tau_a - 1.0).abs() < 0.15);
     }
 }

@@ -1,17 +1,17 @@
-//! Seeds for the randomised tests (included with `#[path]`; not a test target itself).
+//! Seeds for the randomised tests.
 //!
 //! By default every randomised test runs a fixed, recorded set of cases, so a commit passes or
 //! fails the same way on every machine and every run. To explore with fresh random cases:
 //!
 //! ```sh
-//! FORCEFUSE_FRESH_CASES=1 cargo test --release --test riccati_reference
+//! FORCEFUSE_FRESH_CASES=1 cargo test --release --test integration riccati_reference
 //! ```
 //!
 //! A property test that fails in that mode writes its case to
-//! `tests/<file>.proptest-regressions`; commit that line, and from then on the case runs first on
-//! every run. `PROPTEST_RNG_SEED=N` replays one particular fresh run, `PROPTEST_CASES=N` changes
-//! the number of cases; the seeded (non-proptest) randomised tests print the seed they used.
-#![allow(dead_code)]
+//! `tests/integration/<module>.proptest-regressions`; commit that line, and from then on the case
+//! runs first on every run. `PROPTEST_RNG_SEED=N` replays one particular fresh run,
+//! `PROPTEST_CASES=N` changes the number of cases; the seeded (non-proptest) randomised tests
+//! print the seed they used.
 
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
 
@@ -28,12 +28,14 @@ pub fn fresh() -> bool {
 
 /// A proptest configuration with `cases` cases drawn from the recorded seed (or from
 /// `PROPTEST_RNG_SEED` / fresh entropy, see the module doc). Failures are persisted beside the
-/// test file, and persisted cases always run first.
+/// test module's source file (`<module>.proptest-regressions`), and persisted cases always run
+/// first. `WithSource`, not `SourceParallel`: the latter, finding `main.rs` beside the module,
+/// would write to `tests/proptest-regressions/<module>.txt` instead.
 pub fn proptest_config(cases: u32) -> Config {
     // `Config::default()` already reads the PROPTEST_* variables.
     let mut config = Config {
         cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::SourceParallel(
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource(
             "proptest-regressions",
         ))),
         ..Config::default()

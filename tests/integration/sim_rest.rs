@@ -1,8 +1,7 @@
 //! At rest in any orientation the sensors read gravity through the tool: mean force
 //! `m·R_WTᵀ(−g_W) + b`, accelerometer `j` mean `K_g ∘ (R_TAᵀ f) + V_0`, torque `m c × f + b_τ`.
 
-#[path = "support/sim_common.rs"]
-mod common;
+use crate::support::sim_common as common;
 
 use forcefuse::cell::Command;
 use forcefuse::frames::gravity_world;

@@ -1,7 +1,6 @@
 //! Degenerate calibration logs fail with a typed error naming the cause and the phase.
 
-#[path = "support/calibration_common.rs"]
-mod common;
+use crate::support::calibration_common as common;
 
 use std::sync::OnceLock;
 

@@ -9,11 +9,8 @@ use nalgebra::{Complex, DMatrix, DVector};
 use proptest::prelude::*;
 use serde_json::Value;
 
-#[path = "support/randomised.rs"]
-mod randomised;
-#[path = "support/reference_vectors.rs"]
-mod reference_vectors;
-use reference_vectors::{load, mat, rel_diff, vec_f64};
+use crate::support::randomised;
+use crate::support::reference_vectors::{self, load, mat, rel_diff, vec_f64};
 
 fn c2d_cases() -> Vec<Value> {
     reference_vectors::cases("c2d.json")

@@ -9,11 +9,8 @@ use forcefuse::riccati::{
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 
-#[path = "support/randomised.rs"]
-mod randomised;
-#[path = "support/reference_vectors.rs"]
-mod reference_vectors;
-use reference_vectors::{cases, mat, rel_diff};
+use crate::support::randomised;
+use crate::support::reference_vectors::{cases, mat, rel_diff};
 
 /// `|M|`, entry by entry.
 fn abs(m: &DMatrix<f64>) -> DMatrix<f64> {

@@ -2,10 +2,8 @@
 //! accelerometers with sensitivities ±30 % and offsets ±0.2 V around nominal, noise ×0.5–3,
 //! h ∈ {1, 2, 4} ms, random force bias). Only this test compares with the scenario's truth.
 
-#[path = "support/calibration_common.rs"]
-mod common;
-#[path = "support/randomised.rs"]
-mod randomised;
+use crate::support::calibration_common as common;
+use crate::support::randomised;
 
 use forcefuse::scenario::{Accelerometer, Scenario};
 use proptest::prelude::*;

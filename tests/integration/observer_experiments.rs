@@ -10,10 +10,8 @@ use forcefuse::scenario::Scenario;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-#[path = "support/calibration_common.rs"]
-mod common;
-#[path = "support/randomised.rs"]
-mod randomised;
+use crate::support::calibration_common as common;
+use crate::support::randomised;
 
 fn calibrated(scenario: &Scenario) -> Calibration {
     let (log, _truth) = common::calibration_log(scenario, true);

@@ -1,5 +1,4 @@
-//! Helpers shared by the simulator tests (included with `#[path]`; not a test target itself).
-#![allow(dead_code)]
+//! Helpers shared by the simulator tests.
 
 use forcefuse::cell::{Command, RobotCell, Sample};
 use forcefuse::scenario::Scenario;

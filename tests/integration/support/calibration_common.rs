@@ -1,5 +1,5 @@
-//! Helpers shared by the calibration tests (included with `#[path]`; not a test target itself).
-#![allow(dead_code, clippy::needless_range_loop)]
+//! Helpers shared by the calibration and observer tests.
+#![allow(clippy::needless_range_loop)]
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, Provenance, calibrate};
 use forcefuse::log::{Log, Truth};

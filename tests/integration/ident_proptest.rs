@@ -13,8 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-#[path = "support/randomised.rs"]
-mod randomised;
+use crate::support::randomised;
 
 /// Monic F from a complex pair (radius r, angle w) and a real pole p.
 fn f_from_poles(r: f64, w: f64, p: f64) -> Vec<f64> {

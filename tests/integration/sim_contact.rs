@@ -1,8 +1,7 @@
 //! Compliant screens: steady contact force equals `k_e · penetration`, and the servo deflects by
 //! `F / K`.
 
-#[path = "support/sim_common.rs"]
-mod common;
+use crate::support::sim_common as common;
 
 use forcefuse::cell::Command;
 use forcefuse::program::Plane;

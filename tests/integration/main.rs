@@ -1,0 +1,36 @@
+//! The integration tests: one test crate (one binary linking forcefuse once), one module per
+//! topic, helpers in `support`. Run one module with
+//!
+//! ```sh
+//! cargo test --release --test integration riccati_reference
+//! ```
+//!
+//! The allocation-counting tests (`tests/observer_alloc.rs`, `tests/sim_alloc.rs`) are binaries of
+//! their own: they install a process-wide counting global allocator.
+
+mod support;
+
+mod calibration_default;
+mod calibration_errors;
+mod calibration_proptest;
+mod demo_cli;
+mod demo_outputs;
+mod ident_errors;
+mod ident_orders;
+mod ident_proptest;
+mod ident_reference;
+mod log_csv;
+mod lti_reference;
+mod metrics_core;
+mod metrics_spectral;
+mod observer_design;
+mod observer_experiments;
+mod report_figure;
+mod report_markdown;
+mod riccati_reference;
+mod sim_cli;
+mod sim_contact;
+mod sim_programs;
+mod sim_rest;
+mod sim_scenario;
+mod sim_step;
