@@ -375,8 +375,21 @@ pub fn oe(
     validate_options(options)?;
     validate_data(u, y, &orders)?;
     let mut ws = Workspace::new(u.len(), &orders);
-    let start = start_point(u, y, &orders, &mut ws)?;
-    let run = levenberg_marquardt(u, y, &orders, options, start, &mut ws)?;
+    let starts = start_point(u, y, &orders, &mut ws)?;
+    let mut run = levenberg_marquardt(u, y, &orders, options, starts.lowest_loss, &mut ws)?;
+    // The OE loss is multimodal: the start of lowest loss can lie in another basin than the
+    // plain ARX estimate (seen near pole–zero cancellations), so search from both and keep the
+    // lower minimum. The second search is an alternative: if it fails, the first result stands;
+    // it replaces the first only when its loss is lower by more than 1e-6 (relative), i.e. when it
+    // found another minimum, not the same one to rounding.
+    if let Some(arx) = starts.arx
+        && let Ok(other) = levenberg_marquardt(u, y, &orders, options, arx, &mut ws)
+    {
+        let mut sse = |theta: &[f64]| oe_sse(u, y, theta, &orders, &mut ws.w_trial);
+        if sse(&other.theta) < sse(&run.theta) * (1.0 - 1e-6) {
+            run = other;
+        }
+    }
     finish(u, y, &orders, run, &mut ws)
 }
 
@@ -467,16 +480,24 @@ fn arx_regressors(u: &[f64], y: &[f64], orders: &OeOrders) -> DMatrix<f64> {
     })
 }
 
-/// Start parameters `[b…, f…]` for the search: the stable candidate of lowest output-error loss
-/// among ARX least squares, two instrumental-variable refinements of it (instruments simulated
-/// from the previous candidate) and four Steiglitz–McBride iterations (ARX on `u/F̂`, `y/F̂`)
-/// from the ARX estimate.
+/// Start parameters `[b…, f…]` of the search.
+struct Starts {
+    /// The stable candidate of lowest output-error loss.
+    lowest_loss: Vec<f64>,
+    /// The (stabilised) ARX estimate, when it is not the candidate of lowest loss.
+    arx: Option<Vec<f64>>,
+}
+
+/// Start parameters for the search: the stable candidate of lowest output-error loss among ARX
+/// least squares, two instrumental-variable refinements of it (instruments simulated from the
+/// previous candidate) and four Steiglitz–McBride iterations (ARX on `u/F̂`, `y/F̂`) from the ARX
+/// estimate; and the ARX estimate itself.
 fn start_point(
     u: &[f64],
     y: &[f64],
     orders: &OeOrders,
     ws: &mut Workspace,
-) -> Result<Vec<f64>, IdentError> {
+) -> Result<Starts, IdentError> {
     let (nb, nf, nk) = (orders.nb, orders.nf, orders.nk);
     let d = orders.parameters();
     let model = arx(u, y, nf, nb, nk)?;
@@ -484,7 +505,10 @@ fn start_point(
     arx_theta.extend_from_slice(&model.a[1..]);
     if nf == 0 {
         // FIR: the ARX least-squares estimate is the OE optimum.
-        return Ok(arx_theta);
+        return Ok(Starts {
+            lowest_loss: arx_theta,
+            arx: None,
+        });
     }
     let mut best: Option<(f64, Vec<f64>)> = None;
     let Some(arx_stable) = consider_start(u, y, orders, &arx_theta, ws, &mut best) else {
@@ -506,6 +530,7 @@ fn start_point(
         }
     }
     // Steiglitz–McBride: ARX on data prefiltered by the current 1/F̂.
+    let arx_stable_start = arx_stable.clone();
     let mut current = arx_stable;
     for _ in 0..4 {
         filter_all_pole(&current[nb..], u, &mut ws.uf);
@@ -529,8 +554,9 @@ fn start_point(
             None => break,
         }
     }
-    best.map(|(_, theta)| theta)
-        .ok_or(IdentError::UnstableStart)
+    let (_, lowest_loss) = best.ok_or(IdentError::UnstableStart)?;
+    let arx = (lowest_loss != arx_stable_start).then_some(arx_stable_start);
+    Ok(Starts { lowest_loss, arx })
 }
 
 /// Stabilises `theta`, evaluates its output-error loss and keeps it in `best` if lowest so far.
