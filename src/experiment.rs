@@ -51,7 +51,7 @@ pub enum ExperimentError {
     NoPhaseColumn,
     /// The log lacks a phase the scoring needs.
     #[error("the log has no `{0}` phase")]
-    MissingPhase(&'static str),
+    MissingPhase(Phase),
 }
 
 /// The paper's experiments: along world x, y, z and the oblique impact at 30° from tool z.
@@ -273,19 +273,20 @@ pub struct EstimatorScore {
 /// the transition window and 0.25 s of settling).
 fn bias_masks(log: &Log, t_on: f64) -> Result<(Vec<bool>, Vec<bool>), ExperimentError> {
     let phase = log.phase.as_ref().ok_or(ExperimentError::NoPhaseColumn)?;
-    let name_of = |k: usize| log.phase_names[phase[k] as usize].as_str();
-    let start_of = |name: &str| {
+    let is = |k: usize, p: Phase| log.phase_names[phase[k] as usize] == p.name();
+    let start_of = |p: Phase| {
         (0..log.len())
-            .find(|&k| name_of(k) == name)
+            .find(|&k| is(k, p))
             .map(|k| log.t[k])
+            .ok_or(ExperimentError::MissingPhase(p))
     };
-    let cruise_start = start_of("cruise").ok_or(ExperimentError::MissingPhase("cruise"))?;
-    let contact_start = start_of("contact").ok_or(ExperimentError::MissingPhase("contact"))?;
+    let cruise_start = start_of(Phase::Cruise)?;
+    let contact_start = start_of(Phase::InContact)?;
     let cruise = (0..log.len())
-        .map(|k| name_of(k) == "cruise" && log.t[k] > cruise_start + 0.3 && log.t[k] < t_on - 0.25)
+        .map(|k| is(k, Phase::Cruise) && log.t[k] > cruise_start + 0.3 && log.t[k] < t_on - 0.25)
         .collect();
     let steady = (0..log.len())
-        .map(|k| name_of(k) == "contact" && log.t[k] > (contact_start + 0.25).max(t_on + 0.5))
+        .map(|k| is(k, Phase::InContact) && log.t[k] > (contact_start + 0.25).max(t_on + 0.5))
         .collect();
     Ok((cruise, steady))
 }

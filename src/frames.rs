@@ -46,6 +46,12 @@ impl Axis {
     }
 }
 
+impl std::fmt::Display for Axis {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::str::FromStr for Axis {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

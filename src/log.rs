@@ -10,6 +10,7 @@
 //! Row `k` holds the measurement taken at `t_k` and the reference applied from `t_k` to
 //! `t_k + h` (zero-order hold), so a position servo has input delay `nk = 1` from `pref` to `p`.
 
+use crate::frames::Axis;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// A log's measured signals (everything but ground truth), struct-of-arrays, one entry per row.
@@ -174,10 +175,43 @@ const BASE_COLUMNS: [&str; 14] = [
 ];
 const TORQUE_COLUMNS: [&str; 3] = ["tx", "ty", "tz"];
 const CONTACT_TRUTH_COLUMNS: [&str; 3] = ["true_fx", "true_fy", "true_fz"];
-const AXES: [&str; 3] = ["x", "y", "z"];
-
 fn accel_column(j: usize, axis: usize) -> String {
-    format!("acc{}_{}", j + 1, AXES[axis])
+    format!("acc{}_{}", j + 1, Axis::ALL[axis])
+}
+
+/// Names of a log's columns, as the reader and the writer spell them (SPEC §8).
+pub mod columns {
+    use super::{BASE_COLUMNS, accel_column};
+    use crate::frames::Axis;
+
+    /// Time, s.
+    pub const TIME: &str = BASE_COLUMNS[0];
+
+    /// Position reference along `axis` (`pref_x`), world, m.
+    pub fn position_ref(axis: Axis) -> &'static str {
+        BASE_COLUMNS[1 + axis.index()]
+    }
+
+    /// Measured position along `axis` (`p_x`), world, m.
+    pub fn position(axis: Axis) -> &'static str {
+        BASE_COLUMNS[4 + axis.index()]
+    }
+
+    /// Orientation quaternion component `i` in nalgebra's storage order (`x, y, z, w`):
+    /// `qx`, `qy`, `qz`, `qw`.
+    pub fn orientation(i: usize) -> &'static str {
+        BASE_COLUMNS[[8, 9, 10, 7][i]]
+    }
+
+    /// Force-sensor reading along tool axis `axis` (`fx`), N.
+    pub fn force(axis: Axis) -> &'static str {
+        BASE_COLUMNS[11 + axis.index()]
+    }
+
+    /// Output of accelerometer `j` (from 0) along its axis `axis` (`acc1_x`), V.
+    pub fn accelerometer(j: usize, axis: Axis) -> String {
+        accel_column(j, axis.index())
+    }
 }
 
 /// Parse `acc{j}_{x|y|z}`: `Some(Ok((j − 1, axis)))`, `Some(Err(..))` for a non-canonical
@@ -188,7 +222,7 @@ fn parse_accel_column(name: &str) -> Option<Result<(usize, usize), LogError>> {
     if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
-    let axis = AXES.iter().position(|a| *a == axis)?;
+    let axis = Axis::ALL.iter().position(|a| a.name() == axis)?;
     let bad = || {
         LogError::Header(format!(
             "column `{name}`: accelerometers are numbered acc1, acc2, … without leading zeros"

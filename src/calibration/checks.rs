@@ -3,9 +3,11 @@
 
 use nalgebra::Vector3;
 
+use super::CalibrationError;
 use super::estimate::CalibrationSettings;
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::log::Log;
+use crate::log::columns;
 
 type V3 = Vector3<f64>;
 
@@ -62,33 +64,29 @@ fn check_finite(log: &Log) -> Result<(), CalibrationError> {
         row: row + 1,
         value,
     };
-    let vectors: [(&str, &Vec<V3>); 3] = [
-        ("pref", &log.position_ref),
-        ("p", &log.position),
-        ("f", &log.force),
+    type Column = fn(Axis) -> &'static str;
+    let vectors: [(Column, &Vec<V3>); 3] = [
+        (columns::position_ref, &log.position_ref),
+        (columns::position, &log.position),
+        (columns::force, &log.force),
     ];
     for k in 0..log.len() {
         if !log.t[k].is_finite() {
-            return Err(non_finite("t".into(), k, log.t[k]));
+            return Err(non_finite(columns::TIME.into(), k, log.t[k]));
         }
-        for (name, col) in vectors {
+        for (column, col) in vectors {
             if let Some(i) = col[k].iter().position(|v| !v.is_finite()) {
-                let column = if name == "f" {
-                    format!("f{}", AXIS_CHARS[i])
-                } else {
-                    format!("{name}_{}", AXIS_CHARS[i])
-                };
-                return Err(non_finite(column, k, col[k][i]));
+                return Err(non_finite(column(Axis::ALL[i]).into(), k, col[k][i]));
             }
         }
         let q = log.orientation[k].as_ref();
         if let Some(i) = q.coords.iter().position(|v| !v.is_finite()) {
-            return Err(non_finite("q".into(), k, q.coords[i]));
+            return Err(non_finite(columns::orientation(i).into(), k, q.coords[i]));
         }
         for (j, acc) in log.accelerometers.iter().enumerate() {
             if let Some(i) = acc[k].iter().position(|v| !v.is_finite()) {
                 return Err(non_finite(
-                    format!("acc{}_{}", j + 1, AXIS_CHARS[i]),
+                    columns::accelerometer(j, Axis::ALL[i]),
                     k,
                     acc[k][i],
                 ));
@@ -116,7 +114,7 @@ pub(super) fn check_saturation(log: &Log, volt_var: &[V3]) -> Result<(), Calibra
                         return Err(CalibrationError::Saturated {
                             phase: phase_of(log, k),
                             accelerometer: j + 1,
-                            axis: AXIS_CHARS[i],
+                            axis: Axis::ALL[i],
                             value: rail,
                             samples: run,
                         });

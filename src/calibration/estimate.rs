@@ -20,7 +20,8 @@ use super::segments::{self, Segmentation};
 use super::sensitivities::{Sensitivities, StepPoses, sensitivities};
 use super::statics::{Statics, statics};
 use super::stiffness::{Stiffness, stiffness};
-use super::{AXIS_CHARS, CalibrationError, pose_label};
+use super::{CalibrationError, pose_label};
+use crate::frames::Axis;
 use crate::log::Log;
 use crate::observer::ObserverTuning;
 
@@ -227,7 +228,7 @@ impl Steps {
     /// disagreeing static holds, noisy accelerometers.
     fn warnings(&self) -> Vec<String> {
         let mut warnings = self.ripple.warnings();
-        let axes = AXIS_CHARS
+        let axes = Axis::ALL
             .iter()
             .zip(&self.models.axes)
             .zip(&self.stiffness.axes);
@@ -277,7 +278,7 @@ impl Steps {
                         "accelerometer {} {} noise {:.1}× the others ({:.4} vs {:.4} m/s² at rest); \
                          fusion weight {:.2}",
                         j + 1,
-                        AXIS_CHARS[t],
+                        Axis::ALL[t],
                         ratio,
                         noise[j][t],
                         best,

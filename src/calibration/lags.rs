@@ -6,11 +6,12 @@
 
 use std::ops::Range;
 
+use super::CalibrationError;
 use super::estimate::MAX_LAG_S;
 use super::fusion::{Fusion, fused_readings};
 use super::robot_models::{OePolynomials, RobotModels};
 use super::segments::{Segmentation, Window};
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::log::Log;
 use crate::lti::SisoSimulator;
 use crate::observer::design::lagged_acceleration_model;
@@ -84,7 +85,7 @@ pub(super) fn lags(
         .iter()
         .zip(&models.axes)
         .map(|(step, fit)| {
-            let (i, s0, end) = (step.axis, step.record.start, step.record.end);
+            let (i, s0, end) = (step.axis.index(), step.record.start, step.record.end);
             let r0 = log.position_ref[s0][i];
             Ok(LagRecord {
                 model: fit.whole_record,
@@ -112,7 +113,7 @@ fn lag_cost(
     let mut total = 0.0;
     for (i, r) in records.iter().enumerate() {
         let design_err = |source| CalibrationError::Design {
-            axis: AXIS_CHARS[i],
+            axis: Axis::ALL[i],
             source,
         };
         let out = &mut out[..r.reference.len()];
@@ -144,7 +145,7 @@ fn fit_lag(
     for (i, r) in records.iter().enumerate() {
         let (b, f) = r.model;
         lagged_acceleration_model(b, f, h, 0.0).map_err(|source| CalibrationError::Design {
-            axis: AXIS_CHARS[i],
+            axis: Axis::ALL[i],
             source,
         })?;
     }

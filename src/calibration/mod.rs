@@ -27,6 +27,8 @@
 //! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`].
 
 mod checks;
+use crate::frames::Axis;
+
 pub mod estimate;
 pub mod file;
 mod fusion;
@@ -87,7 +89,7 @@ pub enum CalibrationError {
     DeadChannel {
         phase: String,
         accelerometer: usize,
-        axis: char,
+        axis: Axis,
         reason: String,
     },
     /// An accelerometer channel sits at a rail.
@@ -98,7 +100,7 @@ pub enum CalibrationError {
     Saturated {
         phase: String,
         accelerometer: usize,
-        axis: char,
+        axis: Axis,
         value: f64,
         samples: usize,
     },
@@ -116,13 +118,13 @@ pub enum CalibrationError {
     #[error("phase {phase}: OE identification of axis {axis}: {source}")]
     Ident {
         phase: String,
-        axis: char,
+        axis: Axis,
         source: crate::ident::IdentError,
     },
     /// The observer cannot be designed from the calibrated parameters.
     #[error("observer design of axis {axis}: {source}")]
     Design {
-        axis: char,
+        axis: Axis,
         source: crate::observer::DesignError,
     },
     /// No contact phase for an axis and no servo stiffness was given.
@@ -130,7 +132,7 @@ pub enum CalibrationError {
         "phase contact_{axis} is missing and no servo stiffness was given: the contact coupling \
          cannot be identified from free motion (give --servo-stiffness N_PER_M)"
     )]
-    StiffnessMissing { axis: char },
+    StiffnessMissing { axis: Axis },
     /// A setting is invalid.
     #[error("calibration setting {name}: {reason}")]
     Setting { name: &'static str, reason: String },
@@ -141,9 +143,6 @@ pub enum CalibrationError {
     #[error("calibration run: {0}")]
     Program(#[from] crate::program::ProgramError),
 }
-
-/// Axis letters of the world and tool axes 0, 1, 2, for messages.
-pub(crate) const AXIS_CHARS: [char; 3] = ['x', 'y', 'z'];
 
 /// Pose name of an orientation for reports: `A` (tool x vertical), `B` (tool z vertical) or
 /// the rotation angle from pose B.

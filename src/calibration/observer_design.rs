@@ -2,6 +2,7 @@
 //! designed for, the axis model (identified dynamics, mass, stiffness, lags, ripple) and the
 //! discrete observer ([`design_axis`]).
 
+use super::CalibrationError;
 use super::estimate::MODEL_DISTURBANCE_FACTOR;
 use super::fusion::{ACCEL_NOISE_FLOOR_MPS2, Fusion};
 use super::lags::Lags;
@@ -11,7 +12,7 @@ use super::robot_models::RobotModels;
 use super::sensitivities::StepPoses;
 use super::statics::Statics;
 use super::stiffness::Stiffness;
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::observer::design::AxisObserverDesign;
 use crate::observer::{AxisModel, AxisNoise, ObserverTuning, design_axis};
 
@@ -97,7 +98,7 @@ fn design(
     };
     let design =
         design_axis(&model, &noise, tuning).map_err(|source| CalibrationError::Design {
-            axis: AXIS_CHARS[i],
+            axis: Axis::ALL[i],
             source,
         })?;
     Ok(AxisDesign { noise, design })

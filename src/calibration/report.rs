@@ -3,11 +3,10 @@
 use super::estimate::{MODEL_DISTURBANCE_FACTOR, Provenance, StiffnessSource};
 use super::file::Calibration;
 use super::segments::SegmentSource;
+use crate::frames::Axis;
 
 /// The paper's robot time for the calibration on the ABB robot (§III.B), s.
 pub const PAPER_ROBOT_TIME_S: f64 = 40.0;
-
-const AXES: [&str; 3] = ["x", "y", "z"];
 
 fn pm(v: f64, s: f64) -> String {
     format!("{v:.6} ± {s:.2e}")
@@ -84,7 +83,7 @@ fn tool_and_force_sensor(md: &mut Markdown, cal: &Calibration, prov: &Provenance
             "| mass by the paper's two-pose formula (24), kg | {m2:.6} |"
         ));
     }
-    for (i, axis) in AXES.iter().enumerate() {
+    for (i, axis) in Axis::ALL.iter().enumerate() {
         md.line(format!(
             "| force bias `b_{}`, N | {} |",
             axis,
@@ -131,7 +130,7 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
             md.line(format!(
                 "| {} | {} | {} | {} | {:.4} | {:.3e} | {} |",
                 j + 1,
-                AXES[i],
+                Axis::ALL[i],
                 pm(a.sensitivity_v_per_mps2[i], a.sensitivity_std_v_per_mps2[i]),
                 pm(a.offset_v[i], a.offset_std_v[i]),
                 prov.accelerometer_noise_mps2[j][i],
@@ -168,7 +167,7 @@ fn robot_model_and_observer(md: &mut Markdown, cal: &Calibration, prov: &Provena
         };
         md.line(format!(
             "| {} | {:.4} / {:.4} | {} | {:.4} | {:.4} | {} | {} |",
-            AXES[i],
+            Axis::ALL[i],
             ax.oe_fit_estimation_percent,
             ax.oe_fit_percent,
             pm(g, gs),
@@ -198,7 +197,7 @@ fn oe_polynomials(md: &mut Markdown, cal: &Calibration) {
     for (i, ax) in cal.axis.as_array().into_iter().enumerate() {
         md.line(format!(
             "| {} | {} | {} |",
-            AXES[i],
+            Axis::ALL[i],
             list(&ax.oe_b, &ax.oe_b_std),
             list(&ax.oe_f, &ax.oe_f_std)
         ));
@@ -217,7 +216,7 @@ fn ripple(md: &mut Markdown, prov: &Provenance) {
             ),
             None => ("0 (no sweep)".to_string(), "0 (no sweep)".to_string()),
         };
-        md.line(format!("| {} | {force} | {accel} |", AXES[i]));
+        md.line(format!("| {} | {force} | {accel} |", Axis::ALL[i]));
     }
 }
 
@@ -228,7 +227,7 @@ fn noise_levels(md: &mut Markdown, cal: &Calibration) {
         let n = &ax.noise;
         md.line(format!(
             "| {} | {:.3e} | {:.4} | {:.4} | {:.3e} | {:.1e} |",
-            AXES[i],
+            Axis::ALL[i],
             n.position_std_m,
             n.acceleration_std_mps2,
             n.force_std_n,

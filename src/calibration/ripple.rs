@@ -5,14 +5,16 @@
 
 use std::ops::Range;
 
+use super::CalibrationError;
 use super::fusion::Fusion;
 use super::lags::{Lags, dynamic_accelerations};
 use super::robot_models::{OePolynomials, RobotModels};
 use super::segments::Window;
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::log::Log;
 use crate::lti::{SisoSimulator, StateSpace};
 use crate::observer::design::{lagged_acceleration_model, lagged_velocity_model};
+use crate::phase::Phase;
 use crate::stats::Estimate;
 
 /// The ripple gains of one world axis, 1/s, with their standard errors.
@@ -49,7 +51,7 @@ impl Ripple {
                     "no {} phase: the observer cannot correct the sensors' constant-velocity \
                      ripple on axis {} (expect a small velocity-proportional bias)",
                     sweep_phase(i),
-                    AXIS_CHARS[i]
+                    Axis::ALL[i]
                 )
             })
             .collect()
@@ -57,7 +59,7 @@ impl Ripple {
 }
 
 fn sweep_phase(i: usize) -> String {
-    format!("sweep_{}", AXIS_CHARS[i])
+    Phase::Sweep(Axis::ALL[i]).to_string()
 }
 
 /// The ripple gains from the log's sweep phases.
@@ -110,7 +112,7 @@ struct SweepRecord<'a> {
 impl SweepRecord<'_> {
     fn design_err(&self, source: crate::observer::DesignError) -> CalibrationError {
         CalibrationError::Design {
-            axis: AXIS_CHARS[self.axis],
+            axis: Axis::ALL[self.axis],
             source,
         }
     }

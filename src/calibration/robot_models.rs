@@ -3,8 +3,9 @@
 //! validated on the step back; and the same model identified on the whole record (both steps),
 //! whose acceleration the sensor-lag fit uses.
 
+use super::CalibrationError;
 use super::segments::{Segmentation, StepRecord};
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::ident::{self, OeModel, OeOptions, OeOrders};
 use crate::log::Log;
 use crate::stats::Estimate;
@@ -77,10 +78,10 @@ fn dc_gain(model: &OeModel) -> Estimate {
 }
 
 fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, CalibrationError> {
-    let i = step.axis;
+    let i = step.axis.index();
     let ident_err = |source| CalibrationError::Ident {
         phase: step.record.phase.clone(),
-        axis: AXIS_CHARS[i],
+        axis: Axis::ALL[i],
         source,
     };
     let identify = |u: &[f64], y: &[f64]| {

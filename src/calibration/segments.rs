@@ -5,7 +5,9 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::CalibrationError;
+use crate::frames::Axis;
 use crate::log::Log;
+use crate::phase::{Phase, Pose};
 use crate::stats::variance_of;
 
 /// A run of rows `[start, end)` of one log.
@@ -35,8 +37,8 @@ impl Window {
 /// the step back and a hold.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct StepRecord {
-    /// World axis 0, 1, 2.
-    pub axis: usize,
+    /// World axis of the step.
+    pub axis: Axis,
     /// The whole record, from the static hold before the first step to the end of the last hold.
     pub record: Window,
     /// The static hold before the first step.
@@ -48,8 +50,8 @@ pub struct StepRecord {
 /// One contact record along a world axis: rest before the phase, hold at rest in contact.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ContactRecord {
-    /// World axis 0, 1, 2.
-    pub axis: usize,
+    /// World axis of the contact.
+    pub axis: Axis,
     /// Rest in free space just before the approach.
     pub baseline: Window,
     /// Rest in contact, pressed against the screen.
@@ -78,7 +80,6 @@ pub struct Segmentation {
     pub contacts: Vec<ContactRecord>,
 }
 
-const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 /// Largest reference change per sample still counted as "constant", m.
 const CONSTANT_REF_M: f64 = 1e-9;
 /// Largest orientation change per sample still counted as "constant", rad.
@@ -90,7 +91,8 @@ fn ref_step(log: &Log, k: usize) -> Vector3<f64> {
 
 /// Rows `k` in `[start, end)` where the reference jumps along `axis` by more than half the
 /// largest change in the window (and by more than 1 µm).
-fn jumps_in(log: &Log, start: usize, end: usize, axis: usize) -> Vec<usize> {
+fn jumps_in(log: &Log, start: usize, end: usize, axis: Axis) -> Vec<usize> {
+    let axis = axis.index();
     let lo = start.max(1);
     let largest = (lo..end)
         .map(|k| ref_step(log, k)[axis].abs())
@@ -125,7 +127,7 @@ fn constant_runs(log: &Log, start: usize, end: usize) -> Vec<(usize, usize)> {
 fn step_record(
     log: &Log,
     phase: &str,
-    axis: usize,
+    axis: Axis,
     start: usize,
     end: usize,
     h: f64,
@@ -137,16 +139,14 @@ fn step_record(
     };
     if jumps.is_empty() {
         return Err(no_motion(format!(
-            "the position reference never steps along {}",
-            AXIS_NAMES[axis]
+            "the position reference never steps along {axis}"
         )));
     }
     if jumps.len() != 2 {
         return Err(CalibrationError::Degenerate {
             phase: phase.to_string(),
             reason: format!(
-                "expected two reference steps along {} (fit and validation), found {}",
-                AXIS_NAMES[axis],
+                "expected two reference steps along {axis} (fit and validation), found {}",
                 jumps.len()
             ),
         });
@@ -161,12 +161,13 @@ fn step_record(
         });
     }
     // The robot must follow the step: measured travel at the end of the first hold.
-    let jump = log.position_ref[j0][axis] - log.position_ref[j0 - 1][axis];
-    let travel = log.position[j1 - 1][axis] - log.position[j0 - 1][axis];
+    let i = axis.index();
+    let jump = log.position_ref[j0][i] - log.position_ref[j0 - 1][i];
+    let travel = log.position[j1 - 1][i] - log.position[j0 - 1][i];
     if (travel / jump).is_nan() || travel / jump <= 0.5 {
         return Err(no_motion(format!(
-            "the reference stepped by {:.4} m along {} but the measured position moved {:.4} m",
-            jump, AXIS_NAMES[axis], travel
+            "the reference stepped by {jump:.4} m along {axis} but the measured position moved \
+             {travel:.4} m"
         )));
     }
     Ok(StepRecord {
@@ -191,7 +192,7 @@ fn step_record(
 fn contact_record(
     log: &Log,
     phase: &str,
-    axis: usize,
+    axis: Axis,
     start: usize,
     end: usize,
     h: f64,
@@ -244,36 +245,37 @@ pub(crate) fn sample_period(log: &Log) -> f64 {
 pub fn from_phases(log: &Log) -> Result<Segmentation, CalibrationError> {
     let h = sample_period(log);
     let segments = log.segments();
-    let find = |name: &str| segments.iter().find(|s| s.name == name);
+    let find = |phase: Phase| segments.iter().find(|s| s.name == phase.name());
     let mut statics = Vec::new();
-    for required in ["pose_a", "pose_b"] {
+    for required in [Phase::Hold(Pose::A), Phase::Hold(Pose::B)] {
         if find(required).is_none() {
             return Err(CalibrationError::MissingPhase {
                 phase: required.to_string(),
             });
         }
     }
-    for s in segments.iter().filter(|s| s.name.starts_with("pose_")) {
+    let is_hold = |name: &str| matches!(Phase::from_name(name), Some(Phase::Hold(_)));
+    for s in segments.iter().filter(|s| is_hold(&s.name)) {
         statics.push(Window {
             phase: s.name.clone(),
             start: s.start,
             end: s.end,
         });
     }
-    let names = ["step_x", "step_y", "step_z"];
-    let step = |axis: usize| {
-        let name = names[axis];
-        let s = find(name).ok_or_else(|| CalibrationError::MissingPhase {
-            phase: name.to_string(),
+    let step = |axis: Axis| {
+        let phase = Phase::Step(axis);
+        let s = find(phase).ok_or_else(|| CalibrationError::MissingPhase {
+            phase: phase.to_string(),
         })?;
-        step_record(log, name, axis, s.start, s.end, h)
+        step_record(log, phase.name(), axis, s.start, s.end, h)
     };
-    let steps = [step(0)?, step(1)?, step(2)?];
+    let steps = [step(Axis::X)?, step(Axis::Y)?, step(Axis::Z)?];
     statics.extend(steps.iter().map(|s| s.pre.clone()));
     let mut contacts = Vec::new();
-    for (axis, name) in ["contact_x", "contact_y", "contact_z"].iter().enumerate() {
-        if let Some(s) = find(name) {
-            contacts.push(contact_record(log, name, axis, s.start, s.end, h)?);
+    for axis in Axis::ALL {
+        let phase = Phase::Contact(axis);
+        if let Some(s) = find(phase) {
+            contacts.push(contact_record(log, phase.name(), axis, s.start, s.end, h)?);
         }
     }
     Ok(Segmentation {
@@ -333,34 +335,32 @@ fn detect_steps(
     while i + 1 < jumps.len() {
         let (j0, j1) = (jumps[i], jumps[i + 1]);
         let d = ref_step(log, j0);
-        let axis = d.iamax();
+        let c = d.iamax();
+        let axis = Axis::ALL[c];
         let back = ref_step(log, j1);
-        if back.iamax() == axis && back[axis] * d[axis] < 0.0 {
+        if back.iamax() == c && back[c] * d[c] < 0.0 {
             let pre = runs.iter().find(|(a, b)| *a < j0 && *b == j0);
             let post = runs.iter().find(|(a, _)| *a == j1);
             if let (Some(&(a, _)), Some(&(_, b))) = (pre, post)
-                && steps[axis].is_none()
+                && steps[c].is_none()
             {
-                let name = format!("step_{}", AXIS_NAMES[axis]);
-                steps[axis] = Some(step_record(log, &name, axis, a, b, h)?);
+                let name = Phase::Step(axis).name();
+                steps[c] = Some(step_record(log, name, axis, a, b, h)?);
             }
             i += 2;
         } else {
             i += 1;
         }
     }
-    let missing = |axis: usize| CalibrationError::NoMotion {
-        phase: format!("step_{} (detected)", AXIS_NAMES[axis]),
-        reason: format!(
-            "no reference step along {} and back was found",
-            AXIS_NAMES[axis]
-        ),
+    let missing = |axis: Axis| CalibrationError::NoMotion {
+        phase: format!("{} (detected)", Phase::Step(axis)),
+        reason: format!("no reference step along {axis} and back was found"),
     };
     let [x, y, z] = steps;
     Ok([
-        x.ok_or_else(|| missing(0))?,
-        y.ok_or_else(|| missing(1))?,
-        z.ok_or_else(|| missing(2))?,
+        x.ok_or_else(|| missing(Axis::X))?,
+        y.ok_or_else(|| missing(Axis::Y))?,
+        z.ok_or_else(|| missing(Axis::Z))?,
     ])
 }
 
@@ -394,9 +394,9 @@ fn detect_contacts(
         let change = mean(c0 + (c1 - c0) / 3, c1) - mean(a0 + (a1 - a0) / 2, a1);
         if slow && same_pose && moved.norm() > 1e-4 && change.norm() > 5.0 {
             contact_runs.push(c0);
-            let axis = moved.iamax();
+            let axis = Axis::ALL[moved.iamax()];
             if contacts.iter().all(|c| c.axis != axis) {
-                let phase = format!("contact_{} (detected)", AXIS_NAMES[axis]);
+                let phase = format!("{} (detected)", Phase::Contact(axis));
                 contacts.push(ContactRecord {
                     axis,
                     baseline: Window {
@@ -413,7 +413,7 @@ fn detect_contacts(
             }
         }
     }
-    contacts.sort_by_key(|c| c.axis);
+    contacts.sort_by_key(|c| c.axis.index());
     (contacts, contact_runs)
 }
 

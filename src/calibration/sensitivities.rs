@@ -6,10 +6,11 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::CalibrationError;
 use super::noise::{HoldStats, RestNoise, VOLT_VAR_FLOOR_V2};
 use super::segments::{self, Segmentation, StepRecord};
 use super::statics::Statics;
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::frames::STANDARD_GRAVITY;
 use crate::log::Log;
 use crate::stats::{DemingFit, Estimate, deming_slope};
@@ -111,7 +112,7 @@ fn exciting_step<'a>(
     t: usize,
 ) -> Result<&'a StepRecord, CalibrationError> {
     let (si, align) = (0..3)
-        .map(|s| (s, poses.alignment(s, seg.steps[s].axis, t)))
+        .map(|s| (s, poses.alignment(s, seg.steps[s].axis.index(), t)))
         .fold((0, -1.0), |best, c| if c.1 > best.1 { c } else { best });
     let step = &seg.steps[si];
     if align < 0.9 {
@@ -119,7 +120,7 @@ fn exciting_step<'a>(
             phase: step.record.phase.clone(),
             reason: format!(
                 "no step moves along tool axis {} (best alignment {align:.2})",
-                AXIS_CHARS[t]
+                Axis::ALL[t]
             ),
         });
     }
@@ -150,7 +151,7 @@ fn dynamic_sensitivity(
     let dead = |reason: String| CalibrationError::DeadChannel {
         phase: step.record.phase.clone(),
         accelerometer: j + 1,
-        axis: AXIS_CHARS[t],
+        axis: Axis::ALL[t],
         reason,
     };
     if phi.iter().all(|&v| v == phi[0]) {

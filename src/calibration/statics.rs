@@ -8,6 +8,7 @@ use super::CalibrationError;
 use super::noise::HoldStats;
 use super::segments::{SegmentSource, Segmentation, Window};
 use crate::frames::STANDARD_GRAVITY;
+use crate::phase::{Phase, Pose};
 use crate::stats::Estimate;
 
 type V3 = Vector3<f64>;
@@ -39,13 +40,16 @@ pub(super) fn statics(
     let mass = fit.theta[0];
     if !(mass.is_finite() && mass > 0.0) {
         return Err(CalibrationError::Degenerate {
-            phase: "pose_a, pose_b".to_string(),
+            phase: format!("{}, {}", Phase::Hold(Pose::A), Phase::Hold(Pose::B)),
             reason: format!("the static holds give a non-positive tool mass {mass:.4} kg"),
         });
     }
     let cov = fit.cov;
-    let find = |name: &str| seg.statics.iter().position(|w| w.phase == name);
-    let two_pose_mass_kg = match (find("pose_a"), find("pose_b")) {
+    let find = |pose: Pose| {
+        let name = Phase::Hold(pose).name();
+        seg.statics.iter().position(|w| w.phase == name)
+    };
+    let two_pose_mass_kg = match (find(Pose::A), find(Pose::B)) {
         (Some(a), Some(b)) if seg.source == SegmentSource::PhaseColumn => {
             Some((holds[b].force_mean.z - holds[a].force_mean.z).abs() / STANDARD_GRAVITY)
         }

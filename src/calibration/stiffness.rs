@@ -3,11 +3,12 @@
 //! (bias removed, gravity compensated, world frame); without a contact record the stiffness the
 //! user gave.
 
+use super::CalibrationError;
 use super::estimate::{CalibrationSettings, StiffnessSource};
 use super::robot_models::RobotModels;
 use super::segments::{ContactRecord, Segmentation};
 use super::statics::Statics;
-use super::{AXIS_CHARS, CalibrationError};
+use crate::frames::Axis;
 use crate::frames::gravity_world;
 use crate::log::Log;
 use crate::stats::{Estimate, mean_var};
@@ -39,7 +40,7 @@ pub(super) fn stiffness(
     settings: &CalibrationSettings,
 ) -> Result<Stiffness, CalibrationError> {
     let axis = |i: usize| -> Result<AxisStiffness, CalibrationError> {
-        let contact = seg.contacts.iter().find(|c| c.axis == i);
+        let contact = seg.contacts.iter().find(|c| c.axis.index() == i);
         match (contact, settings.servo_stiffness_n_per_m) {
             (Some(c), _) => {
                 let k = servo_stiffness(log, c, statics, models.axes[i].dc_gain)?;
@@ -54,9 +55,7 @@ pub(super) fn stiffness(
                 design_n_per_m: given,
                 source: StiffnessSource::Given,
             }),
-            (None, None) => Err(CalibrationError::StiffnessMissing {
-                axis: AXIS_CHARS[i],
-            }),
+            (None, None) => Err(CalibrationError::StiffnessMissing { axis: Axis::ALL[i] }),
         }
     };
     Ok(Stiffness {
@@ -72,7 +71,7 @@ fn servo_stiffness(
     statics: &Statics,
     dc: Estimate,
 ) -> Result<Estimate, CalibrationError> {
-    let i = c.axis;
+    let i = c.axis.index();
     let (mass, mass_std) = (statics.mass.value, statics.mass.std_err);
     let (bias, bias_std) = (&statics.bias, &statics.bias_std);
     let hold = || c.hold.start..c.hold.end;

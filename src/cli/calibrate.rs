@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use forcefuse::calibration::{CalibrationSettings, StiffnessSource, calibrate, render_report};
+use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
 
 #[derive(clap::Args, Debug)]
@@ -48,7 +49,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let (cal, prov) = calibrate(&log, &settings)
         .with_context(|| format!("calibrating from {}", args.log.display()))?;
     if let Some(k) = args.servo_stiffness {
-        let given: Vec<&str> = ["x", "y", "z"]
+        let given: Vec<&str> = Axis::ALL
+            .map(Axis::name)
             .into_iter()
             .zip(prov.stiffness_source)
             .filter(|(_, s)| *s == StiffnessSource::Given)

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use forcefuse::calibration::Calibration;
+use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
 use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 
@@ -42,7 +43,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {
-        for axis in ["x", "y", "z"] {
+        for axis in Axis::ALL {
             header.push(if *name == "observer" {
                 format!("f{axis}_hat")
             } else {

@@ -6,6 +6,7 @@ use std::path::Path;
 use super::{ReportError, format_value, markdown_table};
 use crate::calibration::Calibration;
 use crate::demo::{CalibrationErrors, DemoMetrics, EstimatorSummary, ExperimentMetrics, files};
+use crate::frames::Axis;
 use crate::scenario::Scenario;
 
 /// The worst servo-stiffness error as text (`—` without a contact phase).
@@ -77,14 +78,14 @@ fn calibration_table(cal: &Calibration, s: &Scenario) -> Result<String, ReportEr
     ]];
     for i in 0..3 {
         rows.push(vec![
-            format!("force bias b{} (N)", ["x", "y", "z"][i]),
+            format!("force bias b{} (N)", Axis::ALL[i]),
             pm(cal.force_bias_n[i], cal.force_bias_std_n[i], 3),
             format!("{:.3}", s.force_sensor.bias_n[i]),
         ]);
     }
     for (j, (a, t)) in cal.accelerometer.iter().zip(&s.accelerometer).enumerate() {
         for i in 0..3 {
-            let n = ["x", "y", "z"][i];
+            let n = Axis::ALL[i];
             rows.push(vec![
                 format!("accelerometer {} sensitivity {n} (V/(m/s²))", j + 1),
                 pm(
@@ -96,7 +97,7 @@ fn calibration_table(cal: &Calibration, s: &Scenario) -> Result<String, ReportEr
             ]);
         }
         for i in 0..3 {
-            let n = ["x", "y", "z"][i];
+            let n = Axis::ALL[i];
             rows.push(vec![
                 format!("accelerometer {} offset {n} (V)", j + 1),
                 pm(a.offset_v[i], a.offset_std_v[i], 4),
@@ -105,7 +106,7 @@ fn calibration_table(cal: &Calibration, s: &Scenario) -> Result<String, ReportEr
         }
     }
     for (i, a) in cal.axis.as_array().iter().enumerate() {
-        let n = ["x", "y", "z"][i];
+        let n = Axis::ALL[i];
         let wn = std::f64::consts::TAU * s.robot.natural_freq_hz[i];
         let k = s.robot.effective_mass_kg[i] * wn * wn;
         rows.push(vec![

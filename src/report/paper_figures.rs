@@ -10,6 +10,7 @@ use nalgebra::Vector3;
 use super::{Colour, Figure, LegendPosition, Panel, ReportError, Series};
 use crate::calibration::Calibration;
 use crate::experiment::{DESIRED_COLUMNS, axis_of_interest};
+use crate::frames::Axis;
 use crate::log::{Log, Truth};
 use crate::metrics::psd_welch;
 use crate::observer::NamedEstimates;
@@ -286,7 +287,7 @@ pub fn fig4(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         Approach::Axis(a) => a.index(),
         Approach::Oblique { .. } => 0,
     };
-    let world = ["x", "y", "z"][w];
+    let world = Axis::ALL[w];
     let s = view.signals()?;
     let observer = view.estimate("observer")?;
     let t = &view.log.t;

@@ -5,6 +5,7 @@ use crate::support::calibration_common as common;
 use std::sync::OnceLock;
 
 use forcefuse::calibration::{CalibrationError, CalibrationSettings, calibrate};
+use forcefuse::frames::Axis;
 use forcefuse::log::Log;
 use forcefuse::scenario::Scenario;
 
@@ -108,7 +109,7 @@ fn dead_accelerometer_channel() {
     }
     let e = run(&log);
     assert!(
-        matches!(&e, CalibrationError::DeadChannel { accelerometer: 2, axis: 'y', phase, .. } if phase == "step_y"),
+        matches!(&e, CalibrationError::DeadChannel { accelerometer: 2, axis: Axis::Y, phase, .. } if phase == "step_y"),
         "{e}"
     );
 }
@@ -122,7 +123,7 @@ fn saturated_accelerometer_channel() {
     }
     let e = run(&log);
     assert!(
-        matches!(&e, CalibrationError::Saturated { accelerometer: 1, axis: 'x', value, .. } if *value == rail),
+        matches!(&e, CalibrationError::Saturated { accelerometer: 1, axis: Axis::X, value, .. } if *value == rail),
         "{e}"
     );
     assert!(e.to_string().contains("phase"), "{e}");
@@ -188,7 +189,7 @@ fn no_contact_phase_and_no_stiffness() {
     log.phase.as_mut().expect("phase").truncate(keep);
     let e = run(&log);
     assert!(
-        matches!(e, CalibrationError::StiffnessMissing { axis: 'x' }),
+        matches!(e, CalibrationError::StiffnessMissing { axis: Axis::X }),
         "{e}"
     );
     let settings = CalibrationSettings {
