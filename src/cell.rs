@@ -2,8 +2,59 @@
 //!
 //! A cell is sampled at a fixed period `h`. Each call to [`RobotCell::step`] applies one
 //! [`Command`] (held constant over the coming period, zero-order hold) and returns the reading at
-//! the end of that period. Nothing here is simulator-specific: the simulator in [`crate::sim`] is
-//! one implementation; a real robot adapter is another.
+//! the end of that period. Nothing here is simulator-specific: the simulator (module `sim`,
+//! feature `sim`) is one implementation; a real robot adapter is another.
+//!
+//! A robot adapter implements [`RobotCell`]: read the sensors, apply a command, advance one
+//! period. A toy cell that holds its tool still, in pose B, touching nothing:
+//!
+//! ```
+//! use forcefuse::{CellError, Command, RobotCell, Sample};
+//! use nalgebra::{UnitQuaternion, Vector3};
+//!
+//! struct StillCell {
+//!     t: f64,
+//!     position: Vector3<f64>,
+//! }
+//!
+//! impl RobotCell for StillCell {
+//!     fn sample_period(&self) -> f64 {
+//!         0.004
+//!     }
+//!     fn accelerometer_count(&self) -> usize {
+//!         1
+//!     }
+//!     fn read(&mut self, out: &mut Sample) -> Result<(), CellError> {
+//!         let orientation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+//!         let specific_force = orientation.inverse_transform_vector(&Vector3::new(0.0, 0.0, 9.81));
+//!         out.t = self.t;
+//!         out.position = self.position;
+//!         out.orientation = orientation;
+//!         out.force = specific_force * 13.0; // a 13 kg tool, no sensor bias
+//!         out.torque = None;
+//!         // Refill in place: a loop that reuses `out` does not allocate.
+//!         out.accelerometers[0] = Vector3::repeat(2.5) + specific_force * 0.05;
+//!         Ok(())
+//!     }
+//!     fn step(&mut self, command: &Command, out: &mut Sample) -> Result<(), CellError> {
+//!         if !command.position_ref.iter().all(|v| v.is_finite()) {
+//!             return Err(CellError::InvalidCommand { t: self.t, reason: "non-finite".into() });
+//!         }
+//!         self.t += self.sample_period();
+//!         self.position = command.position_ref; // a perfectly stiff servo
+//!         self.read(out)
+//!     }
+//! }
+//!
+//! let mut cell = StillCell { t: 0.0, position: Vector3::new(0.8, 0.0, 0.6) };
+//! let mut sample = Sample::zeros(cell.accelerometer_count());
+//! cell.read(&mut sample)?;
+//! let command = Command { position_ref: sample.position, orientation_ref: sample.orientation };
+//! cell.step(&command, &mut sample)?;
+//! assert_eq!(sample.t, 0.004);
+//! assert!((sample.force.z + 13.0 * 9.81).abs() < 1e-9);
+//! # Ok::<(), CellError>(())
+//! ```
 
 use nalgebra::{UnitQuaternion, Vector3};
 

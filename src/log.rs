@@ -884,6 +884,26 @@ fn phase_index(field: &str, k: usize, names: &mut Vec<String>) -> Result<u16, Lo
 
 /// Read a CSV log. Returns the measured signals and, when the file has `true_` columns, the
 /// ground truth apart. See [`LogError`] for what is rejected.
+///
+/// ```
+/// use forcefuse::log::read_log_from;
+///
+/// let csv = "\
+/// t,pref_x,pref_y,pref_z,p_x,p_y,p_z,qw,qx,qy,qz,fx,fy,fz,acc1_x,acc1_y,acc1_z,phase
+/// 0.000,0.8,0,0.6,0.8,0,0.6,0,1,0,0,5.0,-3.0,-119.5,2.5,2.5,2.01,pose_b
+/// 0.004,0.8,0,0.6,0.8,0,0.6,0,1,0,0,5.1,-3.0,-119.4,2.5,2.5,2.01,pose_b
+/// ";
+/// let (log, truth) = read_log_from(csv.as_bytes())?;
+/// assert_eq!(log.len(), 2);
+/// assert_eq!(log.accelerometer_count(), 1);
+/// assert_eq!(log.segments()[0].name, "pose_b");
+/// assert!(truth.is_none()); // no `true_` columns
+///
+/// // A misnamed column is an error that names it.
+/// let err = read_log_from(csv.replace("fz", "f_z").as_bytes()).unwrap_err();
+/// assert!(err.to_string().contains("fz"));
+/// # Ok::<(), forcefuse::log::LogError>(())
+/// ```
 pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>), LogError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)

@@ -1,8 +1,8 @@
 //! Motion programs that drive a [`crate::cell::RobotCell`].
 //!
-//! A program yields, sample by sample, the [`Command`] for the coming period and the index of its
-//! current phase (into [`MotionProgram::phase_names`]). It sees every reading, so it can react to
-//! it (guarded moves stop on a force change). [`run`] is the generic loop.
+//! A program yields, sample by sample, the [`Command`] for the coming period and its current
+//! [`Phase`]. It sees every reading, so it can react to it (guarded moves stop on a force
+//! change). [`run`] is the generic loop.
 //!
 //! Programs here:
 //! - [`Calibration`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity

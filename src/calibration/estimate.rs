@@ -266,7 +266,8 @@ impl Steps {
         if n_acc < 2 {
             return warnings;
         }
-        for t in 0..3 {
+        for axis in Axis::ALL {
+            let t = axis.index();
             for j in 0..n_acc {
                 let best = (0..n_acc)
                     .filter(|&l| l != j)
@@ -278,7 +279,7 @@ impl Steps {
                         "accelerometer {} {} noise {:.1}× the others ({:.4} vs {:.4} m/s² at rest); \
                          fusion weight {:.2}",
                         j + 1,
-                        Axis::ALL[t],
+                        axis,
                         ratio,
                         noise[j][t],
                         best,

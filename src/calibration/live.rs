@@ -45,6 +45,31 @@ pub fn run_program_and_calibrate<C: RobotCell, P: MotionProgram>(
 /// Builds the [`program::Calibration`] program from the cell's current reading and runs
 /// [`run_program_and_calibrate`]. With contact phases the cell must have its screens where the
 /// program expects them ([`MotionProgram::screens`]).
+///
+/// On the simulated cell (feature `sim`), without contact phases, so with a given servo
+/// stiffness:
+///
+/// ```
+/// use forcefuse::calibration::{CalibrationSettings, calibrate_cell};
+/// use forcefuse::program::CalibrationOptions;
+/// use forcefuse::scenario::Scenario;
+/// use forcefuse::sim::Simulator;
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let scenario = Scenario::paper_default();
+/// let mut cell = Simulator::new(&scenario, &[])?; // no screens: no contact phases
+/// let options = CalibrationOptions { contact: false, ..CalibrationOptions::default() };
+/// let settings = CalibrationSettings {
+///     servo_stiffness_n_per_m: Some(151_000.0),
+///     ..CalibrationSettings::default()
+/// };
+/// let run = calibrate_cell(&mut cell, &options, &settings)?;
+/// assert!((run.calibration.mass_kg / scenario.tool.mass_kg - 1.0).abs() < 0.002);
+/// let observer = run.calibration.observer()?; // ready for the control loop
+/// # let _ = observer;
+/// # Ok(())
+/// # }
+/// ```
 pub fn calibrate_cell<C: RobotCell>(
     cell: &mut C,
     options: &CalibrationOptions,

@@ -37,6 +37,33 @@ pub enum OfflineError {
 /// Every estimator of SPEC §9 run offline over a log: `observer` first (from its current
 /// state), then the baselines on its sensor model and sample period, each as
 /// `(name, estimate per row, tool frame, N)`.
+///
+/// On a simulated experiment (feature `sim`), position controlled, against a screen across x:
+///
+/// ```
+/// use forcefuse::{Axis, Calibration, Phase, estimate_offline};
+/// use forcefuse::program::{FreeContact, FreeContactOptions};
+/// use forcefuse::scenario::Scenario;
+/// use forcefuse::sim::simulate;
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// # let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/data/calibration.toml"));
+/// // A calibration of the default simulated cell, and an experiment on that cell.
+/// let calibration = Calibration::load(path)?;
+/// let options = FreeContactOptions::new(Axis::X);
+/// let run = simulate(&Scenario::paper_default(), |start, h| FreeContact::new(start, h, &options))?;
+/// let estimates = estimate_offline(&run.log, calibration.observer()?)?;
+/// let (name, observer) = &estimates[0];
+/// assert_eq!(*name, "observer");
+/// // In the contact hold the estimate follows the true contact force (only tests read truth).
+/// let segments = run.log.segments();
+/// let hold = segments.iter().find(|s| s.name == Phase::ContactHold.name()).unwrap();
+/// let k = (hold.start + hold.end) / 2;
+/// assert!(run.truth.contact_force[k].norm() > 5.0);
+/// assert!((observer[k] - run.truth.contact_force[k]).norm() < 1.0);
+/// # Ok(())
+/// # }
+/// ```
 pub fn estimate_offline(
     log: &Log,
     observer: ForceObserver,
