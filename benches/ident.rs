@@ -28,6 +28,14 @@ fn bench_oe(c: &mut Criterion) {
     c.bench_function("oe_n2500_331_servo_step", |b| {
         b.iter(|| oe(black_box(&record.u), black_box(&record.y), orders, &options))
     });
+    // One search only, from the start of lowest loss (the behaviour before the ARX-start search).
+    let single = OeOptions {
+        search_from_arx: false,
+        ..OeOptions::default()
+    };
+    c.bench_function("oe_n2500_331_servo_step_single_start", |b| {
+        b.iter(|| oe(black_box(&record.u), black_box(&record.y), orders, &single))
+    });
 }
 
 criterion_group!(benches, bench_oe);

@@ -126,6 +126,9 @@ pub struct OeOptions {
     pub step_tol: f64,
     /// Stop when actual and predicted relative loss decrease are both below this.
     pub loss_tol: f64,
+    /// Also search from the plain ARX estimate when it is not the start of lowest loss, and keep
+    /// the lower minimum (the OE loss is multimodal; about twice the time when it runs).
+    pub search_from_arx: bool,
 }
 
 impl Default for OeOptions {
@@ -135,6 +138,7 @@ impl Default for OeOptions {
             gradient_tol: 1e-10,
             step_tol: 1e-11,
             loss_tol: 1e-12,
+            search_from_arx: true,
         }
     }
 }
@@ -382,7 +386,7 @@ pub fn oe(
     // lower minimum. The second search is an alternative: if it fails, the first result stands;
     // it replaces the first only when its loss is lower by more than 1e-6 (relative), i.e. when it
     // found another minimum, not the same one to rounding.
-    if let Some(arx) = starts.arx
+    if let Some(arx) = starts.arx.filter(|_| options.search_from_arx)
         && let Ok(other) = levenberg_marquardt(u, y, &orders, options, arx, &mut ws)
     {
         let mut sse = |theta: &[f64]| oe_sse(u, y, theta, &orders, &mut ws.w_trial);
