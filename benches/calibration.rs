@@ -2,7 +2,7 @@
 //! (see BENCHMARKS.md).
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::calibration::{CalibrationSettings, calibrate};
-use forcefuse::program::{Calibration, CalibrationOptions};
+use forcefuse::program::{CalibrationOptions, CalibrationProgram};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use std::hint::black_box;
@@ -10,8 +10,10 @@ use std::hint::black_box;
 fn bench_calibrate(c: &mut Criterion) {
     let scenario = Scenario::paper_default();
     let options = CalibrationOptions::default();
-    let run = simulate(&scenario, |start, h| Calibration::new(start, h, &options))
-        .expect("the calibration program runs");
+    let run = simulate(&scenario, |start, h| {
+        CalibrationProgram::new(start, h, &options)
+    })
+    .expect("the calibration program runs");
     eprintln!(
         "default calibration log: {} rows, robot time {:.3} s (paper: ~40 s)",
         run.summary.rows, run.summary.duration_s

@@ -24,7 +24,7 @@ use nalgebra::{DMatrix, Vector3};
 
 fn calibrated(s: &Scenario) -> Calibration {
     let run = simulate(s, |start, h| {
-        forcefuse::program::Calibration::new(start, h, &CalibrationOptions::default())
+        forcefuse::program::CalibrationProgram::new(start, h, &CalibrationOptions::default())
     })
     .expect("calibration program runs");
     calibrate(&run.log, &CalibrationSettings::default())

@@ -5,7 +5,7 @@
 //! it (guarded moves stop on a force change). [`run`] is the generic loop.
 //!
 //! Programs here:
-//! - [`Calibration`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity
+//! - [`CalibrationProgram`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity
 //!   sweep per axis, and (optionally) one guarded contact per axis against a screen;
 //! - [`FreeContact`]: in pose B, free motion at 300 mm/s toward a screen across one axis, the
 //!   impact, and motion in contact (position controlled).
@@ -377,7 +377,7 @@ impl Sequencer {
     }
 }
 
-/// Options of the [`Calibration`] program.
+/// Options of the [`CalibrationProgram`] program.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CalibrationOptions {
     /// Include the guarded contact phases (needs screens in the cell).
@@ -416,7 +416,7 @@ impl Default for CalibrationOptions {
     }
 }
 
-/// Phases of the [`Calibration`] program, in order (the last three only with contact).
+/// Phases of the [`CalibrationProgram`] program, in order (the last three only with contact).
 pub const CALIBRATION_PHASES: [Phase; 18] = [
     Phase::MoveTo(Pose::A),
     Phase::Settle(Pose::A),
@@ -476,12 +476,12 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
 /// In pose B the tool points down: the z screen is a floor, the x and y screens are walls on the
 /// `+x` and `+y` sides.
 #[derive(Clone, Debug)]
-pub struct Calibration {
+pub struct CalibrationProgram {
     seq: Sequencer,
     screens: Vec<Plane>,
 }
 
-impl Calibration {
+impl CalibrationProgram {
     /// The program for a cell whose current reading is `start`, sampled at `h` s.
     pub fn new(start: &Sample, h: f64, options: &CalibrationOptions) -> Result<Self, ProgramError> {
         check_start(start, &options.tool_tip)?;
@@ -673,7 +673,7 @@ fn push_contact(
     }
 }
 
-impl MotionProgram for Calibration {
+impl MotionProgram for CalibrationProgram {
     fn screens(&self) -> &[Plane] {
         &self.screens
     }

@@ -42,7 +42,7 @@ pub fn run_program_and_calibrate<C: RobotCell, P: MotionProgram>(
     })
 }
 
-/// Builds the [`program::Calibration`] program from the cell's current reading and runs
+/// Builds the [`program::CalibrationProgram`] program from the cell's current reading and runs
 /// [`run_program_and_calibrate`]. With contact phases the cell must have its screens where the
 /// program expects them ([`MotionProgram::screens`]).
 pub fn calibrate_cell<C: RobotCell>(
@@ -52,6 +52,6 @@ pub fn calibrate_cell<C: RobotCell>(
 ) -> Result<CalibrationRun, CalibrationError> {
     let mut start = Sample::zeros(cell.accelerometer_count());
     cell.read(&mut start)?;
-    let mut program = program::Calibration::new(&start, cell.sample_period(), options)?;
+    let mut program = program::CalibrationProgram::new(&start, cell.sample_period(), options)?;
     run_program_and_calibrate(cell, &mut program, settings)
 }

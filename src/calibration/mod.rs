@@ -2,7 +2,7 @@
 //!
 //! [`calibrate`] takes a recorded calibration [`Log`] (never ground truth) and returns a
 //! [`Calibration`]; [`calibrate_cell`] drives a [`RobotCell`] with the
-//! [`program::Calibration`] motion program, records the run with [`LogBuilder`] and calibrates
+//! [`program::CalibrationProgram`] motion program, records the run with [`LogBuilder`] and calibrates
 //! that log, through the same code. The pipeline ([`estimate`]), one private module per step:
 //!
 //! 1. windows ([`segments`]): static holds in two or more poses, one step record per world axis,

@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use forcefuse::experiment::{ExperimentOptions, run_simulated};
 use forcefuse::log::{Log, Truth, write_log};
 use forcefuse::program::{
-    Approach, Calibration, CalibrationOptions, FreeContact, FreeContactOptions,
+    Approach, CalibrationOptions, CalibrationProgram, FreeContact, FreeContactOptions,
 };
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
@@ -82,7 +82,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 tool_tip,
                 ..CalibrationOptions::default()
             };
-            let run = simulate(&scenario, |start, h| Calibration::new(start, h, &options))?;
+            let run = simulate(&scenario, |start, h| {
+                CalibrationProgram::new(start, h, &options)
+            })?;
             (run.log, run.truth, run.summary.duration_s)
         }
         ProgramKind::FreeContact | ProgramKind::Experiment => {

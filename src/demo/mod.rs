@@ -235,7 +235,7 @@ pub fn run(request: DemoRequest, progress: &ProgressSink<'_>) -> Result<DemoResu
     };
     let t = Instant::now();
     let cal_run = simulate(scenario, |start, h| {
-        program::Calibration::new(start, h, &options)
+        program::CalibrationProgram::new(start, h, &options)
     })?;
     let simulate_calibration_s = t.elapsed().as_secs_f64();
     tracker.tick(format!(

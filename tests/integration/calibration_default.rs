@@ -119,7 +119,7 @@ fn detected_windows_match_the_phase_column() {
 fn live_calibration_drives_the_cell_through_the_same_code() {
     use forcefuse::calibration::{CalibrationSettings, calibrate, run_program_and_calibrate};
     use forcefuse::cell::{RobotCell, Sample};
-    use forcefuse::program::{Calibration as Program, CalibrationOptions, MotionProgram};
+    use forcefuse::program::{CalibrationOptions, CalibrationProgram as Program, MotionProgram};
     use forcefuse::sim::Simulator;
     let scenario = Scenario::paper_default();
     let mut probe = Simulator::new(&scenario, &[]).unwrap();

@@ -4,7 +4,7 @@
 use forcefuse::cell::{RobotCell, Sample};
 use forcefuse::log::write_log_to;
 use forcefuse::program::{
-    self, Axis, CALIBRATION_PHASES, Calibration, CalibrationOptions, FreeContact,
+    self, Axis, CALIBRATION_PHASES, CalibrationOptions, CalibrationProgram, FreeContact,
     FreeContactOptions, Phase, ProgramError,
 };
 use forcefuse::scenario::Scenario;
@@ -15,7 +15,10 @@ fn calibration(scenario: &Scenario, contact: bool) -> SimulatedRun {
         contact,
         ..CalibrationOptions::default()
     };
-    simulate(scenario, |start, h| Calibration::new(start, h, &options)).unwrap()
+    simulate(scenario, |start, h| {
+        CalibrationProgram::new(start, h, &options)
+    })
+    .unwrap()
 }
 
 fn column<'a>(run: &'a SimulatedRun, name: &str) -> &'a [f64] {
@@ -115,7 +118,7 @@ fn guarded_move_without_screen_is_an_error() {
     let mut start = Sample::zeros(sim.accelerometer_count());
     sim.read(&mut start).unwrap();
     let mut prog =
-        Calibration::new(&start, s.sample_period_s, &CalibrationOptions::default()).unwrap();
+        CalibrationProgram::new(&start, s.sample_period_s, &CalibrationOptions::default()).unwrap();
     let result = program::run(
         &mut sim,
         &mut prog,

@@ -3,7 +3,7 @@
 
 use forcefuse::calibration::{Calibration, CalibrationSettings, Provenance, calibrate};
 use forcefuse::log::{Log, Truth};
-use forcefuse::program::{Calibration as CalibrationProgram, CalibrationOptions};
+use forcefuse::program::{CalibrationOptions, CalibrationProgram};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use nalgebra::Vector3;
