@@ -16,6 +16,8 @@
 //! holds to within the servo-tracking error, which the LQR makes small.
 
 use nalgebra::{DMatrix, Matrix2, Matrix3, RowVector3, Vector2, Vector3};
+
+use crate::lti::matrix::{to_dynamic, to_static};
 use serde::{Deserialize, Serialize};
 
 use crate::lti::{LtiError, StateSpace};
@@ -94,17 +96,15 @@ impl AxisImpedance {
                 return Err(ControlError::BadSetting { name, value });
             }
         }
-        let phi = Matrix3::from_fn(|i, j| design.a[(i, j)]);
-        let gamma = Vector3::from_fn(|i, _| design.b[i]);
-        let c = RowVector3::from_fn(|_, j| design.c[(0, j)]);
+        let (phi, gamma, c) = design.robot_model();
         let q = c.transpose() * c * settings.output_weight;
         let lqr = riccati::lqr_discrete(
-            &DMatrix::from_fn(3, 3, |i, j| phi[(i, j)]),
-            &DMatrix::from_fn(3, 1, |i, _| gamma[i]),
-            &DMatrix::from_fn(3, 3, |i, j| q[(i, j)]),
+            &to_dynamic(&phi),
+            &to_dynamic(&gamma),
+            &to_dynamic(&q),
             &DMatrix::from_element(1, 1, settings.command_weight),
         )?;
-        let lqr_gain = RowVector3::from_fn(|_, j| lqr.gain[(0, j)]);
+        let lqr_gain: RowVector3<f64> = to_static(&lqr.gain);
         let closed = Matrix3::identity() - phi + gamma * lqr_gain;
         let dc = closed
             .lu()
@@ -130,8 +130,8 @@ impl AxisImpedance {
         Ok(Self {
             lqr_gain,
             position_gain: 1.0 / dc,
-            admittance_a: Matrix2::from_fn(|i, j| imp.a()[(i, j)]),
-            admittance_b: Vector2::from_fn(|i, _| imp.b()[(i, 0)]),
+            admittance_a: to_static(imp.a()),
+            admittance_b: to_static(imp.b()),
             compliant: Vector2::zeros(),
         })
     }
@@ -151,7 +151,7 @@ impl AxisImpedance {
         self.compliant[0]
     }
 
-    /// The command for this sample from the model state `x̂` (first three observer states), the
+    /// The command for this sample from the model state `x̂` (the observer's robot states), the
     /// desired position `p_d` (m) and the contact-force estimate `F̂` (N); then advances the
     /// target impedance by one sample. Allocation-free.
     #[inline]
@@ -234,9 +234,7 @@ mod tests {
         let settings = ImpedanceSettings::default();
         let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
         // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.
-        let phi = Matrix3::from_fn(|i, j| design.a[(i, j)]);
-        let gamma = Vector3::from_fn(|i, _| design.b[i]);
-        let c = RowVector3::from_fn(|_, j| design.c[(0, j)]);
+        let (phi, gamma, c) = design.robot_model();
         let mut x = Vector3::zeros();
         let force = 20.0;
         for _ in 0..5000 {

@@ -21,7 +21,7 @@ use crate::cell::{Command, Plane, Sample};
 use crate::control::{ControlError, ImpedanceController, ImpedanceSettings};
 use crate::log::{Log, Truth};
 use crate::metrics::{self, MetricsConfig, MetricsError, ObserverMetrics};
-use crate::observer::{ESTIMATE_COLUMNS, EstimatorInput, ForceObserver};
+use crate::observer::{AxisObserver, ESTIMATE_COLUMNS, EstimatorInput, ForceObserver};
 use crate::program::{
     Approach, Axis, FreeContact, FreeContactOptions, MotionProgram, Phase, ProgramError,
 };
@@ -151,8 +151,8 @@ fn closed_loop(
     impedance: &ImpedanceSettings,
 ) -> Result<(ForceObserver, ImpedanceController), ExperimentError> {
     let observer = calibration.observer()?;
-    let [x, y, z] = observer.axes();
-    let controller = ImpedanceController::new([x.design(), y.design(), z.design()], impedance)?;
+    let designs = observer.axes().each_ref().map(AxisObserver::design);
+    let controller = ImpedanceController::new(designs, impedance)?;
     Ok((observer, controller))
 }
 
@@ -174,10 +174,11 @@ impl MotionProgram for Experiment {
             accelerometers: &last.accelerometers,
         };
         let (f_tool, f_world) = self.observer.update(&input)?;
-        let states = self.observer.axes().each_ref().map(|a| {
-            let s = a.state();
-            Vector3::new(s[0], s[1], s[2])
-        });
+        let states = self
+            .observer
+            .axes()
+            .each_ref()
+            .map(AxisObserver::robot_state);
         let r = self
             .controller
             .command(states, &desired.position_ref, &f_world);

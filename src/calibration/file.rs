@@ -7,8 +7,9 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
+use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
-    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, STATE_NAMES, STATES,
+    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES, STATES,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, SensorModel, design_axis,
@@ -205,30 +206,18 @@ pub struct Calibration {
     pub warnings: Vec<String>,
 }
 
-fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
-    (0..R)
-        .map(|i| (0..C).map(|j| m[(i, j)]).collect())
-        .collect()
-}
-
+/// A stored matrix, checked: `R` rows of `C` finite entries.
 fn matrix<const R: usize, const C: usize>(
     name: &'static str,
     v: &[Vec<f64>],
 ) -> Result<SMatrix<f64, R, C>, DesignError> {
-    let shape = DesignError::Shape {
-        name,
-        rows: R,
-        cols: C,
-    };
-    if v.len() != R || v.iter().any(|r| r.len() != C) {
-        return Err(shape);
-    }
-    let m = SMatrix::<f64, R, C>::from_fn(|i, j| v[i][j]);
-    if m.iter().all(|x| x.is_finite()) {
-        Ok(m)
-    } else {
-        Err(shape)
-    }
+    from_rows::<R, C>(v)
+        .filter(|m| m.iter().all(|x| x.is_finite()))
+        .ok_or(DesignError::Shape {
+            name,
+            rows: R,
+            cols: C,
+        })
 }
 
 fn vector<const N: usize>(name: &'static str, v: &[f64]) -> Result<SVector<f64, N>, DesignError> {
@@ -242,18 +231,18 @@ impl ObserverMatrices {
             form: "filter".into(),
             states: STATE_NAMES.iter().map(|s| s.to_string()).collect(),
             measurements: MEASUREMENT_NAMES.iter().map(|s| s.to_string()).collect(),
-            a: rows(&d.a),
+            a: to_rows(&d.a),
             b: d.b.iter().copied().collect(),
-            c: rows(&d.c),
-            q: rows(&d.steady.q),
-            r: rows(&d.r),
-            gain: rows(&d.steady.gain),
+            c: to_rows(&d.c),
+            q: to_rows(&d.steady.q),
+            r: to_rows(&d.r),
+            gain: to_rows(&d.steady.gain),
             newton_correction: d.steady.newton_correction,
-            innovation_covariance: rows(&d.steady.innovation_covariance),
-            transient_q: rows(&d.transient.q),
-            transient_gain: rows(&d.transient.gain),
+            innovation_covariance: to_rows(&d.steady.innovation_covariance),
+            transient_q: to_rows(&d.transient.q),
+            transient_gain: to_rows(&d.transient.gain),
             transient_newton_correction: d.transient.newton_correction,
-            transient_innovation_covariance: rows(&d.transient.innovation_covariance),
+            transient_innovation_covariance: to_rows(&d.transient.innovation_covariance),
             transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
             servo_stiffness_n_per_m: d.servo_stiffness,
@@ -306,7 +295,10 @@ impl ObserverMatrices {
             },
             transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
-            rest_state_per_input: vector::<5>("rest_state_per_input", &self.rest_state_per_input)?,
+            rest_state_per_input: vector::<MODEL_STATES>(
+                "rest_state_per_input",
+                &self.rest_state_per_input,
+            )?,
         })
     }
 }

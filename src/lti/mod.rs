@@ -8,10 +8,12 @@
 //!   [`StateSpace::d2c_zoh`] (block matrix logarithm); [`expm`], [`logm`], [`poly_roots`].
 //! - Simulation: [`StateSpace::simulate`] (any size), [`SisoSimulator`] (allocation-free
 //!   per-sample stepping in plain `f64`), [`TransferFunction::filter`].
+//! - [`matrix`]: fixed-size ↔ dynamic ↔ list-of-rows matrix conversions.
 //! - [`Butterworth2`]: the 2nd-order Butterworth low-pass of the SPEC §9 low-pass baseline.
 
 mod butterworth;
 mod matfun;
+pub mod matrix;
 mod poly;
 mod tf;
 

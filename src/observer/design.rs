@@ -13,14 +13,26 @@
 //! Input: the position reference `r` (m); the contact force loads the servo as an equivalent
 //! reference offset `v = r − F/K` (`K` the servo stiffness, N/m).
 
-use nalgebra::{Complex, DMatrix, Matrix3, SMatrix, SVector};
+use std::ops::Range;
+
+use nalgebra::{Complex, DMatrix, Matrix3, RowVector3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::lti::matrix::{to_dynamic, to_static};
 use crate::lti::{LtiError, StateSpace, TransferFunction};
 use crate::riccati::{self, RiccatiError};
 
 /// Number of states of the identified robot model (OE(3,3,1)).
 pub const MODEL_ORDER: usize = 3;
+/// The identified robot model's states `x1..x3`: the first [`MODEL_ORDER`] entries of the state.
+pub const ROBOT_STATES: Range<usize> = 0..MODEL_ORDER;
+/// Index of the model acceleration seen through the force sensor's lag, `a_u`.
+pub const FORCE_SENSOR_ACC_STATE: usize = 3;
+/// Index of the model acceleration seen through the accelerometers' lag, `a_a`.
+pub const ACCELEROMETER_ACC_STATE: usize = 4;
+/// States of the robot-and-sensor model (the robot's and the two lagged accelerations), the
+/// first entries of the state; the contact force and the offset follow.
+pub const MODEL_STATES: usize = 5;
 /// Observer state dimension.
 pub const STATES: usize = 7;
 /// Number of measurements (position, acceleration, force).
@@ -208,7 +220,21 @@ pub struct AxisObserverDesign {
     pub transient_hold_samples: u32,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
-    pub rest_state_per_input: SVector<f64, 5>,
+    pub rest_state_per_input: SVector<f64, MODEL_STATES>,
+}
+
+impl AxisObserverDesign {
+    /// The identified robot model in the observer's coordinates, `(Φ, Γ, C)` of
+    /// `x⁺ = Φ x + Γ r`, `y = C x` (m) over the [`ROBOT_STATES`].
+    pub fn robot_model(&self) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
+        (
+            self.a
+                .fixed_view::<MODEL_ORDER, MODEL_ORDER>(0, 0)
+                .into_owned(),
+            self.b.fixed_rows::<MODEL_ORDER>(0).into_owned(),
+            self.c.fixed_view::<1, MODEL_ORDER>(0, 0).into_owned(),
+        )
+    }
 }
 
 /// Continuous augmented model (5 states `[x, a_u, a_a]`, input `v`) from the OE model.
@@ -225,24 +251,33 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let da = (cc * ac * bc)[(0, 0)];
     let cv = cc * ac;
     let dv = (cc * bc)[(0, 0)];
-    let mut a = DMatrix::zeros(5, 5);
-    let mut b = DMatrix::zeros(5, 1);
-    a.view_mut((0, 0), (3, 3)).copy_from(ac);
-    b.view_mut((0, 0), (3, 1)).copy_from(bc);
+    let n = MODEL_ORDER;
+    let mut a = DMatrix::zeros(MODEL_STATES, MODEL_STATES);
+    let mut b = DMatrix::zeros(MODEL_STATES, 1);
+    a.view_mut((0, 0), (n, n)).copy_from(ac);
+    b.view_mut((0, 0), (n, 1)).copy_from(bc);
     // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
     for (row, lag, ripple) in [
-        (3, model.force_sensor_lag, model.force_sensor_ripple),
-        (4, model.accelerometer_lag, model.accelerometer_ripple),
+        (
+            FORCE_SENSOR_ACC_STATE,
+            model.force_sensor_lag,
+            model.force_sensor_ripple,
+        ),
+        (
+            ACCELEROMETER_ACC_STATE,
+            model.accelerometer_lag,
+            model.accelerometer_ripple,
+        ),
     ] {
         let tau = lag.max(MIN_LAG_S);
-        for j in 0..3 {
+        for j in ROBOT_STATES {
             a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
         }
         a[(row, row)] = -1.0 / tau;
         b[(row, 0)] = (da + ripple * dv) / tau;
     }
-    let mut c = DMatrix::zeros(1, 5);
-    c.view_mut((0, 0), (1, 3)).copy_from(cc);
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c.view_mut((0, 0), (1, n)).copy_from(cc);
     Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
 }
 
@@ -303,8 +338,8 @@ fn lagged_sensor_model(
         accelerometer_ripple: ripple,
     };
     let cont = continuous_augmented(&model)?;
-    let mut c = DMatrix::zeros(1, 5);
-    c[(0, 3)] = 1.0;
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c[(0, FORCE_SENSOR_ACC_STATE)] = 1.0;
     let lagged =
         StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
     Ok(lagged.c2d_zoh(h)?)
@@ -395,7 +430,15 @@ fn validate(
 /// The discrete augmented model `(A, B, C)` of one axis.
 pub fn augmented_model(
     model: &AxisModel,
-) -> Result<(StateMatrix, StateVector, OutputMatrix, SVector<f64, 5>), DesignError> {
+) -> Result<
+    (
+        StateMatrix,
+        StateVector,
+        OutputMatrix,
+        SVector<f64, MODEL_STATES>,
+    ),
+    DesignError,
+> {
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
     let disc = cont.c2d_zoh(h)?;
@@ -403,8 +446,8 @@ pub fn augmented_model(
     let k = model.servo_stiffness;
     let mut a = StateMatrix::zeros();
     let mut b = StateVector::zeros();
-    for i in 0..5 {
-        for j in 0..5 {
+    for i in 0..MODEL_STATES {
+        for j in 0..MODEL_STATES {
             a[(i, j)] = phi[(i, j)];
         }
         a[(i, FORCE_STATE)] = -gamma[(i, 0)] / k;
@@ -413,29 +456,20 @@ pub fn augmented_model(
     a[(FORCE_STATE, FORCE_STATE)] = 1.0;
     a[(OFFSET_STATE, OFFSET_STATE)] = 1.0;
     let mut c = OutputMatrix::zeros();
-    for j in 0..3 {
+    for j in ROBOT_STATES {
         c[(0, j)] = cont.c()[(0, j)];
     }
     c[(0, OFFSET_STATE)] = 1.0;
-    c[(1, 4)] = 1.0;
-    c[(FORCE_MEASUREMENT, 3)] = model.tool_mass;
+    c[(1, ACCELEROMETER_ACC_STATE)] = 1.0;
+    c[(FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE)] = model.tool_mass;
     c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
     // Rest state of the model for a unit equivalent reference.
-    let i_minus_phi = DMatrix::identity(5, 5) - phi;
+    let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - phi;
     let rest = i_minus_phi
         .lu()
         .solve(gamma)
         .ok_or(DesignError::Model(LtiError::InfiniteDcGain))?;
-    let rest = SVector::<f64, 5>::from_fn(|i, _| rest[(i, 0)]);
-    Ok((a, b, c, rest))
-}
-
-fn to_dmatrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
-    DMatrix::from_fn(R, C, |i, j| m[(i, j)])
-}
-
-fn from_dmatrix<const R: usize, const C: usize>(m: &DMatrix<f64>) -> SMatrix<f64, R, C> {
-    SMatrix::from_fn(|i, j| m[(i, j)])
+    Ok((a, b, c, to_static(&rest)))
 }
 
 /// Process noise covariance per sample for model disturbance `sigma_w` (m) and the random-walk
@@ -448,8 +482,8 @@ fn process_noise(
     offset_rate: f64,
 ) -> StateMatrix {
     let mut q = StateMatrix::zeros();
-    for i in 0..5 {
-        for j in 0..5 {
+    for i in 0..MODEL_STATES {
+        for j in 0..MODEL_STATES {
             q[(i, j)] = sigma_w * sigma_w * b[i] * b[j];
         }
     }
@@ -510,13 +544,13 @@ fn gain_set(
     r: &Matrix3<f64>,
 ) -> Result<GainSet, DesignError> {
     let kal = riccati::kalman_discrete(
-        &to_dmatrix(a),
-        &to_dmatrix(c),
-        &to_dmatrix(&q),
-        &to_dmatrix(r),
+        &to_dynamic(a),
+        &to_dynamic(c),
+        &to_dynamic(&q),
+        &to_dynamic(r),
     )?;
-    let gain: GainMatrix = from_dmatrix(&kal.filter_gain);
-    let innovation = c * from_dmatrix::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
+    let gain: GainMatrix = to_static(&kal.filter_gain);
+    let innovation = c * to_static::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
     let mut set = GainSet {
         q,
         gain,
@@ -611,16 +645,17 @@ pub fn design_axis_continuous(
     let k_servo = model.servo_stiffness;
     let mut a = DMatrix::zeros(STATES, STATES);
     let mut b = DMatrix::zeros(STATES, 1);
-    a.view_mut((0, 0), (5, 5)).copy_from(cont.a());
-    for i in 0..5 {
+    a.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))
+        .copy_from(cont.a());
+    for i in 0..MODEL_STATES {
         a[(i, FORCE_STATE)] = -cont.b()[(i, 0)] / k_servo;
         b[(i, 0)] = cont.b()[(i, 0)];
     }
     let (_, _, c, _) = augmented_model(model)?;
-    let c = to_dmatrix(&c);
+    let c = to_dynamic(&c);
     // Continuous intensities equivalent to the per-sample covariances of the discrete design.
-    let bv = StateVector::from_fn(|i, _| b[(i, 0)]);
-    let mut q = to_dmatrix(&process_noise(
+    let bv: StateVector = to_static(&b);
+    let mut q = to_dynamic(&process_noise(
         &bv,
         1.0,
         noise.model_disturbance_std_m,
@@ -628,7 +663,8 @@ pub fn design_axis_continuous(
         tuning.position_offset_rate_m2_per_s,
     ));
     // Model disturbance per sample (m of reference over h) → intensity (m² s).
-    q.view_mut((0, 0), (5, 5)).scale_mut(h);
+    q.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))
+        .scale_mut(h);
     let r = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
         noise.position_std_m.powi(2) * h,
         noise.acceleration_std_mps2.powi(2) * h,

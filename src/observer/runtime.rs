@@ -4,7 +4,8 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::design::{
-    AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, GainSet, OFFSET_STATE, StateVector,
+    AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, GainSet, MODEL_ORDER, OFFSET_STATE,
+    ROBOT_STATES, StateVector,
 };
 use crate::accel::{AccelError, AccelerometerFusion};
 use crate::frames::gravity_world;
@@ -176,6 +177,12 @@ impl AxisObserver {
         &self.filtered
     }
 
+    /// The identified robot model's part of [`state`](Self::state): `x1..x3`, the state a
+    /// controller designed on [`AxisObserverDesign::robot_model`] feeds back.
+    pub fn robot_state(&self) -> Vector3<f64> {
+        self.filtered.fixed_rows::<MODEL_ORDER>(0).into_owned()
+    }
+
     /// Whether the last step ran the transient gains.
     pub fn in_transient(&self) -> bool {
         self.transient_left > 0
@@ -194,11 +201,11 @@ impl AxisObserver {
     fn start(&mut self, p: f64, acc: f64, force: f64) {
         let d = &self.design;
         let mut s = StateVector::zeros();
-        for i in 0..3 {
+        for i in ROBOT_STATES {
             s[i] = d.rest_state_per_input[i] * p;
         }
         s[FORCE_STATE] = force - d.tool_mass * acc;
-        let model_p: f64 = (0..3).map(|j| d.c[(0, j)] * s[j]).sum();
+        let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
         self.predicted = s;
         self.started = true;
