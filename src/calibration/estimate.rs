@@ -163,7 +163,6 @@ impl Steps {
     fn calibration(&self, log: &Log, settings: &CalibrationSettings) -> Calibration {
         let h = self.h;
         let robot_time_s = log.t[log.len() - 1] - log.t[0] + h;
-        let [x, y, z] = [0, 1, 2].map(|i| self.axis_calibration(i));
         Calibration {
             sample_period_s: h,
             mass_kg: self.statics.mass.value,
@@ -183,7 +182,7 @@ impl Steps {
                     noise_std_v: self.noise.volt_var[j].map(f64::sqrt).into(),
                 })
                 .collect(),
-            axis: Axes { x, y, z },
+            axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),
             warnings: self.warnings(),
         }
     }

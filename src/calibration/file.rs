@@ -1,12 +1,14 @@
 //! The calibration file (SPEC §8, TOML): what the calibration procedure produces and the
 //! observer, the experiments and other tools read. Extra keys are tolerated when reading.
 
+use std::ops::{Index, IndexMut};
 use std::path::Path;
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
+use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
     AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES, STATES,
@@ -167,9 +169,72 @@ pub struct Axes<T> {
 }
 
 impl<T> Axes<T> {
+    /// The value of each axis from `f`, called in order x, y, z.
+    pub fn from_fn(mut f: impl FnMut(Axis) -> T) -> Self {
+        let x = f(Axis::X);
+        let y = f(Axis::Y);
+        let z = f(Axis::Z);
+        Self { x, y, z }
+    }
+
+    /// `f` of each axis's value, called in order x, y, z.
+    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> Axes<U> {
+        let x = f(self.x);
+        let y = f(self.y);
+        let z = f(self.z);
+        Axes { x, y, z }
+    }
+
+    /// References to the values.
+    pub fn each_ref(&self) -> Axes<&T> {
+        Axes {
+            x: &self.x,
+            y: &self.y,
+            z: &self.z,
+        }
+    }
+
     /// The axes in order x, y, z.
     pub fn as_array(&self) -> [&T; 3] {
         [&self.x, &self.y, &self.z]
+    }
+
+    /// Each axis with its value, in order x, y, z.
+    pub fn iter(&self) -> impl Iterator<Item = (Axis, &T)> {
+        Axis::ALL.into_iter().zip(self.as_array())
+    }
+}
+
+impl<T> Index<Axis> for Axes<T> {
+    type Output = T;
+    fn index(&self, axis: Axis) -> &T {
+        match axis {
+            Axis::X => &self.x,
+            Axis::Y => &self.y,
+            Axis::Z => &self.z,
+        }
+    }
+}
+
+impl<T> IndexMut<Axis> for Axes<T> {
+    fn index_mut(&mut self, axis: Axis) -> &mut T {
+        match axis {
+            Axis::X => &mut self.x,
+            Axis::Y => &mut self.y,
+            Axis::Z => &mut self.z,
+        }
+    }
+}
+
+impl<T> From<[T; 3]> for Axes<T> {
+    fn from([x, y, z]: [T; 3]) -> Self {
+        Self { x, y, z }
+    }
+}
+
+impl<T> From<Axes<T>> for [T; 3] {
+    fn from(a: Axes<T>) -> Self {
+        [a.x, a.y, a.z]
     }
 }
 
@@ -447,5 +512,21 @@ impl Calibration {
         let [x, y, z] = self.axis.as_array();
         let designs = [design(x)?, design(y)?, design(z)?];
         Ok(ForceObserver::new(self.sensor_model()?, designs))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axes_index_map_and_convert_in_axis_order() {
+        let mut a = Axes::from_fn(|axis| axis.index() * 10);
+        assert_eq!((a[Axis::X], a[Axis::Y], a[Axis::Z]), (0, 10, 20));
+        a[Axis::Y] = 11;
+        assert_eq!(a.each_ref().map(|v| v + 1), Axes::from([1, 12, 21]));
+        let pairs: Vec<_> = a.iter().map(|(axis, v)| (axis, *v)).collect();
+        assert_eq!(pairs, [(Axis::X, 0), (Axis::Y, 11), (Axis::Z, 20)]);
+        assert_eq!(<[usize; 3]>::from(a), [0, 11, 20]);
     }
 }
