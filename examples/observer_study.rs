@@ -12,6 +12,7 @@ use forcefuse::experiment::{
     APPROACHES, EstimatorScore, ExperimentOptions, ExperimentRun, axis_of_interest, run_simulated,
     score, score_estimate,
 };
+use forcefuse::frames::Axis;
 use forcefuse::lti::StateSpace;
 use forcefuse::metrics::Phase;
 use forcefuse::observer::{
@@ -68,9 +69,10 @@ fn continuous_estimates(cal: &Calibration, run: &ExperimentRun) -> Vec<Vector3<f
         world.push(sensors.world_signals(&input).expect("signals"));
     }
     let mut f_world = vec![Vector3::zeros(); n];
-    for (i, axis) in cal.axis.as_array().into_iter().enumerate() {
+    for (world_axis, axis) in cal.axis.iter() {
+        let i = world_axis.index();
         let k_servo = axis.observer.servo_stiffness_n_per_m;
-        let model = axis.axis_model(h, cal.mass_kg, k_servo);
+        let model = cal.axis_model(world_axis, k_servo);
         let (obs, _) =
             design_axis_continuous(&model, &axis.noise, &cal.tuning).expect("continuous design");
         // Start from the discrete observer's rest state at the first sample: run the first
@@ -180,23 +182,15 @@ fn main() {
     let variants: Vec<(&str, Calibration, ObserverTuning)> = {
         let mut no_lags = cal.clone();
         let mut no_ripple = cal.clone();
-        for (a, b) in [
-            &mut no_lags.axis.x,
-            &mut no_lags.axis.y,
-            &mut no_lags.axis.z,
-        ]
-        .into_iter()
-        .zip([
-            &mut no_ripple.axis.x,
-            &mut no_ripple.axis.y,
-            &mut no_ripple.axis.z,
-        ]) {
-            a.force_sensor_lag_s = 0.0;
-            a.accelerometer_lag_s = 0.0;
-            a.force_sensor_ripple_per_s = 0.0;
-            a.accelerometer_ripple_per_s = 0.0;
-            b.force_sensor_ripple_per_s = 0.0;
-            b.accelerometer_ripple_per_s = 0.0;
+        for axis in Axis::ALL {
+            let a = &mut no_lags.axis[axis].sensors;
+            a.force_sensor_lag = 0.0;
+            a.accelerometer_lag = 0.0;
+            a.force_sensor_ripple = 0.0;
+            a.accelerometer_ripple = 0.0;
+            let b = &mut no_ripple.axis[axis].sensors;
+            b.force_sensor_ripple = 0.0;
+            b.accelerometer_ripple = 0.0;
         }
         vec![
             ("as calibrated (runs in forcefuse)", cal.clone(), cal.tuning),

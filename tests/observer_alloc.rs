@@ -7,7 +7,7 @@ mod counting_alloc;
 use forcefuse::accel::{Accelerometer, AccelerometerFusion};
 use forcefuse::observer::{
     AxisModel, AxisNoise, Baseline, BaselineKind, ContactForceEstimator, EstimatorInput,
-    ForceObserver, ObserverTuning, SensorModel, design_axis,
+    ForceObserver, ObserverTuning, RobotModel, SensorChannels, SensorModel, design_axis,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -20,14 +20,18 @@ fn step_does_not_allocate() {
     // A plausible identified servo model (OE(3,3,1) of an 8 Hz servo with an 8 ms prefilter).
     let model = AxisModel {
         sample_period: h,
-        oe_b: [0.00428, 0.01298, 0.00236],
-        oe_f: [-2.1458, 1.5424, -0.3773],
+        robot: RobotModel {
+            oe_b: [0.00428, 0.01298, 0.00236],
+            oe_f: [-2.1458, 1.5424, -0.3773],
+        },
         servo_stiffness: 1.5e5,
         tool_mass: 13.0,
-        force_sensor_lag: 8e-4,
-        accelerometer_lag: 3e-4,
-        force_sensor_ripple: -0.05,
-        accelerometer_ripple: 0.02,
+        sensors: SensorChannels {
+            force_sensor_lag: 8e-4,
+            accelerometer_lag: 3e-4,
+            force_sensor_ripple: -0.05,
+            accelerometer_ripple: 0.02,
+        },
     };
     let noise = AxisNoise {
         position_std_m: 1e-6,

@@ -10,7 +10,7 @@
 use super::checks::{check_log, check_saturation};
 use super::file::{AccelerometerCalibration, Axes, AxisCalibration, Calibration, ObserverMatrices};
 use super::fusion::{Fusion, fusion};
-use super::lags::{Lags, lags};
+use super::lags::lags;
 use super::noise::{RestNoise, hold_statistics, noise_at_rest};
 use super::observer_design::{DesignInputs, ObserverDesigns, observer_design};
 use super::offsets::{Offsets, offsets};
@@ -128,7 +128,6 @@ pub fn calibrate(
         offsets,
         fusion,
         models,
-        lags,
         ripple,
         stiffness,
         designs,
@@ -152,7 +151,6 @@ struct Steps {
     offsets: Offsets,
     fusion: Fusion,
     models: RobotModels,
-    lags: Lags,
     ripple: Ripple,
     stiffness: Stiffness,
     designs: ObserverDesigns,
@@ -190,24 +188,18 @@ impl Steps {
     /// What was calibrated for world axis `i`.
     fn axis_calibration(&self, i: usize) -> AxisCalibration {
         let fit = &self.models.axes[i];
-        let (oe_b, oe_f) = fit.polynomials();
         let std = &fit.oe.std_dev;
         let measured = self.stiffness.axes[i].measured;
-        let (force_sensor_ripple_per_s, accelerometer_ripple_per_s) = self.ripple.gains(i);
         let design = &self.designs.axes[i];
         AxisCalibration {
-            oe_b,
-            oe_f,
+            robot: design.model.robot,
             oe_b_std: [std[0], std[1], std[2]],
             oe_f_std: [std[3], std[4], std[5]],
             oe_fit_percent: fit.fit_validation,
             oe_fit_estimation_percent: fit.oe.fit_percent,
             servo_stiffness_n_per_m: measured.map(|k| k.value),
             servo_stiffness_std_n_per_m: measured.map(|k| k.std_err),
-            force_sensor_lag_s: self.lags.force_sensor_s,
-            accelerometer_lag_s: self.lags.accelerometer_s,
-            force_sensor_ripple_per_s,
-            accelerometer_ripple_per_s,
+            sensors: design.model.sensors,
             noise: design.noise,
             observer: ObserverMatrices::from_design(&design.design),
         }

@@ -14,7 +14,8 @@ use crate::observer::design::{
     AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES, STATES,
 };
 use crate::observer::{
-    AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, SensorModel, design_axis,
+    AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
+    SensorModel, design_axis,
 };
 
 /// Errors reading, writing or using a calibration file.
@@ -116,13 +117,13 @@ pub struct ObserverMatrices {
     pub riccati_residual: f64,
 }
 
-/// Everything calibrated for one world axis.
+/// Everything calibrated for one world axis. In the file the robot model's and the sensor
+/// channels' keys sit in this table itself (`oe_b`, …, `force_sensor_lag_s`, …).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AxisCalibration {
-    /// OE numerator `[b1, b2, b3]` (position reference → position, nk = 1).
-    pub oe_b: [f64; 3],
-    /// OE denominator `[f1, f2, f3]`.
-    pub oe_f: [f64; 3],
+    /// The identified robot model (`oe_b`, `oe_f`).
+    #[serde(flatten)]
+    pub robot: RobotModel,
     /// Standard deviations of `oe_b`.
     #[serde(default)]
     pub oe_b_std: [f64; 3],
@@ -140,17 +141,10 @@ pub struct AxisCalibration {
     /// Its standard uncertainty, N/m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub servo_stiffness_std_n_per_m: Option<f64>,
-    /// Lag of the force sensor's signal chain, s.
-    pub force_sensor_lag_s: f64,
-    /// Lag of the accelerometers' signal chain, s.
-    pub accelerometer_lag_s: f64,
-    /// Ripple gain of the force sensor's channel at constant velocity, 1/s (see
-    /// `observer::AxisModel::force_sensor_ripple`).
-    #[serde(default)]
-    pub force_sensor_ripple_per_s: f64,
-    /// Ripple gain of the accelerometers' channel, 1/s.
-    #[serde(default)]
-    pub accelerometer_ripple_per_s: f64,
+    /// The sensors' lags and ripple gains (`force_sensor_lag_s`, `accelerometer_lag_s`,
+    /// `force_sensor_ripple_per_s`, `accelerometer_ripple_per_s`).
+    #[serde(flatten)]
+    pub sensors: SensorChannels,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -368,28 +362,6 @@ impl ObserverMatrices {
     }
 }
 
-impl AxisCalibration {
-    /// The model parameters the observer design starts from, with the given stiffness.
-    pub fn axis_model(
-        &self,
-        sample_period: f64,
-        tool_mass: f64,
-        servo_stiffness: f64,
-    ) -> AxisModel {
-        AxisModel {
-            sample_period,
-            oe_b: self.oe_b,
-            oe_f: self.oe_f,
-            servo_stiffness,
-            tool_mass,
-            force_sensor_lag: self.force_sensor_lag_s,
-            accelerometer_lag: self.accelerometer_lag_s,
-            force_sensor_ripple: self.force_sensor_ripple_per_s,
-            accelerometer_ripple: self.accelerometer_ripple_per_s,
-        }
-    }
-}
-
 impl Calibration {
     /// Reads a calibration file.
     pub fn load(path: &Path) -> Result<Self, CalibrationFileError> {
@@ -481,6 +453,20 @@ impl Calibration {
             .collect()
     }
 
+    /// The model the observer design of `axis` starts from: its robot model and sensor
+    /// channels, this file's sample period and tool mass, and servo stiffness `servo_stiffness`
+    /// (N/m).
+    pub fn axis_model(&self, axis: Axis, servo_stiffness: f64) -> AxisModel {
+        let a = &self.axis[axis];
+        AxisModel {
+            sample_period: self.sample_period_s,
+            robot: a.robot,
+            servo_stiffness,
+            tool_mass: self.mass_kg,
+            sensors: a.sensors,
+        }
+    }
+
     /// The observer as stored in the file.
     pub fn observer(&self) -> Result<ForceObserver, CalibrationFileError> {
         let h = self.sample_period_s;
@@ -503,14 +489,12 @@ impl Calibration {
         tuning: &ObserverTuning,
         stiffness_scale: f64,
     ) -> Result<ForceObserver, CalibrationFileError> {
-        let h = self.sample_period_s;
-        let m = self.mass_kg;
-        let design = |axis: &AxisCalibration| {
-            let k = axis.observer.servo_stiffness_n_per_m * stiffness_scale;
-            design_axis(&axis.axis_model(h, m, k), &axis.noise, tuning)
+        let design = |axis: Axis| {
+            let a = &self.axis[axis];
+            let k = a.observer.servo_stiffness_n_per_m * stiffness_scale;
+            design_axis(&self.axis_model(axis, k), &a.noise, tuning)
         };
-        let [x, y, z] = self.axis.as_array();
-        let designs = [design(x)?, design(y)?, design(z)?];
+        let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
         Ok(ForceObserver::new(self.sensor_model()?, designs))
     }
 }

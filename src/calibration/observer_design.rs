@@ -13,7 +13,9 @@ use super::statics::Statics;
 use super::stiffness::Stiffness;
 use super::{AXIS_CHARS, CalibrationError};
 use crate::observer::design::AxisObserverDesign;
-use crate::observer::{AxisModel, AxisNoise, ObserverTuning, design_axis};
+use crate::observer::{
+    AxisModel, AxisNoise, ObserverTuning, RobotModel, SensorChannels, design_axis,
+};
 
 /// Noise floors that keep `R` positive definite for noise-free channels.
 const POSITION_NOISE_FLOOR_M: f64 = 1e-9;
@@ -22,6 +24,8 @@ const FORCE_NOISE_FLOOR_N: f64 = 1e-6;
 /// The noise levels of one world axis and the observer designed for them.
 #[derive(Clone, Debug)]
 pub(super) struct AxisDesign {
+    /// The model the design started from.
+    pub model: AxisModel,
     /// Noise levels.
     pub noise: AxisNoise,
     /// The discrete observer.
@@ -86,19 +90,24 @@ fn design(
     let (force_sensor_ripple, accelerometer_ripple) = inputs.ripple.gains(i);
     let model = AxisModel {
         sample_period: inputs.h,
-        oe_b,
-        oe_f,
+        robot: RobotModel { oe_b, oe_f },
         servo_stiffness: inputs.stiffness.axes[i].design_n_per_m,
         tool_mass: inputs.statics.mass.value,
-        force_sensor_lag: inputs.lags.force_sensor_s,
-        accelerometer_lag: inputs.lags.accelerometer_s,
-        force_sensor_ripple,
-        accelerometer_ripple,
+        sensors: SensorChannels {
+            force_sensor_lag: inputs.lags.force_sensor_s,
+            accelerometer_lag: inputs.lags.accelerometer_s,
+            force_sensor_ripple,
+            accelerometer_ripple,
+        },
     };
     let design =
         design_axis(&model, &noise, tuning).map_err(|source| CalibrationError::Design {
             axis: AXIS_CHARS[i],
             source,
         })?;
-    Ok(AxisDesign { noise, design })
+    Ok(AxisDesign {
+        model,
+        noise,
+        design,
+    })
 }

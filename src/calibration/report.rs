@@ -172,8 +172,8 @@ fn robot_model_and_observer(md: &mut Markdown, cal: &Calibration, prov: &Provena
             ax.oe_fit_estimation_percent,
             ax.oe_fit_percent,
             pm(g, gs),
-            ax.force_sensor_lag_s * 1e3,
-            ax.accelerometer_lag_s * 1e3,
+            ax.sensors.force_sensor_lag * 1e3,
+            ax.sensors.accelerometer_lag * 1e3,
             stiffness,
             source
         ));
@@ -199,8 +199,8 @@ fn oe_polynomials(md: &mut Markdown, cal: &Calibration) {
         md.line(format!(
             "| {} | {} | {} |",
             AXES[i],
-            list(&ax.oe_b, &ax.oe_b_std),
-            list(&ax.oe_f, &ax.oe_f_std)
+            list(&ax.robot.oe_b, &ax.oe_b_std),
+            list(&ax.robot.oe_f, &ax.oe_f_std)
         ));
     }
 }

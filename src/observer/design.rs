@@ -95,29 +95,50 @@ pub enum DesignError {
     Unstable { pole: Complex<f64> },
 }
 
-/// The identified dynamics of one axis and the sensor properties the observer models.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AxisModel {
-    /// Sample period `h`, s.
-    pub sample_period: f64,
-    /// OE numerator `[b1, b2, b3]`: `B(q) = b1 q⁻¹ + b2 q⁻² + b3 q⁻³` (position reference → position).
+/// The identified robot model of one world axis: OE(3,3,1) from position reference to
+/// position (m → m, nk = 1). Stored in the calibration file under these names.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotModel {
+    /// OE numerator `[b1, b2, b3]`: `B(q) = b1 q⁻¹ + b2 q⁻² + b3 q⁻³`.
     pub oe_b: [f64; 3],
     /// OE denominator `[f1, f2, f3]`: `F(q) = 1 + f1 q⁻¹ + f2 q⁻² + f3 q⁻³`.
     pub oe_f: [f64; 3],
-    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
-    pub servo_stiffness: f64,
-    /// Tool mass `m`, kg.
-    pub tool_mass: f64,
+}
+
+/// The two sensors' signal chains along one world axis, as the observer models them. Stored in
+/// the calibration file under the names with units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorChannels {
     /// First-order lag of the force sensor's signal chain, s.
+    #[serde(rename = "force_sensor_lag_s")]
     pub force_sensor_lag: f64,
     /// First-order lag of the accelerometers' signal chain, s.
+    #[serde(rename = "accelerometer_lag_s")]
     pub accelerometer_lag: f64,
     /// Ripple gain of the force sensor's channel, 1/s: what the sensor samples while the robot
     /// moves at constant velocity `ẏ`, beyond what the identified model predicts, is
     /// `γ_u ẏ` (m/s²). Calibrated on the constant-velocity sweeps; zero when not calibrated.
+    #[serde(default, rename = "force_sensor_ripple_per_s")]
     pub force_sensor_ripple: f64,
     /// Ripple gain of the accelerometers' channel, 1/s (as `force_sensor_ripple`).
+    #[serde(default, rename = "accelerometer_ripple_per_s")]
     pub accelerometer_ripple: f64,
+}
+
+/// What the observer design of one axis starts from: the identified robot model, the sensor
+/// channels, and the cell's sample period, tool mass and servo stiffness.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisModel {
+    /// Sample period `h`, s.
+    pub sample_period: f64,
+    /// The identified robot model (position reference → position).
+    pub robot: RobotModel,
+    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
+    pub servo_stiffness: f64,
+    /// Tool mass `m`, kg.
+    pub tool_mass: f64,
+    /// The force sensor's and the accelerometers' signal chains.
+    pub sensors: SensorChannels,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -240,8 +261,8 @@ impl AxisObserverDesign {
 /// Continuous augmented model (5 states `[x, a_u, a_a]`, input `v`) from the OE model.
 fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let h = model.sample_period;
-    let [b1, b2, b3] = model.oe_b;
-    let [f1, f2, f3] = model.oe_f;
+    let [b1, b2, b3] = model.robot.oe_b;
+    let [f1, f2, f3] = model.robot.oe_f;
     let tf = TransferFunction::new(vec![0.0, b1, b2, b3], vec![1.0, f1, f2, f3], h)?;
     let cont = tf.to_state_space().d2c_zoh()?;
     let (ac, bc, cc) = (cont.a(), cont.b(), cont.c());
@@ -260,13 +281,13 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     for (row, lag, ripple) in [
         (
             FORCE_SENSOR_ACC_STATE,
-            model.force_sensor_lag,
-            model.force_sensor_ripple,
+            model.sensors.force_sensor_lag,
+            model.sensors.force_sensor_ripple,
         ),
         (
             ACCELEROMETER_ACC_STATE,
-            model.accelerometer_lag,
-            model.accelerometer_ripple,
+            model.sensors.accelerometer_lag,
+            model.sensors.accelerometer_ripple,
         ),
     ] {
         let tau = lag.max(MIN_LAG_S);
@@ -328,14 +349,15 @@ fn lagged_sensor_model(
 ) -> Result<StateSpace, DesignError> {
     let model = AxisModel {
         sample_period: h,
-        oe_b,
-        oe_f,
+        robot: RobotModel { oe_b, oe_f },
         servo_stiffness: 1.0,
         tool_mass: 1.0,
-        force_sensor_lag: lag,
-        accelerometer_lag: lag,
-        force_sensor_ripple: ripple,
-        accelerometer_ripple: ripple,
+        sensors: SensorChannels {
+            force_sensor_lag: lag,
+            accelerometer_lag: lag,
+            force_sensor_ripple: ripple,
+            accelerometer_ripple: ripple,
+        },
     };
     let cont = continuous_augmented(&model)?;
     let mut c = DMatrix::zeros(1, MODEL_STATES);
@@ -371,23 +393,24 @@ fn validate(
     tuning: &ObserverTuning,
 ) -> Result<(), DesignError> {
     check("sample_period_s", model.sample_period, true)?;
-    for (name, v) in [("oe_b", model.oe_b), ("oe_f", model.oe_f)] {
+    for (name, v) in [("oe_b", model.robot.oe_b), ("oe_f", model.robot.oe_f)] {
         for x in v {
             check(name, x.abs(), false)?;
         }
     }
     check("servo_stiffness_n_per_m", model.servo_stiffness, true)?;
     check("mass_kg", model.tool_mass, true)?;
-    check("force_sensor_lag_s", model.force_sensor_lag, false)?;
-    check("accelerometer_lag_s", model.accelerometer_lag, false)?;
+    let sensors = &model.sensors;
+    check("force_sensor_lag_s", sensors.force_sensor_lag, false)?;
+    check("accelerometer_lag_s", sensors.accelerometer_lag, false)?;
     check(
         "force_sensor_ripple_per_s",
-        model.force_sensor_ripple.abs(),
+        sensors.force_sensor_ripple.abs(),
         false,
     )?;
     check(
         "accelerometer_ripple_per_s",
-        model.accelerometer_ripple.abs(),
+        sensors.accelerometer_ripple.abs(),
         false,
     )?;
     check("position_std_m", noise.position_std_m, true)?;
@@ -711,14 +734,15 @@ pub mod tests_support {
         let (oe_b, oe_f) = servo_oe(h, 8.0, 0.7, 0.008);
         AxisModel {
             sample_period: h,
-            oe_b,
-            oe_f,
+            robot: RobotModel { oe_b, oe_f },
             servo_stiffness: 60.0 * (2.0 * std::f64::consts::PI * 8.0f64).powi(2),
             tool_mass,
-            force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
-            accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
-            force_sensor_ripple: 0.0,
-            accelerometer_ripple: 0.0,
+            sensors: SensorChannels {
+                force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
+                accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
+                force_sensor_ripple: 0.0,
+                accelerometer_ripple: 0.0,
+            },
         }
     }
 

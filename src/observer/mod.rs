@@ -18,8 +18,8 @@ pub mod runtime;
 
 pub use baselines::{Baseline, BaselineKind};
 pub use design::{
-    AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, design_axis,
-    design_axis_continuous,
+    AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, RobotModel,
+    SensorChannels, design_axis, design_axis_continuous,
 };
 pub use offline::{
     ESTIMATE_COLUMNS, NamedEstimates, OfflineError, estimate_offline, log_row, run_estimator,

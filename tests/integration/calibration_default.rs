@@ -48,17 +48,17 @@ fn default_scenario_meets_the_accuracy_bars() {
         let tau_a = 1.0 / (2.0 * std::f64::consts::PI * 500.0);
         eprintln!(
             "lags {:.4} ms ({:.2} %), {:.4} ms ({:.2} %)",
-            ax.force_sensor_lag_s * 1e3,
-            100.0 * (ax.force_sensor_lag_s / tau_u - 1.0),
-            ax.accelerometer_lag_s * 1e3,
-            100.0 * (ax.accelerometer_lag_s / tau_a - 1.0)
+            ax.sensors.force_sensor_lag * 1e3,
+            100.0 * (ax.sensors.force_sensor_lag / tau_u - 1.0),
+            ax.sensors.accelerometer_lag * 1e3,
+            100.0 * (ax.sensors.accelerometer_lag / tau_a - 1.0)
         );
-        assert!((ax.force_sensor_lag_s / tau_u - 1.0).abs() < 0.05);
+        assert!((ax.sensors.force_sensor_lag / tau_u - 1.0).abs() < 0.05);
         // The accelerometers' lag (0.32 ms, 8 % of a sample period) is only weakly identifiable
         // from 4 ms samples: over seeds 1–8 its estimate scatters by 0.3–11 %. Its effect on
         // the observer, a velocity-proportional bias, is calibrated out by the ripple gains
         // (tests/integration/observer_experiments.rs checks the cruise bias).
-        assert!((ax.accelerometer_lag_s / tau_a - 1.0).abs() < 0.15);
+        assert!((ax.sensors.accelerometer_lag / tau_a - 1.0).abs() < 0.15);
     }
 }
 
@@ -91,6 +91,40 @@ fn saved_file_gain_is_the_riccati_solution_of_its_matrices() {
     }
     loaded.observer().expect("the stored observer builds");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_file_reads_back_to_the_same_calibration_and_text() {
+    let scenario = Scenario::paper_default();
+    let (log, _) = common::calibration_log(&scenario, true);
+    let (cal, _) = common::calibrate_default(&log);
+    let text = cal.to_toml();
+    let loaded: forcefuse::calibration::Calibration = toml::from_str(&text).unwrap();
+    assert_eq!(loaded, cal);
+    assert_eq!(loaded.to_toml(), text);
+    // The robot model and the sensor channels keep their places among the axis keys.
+    let table = &text[text.find("[axis.x]").unwrap()..text.find("[axis.x.noise]").unwrap()];
+    let keys: Vec<&str> = table
+        .lines()
+        .filter_map(|l| l.split_once(" = ").map(|(k, _)| k))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            "oe_b",
+            "oe_f",
+            "oe_b_std",
+            "oe_f_std",
+            "oe_fit_percent",
+            "oe_fit_estimation_percent",
+            "servo_stiffness_n_per_m",
+            "servo_stiffness_std_n_per_m",
+            "force_sensor_lag_s",
+            "accelerometer_lag_s",
+            "force_sensor_ripple_per_s",
+            "accelerometer_ripple_per_s",
+        ]
+    );
 }
 
 #[test]

@@ -104,7 +104,7 @@ fn at_rest_with_consistent_sensors_the_estimate_is_the_force_reading() {
     // A wrong model (stiffness 2× off, DC gain off) must not bias the estimate at rest.
     let mut m = model(0.004, 13.0);
     m.servo_stiffness *= 2.0;
-    m.oe_b = m.oe_b.map(|b| b * 1.01);
+    m.robot.oe_b = m.robot.oe_b.map(|b| b * 1.01);
     let d = design_axis(&m, &noise(), &ObserverTuning::default()).unwrap();
     let mut obs = AxisObserver::new(d);
     let mut f = 0.0;
@@ -124,7 +124,7 @@ fn bad_parameters_are_errors() {
     n.force_std_n = f64::NAN;
     assert!(design_axis(&model(0.004, 13.0), &n, &ObserverTuning::default()).is_err());
     let mut m = model(0.004, 13.0);
-    m.oe_f = [0.5, 0.0, 0.0]; // pole at z = −0.5: no continuous equivalent
+    m.robot.oe_f = [0.5, 0.0, 0.0]; // pole at z = −0.5: no continuous equivalent
     assert!(design_axis(&m, &noise(), &ObserverTuning::default()).is_err());
 }
 
