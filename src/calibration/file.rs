@@ -1,17 +1,21 @@
 //! The calibration file (SPEC §8, TOML): what the calibration procedure produces and the
 //! observer, the experiments and other tools read. Extra keys are tolerated when reading.
 
+use std::ops::{Index, IndexMut};
 use std::path::Path;
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
+use crate::frames::Axis;
+use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
-    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, STATE_NAMES, STATES,
+    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES, STATES,
 };
 use crate::observer::{
-    AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, SensorModel, design_axis,
+    AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
+    SensorModel, design_axis,
 };
 
 /// Errors reading, writing or using a calibration file.
@@ -113,13 +117,13 @@ pub struct ObserverMatrices {
     pub riccati_residual: f64,
 }
 
-/// Everything calibrated for one world axis.
+/// Everything calibrated for one world axis. In the file the robot model's and the sensor
+/// channels' keys sit in this table itself (`oe_b`, …, `force_sensor_lag_s`, …).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AxisCalibration {
-    /// OE numerator `[b1, b2, b3]` (position reference → position, nk = 1).
-    pub oe_b: [f64; 3],
-    /// OE denominator `[f1, f2, f3]`.
-    pub oe_f: [f64; 3],
+    /// The identified robot model (`oe_b`, `oe_f`).
+    #[serde(flatten)]
+    pub robot: RobotModel,
     /// Standard deviations of `oe_b`.
     #[serde(default)]
     pub oe_b_std: [f64; 3],
@@ -137,17 +141,10 @@ pub struct AxisCalibration {
     /// Its standard uncertainty, N/m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub servo_stiffness_std_n_per_m: Option<f64>,
-    /// Lag of the force sensor's signal chain, s.
-    pub force_sensor_lag_s: f64,
-    /// Lag of the accelerometers' signal chain, s.
-    pub accelerometer_lag_s: f64,
-    /// Ripple gain of the force sensor's channel at constant velocity, 1/s (see
-    /// `observer::AxisModel::force_sensor_ripple`).
-    #[serde(default)]
-    pub force_sensor_ripple_per_s: f64,
-    /// Ripple gain of the accelerometers' channel, 1/s.
-    #[serde(default)]
-    pub accelerometer_ripple_per_s: f64,
+    /// The sensors' lags and ripple gains (`force_sensor_lag_s`, `accelerometer_lag_s`,
+    /// `force_sensor_ripple_per_s`, `accelerometer_ripple_per_s`).
+    #[serde(flatten)]
+    pub sensors: SensorChannels,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -166,9 +163,72 @@ pub struct Axes<T> {
 }
 
 impl<T> Axes<T> {
+    /// The value of each axis from `f`, called in order x, y, z.
+    pub fn from_fn(mut f: impl FnMut(Axis) -> T) -> Self {
+        let x = f(Axis::X);
+        let y = f(Axis::Y);
+        let z = f(Axis::Z);
+        Self { x, y, z }
+    }
+
+    /// `f` of each axis's value, called in order x, y, z.
+    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> Axes<U> {
+        let x = f(self.x);
+        let y = f(self.y);
+        let z = f(self.z);
+        Axes { x, y, z }
+    }
+
+    /// References to the values.
+    pub fn each_ref(&self) -> Axes<&T> {
+        Axes {
+            x: &self.x,
+            y: &self.y,
+            z: &self.z,
+        }
+    }
+
     /// The axes in order x, y, z.
     pub fn as_array(&self) -> [&T; 3] {
         [&self.x, &self.y, &self.z]
+    }
+
+    /// Each axis with its value, in order x, y, z.
+    pub fn iter(&self) -> impl Iterator<Item = (Axis, &T)> {
+        Axis::ALL.into_iter().zip(self.as_array())
+    }
+}
+
+impl<T> Index<Axis> for Axes<T> {
+    type Output = T;
+    fn index(&self, axis: Axis) -> &T {
+        match axis {
+            Axis::X => &self.x,
+            Axis::Y => &self.y,
+            Axis::Z => &self.z,
+        }
+    }
+}
+
+impl<T> IndexMut<Axis> for Axes<T> {
+    fn index_mut(&mut self, axis: Axis) -> &mut T {
+        match axis {
+            Axis::X => &mut self.x,
+            Axis::Y => &mut self.y,
+            Axis::Z => &mut self.z,
+        }
+    }
+}
+
+impl<T> From<[T; 3]> for Axes<T> {
+    fn from([x, y, z]: [T; 3]) -> Self {
+        Self { x, y, z }
+    }
+}
+
+impl<T> From<Axes<T>> for [T; 3] {
+    fn from(a: Axes<T>) -> Self {
+        [a.x, a.y, a.z]
     }
 }
 
@@ -205,30 +265,18 @@ pub struct Calibration {
     pub warnings: Vec<String>,
 }
 
-fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
-    (0..R)
-        .map(|i| (0..C).map(|j| m[(i, j)]).collect())
-        .collect()
-}
-
+/// A stored matrix, checked: `R` rows of `C` finite entries.
 fn matrix<const R: usize, const C: usize>(
     name: &'static str,
     v: &[Vec<f64>],
 ) -> Result<SMatrix<f64, R, C>, DesignError> {
-    let shape = DesignError::Shape {
-        name,
-        rows: R,
-        cols: C,
-    };
-    if v.len() != R || v.iter().any(|r| r.len() != C) {
-        return Err(shape);
-    }
-    let m = SMatrix::<f64, R, C>::from_fn(|i, j| v[i][j]);
-    if m.iter().all(|x| x.is_finite()) {
-        Ok(m)
-    } else {
-        Err(shape)
-    }
+    from_rows::<R, C>(v)
+        .filter(|m| m.iter().all(|x| x.is_finite()))
+        .ok_or(DesignError::Shape {
+            name,
+            rows: R,
+            cols: C,
+        })
 }
 
 fn vector<const N: usize>(name: &'static str, v: &[f64]) -> Result<SVector<f64, N>, DesignError> {
@@ -242,18 +290,18 @@ impl ObserverMatrices {
             form: "filter".into(),
             states: STATE_NAMES.iter().map(|s| s.to_string()).collect(),
             measurements: MEASUREMENT_NAMES.iter().map(|s| s.to_string()).collect(),
-            a: rows(&d.a),
+            a: to_rows(&d.a),
             b: d.b.iter().copied().collect(),
-            c: rows(&d.c),
-            q: rows(&d.steady.q),
-            r: rows(&d.r),
-            gain: rows(&d.steady.gain),
+            c: to_rows(&d.c),
+            q: to_rows(&d.steady.q),
+            r: to_rows(&d.r),
+            gain: to_rows(&d.steady.gain),
             newton_correction: d.steady.newton_correction,
-            innovation_covariance: rows(&d.steady.innovation_covariance),
-            transient_q: rows(&d.transient.q),
-            transient_gain: rows(&d.transient.gain),
+            innovation_covariance: to_rows(&d.steady.innovation_covariance),
+            transient_q: to_rows(&d.transient.q),
+            transient_gain: to_rows(&d.transient.gain),
             transient_newton_correction: d.transient.newton_correction,
-            transient_innovation_covariance: rows(&d.transient.innovation_covariance),
+            transient_innovation_covariance: to_rows(&d.transient.innovation_covariance),
             transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
             servo_stiffness_n_per_m: d.servo_stiffness,
@@ -306,30 +354,11 @@ impl ObserverMatrices {
             },
             transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
-            rest_state_per_input: vector::<5>("rest_state_per_input", &self.rest_state_per_input)?,
+            rest_state_per_input: vector::<MODEL_STATES>(
+                "rest_state_per_input",
+                &self.rest_state_per_input,
+            )?,
         })
-    }
-}
-
-impl AxisCalibration {
-    /// The model parameters the observer design starts from, with the given stiffness.
-    pub fn axis_model(
-        &self,
-        sample_period: f64,
-        tool_mass: f64,
-        servo_stiffness: f64,
-    ) -> AxisModel {
-        AxisModel {
-            sample_period,
-            oe_b: self.oe_b,
-            oe_f: self.oe_f,
-            servo_stiffness,
-            tool_mass,
-            force_sensor_lag: self.force_sensor_lag_s,
-            accelerometer_lag: self.accelerometer_lag_s,
-            force_sensor_ripple: self.force_sensor_ripple_per_s,
-            accelerometer_ripple: self.accelerometer_ripple_per_s,
-        }
     }
 }
 
@@ -424,6 +453,20 @@ impl Calibration {
             .collect()
     }
 
+    /// The model the observer design of `axis` starts from: its robot model and sensor
+    /// channels, this file's sample period and tool mass, and servo stiffness `servo_stiffness`
+    /// (N/m).
+    pub fn axis_model(&self, axis: Axis, servo_stiffness: f64) -> AxisModel {
+        let a = &self.axis[axis];
+        AxisModel {
+            sample_period: self.sample_period_s,
+            robot: a.robot,
+            servo_stiffness,
+            tool_mass: self.mass_kg,
+            sensors: a.sensors,
+        }
+    }
+
     /// The observer as stored in the file.
     pub fn observer(&self) -> Result<ForceObserver, CalibrationFileError> {
         let h = self.sample_period_s;
@@ -446,14 +489,28 @@ impl Calibration {
         tuning: &ObserverTuning,
         stiffness_scale: f64,
     ) -> Result<ForceObserver, CalibrationFileError> {
-        let h = self.sample_period_s;
-        let m = self.mass_kg;
-        let design = |axis: &AxisCalibration| {
-            let k = axis.observer.servo_stiffness_n_per_m * stiffness_scale;
-            design_axis(&axis.axis_model(h, m, k), &axis.noise, tuning)
+        let design = |axis: Axis| {
+            let a = &self.axis[axis];
+            let k = a.observer.servo_stiffness_n_per_m * stiffness_scale;
+            design_axis(&self.axis_model(axis, k), &a.noise, tuning)
         };
-        let [x, y, z] = self.axis.as_array();
-        let designs = [design(x)?, design(y)?, design(z)?];
+        let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
         Ok(ForceObserver::new(self.sensor_model()?, designs))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axes_index_map_and_convert_in_axis_order() {
+        let mut a = Axes::from_fn(|axis| axis.index() * 10);
+        assert_eq!((a[Axis::X], a[Axis::Y], a[Axis::Z]), (0, 10, 20));
+        a[Axis::Y] = 11;
+        assert_eq!(a.each_ref().map(|v| v + 1), Axes::from([1, 12, 21]));
+        let pairs: Vec<_> = a.iter().map(|(axis, v)| (axis, *v)).collect();
+        assert_eq!(pairs, [(Axis::X, 0), (Axis::Y, 11), (Axis::Z, 20)]);
+        assert_eq!(<[usize; 3]>::from(a), [0, 11, 20]);
     }
 }

@@ -13,14 +13,26 @@
 //! Input: the position reference `r` (m); the contact force loads the servo as an equivalent
 //! reference offset `v = r − F/K` (`K` the servo stiffness, N/m).
 
-use nalgebra::{Complex, DMatrix, Matrix3, SMatrix, SVector};
+use std::ops::Range;
+
+use nalgebra::{Complex, DMatrix, Matrix3, RowVector3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::lti::matrix::{to_dynamic, to_static};
 use crate::lti::{LtiError, StateSpace, TransferFunction};
 use crate::riccati::{self, RiccatiError};
 
 /// Number of states of the identified robot model (OE(3,3,1)).
 pub const MODEL_ORDER: usize = 3;
+/// The identified robot model's states `x1..x3`: the first [`MODEL_ORDER`] entries of the state.
+pub const ROBOT_STATES: Range<usize> = 0..MODEL_ORDER;
+/// Index of the model acceleration seen through the force sensor's lag, `a_u`.
+pub const FORCE_SENSOR_ACC_STATE: usize = 3;
+/// Index of the model acceleration seen through the accelerometers' lag, `a_a`.
+pub const ACCELEROMETER_ACC_STATE: usize = 4;
+/// States of the robot-and-sensor model (the robot's and the two lagged accelerations), the
+/// first entries of the state; the contact force and the offset follow.
+pub const MODEL_STATES: usize = 5;
 /// Observer state dimension.
 pub const STATES: usize = 7;
 /// Number of measurements (position, acceleration, force).
@@ -83,29 +95,50 @@ pub enum DesignError {
     Unstable { pole: Complex<f64> },
 }
 
-/// The identified dynamics of one axis and the sensor properties the observer models.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AxisModel {
-    /// Sample period `h`, s.
-    pub sample_period: f64,
-    /// OE numerator `[b1, b2, b3]`: `B(q) = b1 q⁻¹ + b2 q⁻² + b3 q⁻³` (position reference → position).
+/// The identified robot model of one world axis: OE(3,3,1) from position reference to
+/// position (m → m, nk = 1). Stored in the calibration file under these names.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotModel {
+    /// OE numerator `[b1, b2, b3]`: `B(q) = b1 q⁻¹ + b2 q⁻² + b3 q⁻³`.
     pub oe_b: [f64; 3],
     /// OE denominator `[f1, f2, f3]`: `F(q) = 1 + f1 q⁻¹ + f2 q⁻² + f3 q⁻³`.
     pub oe_f: [f64; 3],
-    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
-    pub servo_stiffness: f64,
-    /// Tool mass `m`, kg.
-    pub tool_mass: f64,
+}
+
+/// The two sensors' signal chains along one world axis, as the observer models them. Stored in
+/// the calibration file under the names with units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorChannels {
     /// First-order lag of the force sensor's signal chain, s.
+    #[serde(rename = "force_sensor_lag_s")]
     pub force_sensor_lag: f64,
     /// First-order lag of the accelerometers' signal chain, s.
+    #[serde(rename = "accelerometer_lag_s")]
     pub accelerometer_lag: f64,
     /// Ripple gain of the force sensor's channel, 1/s: what the sensor samples while the robot
     /// moves at constant velocity `ẏ`, beyond what the identified model predicts, is
     /// `γ_u ẏ` (m/s²). Calibrated on the constant-velocity sweeps; zero when not calibrated.
+    #[serde(default, rename = "force_sensor_ripple_per_s")]
     pub force_sensor_ripple: f64,
     /// Ripple gain of the accelerometers' channel, 1/s (as `force_sensor_ripple`).
+    #[serde(default, rename = "accelerometer_ripple_per_s")]
     pub accelerometer_ripple: f64,
+}
+
+/// What the observer design of one axis starts from: the identified robot model, the sensor
+/// channels, and the cell's sample period, tool mass and servo stiffness.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisModel {
+    /// Sample period `h`, s.
+    pub sample_period: f64,
+    /// The identified robot model (position reference → position).
+    pub robot: RobotModel,
+    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
+    pub servo_stiffness: f64,
+    /// Tool mass `m`, kg.
+    pub tool_mass: f64,
+    /// The force sensor's and the accelerometers' signal chains.
+    pub sensors: SensorChannels,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -208,14 +241,28 @@ pub struct AxisObserverDesign {
     pub transient_hold_samples: u32,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
-    pub rest_state_per_input: SVector<f64, 5>,
+    pub rest_state_per_input: SVector<f64, MODEL_STATES>,
+}
+
+impl AxisObserverDesign {
+    /// The identified robot model in the observer's coordinates, `(Φ, Γ, C)` of
+    /// `x⁺ = Φ x + Γ r`, `y = C x` (m) over the [`ROBOT_STATES`].
+    pub fn robot_model(&self) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
+        (
+            self.a
+                .fixed_view::<MODEL_ORDER, MODEL_ORDER>(0, 0)
+                .into_owned(),
+            self.b.fixed_rows::<MODEL_ORDER>(0).into_owned(),
+            self.c.fixed_view::<1, MODEL_ORDER>(0, 0).into_owned(),
+        )
+    }
 }
 
 /// Continuous augmented model (5 states `[x, a_u, a_a]`, input `v`) from the OE model.
 fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let h = model.sample_period;
-    let [b1, b2, b3] = model.oe_b;
-    let [f1, f2, f3] = model.oe_f;
+    let [b1, b2, b3] = model.robot.oe_b;
+    let [f1, f2, f3] = model.robot.oe_f;
     let tf = TransferFunction::new(vec![0.0, b1, b2, b3], vec![1.0, f1, f2, f3], h)?;
     let cont = tf.to_state_space().d2c_zoh()?;
     let (ac, bc, cc) = (cont.a(), cont.b(), cont.c());
@@ -225,24 +272,33 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let da = (cc * ac * bc)[(0, 0)];
     let cv = cc * ac;
     let dv = (cc * bc)[(0, 0)];
-    let mut a = DMatrix::zeros(5, 5);
-    let mut b = DMatrix::zeros(5, 1);
-    a.view_mut((0, 0), (3, 3)).copy_from(ac);
-    b.view_mut((0, 0), (3, 1)).copy_from(bc);
+    let n = MODEL_ORDER;
+    let mut a = DMatrix::zeros(MODEL_STATES, MODEL_STATES);
+    let mut b = DMatrix::zeros(MODEL_STATES, 1);
+    a.view_mut((0, 0), (n, n)).copy_from(ac);
+    b.view_mut((0, 0), (n, 1)).copy_from(bc);
     // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
     for (row, lag, ripple) in [
-        (3, model.force_sensor_lag, model.force_sensor_ripple),
-        (4, model.accelerometer_lag, model.accelerometer_ripple),
+        (
+            FORCE_SENSOR_ACC_STATE,
+            model.sensors.force_sensor_lag,
+            model.sensors.force_sensor_ripple,
+        ),
+        (
+            ACCELEROMETER_ACC_STATE,
+            model.sensors.accelerometer_lag,
+            model.sensors.accelerometer_ripple,
+        ),
     ] {
         let tau = lag.max(MIN_LAG_S);
-        for j in 0..3 {
+        for j in ROBOT_STATES {
             a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
         }
         a[(row, row)] = -1.0 / tau;
         b[(row, 0)] = (da + ripple * dv) / tau;
     }
-    let mut c = DMatrix::zeros(1, 5);
-    c.view_mut((0, 0), (1, 3)).copy_from(cc);
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c.view_mut((0, 0), (1, n)).copy_from(cc);
     Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
 }
 
@@ -293,18 +349,19 @@ fn lagged_sensor_model(
 ) -> Result<StateSpace, DesignError> {
     let model = AxisModel {
         sample_period: h,
-        oe_b,
-        oe_f,
+        robot: RobotModel { oe_b, oe_f },
         servo_stiffness: 1.0,
         tool_mass: 1.0,
-        force_sensor_lag: lag,
-        accelerometer_lag: lag,
-        force_sensor_ripple: ripple,
-        accelerometer_ripple: ripple,
+        sensors: SensorChannels {
+            force_sensor_lag: lag,
+            accelerometer_lag: lag,
+            force_sensor_ripple: ripple,
+            accelerometer_ripple: ripple,
+        },
     };
     let cont = continuous_augmented(&model)?;
-    let mut c = DMatrix::zeros(1, 5);
-    c[(0, 3)] = 1.0;
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c[(0, FORCE_SENSOR_ACC_STATE)] = 1.0;
     let lagged =
         StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
     Ok(lagged.c2d_zoh(h)?)
@@ -336,23 +393,24 @@ fn validate(
     tuning: &ObserverTuning,
 ) -> Result<(), DesignError> {
     check("sample_period_s", model.sample_period, true)?;
-    for (name, v) in [("oe_b", model.oe_b), ("oe_f", model.oe_f)] {
+    for (name, v) in [("oe_b", model.robot.oe_b), ("oe_f", model.robot.oe_f)] {
         for x in v {
             check(name, x.abs(), false)?;
         }
     }
     check("servo_stiffness_n_per_m", model.servo_stiffness, true)?;
     check("mass_kg", model.tool_mass, true)?;
-    check("force_sensor_lag_s", model.force_sensor_lag, false)?;
-    check("accelerometer_lag_s", model.accelerometer_lag, false)?;
+    let sensors = &model.sensors;
+    check("force_sensor_lag_s", sensors.force_sensor_lag, false)?;
+    check("accelerometer_lag_s", sensors.accelerometer_lag, false)?;
     check(
         "force_sensor_ripple_per_s",
-        model.force_sensor_ripple.abs(),
+        sensors.force_sensor_ripple.abs(),
         false,
     )?;
     check(
         "accelerometer_ripple_per_s",
-        model.accelerometer_ripple.abs(),
+        sensors.accelerometer_ripple.abs(),
         false,
     )?;
     check("position_std_m", noise.position_std_m, true)?;
@@ -395,7 +453,15 @@ fn validate(
 /// The discrete augmented model `(A, B, C)` of one axis.
 pub fn augmented_model(
     model: &AxisModel,
-) -> Result<(StateMatrix, StateVector, OutputMatrix, SVector<f64, 5>), DesignError> {
+) -> Result<
+    (
+        StateMatrix,
+        StateVector,
+        OutputMatrix,
+        SVector<f64, MODEL_STATES>,
+    ),
+    DesignError,
+> {
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
     let disc = cont.c2d_zoh(h)?;
@@ -403,8 +469,8 @@ pub fn augmented_model(
     let k = model.servo_stiffness;
     let mut a = StateMatrix::zeros();
     let mut b = StateVector::zeros();
-    for i in 0..5 {
-        for j in 0..5 {
+    for i in 0..MODEL_STATES {
+        for j in 0..MODEL_STATES {
             a[(i, j)] = phi[(i, j)];
         }
         a[(i, FORCE_STATE)] = -gamma[(i, 0)] / k;
@@ -413,29 +479,20 @@ pub fn augmented_model(
     a[(FORCE_STATE, FORCE_STATE)] = 1.0;
     a[(OFFSET_STATE, OFFSET_STATE)] = 1.0;
     let mut c = OutputMatrix::zeros();
-    for j in 0..3 {
+    for j in ROBOT_STATES {
         c[(0, j)] = cont.c()[(0, j)];
     }
     c[(0, OFFSET_STATE)] = 1.0;
-    c[(1, 4)] = 1.0;
-    c[(FORCE_MEASUREMENT, 3)] = model.tool_mass;
+    c[(1, ACCELEROMETER_ACC_STATE)] = 1.0;
+    c[(FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE)] = model.tool_mass;
     c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
     // Rest state of the model for a unit equivalent reference.
-    let i_minus_phi = DMatrix::identity(5, 5) - phi;
+    let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - phi;
     let rest = i_minus_phi
         .lu()
         .solve(gamma)
         .ok_or(DesignError::Model(LtiError::InfiniteDcGain))?;
-    let rest = SVector::<f64, 5>::from_fn(|i, _| rest[(i, 0)]);
-    Ok((a, b, c, rest))
-}
-
-fn to_dmatrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
-    DMatrix::from_fn(R, C, |i, j| m[(i, j)])
-}
-
-fn from_dmatrix<const R: usize, const C: usize>(m: &DMatrix<f64>) -> SMatrix<f64, R, C> {
-    SMatrix::from_fn(|i, j| m[(i, j)])
+    Ok((a, b, c, to_static(&rest)))
 }
 
 /// Process noise covariance per sample for model disturbance `sigma_w` (m) and the random-walk
@@ -448,8 +505,8 @@ fn process_noise(
     offset_rate: f64,
 ) -> StateMatrix {
     let mut q = StateMatrix::zeros();
-    for i in 0..5 {
-        for j in 0..5 {
+    for i in 0..MODEL_STATES {
+        for j in 0..MODEL_STATES {
             q[(i, j)] = sigma_w * sigma_w * b[i] * b[j];
         }
     }
@@ -510,13 +567,13 @@ fn gain_set(
     r: &Matrix3<f64>,
 ) -> Result<GainSet, DesignError> {
     let kal = riccati::kalman_discrete(
-        &to_dmatrix(a),
-        &to_dmatrix(c),
-        &to_dmatrix(&q),
-        &to_dmatrix(r),
+        &to_dynamic(a),
+        &to_dynamic(c),
+        &to_dynamic(&q),
+        &to_dynamic(r),
     )?;
-    let gain: GainMatrix = from_dmatrix(&kal.filter_gain);
-    let innovation = c * from_dmatrix::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
+    let gain: GainMatrix = to_static(&kal.filter_gain);
+    let innovation = c * to_static::<STATES, STATES>(&kal.prior_covariance) * c.transpose() + r;
     let mut set = GainSet {
         q,
         gain,
@@ -611,16 +668,17 @@ pub fn design_axis_continuous(
     let k_servo = model.servo_stiffness;
     let mut a = DMatrix::zeros(STATES, STATES);
     let mut b = DMatrix::zeros(STATES, 1);
-    a.view_mut((0, 0), (5, 5)).copy_from(cont.a());
-    for i in 0..5 {
+    a.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))
+        .copy_from(cont.a());
+    for i in 0..MODEL_STATES {
         a[(i, FORCE_STATE)] = -cont.b()[(i, 0)] / k_servo;
         b[(i, 0)] = cont.b()[(i, 0)];
     }
     let (_, _, c, _) = augmented_model(model)?;
-    let c = to_dmatrix(&c);
+    let c = to_dynamic(&c);
     // Continuous intensities equivalent to the per-sample covariances of the discrete design.
-    let bv = StateVector::from_fn(|i, _| b[(i, 0)]);
-    let mut q = to_dmatrix(&process_noise(
+    let bv: StateVector = to_static(&b);
+    let mut q = to_dynamic(&process_noise(
         &bv,
         1.0,
         noise.model_disturbance_std_m,
@@ -628,7 +686,8 @@ pub fn design_axis_continuous(
         tuning.position_offset_rate_m2_per_s,
     ));
     // Model disturbance per sample (m of reference over h) → intensity (m² s).
-    q.view_mut((0, 0), (5, 5)).scale_mut(h);
+    q.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))
+        .scale_mut(h);
     let r = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
         noise.position_std_m.powi(2) * h,
         noise.acceleration_std_mps2.powi(2) * h,
@@ -675,14 +734,15 @@ pub mod tests_support {
         let (oe_b, oe_f) = servo_oe(h, 8.0, 0.7, 0.008);
         AxisModel {
             sample_period: h,
-            oe_b,
-            oe_f,
+            robot: RobotModel { oe_b, oe_f },
             servo_stiffness: 60.0 * (2.0 * std::f64::consts::PI * 8.0f64).powi(2),
             tool_mass,
-            force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
-            accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
-            force_sensor_ripple: 0.0,
-            accelerometer_ripple: 0.0,
+            sensors: SensorChannels {
+                force_sensor_lag: 1.0 / (2.0 * std::f64::consts::PI * 200.0),
+                accelerometer_lag: 1.0 / (2.0 * std::f64::consts::PI * 500.0),
+                force_sensor_ripple: 0.0,
+                accelerometer_ripple: 0.0,
+            },
         }
     }
 
