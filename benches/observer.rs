@@ -3,7 +3,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::accel::{Accelerometer, AccelerometerFusion};
-use forcefuse::observer::design::tests_support::example_design;
+use forcefuse::observer::design::paper_cell::example_design;
 use forcefuse::observer::{
     Baseline, BaselineKind, ContactForceEstimator, EstimatorInput, ForceObserver, SensorModel,
 };

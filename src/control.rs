@@ -168,7 +168,43 @@ impl AxisImpedance {
     }
 }
 
-/// Impedance control on the three world axes.
+/// Impedance control on the three world axes (paper (31)), driven by the observer's estimate.
+///
+/// Per sample: the observer's update gives the contact force, the controller the position
+/// reference to send, and the observer propagates with that reference.
+///
+/// ```
+/// use forcefuse::observer::AxisObserver;
+/// use forcefuse::{Calibration, EstimatorInput, ImpedanceController, ImpedanceSettings};
+/// use nalgebra::{UnitQuaternion, Vector3};
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// # let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/data/calibration.toml"));
+/// let mut observer = Calibration::load(path)?.observer()?;
+/// let designs = observer.axes().each_ref().map(AxisObserver::design);
+/// let mut controller = ImpedanceController::new(designs, &ImpedanceSettings::default())?;
+///
+/// let desired = Vector3::new(0.8, 0.0, 0.6); // world, m
+/// # let orientation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+/// # let (force, accelerometers) = (Vector3::new(5.0, -3.0, -119.5), vec![Vector3::repeat(2.5); 2]);
+/// let mut reference = desired;
+/// // One sample of the loop, with this sample's readings:
+/// let input = EstimatorInput {
+///     t: 0.0,
+///     position_ref: &reference,
+///     position: &desired,
+///     orientation: &orientation,
+///     force: &force,
+///     accelerometers: &accelerometers,
+/// };
+/// let (_, contact_world) = observer.update(&input)?;
+/// let states = observer.axes().each_ref().map(AxisObserver::robot_state);
+/// reference = controller.command(states, &desired, &contact_world);
+/// observer.propagate(&reference); // and send `reference` to the robot
+/// assert!(reference.iter().all(|r| r.is_finite()));
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImpedanceController {
     axes: [AxisImpedance; 3],
@@ -218,7 +254,7 @@ mod tests {
             ..Default::default()
         };
         // A design is needed only past validation; any will do for the error path.
-        let design = crate::observer::design::tests_support::example_design();
+        let design = crate::observer::design::paper_cell::example_design();
         assert!(matches!(
             AxisImpedance::new(&design, &s),
             Err(ControlError::BadSetting {
@@ -230,7 +266,7 @@ mod tests {
 
     #[test]
     fn closed_loop_static_gain_is_one_and_compliance_is_one_over_stiffness() {
-        let design = crate::observer::design::tests_support::example_design();
+        let design = crate::observer::design::paper_cell::example_design();
         let settings = ImpedanceSettings::default();
         let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
         // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.

@@ -85,6 +85,32 @@ const CHI2_WARNING: f64 = 4.0;
 const NOISE_WARNING_RATIO: f64 = 2.0;
 
 /// Runs the whole procedure on a recorded calibration log. Reads only measured signals.
+///
+/// ```
+/// use forcefuse::calibrate;
+/// use forcefuse::calibration::CalibrationSettings;
+/// use forcefuse::program::{CalibrationOptions, CalibrationProgram};
+/// use forcefuse::scenario::Scenario;
+/// use forcefuse::sim::simulate;
+/// use nalgebra::Vector3;
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// // The calibration program's log, here recorded on the simulated cell (feature `sim`); from a
+/// // real cell's CSV file: `let (log, _) = forcefuse::read_log(path)?;`.
+/// let scenario = Scenario::paper_default();
+/// let options = CalibrationOptions {
+///     tool_tip: Vector3::from(scenario.tool.tip_offset_m),
+///     ..CalibrationOptions::default()
+/// };
+/// let run = simulate(&scenario, |start, h| CalibrationProgram::new(start, h, &options))?;
+///
+/// let (calibration, _provenance) = calibrate(&run.log, &CalibrationSettings::default())?;
+/// assert!((calibration.mass_kg / scenario.tool.mass_kg - 1.0).abs() < 0.002);
+/// let text = calibration.to_toml(); // what `Calibration::save` writes
+/// assert!(text.contains("mass_kg"));
+/// # Ok(())
+/// # }
+/// ```
 pub fn calibrate(
     log: &Log,
     settings: &CalibrationSettings,

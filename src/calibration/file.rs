@@ -439,7 +439,7 @@ impl Calibration {
     /// One note per axis whose servo stiffness was given, not measured (no contact phase in
     /// the calibration log): what the observer's contact coupling then rests on.
     pub fn stiffness_notes(&self) -> Vec<String> {
-        ["x", "y", "z"]
+        Axis::ALL
             .iter()
             .zip(self.axis.as_array())
             .filter(|(_, a)| a.servo_stiffness_n_per_m.is_none())

@@ -705,9 +705,9 @@ pub fn design_axis_continuous(
     Ok((obs.c2d_zoh(h)?, k))
 }
 
-/// Reference models for tests, examples and benchmarks (not part of the estimation path).
-#[doc(hidden)]
-pub mod tests_support {
+/// The paper's cell for one axis, as reference models for examples, tests and benchmarks (not
+/// part of the estimation path).
+pub mod paper_cell {
     use super::*;
 
     /// OE(3,3,1) polynomials `([b1, b2, b3], [f1, f2, f3])` of the ZOH discretisation (period

@@ -252,21 +252,21 @@ fn push_experiments(md: &mut String, metrics: &DemoMetrics) -> Result<(), Report
     );
     let figures = [
         (
-            "x",
+            Axis::X.name(),
             Some((
                 files::FIG3,
                 "Fig. 3 (x): sensor force, observer output, tool acceleration and the observer's compensation u − b − F_obs (the part it removed), next to m·f_acc from the accelerometers.",
             )),
         ),
         (
-            "y",
+            Axis::Y.name(),
             Some((
                 files::FIG4,
                 "Fig. 4 (y): observer vs sensor; the desired position, the reference the impedance controller commanded, and the measured position.",
             )),
         ),
         (
-            "z",
+            Axis::Z.name(),
             Some((
                 files::FIG5,
                 "Fig. 5 (z): sensor and observer; Welch PSD of the naive compensation u − b − m·f_acc1 and of the observer output, and of their errors.",

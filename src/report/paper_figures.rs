@@ -417,9 +417,9 @@ pub fn oblique(view: &ExperimentView<'_>) -> Result<Figure, PaperFigureError> {
         false,
     );
     for (i, (c, name)) in [
-        (Colour::BLUE, "x"),
-        (Colour::GREEN, "y"),
-        (Colour::PURPLE, "z"),
+        (Colour::BLUE, Axis::X),
+        (Colour::GREEN, Axis::Y),
+        (Colour::PURPLE, Axis::Z),
     ]
     .into_iter()
     .enumerate()

@@ -7,7 +7,7 @@ use forcefuse::observer::{AxisModel, AxisNoise, AxisObserver, ObserverTuning, de
 use forcefuse::riccati;
 use nalgebra::DMatrix;
 
-use forcefuse::observer::design::tests_support::{example_model, example_noise};
+use forcefuse::observer::design::paper_cell::{example_model, example_noise};
 
 fn model(h: f64, mass: f64) -> AxisModel {
     example_model(h, mass)
