@@ -67,9 +67,24 @@ pub enum Phase {
 
 const POSES: [Pose; 3] = [Pose::A, Pose::C, Pose::B];
 
+/// `a` followed by `b`.
+const fn concat(a: [Phase; 18], b: [Phase; 8]) -> [Phase; 26] {
+    let mut out = [Phase::Cruise; 26];
+    let mut i = 0;
+    while i < a.len() {
+        out[i] = a[i];
+        i += 1;
+    }
+    while i < out.len() {
+        out[i] = b[i - a.len()];
+        i += 1;
+    }
+    out
+}
+
 impl Phase {
-    /// Every phase, in the order the programs use them.
-    pub const ALL: [Phase; 26] = [
+    /// The phases of the calibration program, in order (the last three only with contact).
+    pub const CALIBRATION: [Phase; 18] = [
         Phase::MoveTo(Pose::A),
         Phase::Settle(Pose::A),
         Phase::Hold(Pose::A),
@@ -88,6 +103,11 @@ impl Phase {
         Phase::Contact(Axis::X),
         Phase::Contact(Axis::Y),
         Phase::Contact(Axis::Z),
+    ];
+
+    /// The phases only the free-contact program has, in order (it starts with
+    /// `MoveTo(Pose::B)` and `Settle(Pose::B)`).
+    pub const FREE_CONTACT_OWN: [Phase; 8] = [
         Phase::Accelerate,
         Phase::Cruise,
         Phase::Press,
@@ -97,6 +117,9 @@ impl Phase {
         Phase::ContactHold,
         Phase::Retreat,
     ];
+
+    /// Every phase, in the order the programs use them.
+    pub const ALL: [Phase; 26] = concat(Phase::CALIBRATION, Phase::FREE_CONTACT_OWN);
 
     /// The phase's name in a log's `phase` column.
     pub const fn name(self) -> &'static str {

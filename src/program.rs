@@ -416,27 +416,8 @@ impl Default for CalibrationOptions {
     }
 }
 
-/// Phases of the [`CalibrationProgram`] program, in order (the last three only with contact).
-pub const CALIBRATION_PHASES: [Phase; 18] = [
-    Phase::MoveTo(Pose::A),
-    Phase::Settle(Pose::A),
-    Phase::Hold(Pose::A),
-    Phase::MoveTo(Pose::C),
-    Phase::Settle(Pose::C),
-    Phase::Hold(Pose::C),
-    Phase::MoveTo(Pose::B),
-    Phase::Settle(Pose::B),
-    Phase::Hold(Pose::B),
-    Phase::Step(Axis::X),
-    Phase::Sweep(Axis::X),
-    Phase::Step(Axis::Y),
-    Phase::Sweep(Axis::Y),
-    Phase::Step(Axis::Z),
-    Phase::Sweep(Axis::Z),
-    Phase::Contact(Axis::X),
-    Phase::Contact(Axis::Y),
-    Phase::Contact(Axis::Z),
-];
+/// Phases of the [`CalibrationProgram`], in order (the last three only with contact).
+pub const CALIBRATION_PHASES: [Phase; 18] = Phase::CALIBRATION;
 
 fn positive_param(name: &'static str, v: f64) -> Result<f64, ProgramError> {
     if v.is_finite() && v > 0.0 {
