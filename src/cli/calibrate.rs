@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use forcefuse::calibration::{CalibrationSettings, StiffnessSource, calibrate, render_report};
 use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
@@ -30,14 +30,10 @@ pub struct CalibrateArgs {
 }
 
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
-    for path in std::iter::once(&args.output).chain(args.report.as_ref()) {
-        if path.exists() && !args.force {
-            bail!(
-                "{} already exists (use --force to overwrite)",
-                path.display()
-            );
-        }
-    }
+    let outputs: Vec<&std::path::Path> = std::iter::once(args.output.as_path())
+        .chain(args.report.as_deref())
+        .collect();
+    super::check_outputs(&[&args.log], &outputs, args.force)?;
     // The ground truth a simulated log carries is dropped here, unread.
     let (log, _) =
         read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;

@@ -6,7 +6,69 @@ mod observe;
 mod scenario;
 mod simulate;
 
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
 use clap::{Parser, Subcommand};
+
+/// The absolute path `path` names, resolving symbolic links as far as the path exists (a file
+/// to be created resolves through its directory).
+fn resolved(path: &Path) -> PathBuf {
+    if let Ok(p) = path.canonicalize() {
+        return p;
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match (parent.canonicalize(), path.file_name()) {
+        (Ok(dir), Some(name)) => dir.join(name),
+        _ => path.to_path_buf(),
+    }
+}
+
+/// Checks, before anything is written, that the command's outputs can be written without
+/// losing what the user gave: no output is also an input or another output (not even with
+/// `--force`), every output's directory exists, and an existing output is replaced only with
+/// `--force`.
+fn check_outputs(inputs: &[&Path], outputs: &[&Path], force: bool) -> anyhow::Result<()> {
+    for (i, out) in outputs.iter().enumerate() {
+        let target = resolved(out);
+        if let Some(input) = inputs.iter().find(|p| resolved(p) == target) {
+            bail!(
+                "output {} is also the input {}: refusing to overwrite an input (choose another \
+                 output path)",
+                out.display(),
+                input.display()
+            );
+        }
+        if let Some(other) = outputs[..i].iter().find(|p| resolved(p) == target) {
+            bail!(
+                "outputs {} and {} are the same file: give each output its own path",
+                other.display(),
+                out.display()
+            );
+        }
+        let dir = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        if !dir.is_dir() {
+            bail!(
+                "cannot write {}: directory {} does not exist (create it first)",
+                out.display(),
+                dir.display()
+            );
+        }
+        if out.exists() && !force {
+            bail!(
+                "{} already exists (use --force to overwrite)",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
 
 /// Self-calibrating 3D contact-force observer.
 #[derive(Parser, Debug)]

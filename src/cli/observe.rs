@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use forcefuse::calibration::Calibration;
 use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
@@ -27,12 +27,7 @@ pub struct ObserveArgs {
 }
 
 pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
-    if args.output.exists() && !args.force {
-        bail!(
-            "{} already exists (use --force to overwrite)",
-            args.output.display()
-        );
-    }
+    super::check_outputs(&[&args.calibration, &args.log], &[&args.output], args.force)?;
     let calibration = Calibration::load(&args.calibration)?;
     for note in calibration.stiffness_notes() {
         eprintln!("note: {note}");

@@ -55,12 +55,13 @@ pub struct SimulateArgs {
 }
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
-    if args.output.exists() && !args.force {
-        bail!(
-            "{} already exists (use --force to overwrite)",
-            args.output.display()
-        );
-    }
+    let inputs: Vec<&std::path::Path> = args
+        .scenario
+        .iter()
+        .chain(&args.calibration)
+        .map(PathBuf::as_path)
+        .collect();
+    super::check_outputs(&inputs, &[&args.output], args.force)?;
     let mut scenario = match &args.scenario {
         Some(path) => Scenario::load(path)?,
         None => Scenario::paper_default(),

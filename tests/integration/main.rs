@@ -13,6 +13,7 @@ mod support;
 mod calibration_default;
 mod calibration_errors;
 mod calibration_proptest;
+mod cli_outputs;
 mod demo_cli;
 mod demo_outputs;
 mod ident_errors;
