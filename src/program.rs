@@ -167,6 +167,18 @@ enum Seg {
     },
 }
 
+impl Seg {
+    /// A velocity ramp along `dir` from `v0` to `v1` (m/s) over `samples` samples.
+    fn ramp(dir: Vector3<f64>, v0: f64, v1: f64, samples: usize) -> Seg {
+        Seg::Ramp {
+            dir,
+            v0,
+            v1,
+            samples,
+        }
+    }
+}
+
 /// The segment sequencer shared by the programs.
 #[derive(Clone, Debug)]
 struct Sequencer {
@@ -554,15 +566,7 @@ fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &Calib
     };
     let v = options.sweep_speed_mps;
     let ramp = seq.secs(0.2);
-    seq.push(
-        phase,
-        Seg::Ramp {
-            dir,
-            v0: 0.0,
-            v1: v,
-            samples: ramp,
-        },
-    );
+    seq.push(phase, Seg::ramp(dir, 0.0, v, ramp));
     seq.push(
         phase,
         Seg::Constant {
@@ -574,15 +578,7 @@ fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &Calib
             },
         },
     );
-    seq.push(
-        phase,
-        Seg::Ramp {
-            dir,
-            v0: v,
-            v1: 0.0,
-            samples: ramp,
-        },
-    );
+    seq.push(phase, Seg::ramp(dir, v, 0.0, ramp));
     let samples = seq.secs(0.2);
     seq.push(phase, Seg::Hold { samples });
     let samples = seq.secs(0.8);
@@ -615,15 +611,7 @@ fn push_contact(
     let v = options.approach_speed_mps;
     let samples = seq.secs(0.2);
     seq.push(phase, Seg::Baseline { samples });
-    seq.push(
-        phase,
-        Seg::Ramp {
-            dir,
-            v0: 0.0,
-            v1: v,
-            samples,
-        },
-    );
+    seq.push(phase, Seg::ramp(dir, 0.0, v, samples));
     let max_travel = 2.0 * options.screen_distance_m;
     for threshold in [options.contact_threshold_n, options.press_force_n] {
         seq.push(
@@ -807,15 +795,7 @@ impl FreeContact {
             point: tip_b + dir * surface_dist,
             normal: -dir,
         };
-        seq.push(
-            Phase::Accelerate,
-            Seg::Ramp {
-                dir,
-                v0: 0.0,
-                v1: v,
-                samples: accel_samples,
-            },
-        );
+        seq.push(Phase::Accelerate, Seg::ramp(dir, 0.0, v, accel_samples));
         seq.push(
             Phase::Cruise,
             Seg::Constant {
@@ -828,15 +808,7 @@ impl FreeContact {
             },
         );
         let samples = seq.secs(0.04);
-        seq.push(
-            Phase::Press,
-            Seg::Ramp {
-                dir,
-                v0: v,
-                v1: 0.0,
-                samples,
-            },
-        );
+        seq.push(Phase::Press, Seg::ramp(dir, v, 0.0, samples));
         let stop = p0 + dir * (surface_dist + options.stop_depth_m);
         let samples = seq.secs(0.3);
         seq.push(
