@@ -76,12 +76,13 @@ fn violations(scores: &[EstimatorScore], h: f64) -> Vec<String> {
     check(cb.abs() <= 0.2, format!("cruise bias {cb:.3} N"));
     check(sb.abs() <= 0.2, format!("steady-contact bias {sb:.3} N"));
     eprintln!(
-        "margins: free/fused {:.3} free/raw {:.4} contact/fused {:.3} HF {:.1} dB transition/lowpass {:.3} delay {:.2} samples cruise {:+.3} N steady {:+.3} N",
+        "margins: free/fused {:.3} free/raw {:.4} contact/fused {:.3} HF {:.1} dB transition/lowpass {:.3} transition/fused {:.3} delay {:.2} samples cruise {:+.3} N steady {:+.3} N",
         of / ff,
         of / rf,
         oc / fc,
         db,
         ot / lt,
+        ot / rms(fused, Phase::Transition),
         delay,
         cb,
         sb
