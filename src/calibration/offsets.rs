@@ -1,6 +1,13 @@
 //! Step: offsets (paper (19), (23), SPEC §5 steps 2 and 4). Each accelerometer's zero offset
 //! `V_0` per axis, the weighted mean over every static hold of `V̄ − K_g f` given the
 //! sensitivities.
+//!
+//! The holds are weighted by their own noise only (`n / σ²`). The sensitivity's error `δK` is
+//! common to every hold, so it is not a per-hold variance: it shifts the mean by `−f̄ δK`, `f̄`
+//! the weighted mean specific force along the axis. The standard error is therefore
+//! `√(1/Σw + f̄² σ_K²)`; the two terms are uncorrelated because the static part of `K` is the
+//! weighted regression slope on the same holds, whose error is uncorrelated with the weighted
+//! mean (and the dynamic part comes from the step records).
 
 use nalgebra::Vector3;
 
@@ -27,16 +34,16 @@ pub(super) fn offsets(holds: &[HoldStats], sens: &Sensitivities) -> Offsets {
     };
     for j in 0..n_acc {
         for t in 0..3 {
-            let (mut sw, mut swx) = (0.0, 0.0);
+            let (mut sw, mut swg, mut swy) = (0.0, 0.0, 0.0);
             for s in holds {
-                let g = s.gravity[t];
-                let var = s.accel_var[j][t].max(VOLT_VAR_FLOOR_V2) / s.n as f64
-                    + (g * sens.std[j][t]).powi(2);
-                sw += 1.0 / var;
-                swx += (s.accel_mean[j][t] - sens.value[j][t] * g) / var;
+                let w = s.n as f64 / s.accel_var[j][t].max(VOLT_VAR_FLOOR_V2);
+                sw += w;
+                swg += w * s.gravity[t];
+                swy += w * s.accel_mean[j][t];
             }
-            offsets.value[j][t] = swx / sw;
-            offsets.std[j][t] = (1.0 / sw).sqrt();
+            let g_mean = swg / sw;
+            offsets.value[j][t] = swy / sw - sens.value[j][t] * g_mean;
+            offsets.std[j][t] = (1.0 / sw + (g_mean * sens.std[j][t]).powi(2)).sqrt();
         }
     }
     offsets
