@@ -8,7 +8,7 @@ use super::segments::{Segmentation, StepRecord};
 use crate::frames::Axis;
 use crate::ident::{self, OeModel, OeOptions, OeOrders};
 use crate::log::Log;
-use crate::stats::Estimate;
+use crate::stats::{Estimate, mean_var};
 
 /// OE polynomials `([b1, b2, b3], [f1, f2, f3])`.
 pub(super) type OePolynomials = ([f64; 3], [f64; 3]);
@@ -116,8 +116,19 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
     let whole_record = polynomials(&identify(&reference, &position)?);
+    // The output is referred to the pre-step rest position, itself a mean of noisy samples:
+    // its error `e₀` is common to the whole record, outside the OE covariance, and moves the
+    // plateau, so the DC gain by `e₀ / A` (`A` the step's amplitude).
+    let (_, pre_var) = mean_var(step.pre.start..step.pre.end, |k| log.position[k]);
+    let pre_var = pre_var[i];
+    let amplitude = u.last().copied().unwrap_or(0.0);
+    let dc = dc_gain(&oe);
+    let dc = Estimate::new(
+        dc.value,
+        (dc.std_err.powi(2) + pre_var / (step.pre.len() as f64 * amplitude * amplitude)).sqrt(),
+    );
     Ok(AxisModelFit {
-        dc_gain: dc_gain(&oe),
+        dc_gain: dc,
         oe,
         fit_validation,
         residual_rms,
