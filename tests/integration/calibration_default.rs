@@ -11,8 +11,7 @@ fn default_scenario_meets_the_accuracy_bars() {
     let scenario = Scenario::paper_default();
     let (log, truth) = common::calibration_log(&scenario, true);
     let (cal, prov) = common::calibrate_default(&log);
-    let hold = (3.0 / scenario.sample_period_s) as usize;
-    let e = common::errors(&scenario, &cal, hold);
+    let e = common::errors(&scenario, &cal);
     eprintln!("{e:#?}");
     eprintln!("{}", render_report(&cal, &prov));
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
@@ -22,8 +21,11 @@ fn default_scenario_meets_the_accuracy_bars() {
         e.sensitivity_rel_worst
     );
     for row in &e.offset {
-        for &(err, se3) in row {
-            assert!(err <= 0.01f64.max(se3), "offset {err} m/s² (3 se {se3})");
+        for &(err, se) in row {
+            assert!(
+                err.abs() <= 0.01f64.max(3.0 * se),
+                "offset {err} m/s² (se {se})"
+            );
         }
     }
     assert!(e.bias_worst_n <= 0.1, "bias {}", e.bias_worst_n);
@@ -33,15 +35,18 @@ fn default_scenario_meets_the_accuracy_bars() {
         .expect("contact phases give a stiffness");
     assert!(k <= 0.02, "stiffness {k}");
 
-    let (fused, single) = common::fused_vs_single(&cal, &log, &truth);
-    eprintln!("fused {fused:?} single {single:?}");
-    for i in 0..3 {
-        let best = single.iter().map(|s| s[i]).fold(f64::INFINITY, f64::min);
+    for (i, a) in common::fusion_vs_best_single(&scenario, &cal, &log, &truth)
+        .iter()
+        .enumerate()
+    {
+        eprintln!("axis {i}: {a:?}");
         assert!(
-            fused[i] <= best,
-            "axis {i}: fused {} > best single {best}",
-            fused[i]
+            a.fused_var <= a.best_var,
+            "axis {i}: fused {} > best single {}",
+            a.fused_var,
+            a.best_var
         );
+        assert!(a.fused_noise_var <= a.best_noise_var, "axis {i}: {a:?}");
     }
     for ax in cal.axis.as_array() {
         let tau_u = 1.0 / (2.0 * std::f64::consts::PI * 200.0);
@@ -140,8 +145,7 @@ fn detected_windows_match_the_phase_column() {
         forcefuse::calibration::SegmentSource::Detected
     );
     assert_eq!(prov.segmentation.contacts.len(), 3);
-    let hold = (3.0 / scenario.sample_period_s) as usize;
-    let e = common::errors(&scenario, &detected, hold);
+    let e = common::errors(&scenario, &detected);
     eprintln!("detected: {e:#?}");
     assert!(e.mass_rel <= 0.002 && e.sensitivity_rel_worst <= 0.005 && e.bias_worst_n <= 0.1);
     assert!(e.oe_fit_worst >= 99.5);

@@ -1,12 +1,20 @@
 //! Property test: the calibration's accuracy bars over random scenarios (mass 2–30 kg, 1–4
 //! accelerometers with sensitivities ±30 % and offsets ±0.2 V around nominal, noise ×0.5–3,
 //! h ∈ {1, 2, 4} ms, random force bias). Only this test compares with the scenario's truth.
+//!
+//! A bar that noise can make unreachable (offsets, stiffness, the fused accelerometer's gain
+//! over the best single one) is `max(bar, FAMILY_Z × standard error)`, the standard error the
+//! calibration reports (or, for the fusion, that of the samples); `standard_errors_are_honest`
+//! checks those standard errors against the actual errors.
 
 use crate::support::calibration_common as common;
 use crate::support::randomised;
 
+use common::FAMILY_Z;
 use forcefuse::scenario::{Accelerometer, Scenario};
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
+use proptest::test_runner::TestRunner;
 
 #[derive(Clone, Debug)]
 struct Draw {
@@ -74,8 +82,7 @@ proptest! {
         let s = scenario(&d);
         let (log, truth) = common::calibration_log(&s, true);
         let (cal, _) = common::calibrate_default(&log);
-        let hold = (3.0 / s.sample_period_s) as usize;
-        let e = common::errors(&s, &cal, hold);
+        let e = common::errors(&s, &cal);
         eprintln!(
             "m {:5.2} kg h {} ms noise ×{:.2} n_a {}: mass {:.4} %, sens {:.4} %, bias {:.4} N, fit {:.3} %, K {:.3} %",
             d.mass, d.h_ms, d.noise, d.accels.len(), 100.0 * e.mass_rel,
@@ -85,20 +92,72 @@ proptest! {
         prop_assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
         prop_assert!(e.sensitivity_rel_worst <= 0.005, "sensitivity {}", e.sensitivity_rel_worst);
         for row in &e.offset {
-            for &(err, se3) in row {
-                prop_assert!(err <= 0.01f64.max(se3), "offset {} m/s² (3 se {})", err, se3);
+            for &(err, se) in row {
+                prop_assert!(
+                    err.abs() <= 0.01f64.max(FAMILY_Z * se),
+                    "offset {} m/s² (se {})", err, se
+                );
             }
         }
         prop_assert!(e.bias_worst_n <= 0.1, "bias {}", e.bias_worst_n);
         prop_assert!(e.oe_fit_worst >= 99.5, "fit {}", e.oe_fit_worst);
-        let k = e.stiffness_rel_worst.expect("stiffness from contact");
-        prop_assert!(k <= 0.02, "stiffness {}", k);
+        for k in &e.stiffness {
+            let (err, se) = k.expect("stiffness from contact");
+            prop_assert!(err.abs() <= 0.02f64.max(FAMILY_Z * se), "stiffness {} (se {})", err, se);
+        }
         if d.accels.len() >= 2 {
-            let (fused, single) = common::fused_vs_single(&cal, &log, &truth);
-            for i in 0..3 {
-                let best = single.iter().map(|s| s[i]).fold(f64::INFINITY, f64::min);
-                prop_assert!(fused[i] <= best, "axis {}: fused {} > best single {}", i, fused[i], best);
+            for (i, a) in common::fusion_vs_best_single(&s, &cal, &log, &truth).iter().enumerate() {
+                eprintln!(
+                    "axis {i}: fused/best {:.4} (se {:.4}), noise fused/best {:.4}",
+                    a.fused_var / a.best_var, a.diff_se / a.best_var,
+                    a.fused_noise_var / a.best_noise_var
+                );
+                prop_assert!(
+                    a.fused_var <= a.best_var + FAMILY_Z * a.diff_se,
+                    "axis {}: fused {} > best single {} (se of the difference {})",
+                    i, a.fused_var, a.best_var, a.diff_se
+                );
+                prop_assert!(
+                    a.fused_noise_var <= a.best_noise_var,
+                    "axis {}: the weights' fused noise {} > the best single's {}",
+                    i, a.fused_noise_var, a.best_noise_var
+                );
             }
         }
     }
+}
+
+/// The standard errors the calibration reports for the offsets and the servo stiffness are
+/// honest: over 30 random scenarios (≈ 200 offsets, 90 stiffnesses) the RMS of the errors in
+/// units of their standard error is near 1. Its sampling spread is ≈ 1/√(2N) (0.05 and 0.075),
+/// so the band [0.7, 1.4] is over 4 such spreads wide on either side: a standard error too
+/// small by 30 % or too large by 40 % fails.
+#[test]
+fn standard_errors_are_honest() {
+    let mut runner = TestRunner::new(randomised::proptest_config(30));
+    let (mut z_offset, mut z_stiffness) = (Vec::new(), Vec::new());
+    for _ in 0..30 {
+        let d = draw().new_tree(&mut runner).expect("a draw").current();
+        let s = scenario(&d);
+        let (log, _) = common::calibration_log(&s, true);
+        let (cal, _) = common::calibrate_default(&log);
+        let e = common::errors(&s, &cal);
+        z_offset.extend(e.offset.iter().flatten().map(|&(err, se)| err / se));
+        z_stiffness.extend(e.stiffness.iter().flatten().map(|&(err, se)| err / se));
+    }
+    let rms = |z: &[f64]| (z.iter().map(|z| z * z).sum::<f64>() / z.len() as f64).sqrt();
+    let (ro, rk) = (rms(&z_offset), rms(&z_stiffness));
+    eprintln!(
+        "RMS normalised error: offsets {ro:.3} (n {}), stiffness {rk:.3} (n {})",
+        z_offset.len(),
+        z_stiffness.len()
+    );
+    assert!(
+        (0.7..=1.4).contains(&ro),
+        "offset standard errors: RMS z {ro}"
+    );
+    assert!(
+        (0.7..=1.4).contains(&rk),
+        "stiffness standard errors: RMS z {rk}"
+    );
 }
