@@ -1,14 +1,20 @@
-//! CSV logs (SPEC §8): one row per sample, SI units, header row.
+//! CSV logs (SPEC §8): one row per sample, SI units, header row. The format is documented in
+//! `docs/log-format.md`.
 //!
 //! Columns: `t`; `pref_x pref_y pref_z` (position reference, m, world); `p_x p_y p_z` (measured
-//! position, m, world); `qw qx qy qz` (unit quaternion of `R_WT`, Hamilton); `fx fy fz` (force
+//! position, m, world); `qw qx qy qz` (unit quaternion of `R_WT`, Hamilton); optional
+//! `qref_w qref_x qref_y qref_z` (commanded orientation, same convention); `fx fy fz` (force
 //! sensor, N, tool frame, raw with bias); optional `tx ty tz` (N·m); `acc{j}_x acc{j}_y acc{j}_z`
-//! (accelerometer `j` output, V, `j` from 1); optional `phase`. Ground truth of a simulated log is
+//! (accelerometer `j` output, V, `j` from 1); optional per-sensor timestamps `t_force` and
+//! `t_acc{j}` (s, same clock as `t`); optional `phase`. Ground truth of a simulated log is
 //! in columns starting `true_`. Those are kept apart, in [`Truth`], so that estimation code, which
 //! takes a [`Log`], cannot read them.
 //!
 //! Row `k` holds the measurement taken at `t_k` and the reference applied from `t_k` to
 //! `t_k + h` (zero-order hold), so a position servo has input delay `nk = 1` from `pref` to `p`.
+//!
+//! Time: isolated dropped samples (steps of about 2 h or 3 h) and timestamp jitter are tolerated
+//! and reported by [`Log::timing`]; a larger gap or time that does not increase is an error.
 
 use crate::frames::Axis;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -22,14 +28,22 @@ pub struct Log {
     pub position_ref: Vec<Vector3<f64>>,
     /// Measured position, world, m.
     pub position: Vec<Vector3<f64>>,
-    /// Orientation `R_WT`.
+    /// Measured orientation `R_WT` (tool → world): what gravity and frame changes use.
     pub orientation: Vec<UnitQuaternion<f64>>,
+    /// Commanded orientation `R_WT` (`qref_*`), when logged: what holds, steps and phases are
+    /// found from. See [`Log::commanded_orientation`].
+    pub orientation_ref: Option<Vec<UnitQuaternion<f64>>>,
     /// Raw force-sensor reading, tool frame, N.
     pub force: Vec<Vector3<f64>>,
     /// Raw torque reading, tool frame, N·m, when logged.
     pub torque: Option<Vec<Vector3<f64>>>,
     /// Accelerometer outputs, V: `accelerometers[j][k]` is accelerometer `j + 1` at row `k`.
     pub accelerometers: Vec<Vec<Vector3<f64>>>,
+    /// The force sensor's own timestamp per row (`t_force`), s, same clock as `t`, when logged.
+    pub force_time: Option<Vec<f64>>,
+    /// Per accelerometer, its own timestamp per row (`t_acc{j}`), s, same clock as `t`: either
+    /// empty (none logged) or one entry per accelerometer, `None` for one without stamps.
+    pub accelerometer_time: Vec<Option<Vec<f64>>>,
     /// Motion-program segment per row, when logged: index into `phase_names`.
     pub phase: Option<Vec<u16>>,
     /// Distinct phase names, in order of first appearance.
@@ -103,6 +117,43 @@ impl Log {
             .find(|(n, _)| n == name)
             .map(|(_, v)| v.as_slice())
     }
+
+    /// The commanded orientation `R_WT` per row: the `qref_*` columns when logged, else the
+    /// measured orientation standing in (logs written before `qref_*` existed). Holds, steps
+    /// and phases are found from this; gravity and frames use [`Log::orientation`].
+    pub fn commanded_orientation(&self) -> &[UnitQuaternion<f64>] {
+        self.orientation_ref.as_deref().unwrap_or(&self.orientation)
+    }
+
+    /// The timestamps of accelerometer `j` (from 0), when logged.
+    pub fn accelerometer_time(&self, j: usize) -> Option<&[f64]> {
+        self.accelerometer_time.get(j).and_then(|t| t.as_deref())
+    }
+}
+
+/// One place where samples are missing: the step from data row `row − 1` to `row` (rows count
+/// from 1) spans `missing + 1` sample periods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DroppedSamples {
+    /// Data row (from 1) after the missing samples.
+    pub row: usize,
+    /// Samples missing before it (1 or 2).
+    pub missing: usize,
+}
+
+/// How a log's timestamps sit on its sample grid (see [`Log::timing`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimingReport {
+    /// Sample period, s: least-squares slope of `t` against the sample index, dropped samples
+    /// counted (`None` with fewer than two rows).
+    pub sample_period_s: Option<f64>,
+    /// Samples missing in all (the sum of [`DroppedSamples::missing`]).
+    pub dropped_samples: usize,
+    /// Every place where samples are missing, in time order.
+    pub drops: Vec<DroppedSamples>,
+    /// Standard deviation of the timestamps about the fitted grid `t₀ + h·i`, s (0 with fewer
+    /// than three rows).
+    pub jitter_std_s: f64,
 }
 
 impl Truth {
@@ -147,12 +198,32 @@ pub enum LogError {
     /// Time does not strictly increase.
     #[error("data row {row}: time {t} s does not increase (previous {previous} s)")]
     NonMonotonicTime { row: usize, t: f64, previous: f64 },
-    /// Consecutive samples are further apart than 1.5 sample periods.
-    #[error("data row {row}: time gap of {gap} s exceeds 1.5 sample periods (h = {h} s)")]
+    /// Consecutive samples are further apart than 3.5 sample periods (more than two dropped
+    /// samples in a row; one or two are tolerated and reported by [`Log::timing`]).
+    #[error(
+        "data row {row}: time gap of {gap} s exceeds 3.5 sample periods (h = {h} s): more than \
+         two consecutive samples missing"
+    )]
     Gap { row: usize, gap: f64, h: f64 },
     /// An orientation quaternion is not of unit norm.
     #[error("data row {row}: quaternion (qw qx qy qz) has norm {norm}, not 1 within 1e-6")]
     BadQuaternion { row: usize, norm: f64 },
+    /// A commanded-orientation quaternion is not of unit norm.
+    #[error(
+        "data row {row}: commanded orientation (qref_w qref_x qref_y qref_z) has norm {norm}, \
+         not 1 within 1e-6"
+    )]
+    BadReferenceQuaternion { row: usize, norm: f64 },
+    /// A sensor's own timestamp (`t_force`, `t_acc{j}`) goes back in time.
+    #[error(
+        "data row {row}, column `{column}`: sensor time {t} s is before the previous {previous} s"
+    )]
+    SensorTimeBackwards {
+        row: usize,
+        column: String,
+        t: f64,
+        previous: f64,
+    },
     /// The log has a header but no data.
     #[error("log has no data rows")]
     Empty,
@@ -166,14 +237,23 @@ pub enum LogError {
 
 /// Tolerance on quaternion norms, as for the reader.
 const QUATERNION_TOLERANCE: f64 = 1e-6;
-/// A time step larger than this many sample periods is a gap.
-const GAP_FACTOR: f64 = 1.5;
+/// A time step up to this many sample periods is one period with jitter.
+const JITTER_FACTOR: f64 = 1.5;
+/// A time step larger than this many sample periods is a gap (more than two dropped samples).
+const GAP_FACTOR: f64 = 3.5;
 
 const BASE_COLUMNS: [&str; 14] = [
     "t", "pref_x", "pref_y", "pref_z", "p_x", "p_y", "p_z", "qw", "qx", "qy", "qz", "fx", "fy",
     "fz",
 ];
 const TORQUE_COLUMNS: [&str; 3] = ["tx", "ty", "tz"];
+/// The commanded orientation, in the order of `qw qx qy qz`.
+const ORIENTATION_REF_COLUMNS: [&str; 4] = ["qref_w", "qref_x", "qref_y", "qref_z"];
+/// The force sensor's own timestamp.
+const FORCE_TIME_COLUMN: &str = "t_force";
+fn accel_time_column(j: usize) -> String {
+    format!("t_acc{}", j + 1)
+}
 const CONTACT_TRUTH_COLUMNS: [&str; 3] = ["true_fx", "true_fy", "true_fz"];
 fn accel_column(j: usize, axis: usize) -> String {
     format!("acc{}_{}", j + 1, Axis::ALL[axis])
@@ -181,7 +261,10 @@ fn accel_column(j: usize, axis: usize) -> String {
 
 /// Names of a log's columns, as the reader and the writer spell them (SPEC §8).
 pub mod columns {
-    use super::{BASE_COLUMNS, accel_column};
+    use super::{
+        BASE_COLUMNS, FORCE_TIME_COLUMN, ORIENTATION_REF_COLUMNS, TORQUE_COLUMNS, accel_column,
+        accel_time_column,
+    };
     use crate::frames::Axis;
 
     /// Time, s.
@@ -211,6 +294,41 @@ pub mod columns {
     /// Output of accelerometer `j` (from 0) along its axis `axis` (`acc1_x`), V.
     pub fn accelerometer(j: usize, axis: Axis) -> String {
         accel_column(j, axis.index())
+    }
+
+    /// Commanded orientation component `i` in nalgebra's storage order (`x, y, z, w`):
+    /// `qref_x`, `qref_y`, `qref_z`, `qref_w`.
+    pub fn orientation_ref(i: usize) -> &'static str {
+        ORIENTATION_REF_COLUMNS[[1, 2, 3, 0][i]]
+    }
+
+    /// Torque reading about tool axis `axis` (`tx`), N·m.
+    pub fn torque(axis: Axis) -> &'static str {
+        TORQUE_COLUMNS[axis.index()]
+    }
+
+    /// The force sensor's own timestamp, s.
+    pub const FORCE_TIME: &str = FORCE_TIME_COLUMN;
+
+    /// The own timestamp of accelerometer `j` (from 0) (`t_acc1`), s.
+    pub fn accelerometer_time(j: usize) -> String {
+        accel_time_column(j)
+    }
+}
+
+/// Parse `t_acc{j}`: `Some(Ok(j − 1))`, `Some(Err(..))` for a non-canonical spelling
+/// (`t_acc0`, `t_acc01`), `None` when the name is not of that shape.
+fn parse_accel_time_column(name: &str) -> Option<Result<usize, LogError>> {
+    let digits = name.strip_prefix("t_acc")?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    match digits.parse::<usize>() {
+        Ok(j) if j >= 1 && !digits.starts_with('0') => Some(Ok(j - 1)),
+        _ => Some(Err(LogError::Header(format!(
+            "column `{name}`: accelerometer timestamps are numbered t_acc1, t_acc2, … without \
+             leading zeros"
+        )))),
     }
 }
 
@@ -273,10 +391,54 @@ fn check_vectors(names: &[&str], values: &[Vector3<f64>]) -> Result<(), LogError
     Ok(())
 }
 
+/// Finite components (`names` in the order `w x y z`) and unit norm within
+/// [`QUATERNION_TOLERANCE`]; `bad(row, norm)` is the error for a norm off 1.
+fn check_quaternions(
+    names: &[&str],
+    values: &[UnitQuaternion<f64>],
+    bad: impl Fn(usize, f64) -> LogError,
+) -> Result<(), LogError> {
+    for (k, q) in values.iter().enumerate() {
+        for (i, &v) in [q.w, q.i, q.j, q.k].iter().enumerate() {
+            check_finite(k, names[i], v)?;
+        }
+        let norm = q.as_ref().norm();
+        if (norm - 1.0).abs() > QUATERNION_TOLERANCE {
+            return Err(bad(k + 1, norm));
+        }
+    }
+    Ok(())
+}
+
+/// Least-squares fit `t ≈ t₀ + h·i` of times `t` against sample indices `index` (at least two
+/// distinct): `(h, standard deviation of the residuals)`, the latter 0 with fewer than 3 points.
+fn grid_fit(index: &[f64], t: &[f64]) -> (f64, f64) {
+    let n = t.len() as f64;
+    let mean_i = index.iter().sum::<f64>() / n;
+    let mean_t = t.iter().sum::<f64>() / n;
+    let (mut sii, mut sit) = (0.0, 0.0);
+    for (&i, &tk) in index.iter().zip(t) {
+        sii += (i - mean_i) * (i - mean_i);
+        sit += (i - mean_i) * (tk - mean_t);
+    }
+    let h = sit / sii;
+    if t.len() < 3 {
+        return (h, 0.0);
+    }
+    let ss: f64 = index
+        .iter()
+        .zip(t)
+        .map(|(&i, &tk)| (tk - mean_t - h * (i - mean_i)).powi(2))
+        .sum();
+    (h, (ss / (n - 2.0)).sqrt())
+}
+
 impl Log {
     /// Check the log: consistent lengths, at least one row and one accelerometer, finite values,
-    /// strictly increasing time without gaps (> 1.5 × the median step), unit quaternions, valid
-    /// phase indices and names. Row numbers in errors count data rows from 1.
+    /// strictly increasing time with at most two consecutive samples missing (see
+    /// [`Log::timing`]), unit quaternions (measured and commanded), per-sensor timestamps finite
+    /// and never going back, valid phase indices and names. Row numbers in errors count data rows
+    /// from 1.
     pub fn validate(&self) -> Result<(), LogError> {
         let n = self.len();
         if n == 0 {
@@ -301,8 +463,30 @@ impl Log {
             check_len("torque", torque.len(), n)?;
             check_vectors(&TORQUE_COLUMNS, torque)?;
         }
+        self.check_phases()?;
+        self.check_extra()?;
+        for (k, &t) in self.t.iter().enumerate() {
+            check_finite(k, "t", t)?;
+        }
+        check_vectors(&BASE_COLUMNS[1..4], &self.position_ref)?;
+        check_vectors(&BASE_COLUMNS[4..7], &self.position)?;
+        check_vectors(&BASE_COLUMNS[11..14], &self.force)?;
+        check_quaternions(&BASE_COLUMNS[7..11], &self.orientation, |row, norm| {
+            LogError::BadQuaternion { row, norm }
+        })?;
+        if let Some(q_ref) = &self.orientation_ref {
+            check_len("orientation_ref", q_ref.len(), n)?;
+            check_quaternions(&ORIENTATION_REF_COLUMNS, q_ref, |row, norm| {
+                LogError::BadReferenceQuaternion { row, norm }
+            })?;
+        }
+        self.check_sensor_times()?;
+        self.timing().map(|_| ())
+    }
+
+    fn check_phases(&self) -> Result<(), LogError> {
         if let Some(phase) = &self.phase {
-            check_len("phase", phase.len(), n)?;
+            check_len("phase", phase.len(), self.len())?;
             if let Some(k) = phase
                 .iter()
                 .position(|&p| p as usize >= self.phase_names.len())
@@ -321,47 +505,96 @@ impl Log {
                 )));
             }
         }
+        Ok(())
+    }
+
+    fn check_extra(&self) -> Result<(), LogError> {
         let mut seen: Vec<&str> = Vec::new();
         for (name, col) in &self.extra {
             let reserved = BASE_COLUMNS.contains(&name.as_str())
                 || TORQUE_COLUMNS.contains(&name.as_str())
+                || ORIENTATION_REF_COLUMNS.contains(&name.as_str())
+                || name == FORCE_TIME_COLUMN
                 || name == "phase"
                 || name.starts_with("true_")
-                || parse_accel_column(name).is_some();
+                || parse_accel_column(name).is_some()
+                || parse_accel_time_column(name).is_some();
             if reserved || !plain_token(name) || seen.contains(&name.as_str()) {
                 return Err(LogError::Inconsistent(format!(
                     "extra column name `{name}` is reserved, repeated or not a plain token"
                 )));
             }
             seen.push(name);
-            check_len(&format!("extra column `{name}`"), col.len(), n)?;
+            check_len(&format!("extra column `{name}`"), col.len(), self.len())?;
             for (k, &v) in col.iter().enumerate() {
                 check_finite(k, name, v)?;
             }
         }
-        for (k, &t) in self.t.iter().enumerate() {
-            check_finite(k, "t", t)?;
-        }
-        check_vectors(&BASE_COLUMNS[1..4], &self.position_ref)?;
-        check_vectors(&BASE_COLUMNS[4..7], &self.position)?;
-        check_vectors(&BASE_COLUMNS[11..14], &self.force)?;
-        for (k, q) in self.orientation.iter().enumerate() {
-            for (i, &v) in [q.w, q.i, q.j, q.k].iter().enumerate() {
-                check_finite(k, BASE_COLUMNS[7 + i], v)?;
-            }
-            let norm = q.as_ref().norm();
-            if (norm - 1.0).abs() > QUATERNION_TOLERANCE {
-                return Err(LogError::BadQuaternion { row: k + 1, norm });
-            }
-        }
-        self.check_time()
+        Ok(())
     }
 
-    fn check_time(&self) -> Result<(), LogError> {
+    /// Per-sensor timestamps: lengths, finite, never going back. A repeated stamp is accepted
+    /// (a sensor slower than the log delivered nothing new).
+    fn check_sensor_times(&self) -> Result<(), LogError> {
+        let n = self.len();
+        if !self.accelerometer_time.is_empty()
+            && self.accelerometer_time.len() != self.accelerometers.len()
+        {
+            return Err(LogError::Inconsistent(format!(
+                "accelerometer timestamps for {} accelerometers, the log has {}",
+                self.accelerometer_time.len(),
+                self.accelerometers.len()
+            )));
+        }
+        let mut columns: Vec<(String, &Vec<f64>)> = Vec::new();
+        if let Some(t) = &self.force_time {
+            columns.push((FORCE_TIME_COLUMN.to_string(), t));
+        }
+        for (j, t) in self.accelerometer_time.iter().enumerate() {
+            if let Some(t) = t {
+                columns.push((accel_time_column(j), t));
+            }
+        }
+        for (name, col) in columns {
+            check_len(&format!("column `{name}`"), col.len(), n)?;
+            for (k, &t) in col.iter().enumerate() {
+                check_finite(k, &name, t)?;
+                if k > 0 && t < col[k - 1] {
+                    return Err(LogError::SensorTimeBackwards {
+                        row: k + 1,
+                        column: name,
+                        t,
+                        previous: col[k - 1],
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// How the timestamps `t` sit on a regular grid. Against the median step `h̃`: a step up to
+    /// 1.5 h̃ is one sample period (with jitter); a step of 1.5–3.5 h̃ is one or two dropped
+    /// samples (counted, with their row); a larger step is [`LogError::Gap`], and time that does
+    /// not increase is [`LogError::NonMonotonicTime`]. The sample period is then the
+    /// least-squares slope of `t` against the sample index (dropped samples counted), and the
+    /// jitter the standard deviation of `t` about that grid.
+    ///
+    /// ```
+    /// use forcefuse::log::Log;
+    ///
+    /// // 4 ms samples, the one at 12 ms missing.
+    /// let log = Log { t: vec![0.0, 0.004, 0.008, 0.016, 0.020], ..Log::default() };
+    /// let timing = log.timing()?;
+    /// assert_eq!(timing.dropped_samples, 1);
+    /// assert_eq!(timing.drops[0].row, 4);
+    /// assert!((timing.sample_period_s.unwrap() - 0.004).abs() < 1e-12);
+    /// # Ok::<(), forcefuse::log::LogError>(())
+    /// ```
+    pub fn timing(&self) -> Result<TimingReport, LogError> {
         let mut steps: Vec<f64> = Vec::with_capacity(self.t.len().saturating_sub(1));
         for k in 1..self.t.len() {
             let (previous, t) = (self.t[k - 1], self.t[k]);
-            if t <= previous {
+            if t <= previous || !(t - previous).is_finite() {
                 return Err(LogError::NonMonotonicTime {
                     row: k + 1,
                     t,
@@ -370,30 +603,68 @@ impl Log {
             }
             steps.push(t - previous);
         }
+        let mut report = TimingReport {
+            sample_period_s: None,
+            dropped_samples: 0,
+            drops: Vec::new(),
+            jitter_std_s: 0.0,
+        };
         if steps.is_empty() {
-            return Ok(());
+            return Ok(report);
         }
         let mut sorted = steps.clone();
         sorted.sort_by(f64::total_cmp);
         let h = sorted[sorted.len() / 2];
-        if let Some(k) = steps.iter().position(|&dt| dt > GAP_FACTOR * h) {
-            return Err(LogError::Gap {
-                row: k + 2,
-                gap: steps[k],
-                h,
-            });
+        let mut index = vec![0.0; self.t.len()];
+        for (k, &dt) in steps.iter().enumerate() {
+            if dt > GAP_FACTOR * h {
+                return Err(LogError::Gap {
+                    row: k + 2,
+                    gap: dt,
+                    h,
+                });
+            }
+            let periods = if dt <= JITTER_FACTOR * h {
+                1
+            } else {
+                ((dt / h).round() as usize).clamp(2, 3)
+            };
+            if periods > 1 {
+                report.drops.push(DroppedSamples {
+                    row: k + 2,
+                    missing: periods - 1,
+                });
+                report.dropped_samples += periods - 1;
+            }
+            index[k + 1] = index[k] + periods as f64;
         }
-        Ok(())
+        let (period, jitter) = grid_fit(&index, &self.t);
+        report.sample_period_s = Some(period);
+        report.jitter_std_s = jitter;
+        Ok(report)
     }
 
     /// The column names [`write_log_to`] writes for this log (and `truth`), in order.
     pub fn column_names(&self, truth: Option<&Truth>) -> Vec<String> {
-        let mut names: Vec<String> = BASE_COLUMNS.iter().map(|s| s.to_string()).collect();
+        let own = |c: &[&str]| c.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let mut names = own(&BASE_COLUMNS[..11]);
+        if self.orientation_ref.is_some() {
+            names.extend(own(&ORIENTATION_REF_COLUMNS));
+        }
+        names.extend(own(&BASE_COLUMNS[11..]));
         if self.torque.is_some() {
-            names.extend(TORQUE_COLUMNS.iter().map(|s| s.to_string()));
+            names.extend(own(&TORQUE_COLUMNS));
         }
         for j in 0..self.accelerometers.len() {
             names.extend((0..3).map(|i| accel_column(j, i)));
+        }
+        if self.force_time.is_some() {
+            names.push(FORCE_TIME_COLUMN.to_string());
+        }
+        for (j, t) in self.accelerometer_time.iter().enumerate() {
+            if t.is_some() {
+                names.push(accel_time_column(j));
+            }
         }
         names.extend(self.extra.iter().map(|(n, _)| n.clone()));
         if let Some(truth) = truth {
@@ -443,10 +714,11 @@ pub struct LogBuilder {
 
 impl LogBuilder {
     /// An empty log for `accelerometer_count` accelerometers, with torque columns when
-    /// `with_torque`, and a `phase` column.
+    /// `with_torque`, the commanded orientation (`qref_*`) and a `phase` column.
     pub fn new(accelerometer_count: usize, with_torque: bool) -> Self {
         Self {
             log: Log {
+                orientation_ref: Some(Vec::new()),
                 torque: with_torque.then(Vec::new),
                 accelerometers: vec![Vec::new(); accelerometer_count],
                 phase: Some(Vec::new()),
@@ -488,6 +760,9 @@ impl LogBuilder {
         log.position_ref.push(command.position_ref);
         log.position.push(sample.position);
         log.orientation.push(sample.orientation);
+        if let Some(col) = log.orientation_ref.as_mut() {
+            col.push(command.orientation_ref);
+        }
         log.force.push(sample.force);
         if let (Some(col), Some(tq)) = (log.torque.as_mut(), sample.torque) {
             col.push(tq);
@@ -548,12 +823,22 @@ pub fn write_log_to<W: std::io::Write>(
         log.position[k].iter().for_each(|&v| put(v));
         let q = &log.orientation[k];
         [q.w, q.i, q.j, q.k].into_iter().for_each(&mut put);
+        if let Some(q_ref) = &log.orientation_ref {
+            let q = &q_ref[k];
+            [q.w, q.i, q.j, q.k].into_iter().for_each(&mut put);
+        }
         log.force[k].iter().for_each(|&v| put(v));
         if let Some(tq) = &log.torque {
             tq[k].iter().for_each(|&v| put(v));
         }
         for acc in &log.accelerometers {
             acc[k].iter().for_each(|&v| put(v));
+        }
+        if let Some(t) = &log.force_time {
+            put(t[k]);
+        }
+        for t in log.accelerometer_time.iter().flatten() {
+            put(t[k]);
         }
         for (_, col) in &log.extra {
             put(col[k]);
@@ -620,8 +905,11 @@ pub fn write_log(
 #[derive(Clone, Copy, Debug)]
 enum Slot {
     Base(usize),
+    OrientationRef(usize),
     Torque(usize),
     Accel(usize, usize),
+    ForceTime,
+    AccelTime(usize),
     ContactTruth(usize),
     Truth(usize),
     Extra(usize),
@@ -633,6 +921,8 @@ struct Header {
     names: Vec<String>,
     slots: Vec<Slot>,
     accel_count: usize,
+    /// Accelerometers (from 0) whose `t_acc{j}` column is present.
+    accel_times: Vec<usize>,
     truth_names: Vec<String>,
     extra_names: Vec<String>,
 }
@@ -649,6 +939,7 @@ impl Header {
             slots: Vec::with_capacity(names.len()),
             names: Vec::new(),
             accel_count: 0,
+            accel_times: Vec::new(),
             truth_names: Vec::new(),
             extra_names: Vec::new(),
         };
@@ -664,8 +955,16 @@ impl Header {
         Ok(
             if let Some(i) = BASE_COLUMNS.iter().position(|c| *c == name) {
                 Slot::Base(i)
+            } else if let Some(i) = ORIENTATION_REF_COLUMNS.iter().position(|c| *c == name) {
+                Slot::OrientationRef(i)
             } else if let Some(i) = TORQUE_COLUMNS.iter().position(|c| *c == name) {
                 Slot::Torque(i)
+            } else if name == FORCE_TIME_COLUMN {
+                Slot::ForceTime
+            } else if let Some(parsed) = parse_accel_time_column(name) {
+                let j = parsed?;
+                self.accel_times.push(j);
+                Slot::AccelTime(j)
             } else if let Some(parsed) = parse_accel_column(name) {
                 let (j, axis) = parsed?;
                 self.accel_count = self.accel_count.max(j + 1);
@@ -695,6 +994,10 @@ impl Header {
         TORQUE_COLUMNS.iter().any(|c| self.has(c))
     }
 
+    fn with_orientation_ref(&self) -> bool {
+        ORIENTATION_REF_COLUMNS.iter().any(|c| self.has(c))
+    }
+
     fn with_truth(&self) -> bool {
         !self.truth_names.is_empty() || CONTACT_TRUTH_COLUMNS.iter().any(|c| self.has(c))
     }
@@ -714,8 +1017,20 @@ impl Header {
         {
             return Err(missing(c.to_string()));
         }
+        if self.with_orientation_ref()
+            && let Some(c) = self.first_missing(&ORIENTATION_REF_COLUMNS)
+        {
+            return Err(missing(c.to_string()));
+        }
         if self.accel_count == 0 {
             return Err(missing(accel_column(0, 0)));
+        }
+        if let Some(&j) = self.accel_times.iter().find(|&&j| j >= self.accel_count) {
+            return Err(LogError::Header(format!(
+                "column `{}` without the columns of accelerometer {}",
+                accel_time_column(j),
+                j + 1
+            )));
         }
         for j in 0..self.accel_count {
             for i in 0..3 {
@@ -749,9 +1064,19 @@ impl Header {
 
     /// An empty log (and truth, when the header has `true_` columns) with these columns.
     fn empty_log(&self) -> (Log, Option<Truth>) {
+        let accelerometer_time = if self.accel_times.is_empty() {
+            Vec::new()
+        } else {
+            (0..self.accel_count)
+                .map(|j| self.accel_times.contains(&j).then(Vec::new))
+                .collect()
+        };
         let log = Log {
+            orientation_ref: self.with_orientation_ref().then(Vec::new),
             torque: self.with_torque().then(Vec::new),
             accelerometers: vec![Vec::new(); self.accel_count],
+            force_time: self.has(FORCE_TIME_COLUMN).then(Vec::new),
+            accelerometer_time,
             phase: self
                 .slots
                 .iter()
@@ -779,8 +1104,12 @@ impl Header {
 /// One data row's fixed-size values, refilled for every row.
 struct Row {
     base: [f64; 14],
+    /// `qref_w qref_x qref_y qref_z`.
+    orientation_ref: [f64; 4],
     torque: [f64; 3],
     accel: Vec<Vector3<f64>>,
+    force_time: f64,
+    accel_time: Vec<f64>,
     contact: Vector3<f64>,
     phase: u16,
 }
@@ -789,8 +1118,11 @@ impl Row {
     fn new(accel_count: usize) -> Self {
         Row {
             base: [0.0; 14],
+            orientation_ref: [0.0; 4],
             torque: [0.0; 3],
             accel: vec![Vector3::zeros(); accel_count],
+            force_time: 0.0,
+            accel_time: vec![0.0; accel_count],
             contact: Vector3::zeros(),
             phase: 0,
         }
@@ -820,8 +1152,11 @@ impl Row {
             check_finite(k, name, v)?;
             match *slot {
                 Slot::Base(i) => self.base[i] = v,
+                Slot::OrientationRef(i) => self.orientation_ref[i] = v,
                 Slot::Torque(i) => self.torque[i] = v,
                 Slot::Accel(j, i) => self.accel[j][i] = v,
+                Slot::ForceTime => self.force_time = v,
+                Slot::AccelTime(j) => self.accel_time[j] = v,
                 Slot::ContactTruth(i) => self.contact[i] = v,
                 Slot::Truth(i) => {
                     if let Some(tr) = truth.as_mut() {
@@ -846,12 +1181,26 @@ impl Row {
             .push(UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
                 base[7], base[8], base[9], base[10],
             )));
+        if let Some(col) = log.orientation_ref.as_mut() {
+            let [w, x, y, z] = self.orientation_ref;
+            col.push(UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                w, x, y, z,
+            )));
+        }
         log.force.push(v3(11));
         if let Some(col) = log.torque.as_mut() {
             col.push(Vector3::from(self.torque));
         }
         for (col, v) in log.accelerometers.iter_mut().zip(&self.accel) {
             col.push(*v);
+        }
+        if let Some(col) = log.force_time.as_mut() {
+            col.push(self.force_time);
+        }
+        for (col, &t) in log.accelerometer_time.iter_mut().zip(&self.accel_time) {
+            if let Some(col) = col {
+                col.push(t);
+            }
         }
         if let Some(p) = log.phase.as_mut() {
             p.push(self.phase);

@@ -1,6 +1,11 @@
 //! Where the calibration's windows are in a log: static holds, identification steps, contact
 //! holds. Two ways: by the `phase` column the calibration program writes, or, without it, by
 //! detection from the reference and the sensor signals.
+//!
+//! Holds, steps and phases are found from the *commanded* signals only: the position reference
+//! and the commanded orientation ([`Log::commanded_orientation`], the `qref_*` columns, or the
+//! measured orientation standing in for a log without them). A real arm's measured orientation
+//! moves a few µrad every sample; gravity and frame changes use the measured orientation.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -82,7 +87,7 @@ pub struct Segmentation {
 
 /// Largest reference change per sample still counted as "constant", m.
 const CONSTANT_REF_M: f64 = 1e-9;
-/// Largest orientation change per sample still counted as "constant", rad.
+/// Largest commanded-orientation change per sample still counted as "constant", rad.
 const CONSTANT_ORIENTATION_RAD: f64 = 1e-9;
 
 fn ref_step(log: &Log, k: usize) -> Vector3<f64> {
@@ -105,13 +110,15 @@ fn jumps_in(log: &Log, start: usize, end: usize, axis: Axis) -> Vec<usize> {
         .collect()
 }
 
-/// Maximal runs of constant reference (position and orientation) within `[start, end)`.
+/// Maximal runs of constant reference (position and commanded orientation) within
+/// `[start, end)`.
 fn constant_runs(log: &Log, start: usize, end: usize) -> Vec<(usize, usize)> {
+    let q_ref = log.commanded_orientation();
     let mut runs = Vec::new();
     let mut run_start = start;
     for k in (start + 1)..end {
         let moved = ref_step(log, k).norm() > CONSTANT_REF_M
-            || log.orientation[k].angle_to(&log.orientation[k - 1]) > CONSTANT_ORIENTATION_RAD;
+            || q_ref[k].angle_to(&q_ref[k - 1]) > CONSTANT_ORIENTATION_RAD;
         if moved {
             runs.push((run_start, k));
             run_start = k;
@@ -366,8 +373,8 @@ fn detect_steps(
 
 /// Contact records, at most one per world axis, sorted by axis, and the start rows of every
 /// constant run taken for a contact hold: a constant run of at least `min_len` rows after a
-/// slow move (no jump), in the same orientation, whose force moved by more than 5 N from the
-/// rest (at least 0.15 s) before it.
+/// slow move (no jump), in the same commanded orientation, whose force moved by more than 5 N
+/// from the rest (at least 0.15 s) before it.
 fn detect_contacts(
     log: &Log,
     runs: &[(usize, usize)],
@@ -378,6 +385,7 @@ fn detect_contacts(
 ) -> (Vec<ContactRecord>, Vec<usize>) {
     let mean =
         |a: usize, b: usize| (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64;
+    let q_ref = log.commanded_orientation();
     let min_rest = (0.15 / h).round() as usize;
     let mut contacts: Vec<ContactRecord> = Vec::new();
     let mut contact_runs: Vec<usize> = Vec::new();
@@ -389,7 +397,7 @@ fn detect_contacts(
             continue;
         };
         let slow = jumps.iter().all(|&j| j < a1 || j >= c0);
-        let same_pose = log.orientation[a1 - 1].angle_to(&log.orientation[c0]) < 1e-3;
+        let same_pose = q_ref[a1 - 1].angle_to(&q_ref[c0]) < 1e-3;
         let moved = log.position_ref[c0] - log.position_ref[a1 - 1];
         let change = mean(c0 + (c1 - c0) / 3, c1) - mean(a0 + (a1 - a0) / 2, a1);
         if slow && same_pose && moved.norm() > 1e-4 && change.norm() > 5.0 {
