@@ -21,6 +21,7 @@ mod ident_orders;
 mod ident_proptest;
 mod ident_reference;
 mod log_csv;
+mod log_format;
 mod lti_reference;
 mod metrics_core;
 mod metrics_spectral;
