@@ -1232,7 +1232,8 @@ fn phase_index(field: &str, k: usize, names: &mut Vec<String>) -> Result<u16, Lo
 }
 
 /// Read a CSV log. Returns the measured signals and, when the file has `true_` columns, the
-/// ground truth apart. See [`LogError`] for what is rejected.
+/// ground truth apart. See [`LogError`] for what is rejected. Isolated dropped samples and
+/// timestamp jitter are accepted; [`Log::timing`] reports them.
 ///
 /// ```
 /// use forcefuse::log::read_log_from;

@@ -507,3 +507,18 @@ fn calibration_reads_a_log_with_isolated_drops_in_its_holds() {
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
     assert!(e.stiffness_rel_worst.expect("contact phases") <= 0.02);
 }
+
+#[test]
+fn documented_example_reads() {
+    let doc = include_str!("../../docs/log-format.md");
+    let csv = doc
+        .split("```csv\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("docs/log-format.md has a csv example");
+    let (log, truth) = read(csv).unwrap();
+    assert_eq!(log.len(), 2);
+    assert!(truth.is_none());
+    assert!(log.orientation_ref.is_some());
+    assert!(log.orientation[1].angle_to(&log.commanded_orientation()[1]) > 1e-6);
+}
