@@ -182,6 +182,7 @@ fn no_contact_phase_and_no_stiffness() {
     log.position_ref.truncate(keep);
     log.position.truncate(keep);
     log.orientation.truncate(keep);
+    log.orientation_ref.as_mut().expect("qref").truncate(keep);
     log.force.truncate(keep);
     for a in &mut log.accelerometers {
         a.truncate(keep);
