@@ -8,6 +8,7 @@
 //! sent to the robot, and the observer is propagated with that reference. The online estimate is
 //! kept for the log (`fx_hat fy_hat fz_hat`, tool frame) with the desired position
 //! (`pdes_x pdes_y pdes_z`, world).
+//! The desired trajectory is the plan `forcefuse plan --program experiment` exports.
 //!
 //! [`score`] measures estimates of an experiment log with the SPEC §9 metrics: the observer's
 //! (recomputed offline from the log by [`crate::observer::estimate_offline`], which reproduces

@@ -65,6 +65,7 @@
 //! | [`cell`] | the robot-cell interface ([`RobotCell`]) that the calibration and experiments drive |
 //! | [`phase`] | the motion programs' phases: the protocol of a log's `phase` column |
 //! | [`program`] | motion programs (calibration, free/contact motion) |
+//! | [`plan`] | plans (what a controller executes), cell descriptions, the guard rule's executor |
 //! | [`log`] | CSV logs: the contract between tools |
 //! | [`calibration`] | the self-calibration procedure and the calibration file |
 //! | [`observer`] | the 3D contact-force observer, its baselines, offline estimation |
@@ -104,6 +105,7 @@ pub mod lti;
 pub mod metrics;
 pub mod observer;
 pub mod phase;
+pub mod plan;
 pub mod program;
 #[cfg(feature = "report")]
 pub mod report;
@@ -123,3 +125,4 @@ pub use frames::Axis;
 pub use log::{Log, LogBuilder, read_log};
 pub use observer::{EstimatorInput, ForceObserver, estimate_offline};
 pub use phase::Phase;
+pub use plan::{CellDescription, Plan, PlanError, PlanExecutor};

@@ -1,8 +1,13 @@
 //! Motion programs that drive a [`crate::cell::RobotCell`].
 //!
 //! A program yields, sample by sample, the [`Command`] for the coming period and its current
-//! [`Phase`]. It sees every reading, so it can react to it (guarded moves stop on a force
-//! change). [`run`] is the generic loop.
+//! [`Phase`]. It sees every reading, so it can react to it. [`run`] is the generic loop.
+//!
+//! The two programs here are open loop: each is a [`Plan`] (built by the segment sequencer from
+//! the start pose, the one code path `forcefuse plan` exports too) executed by a
+//! [`crate::plan::PlanExecutor`]. The only reaction to readings is the guard rule of the guarded
+//! contact moves (`docs/plans.md`); the sweeps and the free-contact cruise run a planned lead
+//! (the servo lag, [`LEAD_TIME_S`]) instead of watching the measured position.
 //!
 //! Programs here:
 //! - [`CalibrationProgram`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity
@@ -20,6 +25,7 @@ use crate::cell::{CellError, Command, Plane, RobotCell, Sample};
 use crate::frames::pose_b;
 use crate::observer::EstimatorError;
 pub use crate::phase::{Phase, Pose};
+use crate::plan::{Plan, PlanExecutor, PlanRow};
 
 pub use crate::frames::Axis;
 
@@ -114,22 +120,22 @@ fn smoothstep_integral(x: f64) -> f64 {
     x4 * (2.5 + x * (-3.0 + x))
 }
 
-/// When a constant-speed move ends.
+/// When a constant-speed move ends. Both are planned open loop: the rows are fixed in advance.
 #[derive(Clone, Copy, Debug)]
 enum Until {
-    /// When the force reading has changed from the baseline by at least `threshold` N (norm);
-    /// an error after `max_travel` m without it.
+    /// A guarded move: its rows cover `max_travel` m and carry the guard `threshold` N; the
+    /// executor stops it once the force changes by that much (the guard rule of [`crate::plan`]),
+    /// and reports no contact if it runs out.
     ForceChange { threshold: f64, max_travel: f64 },
-    /// When the measured position has reached the plane through `point` normal to the move
-    /// direction; an error once the reference leads it by more than `max_lead` m.
-    Reach { point: Vector3<f64>, max_lead: f64 },
+    /// After `distance` m of reference travel.
+    Travel { distance: f64 },
 }
 
 /// Where a [`Seg::MoveTo`] goes.
 #[derive(Clone, Copy, Debug)]
 enum Target {
     Absolute(Vector3<f64>),
-    /// The anchor recorded by the last [`Seg::Baseline`].
+    /// The anchor recorded by the last [`Seg::Anchor`].
     Anchor,
 }
 
@@ -138,8 +144,8 @@ enum Target {
 enum Seg {
     /// Hold the reference.
     Hold { samples: usize },
-    /// Hold the reference, record it as the anchor and average the force as the baseline.
-    Baseline { samples: usize },
+    /// Hold the reference and record it as the anchor (the guard rule's baseline hold).
+    Anchor { samples: usize },
     /// Jump the position reference (a true step) and hold it.
     StepTo {
         to: Vector3<f64>,
@@ -179,24 +185,13 @@ impl Seg {
     }
 }
 
-/// The segment sequencer shared by the programs.
+/// The segment sequencer shared by the programs: it turns their segments into plan rows, open
+/// loop (nothing here sees a reading; the guarded moves become guarded rows).
 #[derive(Clone, Debug)]
 struct Sequencer {
     h: f64,
-    segs: Vec<(Seg, Phase)>,
-    index: usize,
-    /// Samples issued in the current segment.
-    k: usize,
-    entered: bool,
-    /// Reference at the start of the current segment.
-    seg_start_pos: Vector3<f64>,
-    seg_start_q: UnitQuaternion<f64>,
-    pos: Vector3<f64>,
-    q: UnitQuaternion<f64>,
-    anchor: Vector3<f64>,
-    baseline_sum: Vector3<f64>,
-    baseline: Vector3<f64>,
-    started: bool,
+    /// Segments with their phase and the guard of their rows (N), if any.
+    segs: Vec<(Seg, Phase, Option<f64>)>,
 }
 
 fn samples_for(h: f64, seconds: f64) -> usize {
@@ -214,180 +209,119 @@ impl Sequencer {
         Ok(Self {
             h,
             segs: Vec::new(),
-            index: 0,
-            k: 0,
-            entered: false,
-            seg_start_pos: Vector3::zeros(),
-            seg_start_q: UnitQuaternion::identity(),
-            pos: Vector3::zeros(),
-            q: UnitQuaternion::identity(),
-            anchor: Vector3::zeros(),
-            baseline_sum: Vector3::zeros(),
-            baseline: Vector3::zeros(),
-            started: false,
         })
     }
 
+    /// Appends `seg`; a guarded constant-speed move carries its threshold as the rows' guard.
     fn push(&mut self, phase: Phase, seg: Seg) {
-        self.segs.push((seg, phase));
+        let guard = match seg {
+            Seg::Constant {
+                until: Until::ForceChange { threshold, .. },
+                ..
+            } => Some(threshold),
+            _ => None,
+        };
+        self.segs.push((seg, phase, guard));
+    }
+
+    /// Appends `seg` with its rows guarded at `guard` N (the start of a guarded move).
+    fn push_guarded(&mut self, phase: Phase, seg: Seg, guard: f64) {
+        self.segs.push((seg, phase, Some(guard)));
     }
 
     fn secs(&self, seconds: f64) -> usize {
         samples_for(self.h, seconds)
     }
 
-    fn command(&self) -> Command {
-        Command {
-            position_ref: self.pos,
-            orientation_ref: self.q,
-        }
-    }
-
-    fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
-        if !(last.force.iter().all(|v| v.is_finite())
-            && last.position.iter().all(|v| v.is_finite()))
-        {
-            return Err(ProgramError::NonFiniteReading { t: last.t });
-        }
-        if !self.started {
-            self.started = true;
-            self.pos = last.position;
-            self.q = last.orientation;
-        }
-        loop {
-            let Some(&(seg, phase)) = self.segs.get(self.index) else {
-                return Ok(None);
+    /// The plan: one row per sample from the start pose `p0`, `q0`.
+    fn plan(&self, p0: Vector3<f64>, q0: UnitQuaternion<f64>) -> Plan {
+        let h = self.h;
+        let mut rows: Vec<PlanRow> = Vec::new();
+        let mut pos = p0;
+        let mut q = q0;
+        let mut anchor = p0;
+        for &(seg, phase, guard_force_n) in &self.segs {
+            let (start_pos, start_q) = (pos, q);
+            let mut emit = |pos: Vector3<f64>, q: UnitQuaternion<f64>| {
+                rows.push(PlanRow {
+                    t: rows.len() as f64 * h,
+                    position_ref: pos,
+                    orientation_ref: q,
+                    phase,
+                    guard_force_n,
+                })
             };
-            if !self.entered {
-                self.enter(seg);
+            // Fraction of a timed segment reached after its sample k.
+            let x = |k: usize, samples: usize| (k + 1) as f64 / samples as f64;
+            match seg {
+                Seg::Hold { samples } => (0..samples).for_each(|_| emit(pos, q)),
+                Seg::Anchor { samples } => {
+                    anchor = pos;
+                    (0..samples).for_each(|_| emit(pos, q));
+                }
+                Seg::StepTo { to, hold_samples } => {
+                    pos = to;
+                    (0..hold_samples).for_each(|_| emit(pos, q));
+                }
+                Seg::MoveTo { to, samples } => {
+                    let target = match to {
+                        Target::Absolute(p) => p,
+                        Target::Anchor => anchor,
+                    };
+                    for k in 0..samples {
+                        pos = start_pos + (target - start_pos) * smoothstep(x(k, samples));
+                        emit(pos, q);
+                    }
+                }
+                Seg::Reorient { to, samples } => {
+                    for k in 0..samples {
+                        q = start_q.slerp(&to, smoothstep(x(k, samples)));
+                        emit(pos, q);
+                    }
+                }
+                Seg::Ramp {
+                    dir,
+                    v0,
+                    v1,
+                    samples,
+                } => {
+                    let duration = samples as f64 * h;
+                    for k in 0..samples {
+                        let x = x(k, samples);
+                        let dist =
+                            v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
+                        pos = start_pos + dir * dist;
+                        emit(pos, q);
+                    }
+                }
+                Seg::Constant { dir, speed, until } => {
+                    let per_sample = speed * h;
+                    let samples = match until {
+                        Until::ForceChange { max_travel, .. } => {
+                            (max_travel / per_sample).ceil().max(1.0) as usize
+                        }
+                        Until::Travel { distance } => {
+                            (distance / per_sample).round().max(1.0) as usize
+                        }
+                    };
+                    for _ in 0..samples {
+                        pos += dir * per_sample;
+                        emit(pos, q);
+                    }
+                }
             }
-            if self.advance(seg, phase, last)? {
-                self.index += 1;
-                self.entered = false;
-                continue;
-            }
-            if let Seg::Constant { dir, speed, .. } = seg {
-                self.pos += dir * (speed * self.h);
-            }
-            self.k += 1;
-            return Ok(Some((self.command(), phase)));
         }
-    }
-
-    /// Starts segment `seg` from the current reference.
-    fn enter(&mut self, seg: Seg) {
-        self.entered = true;
-        self.k = 0;
-        self.seg_start_pos = self.pos;
-        self.seg_start_q = self.q;
-        if let Seg::Baseline { .. } = seg {
-            self.anchor = self.pos;
-            self.baseline_sum = Vector3::zeros();
-        }
-        if let Seg::StepTo { to, .. } = seg {
-            self.pos = to;
-        }
-    }
-
-    /// Moves the reference along `seg` for sample `k`, given the reading `last`; true when the
-    /// segment has ended (nothing issued).
-    fn advance(&mut self, seg: Seg, phase: Phase, last: &Sample) -> Result<bool, ProgramError> {
-        // Fraction of a timed segment reached after this sample.
-        let x = |samples: usize| (self.k + 1) as f64 / samples as f64;
-        Ok(match seg {
-            Seg::Hold { samples } => self.k >= samples,
-            Seg::StepTo { hold_samples, .. } => self.k >= hold_samples,
-            Seg::Baseline { samples } => {
-                if self.k > 0 {
-                    // The reading at the start of sample k reflects the hold so far.
-                    self.baseline_sum += last.force;
-                }
-                if self.k >= samples {
-                    self.baseline = self.baseline_sum / samples as f64;
-                }
-                self.k >= samples
-            }
-            Seg::MoveTo { samples, .. }
-            | Seg::Reorient { samples, .. }
-            | Seg::Ramp { samples, .. }
-                if self.k >= samples =>
-            {
-                true
-            }
-            Seg::MoveTo { to, samples } => {
-                let target = match to {
-                    Target::Absolute(p) => p,
-                    Target::Anchor => self.anchor,
-                };
-                let s = smoothstep(x(samples));
-                self.pos = self.seg_start_pos + (target - self.seg_start_pos) * s;
-                false
-            }
-            Seg::Reorient { to, samples } => {
-                self.q = self.seg_start_q.slerp(&to, smoothstep(x(samples)));
-                false
-            }
-            Seg::Ramp {
-                dir,
-                v0,
-                v1,
-                samples,
-            } => {
-                let duration = samples as f64 * self.h;
-                let x = x(samples);
-                let dist = v0 * x * duration + (v1 - v0) * duration * smoothstep_integral(x);
-                self.pos = self.seg_start_pos + dir * dist;
-                false
-            }
-            Seg::Constant { dir, until, .. } => self.constant_done(dir, until, phase, last)?,
-        })
-    }
-
-    /// Whether a constant-speed move along `dir` has met its condition `until`; an error when it
-    /// cannot meet it.
-    fn constant_done(
-        &self,
-        dir: Vector3<f64>,
-        until: Until,
-        phase: Phase,
-        last: &Sample,
-    ) -> Result<bool, ProgramError> {
-        match until {
-            Until::ForceChange {
-                threshold,
-                max_travel,
-            } => {
-                let travelled = (self.pos - self.seg_start_pos).dot(&dir);
-                let change = (last.force - self.baseline).norm();
-                if change >= threshold {
-                    Ok(true)
-                } else if travelled >= max_travel {
-                    Err(ProgramError::NoContact {
-                        phase,
-                        travel_m: travelled,
-                        force_change_n: change,
-                        threshold_n: threshold,
-                    })
-                } else {
-                    Ok(false)
-                }
-            }
-            Until::Reach { point, max_lead } => {
-                let lead = (self.pos - point).dot(&dir);
-                if (last.position - point).dot(&dir) >= 0.0 {
-                    Ok(true)
-                } else if lead > max_lead {
-                    Err(ProgramError::TargetNotReached {
-                        phase,
-                        lead_m: lead,
-                    })
-                } else {
-                    Ok(false)
-                }
-            }
+        Plan {
+            sample_period_s: h,
+            rows,
         }
     }
 }
+
+/// Default servo lag, s: the reference runs `speed · LEAD_TIME_S` past where the robot must
+/// still be cruising. The default scenario's servo lags a constant-velocity reference by
+/// `2ζ/ωn + τ = 2·0.7/(2π·8 Hz) + 8 ms ≈ 35.9 ms`.
+pub const LEAD_TIME_S: f64 = 0.036;
 
 /// Options of the [`CalibrationProgram`] program.
 #[derive(Clone, Debug, PartialEq)]
@@ -398,8 +332,12 @@ pub struct CalibrationOptions {
     pub tool_tip: Vector3<f64>,
     /// Reference step of each identification step, m.
     pub step_m: f64,
-    /// Distance from the tool tip (in pose B) to each screen, m.
+    /// Distance from the tool tip (in pose B) to each default screen, m.
     pub screen_distance_m: f64,
+    /// Where the contact phases' screens stand (world): one per contact phase, each across a
+    /// world axis (its normal within 5° of it). `None`: one per axis at `screen_distance_m` from
+    /// the tool tip in pose B (walls on `+x` and `+y`, a floor). Unused without `contact`.
+    pub screens: Option<Vec<Plane>>,
     /// Approach speed of the guarded moves, m/s.
     pub approach_speed_mps: f64,
     /// Force change that ends a guarded move (contact detected), N.
@@ -408,8 +346,11 @@ pub struct CalibrationOptions {
     pub press_force_n: f64,
     /// Cruise speed of the constant-velocity sweeps, m/s.
     pub sweep_speed_mps: f64,
-    /// Distance the measured position sweeps at cruise speed before slowing down, m.
+    /// Distance the robot sweeps at cruise speed before slowing down, m.
     pub sweep_m: f64,
+    /// Servo lag, s: the sweep's reference cruises `sweep_m + sweep_speed_mps · lead_time_s`, so
+    /// the robot, lagging, still cruises over `sweep_m` (open loop).
+    pub lead_time_s: f64,
 }
 
 impl Default for CalibrationOptions {
@@ -419,11 +360,13 @@ impl Default for CalibrationOptions {
             tool_tip: Vector3::zeros(),
             step_m: 0.01,
             screen_distance_m: 0.025,
+            screens: None,
             approach_speed_mps: 0.015,
             contact_threshold_n: 3.0,
             press_force_n: 30.0,
             sweep_speed_mps: 0.3,
             sweep_m: 0.15,
+            lead_time_s: LEAD_TIME_S,
         }
     }
 }
@@ -443,7 +386,9 @@ fn positive_param(name: &'static str, v: f64) -> Result<f64, ProgramError> {
 }
 
 fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramError> {
-    if !start.position.iter().all(|v| v.is_finite()) {
+    if !(start.position.iter().all(|v| v.is_finite())
+        && start.orientation.coords.iter().all(|v| v.is_finite()))
+    {
         return Err(ProgramError::NonFiniteReading { t: start.t });
     }
     if !tool_tip.iter().all(|v| v.is_finite()) {
@@ -455,59 +400,169 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
     Ok(())
 }
 
-/// The self-calibration motion program (SPEC §5).
+/// The self-calibration motion program (SPEC §5), executed from its [`Plan`].
 ///
 /// From the start pose: reorient to pose A (`move_to_a`, 2.5 s), settle (`settle_a`, 0.7 s), hold
 /// (`pose_a`, 2 s); the same to pose C (tool y vertical, beyond the paper: it gives tool y a
 /// gravity change) and to pose B; per world axis a reference step (`step_x`…: 0.5 s hold,
 /// `+step_m`, 1.2 s hold, back, 1.2 s hold —
 /// first step to fit, second to validate) and a constant-velocity sweep (`sweep_x`…: away from
-/// the screens at `sweep_speed_mps` until the measured position has gone `sweep_m`, stop, hold
-/// 0.2 s, return in 0.8 s, hold 0.5 s); then, with contact, per axis (`contact_x`…): 0.2 s
-/// baseline hold, a guarded move toward the screen until the force changes by the threshold, a
-/// slow press until it has changed by `press_force_n`, a 1.5 s hold, a 1 s retreat to the start.
-/// In pose B the tool points down: the z screen is a floor, the x and y screens are walls on the
-/// `+x` and `+y` sides.
+/// the screens at `sweep_speed_mps`, the reference cruising `sweep_m` plus the servo lag
+/// `lead_time_s`, stop, hold 0.2 s, return in 0.8 s, hold 0.5 s); then, with contact, per
+/// screen (`contact_x`…): 0.2 s baseline hold, a guarded move toward the screen (guard:
+/// the force changes by the threshold), a slow guarded press (guard: `press_force_n`), a 1.5 s
+/// hold, a 1 s retreat to the start. By default, in pose B the tool points down: the z screen
+/// is a floor, the x and y screens are walls on the `+x` and `+y` sides.
+///
+/// The program is open loop: [`CalibrationProgram::plan`] is the plan `forcefuse plan` exports,
+/// and the program executes it by the guard rule ([`PlanExecutor`]).
 #[derive(Clone, Debug)]
 pub struct CalibrationProgram {
-    seq: Sequencer,
-    screens: Vec<Plane>,
+    executor: PlanExecutor,
 }
 
 impl CalibrationProgram {
-    /// The program for a cell whose current reading is `start`, sampled at `h` s.
+    /// The program for a cell whose current reading is `start` (its start pose), sampled at
+    /// `h` s.
     pub fn new(start: &Sample, h: f64, options: &CalibrationOptions) -> Result<Self, ProgramError> {
         check_start(start, &options.tool_tip)?;
-        options.validate()?;
-        let mut seq = Sequencer::new(h)?;
-        let p0 = start.position;
-        let reorient = seq.secs(2.5);
-        let settle = seq.secs(0.7);
-        let hold = seq.secs(2.0);
-        for pose in [Pose::A, Pose::C, Pose::B] {
-            seq.push(
-                Phase::MoveTo(pose),
-                Seg::Reorient {
-                    to: pose.orientation(),
-                    samples: reorient,
-                },
-            );
-            seq.push(Phase::Settle(pose), Seg::Hold { samples: settle });
-            seq.push(Phase::Hold(pose), Seg::Hold { samples: hold });
-        }
-        for axis in Axis::ALL {
-            push_step(&mut seq, axis, p0, options.step_m);
-            push_sweep(&mut seq, axis, p0, options);
-        }
-        let mut screens = Vec::new();
-        if options.contact {
-            let tip_b = p0 + pose_b() * options.tool_tip;
-            for axis in Axis::ALL {
-                screens.push(push_contact(&mut seq, axis, tip_b, options));
-            }
-        }
-        Ok(Self { seq, screens })
+        let (plan, screens) = calibration_plan(start.position, start.orientation, h, options)?;
+        Ok(Self {
+            executor: PlanExecutor::from_planner(plan, screens),
+        })
     }
+
+    /// The plan this program executes.
+    pub fn plan(&self) -> &Plan {
+        self.executor.plan()
+    }
+}
+
+/// The world axis a screen with unit normal `normal` stands across, and the unit direction of
+/// a move toward it; an error unless the normal is within 5° of a world axis.
+fn screen_axis(index: usize, plane: &Plane) -> Result<(Axis, Vector3<f64>), ProgramError> {
+    let n = plane.normal;
+    let norm = n.norm();
+    let bad = |reason: String| ProgramError::InvalidParameter {
+        name: "screens",
+        reason: format!("screen {index}: {reason}"),
+    };
+    if !(norm.is_finite() && norm > 0.0 && plane.point.iter().all(|v| v.is_finite())) {
+        return Err(bad("needs a finite point and a non-zero normal".to_string()));
+    }
+    let n = n / norm;
+    let i = n.iamax();
+    let axis = Axis::ALL[i];
+    if n[i].abs() < 5f64.to_radians().cos() {
+        return Err(bad(format!(
+            "normal {:?} is not within 5° of a world axis (a calibration contact is per axis)",
+            [n.x, n.y, n.z]
+        )));
+    }
+    Ok((axis, -axis.unit() * n[i].signum()))
+}
+
+/// The calibration program's plan from the start pose `p0`, `q0` at period `h`, and the
+/// screens it expects.
+pub(crate) fn calibration_plan(
+    p0: Vector3<f64>,
+    q0: UnitQuaternion<f64>,
+    h: f64,
+    options: &CalibrationOptions,
+) -> Result<(Plan, Vec<Plane>), ProgramError> {
+    options.validate()?;
+    let mut seq = Sequencer::new(h)?;
+    let reorient = seq.secs(2.5);
+    let settle = seq.secs(0.7);
+    let hold = seq.secs(2.0);
+    for pose in [Pose::A, Pose::C, Pose::B] {
+        seq.push(
+            Phase::MoveTo(pose),
+            Seg::Reorient {
+                to: pose.orientation(),
+                samples: reorient,
+            },
+        );
+        seq.push(Phase::Settle(pose), Seg::Hold { samples: settle });
+        seq.push(Phase::Hold(pose), Seg::Hold { samples: hold });
+    }
+    let tip_b = p0 + pose_b() * options.tool_tip;
+    let contacts = if options.contact {
+        contact_screens(tip_b, options)?
+    } else {
+        Vec::new()
+    };
+    for axis in Axis::ALL {
+        push_step(&mut seq, axis, p0, options.step_m);
+        // Away from the screen across this axis.
+        let away = contacts
+            .iter()
+            .find(|c| c.0 == axis)
+            .map(|c| -c.1)
+            .unwrap_or(if axis == Axis::Z {
+                axis.unit()
+            } else {
+                -axis.unit()
+            });
+        push_sweep(&mut seq, away, p0, options);
+    }
+    let mut screens = Vec::new();
+    for &(axis, dir, distance, plane) in &contacts {
+        push_contact(&mut seq, axis, dir, distance, options);
+        screens.push(plane);
+    }
+    Ok((seq.plan(p0, q0), screens))
+}
+
+/// A contact phase's screen: `(axis, unit direction toward it, distance from the tool tip in
+/// pose B, m, the plane)`.
+type ContactScreen = (Axis, Vector3<f64>, f64, Plane);
+
+/// The contact phases' screens, in axis order.
+fn contact_screens(
+    tip_b: Vector3<f64>,
+    options: &CalibrationOptions,
+) -> Result<Vec<ContactScreen>, ProgramError> {
+    let planes: Vec<Plane> = match &options.screens {
+        Some(list) => list.clone(),
+        None => Axis::ALL
+            .iter()
+            .map(|&axis| {
+                let dir = if axis == Axis::Z {
+                    -axis.unit()
+                } else {
+                    axis.unit()
+                };
+                Plane {
+                    point: tip_b + dir * options.screen_distance_m,
+                    normal: -dir,
+                }
+            })
+            .collect(),
+    };
+    let mut out: Vec<ContactScreen> = Vec::new();
+    for (index, plane) in planes.iter().enumerate() {
+        let (axis, dir) = screen_axis(index, plane)?;
+        let n = plane.normal.normalize();
+        let distance = (tip_b - plane.point).dot(&n) / -dir.dot(&n);
+        let bad = |reason: String| ProgramError::InvalidParameter {
+            name: "screens",
+            reason: format!("screen {index} (across {}): {reason}", axis.name()),
+        };
+        if out.iter().any(|c| c.0 == axis) {
+            return Err(bad("a second screen across the same axis".to_string()));
+        }
+        if distance.is_nan() || distance <= options.step_m {
+            return Err(bad(format!(
+                "the tool tip in pose B is {distance:.4} m from it: the identification step of \
+                 {} m would reach it (it must be in front of the tool, farther than the step)",
+                options.step_m
+            )));
+        }
+        out.push((axis, dir, distance, *plane));
+    }
+    out.sort_by_key(|c| c.0.index());
+    Ok(out)
 }
 
 impl CalibrationOptions {
@@ -519,19 +574,31 @@ impl CalibrationOptions {
         positive_param("press_force_n", self.press_force_n)?;
         positive_param("sweep_speed_mps", self.sweep_speed_mps)?;
         positive_param("sweep_m", self.sweep_m)?;
+        non_negative_param("lead_time_s", self.lead_time_s)?;
         if self.press_force_n <= self.contact_threshold_n {
             return Err(ProgramError::InvalidParameter {
                 name: "press_force_n",
                 reason: "must exceed contact_threshold_n".to_string(),
             });
         }
-        if self.step_m >= self.screen_distance_m {
+        if self.screens.is_none() && self.step_m >= self.screen_distance_m {
             return Err(ProgramError::InvalidParameter {
                 name: "step_m",
                 reason: "the identification step would reach the screen".to_string(),
             });
         }
         Ok(())
+    }
+}
+
+fn non_negative_param(name: &'static str, v: f64) -> Result<f64, ProgramError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(ProgramError::InvalidParameter {
+            name,
+            reason: format!("must be finite and >= 0, got {v}"),
+        })
     }
 }
 
@@ -555,27 +622,28 @@ fn push_step(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, step_m: f64) {
     );
 }
 
-/// A constant-velocity sweep along `axis`, away from the screens and back to `p0`: what the
-/// sensors sample while cruising (the ripple of the held reference, through their lags).
-fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &CalibrationOptions) {
+/// A constant-velocity sweep along the unit `dir` (a world axis, away from the screens) and back
+/// to `p0`: what the sensors sample while cruising (the ripple of the held reference, through
+/// their lags). The reference cruises `sweep_m` plus the servo lag, open loop.
+fn push_sweep(
+    seq: &mut Sequencer,
+    dir: Vector3<f64>,
+    p0: Vector3<f64>,
+    options: &CalibrationOptions,
+) {
+    let axis = Axis::ALL[dir.iamax()];
     let phase = Phase::Sweep(axis);
-    let dir = if axis == Axis::Z {
-        axis.unit()
-    } else {
-        -axis.unit()
-    };
     let v = options.sweep_speed_mps;
     let ramp = seq.secs(0.2);
     seq.push(phase, Seg::ramp(dir, 0.0, v, ramp));
+    let ramp_dist = 0.5 * v * ramp as f64 * seq.h;
+    let distance = (options.sweep_m + v * options.lead_time_s - ramp_dist).max(0.0);
     seq.push(
         phase,
         Seg::Constant {
             dir,
             speed: v,
-            until: Until::Reach {
-                point: p0 + dir * options.sweep_m,
-                max_lead: 0.1,
-            },
+            until: Until::Travel { distance },
         },
     );
     seq.push(phase, Seg::ramp(dir, v, 0.0, ramp));
@@ -593,26 +661,26 @@ fn push_sweep(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, options: &Calib
     seq.push(phase, Seg::Hold { samples });
 }
 
-/// The guarded contact along `axis` with the tool tip at `tip_b` (pose B): baseline hold,
-/// guarded approach, press, hold, retreat. Returns the screen it expects: walls on `+x` and
-/// `+y`, a floor under the tool for z.
+/// The guarded contact along the unit `dir` toward a screen `distance` m from the tool tip:
+/// baseline hold, guarded approach (ramp and constant speed, guard: the contact threshold), a
+/// guarded press (guard: the press force), hold, retreat to the anchor.
 fn push_contact(
     seq: &mut Sequencer,
     axis: Axis,
-    tip_b: Vector3<f64>,
+    dir: Vector3<f64>,
+    distance: f64,
     options: &CalibrationOptions,
-) -> Plane {
+) {
     let phase = Phase::Contact(axis);
-    let dir = if axis == Axis::Z {
-        -axis.unit()
-    } else {
-        axis.unit()
-    };
     let v = options.approach_speed_mps;
     let samples = seq.secs(0.2);
-    seq.push(phase, Seg::Baseline { samples });
-    seq.push(phase, Seg::ramp(dir, 0.0, v, samples));
-    let max_travel = 2.0 * options.screen_distance_m;
+    seq.push(phase, Seg::Anchor { samples });
+    seq.push_guarded(
+        phase,
+        Seg::ramp(dir, 0.0, v, samples),
+        options.contact_threshold_n,
+    );
+    let max_travel = 2.0 * distance;
     for threshold in [options.contact_threshold_n, options.press_force_n] {
         seq.push(
             phase,
@@ -636,18 +704,14 @@ fn push_contact(
             samples,
         },
     );
-    Plane {
-        point: tip_b + dir * options.screen_distance_m,
-        normal: -dir,
-    }
 }
 
 impl MotionProgram for CalibrationProgram {
     fn screens(&self) -> &[Plane] {
-        &self.screens
+        self.executor.screens()
     }
     fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
-        self.seq.next(last)
+        self.executor.next(last)
     }
 }
 
@@ -713,9 +777,16 @@ pub struct FreeContactOptions {
     pub speed_mps: f64,
     /// Duration of the smooth acceleration to cruise speed, s.
     pub accel_time_s: f64,
-    /// Cruise time of the reference before it reaches the screen, s (the robot, lagging, cruises
-    /// a little longer).
+    /// Cruise time of the reference before it reaches the default screen, s (places the screen
+    /// when `screen` is `None`; unused otherwise).
     pub cruise_time_s: f64,
+    /// The screen (world), facing the approach (its normal within 5° of the reverse of the
+    /// approach direction). `None`: across the approach, `accel_time_s` of acceleration and
+    /// `cruise_time_s` of cruise from the tool tip.
+    pub screen: Option<Plane>,
+    /// Servo lag, s: the reference cruises `speed_mps · lead_time_s` past the surface before it
+    /// stops (the planned lead), so the robot, lagging by about that, strikes at cruise speed.
+    pub lead_time_s: f64,
     /// How far past the surface the reference stops, m.
     pub stop_depth_m: f64,
     /// Tangential slide along the screen (and back), m.
@@ -739,6 +810,8 @@ impl FreeContactOptions {
             speed_mps: 0.3,
             accel_time_s: 0.5,
             cruise_time_s: 1.2,
+            screen: None,
+            lead_time_s: LEAD_TIME_S,
             stop_depth_m: 0.006,
             slide_m: 0.04,
             retreat: true,
@@ -746,119 +819,173 @@ impl FreeContactOptions {
     }
 }
 
-/// Free motion toward a screen, impact, and motion in contact (SPEC §6), position controlled.
+/// Free motion toward a screen, impact, and motion in contact (SPEC §6), position controlled,
+/// executed from its [`Plan`] (open loop: the plan is exactly what the robot is sent).
 ///
 /// In pose B (reoriented first if the start is not pose B): accelerate smoothly to the cruise
-/// speed toward the screen (`accelerate`), cruise until the *measured* position reaches the
-/// surface (`cruise`; the robot lags the reference by ~10 mm, so the reference is then past the
-/// surface and the robot strikes at the full cruise speed), stop the reference smoothly and bring
-/// it back to `stop_depth_m` past the surface (`press`, 0.04 s + 0.3 s), hold (`contact`, 0.75 s), slide
-/// tangentially by `slide_m` and back (`slide`, `slide_back`, 1 s each), hold (`contact_hold`,
-/// 0.5 s), and retreat 50 mm off the surface (`retreat`, 0.8 s).
+/// speed toward the screen (`accelerate`), cruise until the *reference* is `speed ·
+/// lead_time_s` past the surface (`cruise`; the robot lags the reference by about that, ~11 mm
+/// at 300 mm/s on the default cell, so it strikes at the full cruise speed), stop the reference
+/// smoothly and bring it back to `stop_depth_m` past the surface (`press`, 0.04 s + 0.3 s), hold
+/// (`contact`, 0.75 s), slide tangentially by `slide_m` and back (`slide`, `slide_back`, 1 s
+/// each), hold (`contact_hold`, 0.5 s), and retreat 50 mm off the surface (`retreat`, 0.8 s).
 #[derive(Clone, Debug)]
 pub struct FreeContact {
-    seq: Sequencer,
-    screens: Vec<Plane>,
+    executor: PlanExecutor,
 }
 
 impl FreeContact {
-    /// The program for a cell whose current reading is `start`, sampled at `h` s.
+    /// The program for a cell whose current reading is `start` (its start pose), sampled at
+    /// `h` s.
     pub fn new(start: &Sample, h: f64, options: &FreeContactOptions) -> Result<Self, ProgramError> {
         check_start(start, &options.tool_tip)?;
-        let v = positive_param("speed_mps", options.speed_mps)?;
-        positive_param("accel_time_s", options.accel_time_s)?;
-        positive_param("cruise_time_s", options.cruise_time_s)?;
-        positive_param("stop_depth_m", options.stop_depth_m)?;
-        positive_param("slide_m", options.slide_m)?;
-        let mut seq = Sequencer::new(h)?;
-        let p0 = start.position;
-        if start.orientation.angle_to(&pose_b()) > 1e-6 {
-            let samples = seq.secs(3.0);
-            seq.push(
-                Phase::MoveTo(Pose::B),
-                Seg::Reorient {
-                    to: pose_b(),
-                    samples,
-                },
-            );
-        }
-        let samples = seq.secs(0.5);
-        seq.push(Phase::Settle(Pose::B), Seg::Hold { samples });
-
-        let (dir, tangent) = options.approach.directions();
-        let accel_samples = seq.secs(options.accel_time_s);
-        let accel_dist = 0.5 * v * accel_samples as f64 * h;
-        let cruise_dist = v * options.cruise_time_s;
-        let surface_dist = accel_dist + cruise_dist;
-        let tip_b = p0 + pose_b() * options.tool_tip;
-        let screen = Plane {
-            point: tip_b + dir * surface_dist,
-            normal: -dir,
-        };
-        seq.push(Phase::Accelerate, Seg::ramp(dir, 0.0, v, accel_samples));
-        seq.push(
-            Phase::Cruise,
-            Seg::Constant {
-                dir,
-                speed: v,
-                until: Until::Reach {
-                    point: p0 + dir * surface_dist,
-                    max_lead: 0.1,
-                },
-            },
-        );
-        let samples = seq.secs(0.04);
-        seq.push(Phase::Press, Seg::ramp(dir, v, 0.0, samples));
-        let stop = p0 + dir * (surface_dist + options.stop_depth_m);
-        let samples = seq.secs(0.3);
-        seq.push(
-            Phase::Press,
-            Seg::MoveTo {
-                to: Target::Absolute(stop),
-                samples,
-            },
-        );
-        let samples = seq.secs(0.75);
-        seq.push(Phase::InContact, Seg::Hold { samples });
-        let samples = seq.secs(1.0);
-        seq.push(
-            Phase::Slide,
-            Seg::MoveTo {
-                to: Target::Absolute(stop + tangent * options.slide_m),
-                samples,
-            },
-        );
-        seq.push(
-            Phase::SlideBack,
-            Seg::MoveTo {
-                to: Target::Absolute(stop),
-                samples,
-            },
-        );
-        let samples = seq.secs(0.5);
-        seq.push(Phase::ContactHold, Seg::Hold { samples });
-        if options.retreat {
-            let samples = seq.secs(0.8);
-            seq.push(
-                Phase::Retreat,
-                Seg::MoveTo {
-                    to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
-                    samples,
-                },
-            );
-        }
+        let (plan, screen) = free_contact_plan(start.position, start.orientation, h, options)?;
         Ok(Self {
-            seq,
-            screens: vec![screen],
+            executor: PlanExecutor::from_planner(plan, vec![screen]),
         })
     }
+
+    /// The plan this program executes.
+    pub fn plan(&self) -> &Plan {
+        self.executor.plan()
+    }
+}
+
+/// Distance along the unit `dir` from `from` to `plane` (through a plane whose normal faces
+/// `dir` within 5°); an error otherwise or when `from` is not in front of it.
+fn distance_to_screen(
+    from: Vector3<f64>,
+    dir: Vector3<f64>,
+    plane: &Plane,
+) -> Result<f64, ProgramError> {
+    let bad = |reason: String| ProgramError::InvalidParameter {
+        name: "screen",
+        reason,
+    };
+    let norm = plane.normal.norm();
+    if !(norm.is_finite() && norm > 0.0 && plane.point.iter().all(|v| v.is_finite())) {
+        return Err(bad("needs a finite point and a non-zero normal".to_string()));
+    }
+    let n = plane.normal / norm;
+    if -dir.dot(&n) < 5f64.to_radians().cos() {
+        return Err(bad(format!(
+            "normal {:?} does not face the approach {:?} (within 5°)",
+            [n.x, n.y, n.z],
+            [dir.x, dir.y, dir.z]
+        )));
+    }
+    let distance = (from - plane.point).dot(&n) / -dir.dot(&n);
+    if distance.is_nan() || distance <= 0.0 {
+        return Err(bad(format!(
+            "the tool tip is not in front of it (distance {distance:.4} m)"
+        )));
+    }
+    Ok(distance)
+}
+
+/// The free-contact program's plan from the start pose `p0`, `q0` at period `h`, and its screen.
+pub(crate) fn free_contact_plan(
+    p0: Vector3<f64>,
+    q0: UnitQuaternion<f64>,
+    h: f64,
+    options: &FreeContactOptions,
+) -> Result<(Plan, Plane), ProgramError> {
+    let v = positive_param("speed_mps", options.speed_mps)?;
+    positive_param("accel_time_s", options.accel_time_s)?;
+    positive_param("cruise_time_s", options.cruise_time_s)?;
+    non_negative_param("lead_time_s", options.lead_time_s)?;
+    positive_param("stop_depth_m", options.stop_depth_m)?;
+    positive_param("slide_m", options.slide_m)?;
+    let mut seq = Sequencer::new(h)?;
+    if q0.angle_to(&pose_b()) > 1e-6 {
+        let samples = seq.secs(3.0);
+        seq.push(
+            Phase::MoveTo(Pose::B),
+            Seg::Reorient {
+                to: pose_b(),
+                samples,
+            },
+        );
+    }
+    let samples = seq.secs(0.5);
+    seq.push(Phase::Settle(Pose::B), Seg::Hold { samples });
+
+    let (dir, tangent) = options.approach.directions();
+    let accel_samples = seq.secs(options.accel_time_s);
+    let accel_dist = 0.5 * v * accel_samples as f64 * h;
+    let tip_b = p0 + pose_b() * options.tool_tip;
+    let screen = options.screen.unwrap_or(Plane {
+        point: tip_b + dir * (accel_dist + v * options.cruise_time_s),
+        normal: -dir,
+    });
+    let surface_dist = distance_to_screen(tip_b, dir, &screen)?;
+    let cruise = surface_dist + v * options.lead_time_s - accel_dist;
+    if cruise.is_nan() || cruise <= 0.0 {
+        return Err(ProgramError::InvalidParameter {
+            name: "screen",
+            reason: format!(
+                "the surface is {surface_dist:.4} m from the tool tip: accelerating to \
+                 {v} m/s takes {accel_dist:.4} m"
+            ),
+        });
+    }
+    seq.push(Phase::Accelerate, Seg::ramp(dir, 0.0, v, accel_samples));
+    seq.push(
+        Phase::Cruise,
+        Seg::Constant {
+            dir,
+            speed: v,
+            until: Until::Travel { distance: cruise },
+        },
+    );
+    let samples = seq.secs(0.04);
+    seq.push(Phase::Press, Seg::ramp(dir, v, 0.0, samples));
+    let stop = p0 + dir * (surface_dist + options.stop_depth_m);
+    let samples = seq.secs(0.3);
+    seq.push(
+        Phase::Press,
+        Seg::MoveTo {
+            to: Target::Absolute(stop),
+            samples,
+        },
+    );
+    let samples = seq.secs(0.75);
+    seq.push(Phase::InContact, Seg::Hold { samples });
+    let samples = seq.secs(1.0);
+    seq.push(
+        Phase::Slide,
+        Seg::MoveTo {
+            to: Target::Absolute(stop + tangent * options.slide_m),
+            samples,
+        },
+    );
+    seq.push(
+        Phase::SlideBack,
+        Seg::MoveTo {
+            to: Target::Absolute(stop),
+            samples,
+        },
+    );
+    let samples = seq.secs(0.5);
+    seq.push(Phase::ContactHold, Seg::Hold { samples });
+    if options.retreat {
+        let samples = seq.secs(0.8);
+        seq.push(
+            Phase::Retreat,
+            Seg::MoveTo {
+                to: Target::Absolute(p0 + dir * (surface_dist - 0.05)),
+                samples,
+            },
+        );
+    }
+    Ok((seq.plan(p0, q0), screen))
 }
 
 impl MotionProgram for FreeContact {
     fn screens(&self) -> &[Plane] {
-        &self.screens
+        self.executor.screens()
     }
     fn next(&mut self, last: &Sample) -> Result<Option<(Command, Phase)>, ProgramError> {
-        self.seq.next(last)
+        self.executor.next(last)
     }
 }

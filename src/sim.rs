@@ -653,6 +653,10 @@ where
     let mut probe = Simulator::new(scenario, &[])?;
     let mut start = Sample::zeros(probe.accelerometer_count());
     probe.read(&mut start)?;
+    // Programs plan from the cell's commanded start pose, not from a noisy reading of it: the
+    // run then executes exactly the plan `forcefuse plan` exports for this scenario's cell.
+    start.position = scenario.initial_position();
+    start.orientation = scenario.initial_orientation();
     let mut program = make_program(&start, probe.sample_period())?;
     let mut sim = Simulator::new(scenario, program.screens())?;
     let mut builder = crate::log::LogBuilder::new(

@@ -159,6 +159,8 @@ fn live_calibration_drives_the_cell_through_the_same_code() {
     let mut probe = Simulator::new(&scenario, &[]).unwrap();
     let mut start = Sample::zeros(probe.accelerometer_count());
     probe.read(&mut start).unwrap();
+    // From the commanded start pose, as `simulate` builds its programs.
+    start.position = scenario.initial_position();
     let mut program = Program::new(
         &start,
         probe.sample_period(),
