@@ -3,6 +3,7 @@
 mod calibrate;
 mod demo;
 mod observe;
+mod plan;
 mod scenario;
 mod simulate;
 
@@ -91,6 +92,8 @@ enum Command {
     Scenario(scenario::ScenarioArgs),
     /// Estimate the contact force offline over a log: the observer and every baseline.
     Observe(observe::ObserveArgs),
+    /// Write the plan of a motion program for a cell (the reference a controller executes).
+    Plan(plan::PlanArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -102,6 +105,7 @@ pub fn main() -> std::process::ExitCode {
         Some(Command::Scenario(args)) => scenario::run(&args),
         Some(Command::Calibrate(args)) => calibrate::run(&args),
         Some(Command::Observe(args)) => observe::run(&args),
+        Some(Command::Plan(args)) => plan::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -26,6 +26,7 @@ mod metrics_core;
 mod metrics_spectral;
 mod observer_design;
 mod observer_experiments;
+mod plan;
 mod report_figure;
 mod report_markdown;
 mod riccati_reference;

@@ -1,0 +1,455 @@
+//! Plans (issue 12, "plans out"): the `plan` subcommand, the cell description, the plan file's
+//! reader, the limits, and the guard rule of the executor.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use forcefuse::cell::Sample;
+use forcefuse::plan::{
+    CellDescription, PLAN_COLUMNS, Plan, PlanError, PlanExecutor, PlanProgram, PlanRow,
+};
+use forcefuse::program::{
+    Approach, Axis, CalibrationOptions, CalibrationProgram, FreeContact, FreeContactOptions,
+    MotionProgram, Phase, ProgramError,
+};
+use forcefuse::scenario::Scenario;
+use forcefuse::sim::simulate;
+use nalgebra::{UnitQuaternion, Vector3};
+
+fn forcefuse(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
+        .args(args)
+        .output()
+        .expect("run forcefuse")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("forcefuse-plan-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `forcefuse plan ARGS -o DIR/plan.csv`, read back.
+fn cli_plan(name: &str, args: &[&str]) -> Plan {
+    let out = temp_dir(name).join("plan.csv");
+    let _ = std::fs::remove_file(&out);
+    let mut all = vec!["plan"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["-o", out.to_str().unwrap()]);
+    let run = forcefuse(&all);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(
+        text.lines().next().unwrap(),
+        "t,pref_x,pref_y,pref_z,qref_w,qref_x,qref_y,qref_z,phase,guard_force_n"
+    );
+    Plan::load(&out).unwrap()
+}
+
+#[test]
+fn plan_cli_writes_the_header_and_refuses_to_overwrite() {
+    let plan = cli_plan("header", &["--program", "calibration"]);
+    assert_eq!(
+        PLAN_COLUMNS.join(","),
+        "t,pref_x,pref_y,pref_z,qref_w,qref_x,qref_y,qref_z,phase,guard_force_n"
+    );
+    assert_eq!(plan.sample_period_s, 0.004);
+    assert!(plan.rows.iter().any(|r| r.guard_force_n == Some(3.0)));
+    assert!(plan.rows.iter().any(|r| r.guard_force_n == Some(30.0)));
+    let out = temp_dir("header").join("plan.csv");
+    let again = forcefuse(&[
+        "plan",
+        "--program",
+        "calibration",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let forced = forcefuse(&[
+        "plan",
+        "--program",
+        "calibration",
+        "--force",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(forced.status.success());
+}
+
+/// The reference of a simulated run equals the plan row for row until the first guard fires.
+#[test]
+fn default_calibration_plan_is_the_simulated_reference_until_a_guard_fires() {
+    let plan = cli_plan("default", &["--program", "calibration"]);
+    let scenario = Scenario::paper_default();
+    let options = CalibrationOptions {
+        tool_tip: Vector3::from(scenario.tool.tip_offset_m),
+        ..CalibrationOptions::default()
+    };
+    let run = simulate(&scenario, |start, h| {
+        CalibrationProgram::new(start, h, &options)
+    })
+    .unwrap();
+    let log = &run.log;
+    let first_diff = (0..log.len())
+        .find(|&k| log.position_ref[k] != plan.rows[k].position_ref)
+        .expect("a guard fires");
+    // The first difference is a fire: inside the first guarded block, the reference held.
+    let row = &plan.rows[first_diff];
+    assert_eq!(row.phase, Phase::Contact(Axis::X));
+    assert_eq!(row.guard_force_n, Some(3.0));
+    assert_eq!(
+        log.position_ref[first_diff],
+        log.position_ref[first_diff - 1]
+    );
+    let phases = log.phase.as_ref().unwrap();
+    for (k, row) in plan.rows.iter().enumerate().take(first_diff) {
+        assert_eq!(log.t[k], row.t);
+        assert_eq!(log.phase_names[phases[k] as usize], row.phase.name());
+    }
+    assert!(first_diff > 8000, "the guard fires at row {first_diff}");
+    // The skipped rows make the run shorter than the plan.
+    assert!(log.len() < plan.rows.len());
+    // Every phase ends on the plan's reference again.
+    for seg in log.segments() {
+        let last = log.position_ref[seg.end - 1];
+        let planned = plan
+            .rows
+            .iter()
+            .rev()
+            .find(|r| r.phase.name() == seg.name)
+            .unwrap();
+        assert!((last - planned.position_ref).norm() < 1e-12, "{}", seg.name);
+    }
+}
+
+#[test]
+fn free_contact_plan_is_exactly_the_simulated_reference() {
+    let plan = cli_plan("fc", &["--program", "free-contact", "--axis", "y"]);
+    let options = FreeContactOptions::new(Axis::Y);
+    let run = simulate(&Scenario::paper_default(), |start, h| {
+        FreeContact::new(start, h, &options)
+    })
+    .unwrap();
+    assert_eq!(run.log.len(), plan.rows.len());
+    for (k, row) in plan.rows.iter().enumerate() {
+        assert_eq!(run.log.position_ref[k], row.position_ref, "row {k}");
+        assert!(row.guard_force_n.is_none());
+    }
+}
+
+#[test]
+fn limits_are_refused_with_the_limit_named() {
+    let base = CellDescription::default_for(PlanProgram::Calibration).unwrap();
+    let slow = CellDescription {
+        max_speed_m_per_s: 0.2,
+        ..base.clone()
+    };
+    match Plan::calibration(&slow, &CalibrationOptions::default()) {
+        Err(PlanError::LimitExceeded {
+            limit,
+            phase,
+            value,
+            ..
+        }) => {
+            assert_eq!(limit, "max_speed_m_per_s");
+            assert!(value > 0.2);
+            assert_eq!(phase, Phase::Sweep(Axis::X));
+        }
+        other => panic!("expected a speed limit error, got {other:?}"),
+    }
+    let stiff = CellDescription {
+        max_angular_speed_rad_per_s: 1.0,
+        ..base.clone()
+    };
+    let err = Plan::calibration(&stiff, &CalibrationOptions::default()).unwrap_err();
+    assert!(
+        err.to_string().contains("max_angular_speed_rad_per_s"),
+        "{err}"
+    );
+    let fc =
+        CellDescription::default_for(PlanProgram::FreeContact(Approach::Axis(Axis::X))).unwrap();
+    let gentle = CellDescription {
+        max_acceleration_m_per_s2: 11.0,
+        ..fc
+    };
+    let err = Plan::free_contact(&gentle, &FreeContactOptions::new(Axis::X)).unwrap_err();
+    assert!(
+        err.to_string().contains("max_acceleration_m_per_s2"),
+        "{err}"
+    );
+    // The CLI says so too.
+    let dir = temp_dir("limits");
+    let cell = dir.join("cell.toml");
+    std::fs::write(&cell, slow.to_commented_toml()).unwrap();
+    let out = dir.join("plan.csv");
+    let _ = std::fs::remove_file(&out);
+    let run = forcefuse(&[
+        "plan",
+        "--program",
+        "calibration",
+        "--cell",
+        cell.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("max_speed_m_per_s"));
+    assert!(!out.exists());
+}
+
+#[test]
+fn print_default_cell_round_trips() {
+    for (args, program) in [
+        (vec![], PlanProgram::Calibration),
+        (
+            vec!["--program", "free-contact", "--axis", "x"],
+            PlanProgram::FreeContact(Approach::Axis(Axis::X)),
+        ),
+        (
+            vec!["--program", "experiment", "--axis", "oblique"],
+            PlanProgram::Experiment(Approach::OBLIQUE_30),
+        ),
+    ] {
+        let mut all = vec!["plan", "--print-default-cell"];
+        all.extend_from_slice(&args);
+        let run = forcefuse(&all);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let text = String::from_utf8(run.stdout).unwrap();
+        for key in [
+            "sample_period_s",
+            "start_position_m",
+            "start_orientation_wxyz",
+            "max_speed_m_per_s",
+            "max_acceleration_m_per_s2",
+            "max_angular_speed_rad_per_s",
+            "accelerometers",
+            "[tool]",
+            "tip_offset_m",
+            "approximate_mass_kg",
+            "[[surface]]",
+            "point_m",
+            "normal",
+        ] {
+            assert!(text.contains(key), "{key} missing in\n{text}");
+        }
+        let cell = CellDescription::from_toml_str(&text).unwrap();
+        assert_eq!(cell, CellDescription::default_for(program).unwrap());
+    }
+    let text = CellDescription::default_for(PlanProgram::Calibration)
+        .unwrap()
+        .to_commented_toml();
+    let err = CellDescription::from_toml_str(&format!("{text}\nmax_jerk = 3.0\n")).unwrap_err();
+    assert!(err.to_string().contains("max_jerk"), "{err}");
+}
+
+#[test]
+fn a_cell_without_surfaces_has_no_contact_phases() {
+    let cell = CellDescription {
+        surface: Vec::new(),
+        ..CellDescription::default_for(PlanProgram::Calibration).unwrap()
+    };
+    let plan = Plan::calibration(&cell, &CalibrationOptions::default()).unwrap();
+    assert!(!plan.has_contact_phases());
+    assert!(plan.rows.iter().all(|r| r.guard_force_n.is_none()));
+    assert!(matches!(
+        Plan::free_contact(&cell, &FreeContactOptions::new(Axis::Z)),
+        Err(PlanError::NoSurface { .. })
+    ));
+    // One surface: one contact phase.
+    let one = CellDescription {
+        surface: vec![
+            CellDescription::default_for(PlanProgram::Calibration)
+                .unwrap()
+                .surface[2]
+                .clone(),
+        ],
+        ..cell
+    };
+    let plan = Plan::calibration(&one, &CalibrationOptions::default()).unwrap();
+    let contacts: Vec<Phase> = plan
+        .rows
+        .iter()
+        .map(|r| r.phase)
+        .filter(|p| matches!(p, Phase::Contact(_)))
+        .collect();
+    assert!(!contacts.is_empty() && contacts.iter().all(|&p| p == Phase::Contact(Axis::Z)));
+}
+
+fn row(k: usize, x: f64, phase: Phase, guard: Option<f64>) -> PlanRow {
+    PlanRow {
+        t: k as f64 * 0.004,
+        position_ref: Vector3::new(x, 0.0, 0.0),
+        orientation_ref: UnitQuaternion::identity(),
+        phase,
+        guard_force_n: guard,
+    }
+}
+
+/// A small guarded phase: 4 hold rows at 0, 10 guarded rows moving +1 mm each, 5 rows back to
+/// 0 (1 mm... then 5 mm of planned return), then one row of another phase.
+fn guarded_plan() -> Plan {
+    let c = Phase::Contact(Axis::X);
+    let mut xs: Vec<(f64, Option<f64>)> = vec![(0.0, None); 4];
+    xs.extend((1..=10).map(|i| (i as f64 * 1e-3, Some(3.0))));
+    xs.extend((0..5).map(|i| (0.01 - (i + 1) as f64 * 2e-3, None)));
+    let mut rows: Vec<PlanRow> = xs
+        .iter()
+        .enumerate()
+        .map(|(k, &(x, g))| row(k, x, c, g))
+        .collect();
+    rows.push(row(rows.len(), 0.0, Phase::Retreat, None));
+    Plan {
+        sample_period_s: 0.004,
+        rows,
+    }
+}
+
+fn sample(force_x: f64) -> Sample {
+    Sample {
+        force: Vector3::new(force_x, 0.0, 0.0),
+        ..Sample::zeros(1)
+    }
+}
+
+/// Runs `plan` with the force reading `force(k)` at sample `k`: the references sent.
+fn execute(plan: Plan, force: impl Fn(usize) -> f64) -> Result<Vec<Vector3<f64>>, ProgramError> {
+    let mut exec = PlanExecutor::new(plan, Vec::new()).unwrap();
+    let mut sent = Vec::new();
+    while let Some((cmd, _)) = exec.next(&sample(force(sent.len())))? {
+        sent.push(cmd.position_ref);
+    }
+    Ok(sent)
+}
+
+#[test]
+fn guard_fire_holds_skips_and_blends_the_offset_out() {
+    let plan = guarded_plan();
+    // Baseline 1 N over the hold; contact after the 3rd guarded row: 1 + 3 N at sample 7.
+    let sent = execute(plan.clone(), |k| if k >= 7 { 4.5 } else { 1.0 }).unwrap();
+    for (k, s) in sent.iter().enumerate().take(7) {
+        assert_eq!(*s, plan.rows[k].position_ref, "row {k} before the fire");
+    }
+    // Fire at sample 7: the reference held (last sent, 3 mm), the block's rest skipped.
+    assert_eq!(sent[7], sent[6]);
+    assert_eq!(sent.len(), plan.rows.len() - 7);
+    // The held offset is blended out over the return: monotone toward the plan, ends on it.
+    let back = &sent[7..12];
+    for w in back.windows(2) {
+        assert!(w[1].x <= w[0].x + 1e-15);
+    }
+    assert!((back[4] - plan.rows[18].position_ref).norm() < 1e-15);
+    assert_eq!(sent[12], plan.rows[19].position_ref);
+    // σ: the planned return is 2 mm per row, all rows equal: the offset falls by a fifth a row.
+    let delta = sent[7].x - plan.rows[14].position_ref.x;
+    for (i, s) in back.iter().enumerate().skip(1) {
+        let expected = plan.rows[14 + i].position_ref.x + delta * (1.0 - (i as f64) / 4.0);
+        assert!((s.x - expected).abs() < 1e-12, "{i}: {} vs {expected}", s.x);
+    }
+}
+
+#[test]
+fn a_guard_that_never_fires_is_no_contact() {
+    match execute(guarded_plan(), |_| 1.0) {
+        Err(ProgramError::NoContact {
+            phase, travel_m, ..
+        }) => {
+            assert_eq!(phase, Phase::Contact(Axis::X));
+            assert!((travel_m - 0.009).abs() < 1e-12);
+        }
+        other => panic!("expected NoContact, got {other:?}"),
+    }
+    // Unguarded plans run through unchanged.
+    let mut plan = guarded_plan();
+    plan.rows.iter_mut().for_each(|r| r.guard_force_n = None);
+    let sent = execute(plan.clone(), |_| 100.0).unwrap();
+    assert_eq!(
+        sent,
+        plan.rows.iter().map(|r| r.position_ref).collect::<Vec<_>>()
+    );
+}
+
+fn read(text: &str) -> Result<Plan, PlanError> {
+    Plan::read_csv(text.as_bytes())
+}
+
+#[test]
+fn plan_reader_round_trips_and_rejects_bad_files() {
+    let plan = guarded_plan();
+    let mut bytes = Vec::new();
+    plan.write_csv(&mut bytes).unwrap();
+    let text = String::from_utf8(bytes).unwrap();
+    assert_eq!(read(&text).unwrap(), plan);
+    let header = PLAN_COLUMNS.join(",");
+    let body = |rows: &[&str]| format!("{header}\n{}\n", rows.join("\n"));
+    let ok = "0,0,0,0,1,0,0,0,pose_b,";
+    let ok1 = "0.004,0,0,0,1,0,0,0,pose_b,";
+    assert!(read(&body(&[ok, ok1])).is_ok());
+    let missing = text.replacen("guard_force_n", "guard", 1);
+    assert!(matches!(read(&missing), Err(PlanError::UnknownColumn(c)) if c == "guard"));
+    let without =
+        "t,pref_x,pref_y,pref_z,qref_w,qref_x,qref_y,qref_z,phase\n0,0,0,0,1,0,0,0,pose_b\n";
+    assert!(matches!(
+        read(without),
+        Err(PlanError::MissingColumn("guard_force_n"))
+    ));
+    assert!(matches!(
+        read(&body(&[ok1, ok])),
+        Err(PlanError::NonMonotonicTime { row: 1, .. })
+    ));
+    let off = "0.005,0,0,0,1,0,0,0,pose_b,";
+    let off2 = "0.008,0,0,0,1,0,0,0,pose_b,";
+    assert!(matches!(
+        read(&body(&[ok, off, off2])),
+        Err(PlanError::OffGrid { row: 1, .. })
+    ));
+    let nan = "0.004,NaN,0,0,1,0,0,0,pose_b,";
+    let err = read(&body(&[ok, nan])).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PlanError::BadValue {
+                row: 1,
+                column: "pref_x",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let skew = "0.004,0,0,0,1,0.1,0,0,pose_b,";
+    assert!(matches!(
+        read(&body(&[ok, skew])),
+        Err(PlanError::NonUnitQuaternion { row: 1, .. })
+    ));
+    let phase = "0.004,0,0,0,1,0,0,0,pose_d,";
+    assert!(matches!(
+        read(&body(&[ok, phase])),
+        Err(PlanError::BadValue {
+            column: "phase",
+            ..
+        })
+    ));
+    let guard = "0.004,0,0,0,1,0,0,0,pose_b,-2";
+    assert!(matches!(
+        read(&body(&[ok, guard])),
+        Err(PlanError::BadValue {
+            column: "guard_force_n",
+            ..
+        })
+    ));
+    // A guarded phase must end with a move back.
+    let mut stuck = guarded_plan();
+    stuck.rows.truncate(14);
+    assert!(matches!(
+        stuck.validate(),
+        Err(PlanError::UnblendedGuard { .. })
+    ));
+}
