@@ -293,62 +293,86 @@ impl CellDescription {
     /// The description as a commented TOML file (what `forcefuse plan --print-default-cell`
     /// prints); [`CellDescription::from_toml_str`] reads it back to the same value.
     pub fn to_commented_toml(&self) -> String {
-        let v3 = |v: &[f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
-        let q = &self.start_orientation_wxyz;
-        let mut out = String::new();
-        out.push_str(
+        // `+ 0.0` prints −0.0 as 0.0.
+        let num = |v: f64| format!("{:?}", v + 0.0);
+        let list = |v: &[f64]| {
+            let items: Vec<String> = v.iter().map(|&x| num(x)).collect();
+            format!("[{}]", items.join(", "))
+        };
+        let mut out = String::from(
             "# A robot cell for `forcefuse plan --cell CELL.toml` (docs/plans.md). Units are in the\n\
              # key names; world frame (z up); unknown keys are an error.\n",
         );
-        out.push_str(&format!(
-            "sample_period_s = {:?}                # h: one plan row per period\n",
-            self.sample_period_s
-        ));
-        out.push_str(&format!(
-            "start_position_m = {}       # tool-frame origin where the plan starts\n",
-            v3(&self.start_position_m)
-        ));
-        out.push_str(&format!(
-            "start_orientation_wxyz = [{:?}, {:?}, {:?}, {:?}]  # R_WT, unit quaternion (Hamilton)\n",
-            q[0], q[1], q[2], q[3]
-        ));
-        out.push_str(&format!(
-            "max_speed_m_per_s = {:?}               # on the norm of the tool's (origin's) velocity\n",
-            self.max_speed_m_per_s
-        ));
-        out.push_str(&format!(
-            "max_acceleration_m_per_s2 = {:?}       # norm; the identification steps are true steps\n",
-            self.max_acceleration_m_per_s2
-        ));
-        out.push_str(&format!(
-            "max_angular_speed_rad_per_s = {:?}\n",
-            self.max_angular_speed_rad_per_s
-        ));
-        out.push_str(&format!("accelerometers = {}\n", self.accelerometers));
-        out.push_str(&format!(
-            "servo_lag_s = {:?}                   # optional: lag at constant velocity, 2ζ/ωn + τ\n",
-            self.servo_lag_s
-        ));
+        let mut line = |key: &str, value: String, comment: &str| {
+            let text = format!("{key} = {value}");
+            if comment.is_empty() {
+                out.push_str(&format!("{text}\n"));
+            } else {
+                out.push_str(&format!("{text:<38} # {comment}\n"));
+            }
+        };
+        line(
+            "sample_period_s",
+            num(self.sample_period_s),
+            "h: one plan row per period",
+        );
+        line(
+            "start_position_m",
+            list(&self.start_position_m),
+            "tool-frame origin where the plan starts",
+        );
+        line(
+            "start_orientation_wxyz",
+            list(&self.start_orientation_wxyz),
+            "R_WT, unit quaternion (Hamilton)",
+        );
+        line(
+            "max_speed_m_per_s",
+            num(self.max_speed_m_per_s),
+            "on the norm of the tool's (origin's) velocity",
+        );
+        line(
+            "max_acceleration_m_per_s2",
+            num(self.max_acceleration_m_per_s2),
+            "norm; the identification steps are true steps",
+        );
+        line(
+            "max_angular_speed_rad_per_s",
+            num(self.max_angular_speed_rad_per_s),
+            "",
+        );
+        line("accelerometers", self.accelerometers.to_string(), "");
+        line(
+            "servo_lag_s",
+            num(self.servo_lag_s),
+            "optional: lag at constant velocity, 2ζ/ωn + τ",
+        );
         out.push_str("\n[tool]\n");
-        out.push_str(&format!(
-            "tip_offset_m = {}           # contact point, tool frame\n",
-            v3(&self.tool.tip_offset_m)
-        ));
-        out.push_str(&format!(
-            "approximate_mass_kg = {:?}\n",
-            self.tool.approximate_mass_kg
-        ));
+        let mut line = |key: &str, value: String, comment: &str| {
+            out.push_str(&format!("{:<38} # {comment}\n", format!("{key} = {value}")));
+        };
+        line(
+            "tip_offset_m",
+            list(&self.tool.tip_offset_m),
+            "contact point, tool frame",
+        );
+        line(
+            "approximate_mass_kg",
+            num(self.tool.approximate_mass_kg),
+            "for the executing side",
+        );
         if self.surface.is_empty() {
             out.push_str("\n# no [[surface]]: no contact phases\n");
         }
         for s in &self.surface {
-            out.push_str(
-                "\n[[surface]]                            # one per contact phase; none: no contact phases\n",
-            );
-            out.push_str(&format!("point_m = {}\n", v3(&s.point_m)));
             out.push_str(&format!(
-                "normal = {}                # into free space\n",
-                v3(&s.normal)
+                "\n{:<38} # one per contact phase; none: no contact phases\n",
+                "[[surface]]"
+            ));
+            out.push_str(&format!("point_m = {}\n", list(&s.point_m)));
+            out.push_str(&format!(
+                "{:<38} # into free space\n",
+                format!("normal = {}", list(&s.normal))
             ));
         }
         out
