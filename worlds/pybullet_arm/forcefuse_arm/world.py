@@ -68,6 +68,11 @@ def read_last_link(root) -> str:
     raise ValueError("URDF has no last link")
 
 
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
 def _vec(v) -> str:
     return " ".join(repr(float(x)) for x in v)
 
@@ -128,6 +133,16 @@ class ArmWorld:
             [0.0, 0.0, cfg["arm"]["flange_offset_m"]],
         )
         self.screens = [self._add_screen(s) for s in surfaces]
+        # the spring's preload carries the plate's weight: at rest it stands on the cell's plane
+        self.screen_preload = [
+            -self.cfg["screen"]["mass_kg"] * float(GRAVITY_W @ _unit(s["normal"])) for s in surfaces
+        ]
+        # screens may cross each other (the calibration's walls and floor): only the tool touches them
+        for i, a in enumerate(self.screens):
+            for b in self.screens[i + 1 :]:
+                for la in (-1, 0):
+                    for lb in (-1, 0):
+                        pb.setCollisionFilterPair(a, b, la, lb, 0, physicsClientId=c)
 
     # --- screens ---------------------------------------------------------------------------
 
@@ -181,13 +196,17 @@ class ArmWorld:
         c = self.client
         k = self.cfg["screen"]["stiffness_n_per_m"]
         d = self.cfg["screen"]["damping_ns_per_m"]
-        for body in self.screens:
+        for body, preload in zip(self.screens, self.screen_preload):
             x, v = pb.getJointState(body, 0, physicsClientId=c)[:2]
             pb.setJointMotorControl2(
-                body, 0, pb.TORQUE_CONTROL, force=-k * x - d * v, physicsClientId=c
+                body, 0, pb.TORQUE_CONTROL, force=preload - k * x - d * v, physicsClientId=c
             )
 
     # --- arm ---------------------------------------------------------------------------------
+
+    def screen_displacements(self) -> list[float]:
+        """How far each screen has been pushed along its normal, m."""
+        return [pb.getJointState(b, 0, physicsClientId=self.client)[0] for b in self.screens]
 
     def reset_joints(self, q) -> None:
         for j, qi in zip(self.joints, q):

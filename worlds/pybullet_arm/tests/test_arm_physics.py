@@ -52,3 +52,19 @@ def test_newton_residual_is_the_sensor_noise_in_motion_and_contact():
     rms = np.sqrt(np.mean((u - m * f_com - contact) ** 2, axis=0))
     sigma = cfg["force_sensor"]["noise_std_n"]
     assert np.all(np.abs(rms / sigma - 1.0) < 0.10), f"residual RMS {rms} N vs noise {sigma} N"
+
+
+def test_crossing_screens_stay_put_until_the_tool_touches_them():
+    from forcefuse_arm.config import load_config
+    from forcefuse_arm.world import ArmWorld
+
+    plan, surfaces, _ = make_plan("calibration")
+    assert len(surfaces) == 3
+    world = ArmWorld(load_config(), surfaces)
+    try:
+        for _ in range(200):  # the arm held upright, far from the screens
+            q, qd = world.joint_state()
+            world.step(world.gravity_torques(q, True) - 500.0 * q - 20.0 * qd)
+        assert np.max(np.abs(world.screen_displacements())) < 1e-9
+    finally:
+        world.close()
