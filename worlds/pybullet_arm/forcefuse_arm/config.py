@@ -12,7 +12,8 @@ import tomllib
 DEFAULT_CONFIG: dict = {
     "seed": 1,
     "sample_period_s": 0.004,  # h: must equal the plan's row spacing
-    "physics_substeps": 4,  # physics steps per sample period (1 kHz at h = 4 ms)
+    "physics_substeps": 8,  # physics steps per sample period (2 kHz at h = 4 ms; at 1 kHz the
+    # joint PD with the tool pressing on a floor near the workspace edge went unstable)
     "settle_s": 1.0,  # servo holds the plan's first row this long before the log starts
     "arm": {
         # The iiwa base (its axes aligned with the world's) on a 0.3 m pedestal, placed so that
