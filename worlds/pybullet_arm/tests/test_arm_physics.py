@@ -38,8 +38,9 @@ def test_at_rest_readings_match_gravity_from_the_logged_orientation(rest_run, ph
     assert np.max(np.abs(np.mean(f, axis=0))) > 9.0
 
 
-def test_newton_residual_is_the_sensor_noise_in_motion_and_contact():
-    plan, surfaces, _ = make_plan("free-contact", "y")
+@pytest.mark.parametrize("axis", ["y", "z"])
+def test_newton_residual_is_the_sensor_noise_in_motion_and_contact(axis):
+    plan, surfaces, _ = make_plan("free-contact", axis)
     cfg, cols, _ = run_plan(plan, surfaces)
     idx = np.array([i for i, p in enumerate(cols["phase"]) if p != "settle_b"])
     m = cfg["tool"]["mass_kg"]
