@@ -359,8 +359,7 @@ fn segmentation_uses_the_commanded_orientation() {
 
     // With qref_*: the calibration succeeds, the mass within its usual bar (0.2 %).
     let (cal, _) = calibrate(&noisy, &CalibrationSettings::default()).expect("calibrates");
-    let hold = (3.0 / scenario.sample_period_s) as usize;
-    let e = common::errors(&scenario, &cal, hold);
+    let e = common::errors(&scenario, &cal);
     eprintln!(
         "mass error {:.3e}, stiffness {:?}",
         e.mass_rel, e.stiffness_rel_worst
@@ -389,8 +388,7 @@ fn detected_segmentation_uses_the_commanded_orientation() {
     noisy.phase = None;
     noisy.phase_names.clear();
     let (cal, _) = calibrate(&noisy, &CalibrationSettings::default()).expect("calibrates");
-    let hold = (3.0 / scenario.sample_period_s) as usize;
-    let e = common::errors(&scenario, &cal, hold);
+    let e = common::errors(&scenario, &cal);
     eprintln!("detected: mass error {:.3e}", e.mass_rel);
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
     noisy.orientation_ref = None;
@@ -501,8 +499,7 @@ fn calibration_reads_a_log_with_isolated_drops_in_its_holds() {
     assert_eq!(timing.dropped_samples, 3);
     assert_eq!(timing.drops[0].row, dropped[0] + 1);
     let (cal, _) = calibrate(&d, &CalibrationSettings::default()).expect("calibrates");
-    let hold = (3.0 / scenario.sample_period_s) as usize;
-    let e = common::errors(&scenario, &cal, hold);
+    let e = common::errors(&scenario, &cal);
     eprintln!("drops in holds: mass error {:.3e}", e.mass_rel);
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
     assert!(e.stiffness_rel_worst.expect("contact phases") <= 0.02);
