@@ -54,6 +54,24 @@ pub struct Scenario {
     pub robot: Robot,
     /// Contact properties of every screen a motion program places.
     pub screen: Screen,
+    /// Timestamps and dropped samples of the log (default: exact stamps, nothing dropped).
+    #[serde(default)]
+    pub timing: Timing,
+}
+
+/// Imperfections of the sample stream a real cell's log shows.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Timestamp jitter, s: each logged `t` is the true sampling instant `k·h` plus Gaussian noise
+    /// of this standard deviation. Only the stamp jitters; the sensors are still sampled at
+    /// `k·h`. Must stay below `sample_period_s / 4` so that stamps keep their order.
+    #[serde(default)]
+    pub jitter_std_s: f64,
+    /// Probability that a sample is missing from the log, each sample independently. The
+    /// controller still receives it and the cell still steps; only the log row is absent.
+    #[serde(default)]
+    pub drop_probability: f64,
 }
 
 /// The tool.
@@ -107,6 +125,10 @@ pub struct ForceSensor {
     /// Torque quantum, N·m; 0 turns quantisation off.
     #[serde(default = "default_torque_quantum")]
     pub torque_quantum_nm: f64,
+    /// Output latency, s: a pure delay of the filtered signal, rounded to the nearest
+    /// integration substep (`sample_period_s / substeps`), before noise and quantisation.
+    #[serde(default)]
+    pub latency_s: f64,
 }
 
 /// One accelerometer: `V = K_g R_TAᵀ f + V_0 + noise`, per axis of its own frame.
@@ -131,6 +153,14 @@ pub struct Accelerometer {
     /// Mounting rotation `R_TA` as roll, pitch, yaw (`Rz(yaw)·Ry(pitch)·Rx(roll)`), rad.
     #[serde(default)]
     pub mounting_rpy_rad: [f64; 3],
+    /// Output latency, s: a pure delay of the filtered signal, rounded to the nearest
+    /// integration substep, before noise and quantisation.
+    #[serde(default)]
+    pub latency_s: f64,
+    /// Where the accelerometer sits on the tool body, tool frame, m: it measures the specific
+    /// force of that point, `ω×(ω×r) + α×r` of the tool's rotation included.
+    #[serde(default)]
+    pub position_m: [f64; 3],
 }
 
 /// The position-controlled robot: per world axis a servo with reference prefilter.
@@ -160,6 +190,36 @@ pub struct Robot {
     /// pointing down).
     #[serde(default = "default_initial_orientation")]
     pub initial_orientation_wxyz: [f64; 4],
+    /// Integral gain `k_i` of the servo, 1/s: the servo force is `K (e + k_i ∫e dt) − D ṗ` on the
+    /// position error `e`, so a constant load leaves no static deflection. 0: no integral action.
+    /// Must stay below `2 ζ ωn` on every axis (stability of the third-order loop).
+    #[serde(default)]
+    pub integral_gain_per_s: f64,
+    /// Cross coupling `C` of the Cartesian response (rows: world axis moved, columns: world axis
+    /// commanded): the servo tracks `p₀ + C (r_f − p₀)`, `p₀` the initial position, so a step on
+    /// one axis moves the others by `C`'s off-diagonal fraction at steady state. Identity:
+    /// decoupled. Must lie within 0.5 (Frobenius) of the identity, which keeps it invertible.
+    #[serde(default = "default_cross_coupling")]
+    pub cross_coupling: [[f64; 3]; 3],
+    /// Whether the servo's gravity model includes the tool. `false`: the tool's weight `m g_W`
+    /// loads the servo, which sags by `m g/K` along gravity (the orientation servo stays ideal).
+    #[serde(default = "default_true")]
+    pub payload_compensated: bool,
+    /// Structural mode between the motor side and the flange, Hz (0: rigid). The effective mass
+    /// splits in half: motor side `M/2` (servo, encoders), flange side `M/2` (with the sensor and
+    /// the tool), joined by a spring–damper whose stiffness puts the undamped upper mode of the
+    /// two-mass system at this frequency. The logged position is then the motor side's. Must
+    /// exceed `√2 · natural_freq_hz` on every axis.
+    #[serde(default)]
+    pub flex_freq_hz: f64,
+    /// Damping ratio of the structural mode: the spring–damper's `d = 2 ζ ω μ`, `μ = M/4` the
+    /// reduced mass of the two halves.
+    #[serde(default = "default_flex_damping")]
+    pub flex_damping_ratio: f64,
+    /// Noise on the measured orientation, rad: a small rotation `exp([n]×)` (world frame) applied
+    /// to each sample, `n` Gaussian with this standard deviation per axis.
+    #[serde(default)]
+    pub orientation_noise_std_rad: f64,
 }
 
 /// Contact properties of the screens (their placement belongs to the motion program).
@@ -205,6 +265,20 @@ fn default_initial_position() -> [f64; 3] {
 fn default_initial_orientation() -> [f64; 4] {
     [0.0, 1.0, 0.0, 0.0]
 }
+fn default_cross_coupling() -> [[f64; 3]; 3] {
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+}
+fn default_true() -> bool {
+    true
+}
+fn default_flex_damping() -> f64 {
+    0.05
+}
+
+/// Largest latency accepted, s (the delay lines are allocated once).
+const MAX_LATENCY_S: f64 = 1.0;
+/// Largest Frobenius distance of `robot.cross_coupling` from the identity.
+const MAX_COUPLING: f64 = 0.5;
 
 /// Largest `ω·h/substeps` accepted for the fastest mode, keeping RK4 accurate.
 const MAX_OMEGA_SUBSTEP: f64 = 0.5;
@@ -237,6 +311,17 @@ fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
         Ok(v)
     } else {
         Err(invalid(key, format!("must be ≥ 0, got {v}")))
+    }
+}
+
+fn latency(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if non_negative(key, v)? <= MAX_LATENCY_S {
+        Ok(v)
+    } else {
+        Err(invalid(
+            key,
+            format!("must be ≤ {MAX_LATENCY_S} s, got {v}"),
+        ))
     }
 }
 
@@ -307,7 +392,104 @@ impl Scenario {
         positive("screen.stiffness_n_per_m", self.screen.stiffness_n_per_m)?;
         non_negative("screen.damping_ns_per_m", self.screen.damping_ns_per_m)?;
         self.validate_compliance()?;
+        self.validate_robot_extensions()?;
+        self.validate_timing()?;
         self.validate_substeps()
+    }
+
+    /// The optional servo keys: integral gain, cross coupling, structural mode, orientation
+    /// noise.
+    fn validate_robot_extensions(&self) -> Result<(), ScenarioError> {
+        let r = &self.robot;
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let k_i = non_negative("robot.integral_gain_per_s", r.integral_gain_per_s)?;
+        for i in 0..3 {
+            let bound = 2.0 * r.damping_ratio[i] * two_pi * r.natural_freq_hz[i];
+            if k_i >= bound {
+                return Err(invalid(
+                    "robot.integral_gain_per_s",
+                    format!(
+                        "{k_i} 1/s makes axis {i}'s servo unstable: must be below \
+                         2·damping_ratio·2π·natural_freq_hz = {bound:.3} 1/s"
+                    ),
+                ));
+            }
+        }
+        let mut distance = 0.0;
+        for (i, row) in r.cross_coupling.iter().enumerate() {
+            for (j, &c) in row.iter().enumerate() {
+                finite(&format!("robot.cross_coupling[{i}][{j}]"), c)?;
+                let d = c - if i == j { 1.0 } else { 0.0 };
+                distance += d * d;
+            }
+        }
+        let distance = distance.sqrt();
+        if distance > MAX_COUPLING {
+            return Err(invalid(
+                "robot.cross_coupling",
+                format!(
+                    "must be near the identity (an invertible, mildly coupled response): its \
+                     Frobenius distance from the identity is {distance:.3}, at most \
+                     {MAX_COUPLING} is accepted"
+                ),
+            ));
+        }
+        let f_s = non_negative("robot.flex_freq_hz", r.flex_freq_hz)?;
+        if f_s > 0.0 {
+            for (i, &f_n) in r.natural_freq_hz.iter().enumerate() {
+                if f_s <= std::f64::consts::SQRT_2 * f_n {
+                    return Err(invalid(
+                        "robot.flex_freq_hz",
+                        format!(
+                            "{f_s} Hz must exceed √2·natural_freq_hz[{i}] = {:.3} Hz (the \
+                             motor half of the mass on the servo)",
+                            std::f64::consts::SQRT_2 * f_n
+                        ),
+                    ));
+                }
+                if self.tool.x_compliance.is_some()
+                    && r.effective_mass_kg[i] / 2.0 <= self.tool.mass_kg
+                {
+                    return Err(invalid(
+                        &format!("robot.effective_mass_kg[{i}]"),
+                        format!(
+                            "half of it (the flange side) must exceed tool.mass_kg ({}) with \
+                             tool.x_compliance and robot.flex_freq_hz on",
+                            self.tool.mass_kg
+                        ),
+                    ));
+                }
+            }
+        }
+        non_negative("robot.flex_damping_ratio", r.flex_damping_ratio)?;
+        non_negative(
+            "robot.orientation_noise_std_rad",
+            r.orientation_noise_std_rad,
+        )?;
+        Ok(())
+    }
+
+    /// The optional `[timing]` keys.
+    fn validate_timing(&self) -> Result<(), ScenarioError> {
+        let t = &self.timing;
+        let jitter = non_negative("timing.jitter_std_s", t.jitter_std_s)?;
+        if jitter >= self.sample_period_s / 4.0 {
+            return Err(invalid(
+                "timing.jitter_std_s",
+                format!(
+                    "{jitter} s must stay below sample_period_s/4 = {} s (stamps keep their order)",
+                    self.sample_period_s / 4.0
+                ),
+            ));
+        }
+        let p = non_negative("timing.drop_probability", t.drop_probability)?;
+        if p >= 1.0 {
+            return Err(invalid(
+                "timing.drop_probability",
+                format!("must be below 1, got {p}"),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_tool(&self) -> Result<(), ScenarioError> {
@@ -328,6 +510,7 @@ impl Scenario {
         each("force_sensor.torque_bias_nm", &fs.torque_bias_nm, finite)?;
         non_negative("force_sensor.torque_noise_std_nm", fs.torque_noise_std_nm)?;
         non_negative("force_sensor.torque_quantum_nm", fs.torque_quantum_nm)?;
+        latency("force_sensor.latency_s", fs.latency_s)?;
         Ok(())
     }
 
@@ -399,6 +582,10 @@ impl Scenario {
                 .max(1.0 / r.prefilter_tau_s[i])
                 .max(contact);
         }
+        if r.flex_freq_hz > 0.0 {
+            let w_s = 2.0 * std::f64::consts::PI * r.flex_freq_hz;
+            omega_max = omega_max.max(w_s * (1.0 + 2.0 * r.flex_damping_ratio));
+        }
         if let Some(c) = &tool.x_compliance {
             omega_max = omega_max
                 .max((c.stiffness_n_per_m / tool.mass_kg).sqrt())
@@ -452,6 +639,8 @@ impl Accelerometer {
                 return Err(invalid(&name, format!("{v0} V lies outside range_v")));
             }
         }
-        each(&key("mounting_rpy_rad"), &a.mounting_rpy_rad, finite)
+        each(&key("mounting_rpy_rad"), &a.mounting_rpy_rad, finite)?;
+        latency(&key("latency_s"), a.latency_s)?;
+        each(&key("position_m"), &a.position_m, finite)
     }
 }

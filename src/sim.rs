@@ -6,6 +6,24 @@
 //! stage. The servo compensates the tool's weight; `F_W` is the contact force (tool on
 //! environment, world frame). The reference `r` is held over the sample period (zero-order hold).
 //!
+//! Optional servo imperfections (scenario `[robot]`, all off by default):
+//! - `integral_gain_per_s = k_i`: the servo force is `K (e + k_i z) − D ṗ`, `ż = e`, on the
+//!   position error `e`; a constant load then leaves no static deflection;
+//! - `cross_coupling = C`: the servo tracks `p₀ + C (r_f − p₀)` instead of `r_f` (`p₀` the
+//!   initial position), a coupled Cartesian response (a step on axis j moves axis i by `C_ij`
+//!   times the step at steady state);
+//! - `payload_compensated = false`: the tool's weight `m g_W` loads the servo, a static sag
+//!   `m g/K` along gravity (no rotational sag: the orientation servo stays ideal);
+//! - `flex_freq_hz`: a structural mode. The effective mass `M` splits in two halves, the motor
+//!   side (servo, encoders: the logged position) and the flange side (with the sensor and the
+//!   tool), joined by a spring–damper `k_s`, `d_s`. `k_s = M_f ω²(K − M_m ω²)/(K − M ω²)` puts
+//!   the undamped upper mode of the two masses (motor on the servo stiffness `K`, flange on
+//!   `k_s`) at `ω = 2π flex_freq_hz`; `d_s = 2 ζ_s ω M/4` (`M/4` the reduced mass of the two
+//!   halves).
+//!
+//! The simulator starts at rest in static equilibrium: the prefilter and the reference at the
+//! initial position, the servo (and the structural spring) deflected by any load it carries.
+//!
 //! The tool is rigid with the sensor flange, or, with `tool.x_compliance`, its body slides along
 //! tool x on a spring–damper (the paper's Optidrive, between sensor and tool). The rotational
 //! coupling terms of that slide (from the changing direction of tool x) are neglected.
@@ -17,7 +35,18 @@
 //!   neglected, same chain;
 //! - accelerometer `j`: `V_j = K_gj R_TAjᵀ f + V_0j` with `f = R_WTᵀ(a − g_W)`, a first-order
 //!   response of bandwidth `bandwidth_hz`, noise, ADC quantisation and saturation to `range_v`;
-//! - position: flange position plus encoder noise; orientation: exact.
+//! - accelerometer `j` at `position_m = r` on the tool body: `f` is that point's specific force,
+//!   `f + R_WTᵀ(α×r_W + ω×(ω×r_W))`, `r_W = R_WT r`, `ω`, `α` the tool's angular velocity and
+//!   acceleration (world);
+//! - `latency_s` (force sensor, each accelerometer): a pure delay of the filtered signal on the
+//!   substep stream, rounded to the nearest substep, before noise and quantisation;
+//! - position: flange position (motor side with a structural mode) plus encoder noise;
+//!   orientation: exact, or with `orientation_noise_std_rad` a small rotation `exp([n]×)`
+//!   (world frame, `n` Gaussian per axis) applied to each sample;
+//! - `[timing] jitter_std_s`: the reported `t` is `k h` plus Gaussian noise (only the stamp
+//!   jitters; the sensors are sampled at `k h`); `drop_probability`: each sample independently
+//!   flagged as dropped ([`Simulator::sample_dropped`]): [`simulate`] leaves it out of the log
+//!   while the controller still receives it.
 //!
 //! The first-order filters are advanced exactly for an input linear over each substep.
 //! The orientation follows its reference through a second-order servo on the rotation error
@@ -26,13 +55,15 @@
 //! Screens are planes from the motion program ([`Plane`]); each pushes the contact point out with
 //! `max(0, k_e δ + d_e δ̇)` along its normal while the penetration `δ > 0`.
 //!
-//! Every random draw comes from one `ChaCha8Rng` seeded from the scenario: same scenario and seed
-//! ⇒ the same samples, bit for bit.
+//! Every random draw comes from a `ChaCha8Rng` seeded from the scenario: same scenario and seed
+//! ⇒ the same samples, bit for bit. The sensor noise uses stream 0; orientation noise, timestamp
+//! jitter and drops each draw from a stream of their own, so turning one on leaves the others'
+//! draws unchanged.
 
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+use rand_distr::{Distribution, StandardNormal, StandardUniform};
 
 use crate::cell::Plane;
 use crate::cell::{CellError, Command, RobotCell, Sample};
@@ -42,6 +73,19 @@ use crate::scenario::{Scenario, ScenarioError};
 
 /// Rotation error (rad) and angular velocity (rad/s) below which the orientation has settled.
 const SETTLED: f64 = 1e-10;
+
+/// Generator streams of the optional noise sources (stream 0 is the sensor noise).
+const ORIENTATION_STREAM: u64 = 1;
+const JITTER_STREAM: u64 = 2;
+const DROP_STREAM: u64 = 3;
+
+/// The identity, as `robot.cross_coupling` spells it.
+const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// First state index of the servo's error integral (3).
+const INTEGRAL: usize = 11;
+/// First state index of the motor-side position (3) and velocity (3) of the structural mode.
+const MOTOR: usize = 14;
 
 /// Errors building a simulator.
 #[derive(Debug, thiserror::Error)]
@@ -101,8 +145,128 @@ impl GroundTruth {
 }
 
 /// State vector: position (3), velocity (3), prefiltered reference (3), compliance slide δ and
-/// its rate (tool x, m and m/s).
-type State = SVector<f64, 11>;
+/// its rate (tool x, m and m/s), the servo's error integral (3, m·s), the motor-side position
+/// (3, m) and velocity (3, m/s) of the structural mode. Unused parts stay zero.
+type State = SVector<f64, 20>;
+
+/// The structural mode between motor side and flange, per world axis.
+#[derive(Clone, Copy, Debug)]
+struct Flex {
+    /// Spring `k_s`, N/m.
+    stiffness: Vector3<f64>,
+    /// Damper `d_s`, N·s/m.
+    damping: Vector3<f64>,
+    /// `1/M_m` of the motor side, 1/kg.
+    inv_motor_mass: Vector3<f64>,
+}
+
+impl Flex {
+    /// The mode of `robot` (None when rigid), for the servo stiffness `stiffness` (N/m).
+    fn new(robot: &crate::scenario::Robot, stiffness: &Vector3<f64>) -> Option<Self> {
+        if robot.flex_freq_hz <= 0.0 {
+            return None;
+        }
+        let w = 2.0 * std::f64::consts::PI * robot.flex_freq_hz;
+        let w2 = w * w;
+        let mass = Vector3::from(robot.effective_mass_kg);
+        let k_s = Vector3::from_fn(|i, _| {
+            let (m, k) = (mass[i], stiffness[i]);
+            let half = m / 2.0;
+            half * w2 * (k - half * w2) / (k - m * w2)
+        });
+        Some(Self {
+            stiffness: k_s,
+            damping: mass * (2.0 * robot.flex_damping_ratio * w / 4.0),
+            inv_motor_mass: mass.map(|m| 2.0 / m),
+        })
+    }
+}
+
+/// A pure delay of `n` substeps on a vector signal (a ring buffer, allocated once).
+#[derive(Clone, Debug)]
+struct DelayLine {
+    buf: Vec<Vector3<f64>>,
+    head: usize,
+}
+
+impl DelayLine {
+    /// A delay of `latency` s rounded to substeps of `h_sub` s, filled with `initial`; None for a
+    /// delay that rounds to zero.
+    fn new(latency: f64, h_sub: f64, initial: Vector3<f64>) -> Option<Self> {
+        let n = (latency / h_sub).round() as usize;
+        (n > 0).then(|| Self {
+            buf: vec![initial; n],
+            head: 0,
+        })
+    }
+
+    /// Push the current value, return the value `n` substeps ago.
+    #[inline]
+    fn push(&mut self, x: Vector3<f64>) -> Vector3<f64> {
+        let out = std::mem::replace(&mut self.buf[self.head], x);
+        self.head = (self.head + 1) % self.buf.len();
+        out
+    }
+}
+
+/// A signal with an optional delay line: `seen` is what the sensor outputs.
+#[derive(Clone, Debug)]
+struct Delayed {
+    line: Option<DelayLine>,
+    seen: Vector3<f64>,
+}
+
+impl Delayed {
+    fn new(latency: f64, h_sub: f64, initial: Vector3<f64>) -> Self {
+        Self {
+            line: DelayLine::new(latency, h_sub, initial),
+            seen: initial,
+        }
+    }
+
+    /// Feed the current value of one substep.
+    #[inline]
+    fn feed(&mut self, x: Vector3<f64>) {
+        if let Some(line) = &mut self.line {
+            self.seen = line.push(x);
+        }
+    }
+
+    /// The output for the current value `x` (itself when there is no delay).
+    #[inline]
+    fn output(&self, x: Vector3<f64>) -> Vector3<f64> {
+        if self.line.is_some() { self.seen } else { x }
+    }
+}
+
+/// The optional noise sources with their own generator streams.
+#[derive(Clone, Debug)]
+struct ExtraNoise {
+    orientation_std: f64,
+    orientation_rng: ChaCha8Rng,
+    jitter_std: f64,
+    jitter_rng: ChaCha8Rng,
+    drop_probability: f64,
+    drop_rng: ChaCha8Rng,
+}
+
+impl ExtraNoise {
+    fn new(scenario: &Scenario) -> Self {
+        let stream = |n: u64| {
+            let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
+            rng.set_stream(n);
+            rng
+        };
+        Self {
+            orientation_std: scenario.robot.orientation_noise_std_rad,
+            orientation_rng: stream(ORIENTATION_STREAM),
+            jitter_std: scenario.timing.jitter_std_s,
+            jitter_rng: stream(JITTER_STREAM),
+            drop_probability: scenario.timing.drop_probability,
+            drop_rng: stream(DROP_STREAM),
+        }
+    }
+}
 
 /// Physical quantities at one state (no filtering, no noise).
 #[derive(Clone, Copy, Debug, Default)]
@@ -120,6 +284,8 @@ struct AccelModel {
     offset: Vector3<f64>,
     /// `R_TAᵀ`, or `None` for the identity mounting.
     mounting_t: Option<Matrix3<f64>>,
+    /// Position on the tool body, tool frame, m (`None` at the origin).
+    lever: Option<Vector3<f64>>,
     filter: FirstOrder,
     noise_std: f64,
     /// ADC quantum, V (0: off).
@@ -168,8 +334,17 @@ pub struct Simulator {
     h_sub: f64,
     stiffness: Vector3<f64>,
     damping: Vector3<f64>,
-    /// `1/M` per axis, 1/kg.
+    /// `1/M` per axis of the flange side (`2/M` with a structural mode), 1/kg.
     inv_mass: Vector3<f64>,
+    /// Servo integral gain `k_i`, 1/s (0: none).
+    integral_gain: f64,
+    /// Cross coupling `C` of the tracked reference (`None`: identity).
+    coupling: Option<Matrix3<f64>>,
+    /// `p₀`, the point `C` couples about, world, m.
+    anchor: Vector3<f64>,
+    /// The tool's weight `m g_W` on the servo when the servo does not compensate it, N.
+    payload: Option<Vector3<f64>>,
+    flex: Option<Flex>,
     /// `1/τ` per axis, 1/s.
     inv_tau: Vector3<f64>,
     tool_mass: f64,
@@ -197,6 +372,8 @@ pub struct Simulator {
     /// `R_WT` as a matrix (kept equal to `q`).
     rot: Matrix3<f64>,
     omega: Vector3<f64>,
+    /// Angular acceleration of the tool, world, rad/s² (0 while settled).
+    alpha: Vector3<f64>,
     phys: Physics,
     /// Physical sensor signals at the current substep: force, torque (tool frame) and the specific
     /// force in each accelerometer frame.
@@ -208,8 +385,15 @@ pub struct Simulator {
     force_filt: Vector3<f64>,
     torque_filt: Vector3<f64>,
     accel_filt: Vec<Vector3<f64>>,
+    /// Latency of the force, torque and accelerometer outputs.
+    force_delay: Delayed,
+    torque_delay: Delayed,
+    accel_delay: Vec<Delayed>,
     measured: Sample,
+    /// Whether the current sample is dropped from the log.
+    dropped: bool,
     rng: ChaCha8Rng,
+    extra: ExtraNoise,
 }
 
 /// The screens with their normals made unit; a non-finite or zero normal is an error naming
@@ -251,6 +435,7 @@ impl AccelModel {
                     .into_inner()
                     .transpose()
             }),
+            lever: (a.position_m != [0.0; 3]).then(|| Vector3::from(a.position_m)),
             filter: FirstOrder::new(two_pi * a.bandwidth_hz, h_sub),
             noise_std: a.noise_std_v,
             quantum: if a.adc_bits == 0 {
@@ -292,7 +477,19 @@ impl Simulator {
             h_sub,
             stiffness,
             damping,
-            inv_mass: mass_eff.map(|m| 1.0 / m),
+            inv_mass: mass_eff.map(|m| {
+                if r.flex_freq_hz > 0.0 {
+                    2.0 / m
+                } else {
+                    1.0 / m
+                }
+            }),
+            integral_gain: r.integral_gain_per_s,
+            coupling: (r.cross_coupling != IDENTITY)
+                .then(|| Matrix3::from_fn(|i, j| r.cross_coupling[i][j])),
+            anchor: scenario.initial_position(),
+            payload: (!r.payload_compensated).then(|| gravity_world() * scenario.tool.mass_kg),
+            flex: Flex::new(r, &stiffness),
             inv_tau: Vector3::from(r.prefilter_tau_s).map(|t| 1.0 / t),
             tool_mass: scenario.tool.mass_kg,
             tip: Vector3::from(scenario.tool.tip_offset_m),
@@ -321,6 +518,7 @@ impl Simulator {
             q: q0,
             rot: q0.to_rotation_matrix().into_inner(),
             omega: Vector3::zeros(),
+            alpha: Vector3::zeros(),
             phys: Physics::default(),
             force_phys: Vector3::zeros(),
             torque_phys: Vector3::zeros(),
@@ -329,8 +527,13 @@ impl Simulator {
             force_filt: Vector3::zeros(),
             torque_filt: Vector3::zeros(),
             accel_filt: vec![Vector3::zeros(); n_a],
+            force_delay: Delayed::new(0.0, h_sub, Vector3::zeros()),
+            torque_delay: Delayed::new(0.0, h_sub, Vector3::zeros()),
+            accel_delay: Vec::new(),
             measured: Sample::zeros(n_a),
+            dropped: false,
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
+            extra: ExtraNoise::new(scenario),
         };
         let p0 = scenario.initial_position();
         sim.x.fixed_rows_mut::<3>(0).copy_from(&p0);
@@ -340,14 +543,52 @@ impl Simulator {
             let e = sim.rot.column(0).into_owned();
             sim.x[9] = sim.tool_mass * gravity_world().dot(&e) / k_c;
         }
+        sim.settle_under_load(&p0);
         let (_, phys) = sim.derivative(&sim.x, &p0);
         sim.phys = phys;
         sim.update_physical_signals();
         sim.force_filt = sim.force_phys;
         sim.torque_filt = sim.torque_phys;
         sim.accel_filt.copy_from_slice(&sim.accel_phys);
+        sim.force_delay = Delayed::new(fs.latency_s, h_sub, sim.force_filt);
+        sim.torque_delay = Delayed::new(fs.latency_s, h_sub, sim.torque_filt);
+        sim.accel_delay = scenario
+            .accelerometer
+            .iter()
+            .zip(&sim.accel_filt)
+            .map(|(a, filt)| Delayed::new(a.latency_s, h_sub, *filt))
+            .collect();
         sim.measure();
         Ok(sim)
+    }
+
+    /// Put the servo (and the structural mode) in static equilibrium about the reference `p0`
+    /// under the load it carries: the uncompensated tool weight, if any.
+    fn settle_under_load(&mut self, p0: &Vector3<f64>) {
+        let load = self.payload.unwrap_or_else(Vector3::zeros);
+        // The servo supplies −load: K (e + k_i z) = −load.
+        let deflection = load.component_div(&self.stiffness);
+        let mut servo_side = *p0;
+        if self.integral_gain > 0.0 {
+            let z = -deflection / self.integral_gain;
+            self.x.fixed_rows_mut::<3>(INTEGRAL).copy_from(&z);
+        } else {
+            servo_side += deflection;
+        }
+        let flange = match &self.flex {
+            Some(flex) => {
+                self.x.fixed_rows_mut::<3>(MOTOR).copy_from(&servo_side);
+                servo_side + load.component_div(&flex.stiffness)
+            }
+            None => servo_side,
+        };
+        self.x.fixed_rows_mut::<3>(0).copy_from(&flange);
+    }
+
+    /// Whether the sample of the current instant is missing from the log
+    /// (`timing.drop_probability`); the reading itself is still delivered.
+    pub fn sample_dropped(&self) -> bool {
+        self.dropped
     }
 
     /// Current simulated time, s.
@@ -400,7 +641,8 @@ impl Simulator {
         let c = p + e * slide + tip_w;
         let vc = v + e * slide_rate + self.omega.cross(&tip_w);
         let contact = self.contact_force(&c, &vc);
-        let servo = self.stiffness.component_mul(&(rf - p)) - self.damping.component_mul(&v);
+        let mut dx = State::zeros();
+        let servo = self.drive(x, &rf, &mut dx);
 
         let (accel_flange, slide_accel) = match self.compliance {
             None => ((servo - contact).component_mul(&self.inv_mass), 0.0),
@@ -417,7 +659,6 @@ impl Simulator {
                 (a, slide_accel)
             }
         };
-        let mut dx = State::zeros();
         dx.fixed_rows_mut::<3>(0).copy_from(&v);
         dx.fixed_rows_mut::<3>(3).copy_from(&accel_flange);
         dx.fixed_rows_mut::<3>(6)
@@ -431,6 +672,48 @@ impl Simulator {
                 contact_world: contact,
             },
         )
+    }
+
+    /// The force driving the flange (world, N) at state `x` with prefiltered reference `rf`: the
+    /// servo's, or with a structural mode the spring–damper's; with an uncompensated payload
+    /// plus the tool's weight. Writes the derivatives of the integral and motor-side states.
+    #[inline]
+    fn drive(&self, x: &State, rf: &Vector3<f64>, dx: &mut State) -> Vector3<f64> {
+        let p = x.fixed_rows::<3>(0).into_owned();
+        let v = x.fixed_rows::<3>(3).into_owned();
+        let (p_servo, v_servo) = match self.flex {
+            None => (p, v),
+            Some(_) => (
+                x.fixed_rows::<3>(MOTOR).into_owned(),
+                x.fixed_rows::<3>(MOTOR + 3).into_owned(),
+            ),
+        };
+        let target = match &self.coupling {
+            None => *rf,
+            Some(c) => self.anchor + c * (rf - self.anchor),
+        };
+        let error = target - p_servo;
+        let mut servo = self.stiffness.component_mul(&error) - self.damping.component_mul(&v_servo);
+        if self.integral_gain > 0.0 {
+            let z = x.fixed_rows::<3>(INTEGRAL).into_owned();
+            servo += self.stiffness.component_mul(&z) * self.integral_gain;
+            dx.fixed_rows_mut::<3>(INTEGRAL).copy_from(&error);
+        }
+        let mut drive = match &self.flex {
+            None => servo,
+            Some(flex) => {
+                let spring = flex.stiffness.component_mul(&(p_servo - p))
+                    + flex.damping.component_mul(&(v_servo - v));
+                let motor_accel = (servo - spring).component_mul(&flex.inv_motor_mass);
+                dx.fixed_rows_mut::<3>(MOTOR).copy_from(&v_servo);
+                dx.fixed_rows_mut::<3>(MOTOR + 3).copy_from(&motor_accel);
+                spring
+            }
+        };
+        if let Some(weight) = &self.payload {
+            drive += weight;
+        }
+        drive
     }
 
     /// Recompute the physical sensor signals from `self.phys` and the current state.
@@ -447,9 +730,18 @@ impl Simulator {
                 + self.torque_bias;
         }
         for (phys, model) in self.accel_phys.iter_mut().zip(&self.accels) {
-            *phys = match &model.mounting_t {
-                Some(m) => m * f_tool,
+            let f_point = match &model.lever {
                 None => f_tool,
+                Some(r) => {
+                    let r_w = self.rot * r;
+                    let rotational =
+                        self.alpha.cross(&r_w) + self.omega.cross(&self.omega.cross(&r_w));
+                    f_tool + rt * rotational
+                }
+            };
+            *phys = match &model.mounting_t {
+                Some(m) => m * f_point,
+                None => f_point,
             };
         }
     }
@@ -460,37 +752,63 @@ impl Simulator {
         let mut normal = || -> f64 { StandardNormal.sample(rng) };
         let out = &mut self.measured;
         out.t = self.steps as f64 * self.h;
+        let encoder = if self.flex.is_some() { MOTOR } else { 0 };
         for i in 0..3 {
-            out.position[i] = self.x[i] + self.position_noise * normal();
+            out.position[i] = self.x[encoder + i] + self.position_noise * normal();
         }
         out.orientation = self.q;
+        let force = self.force_delay.output(self.force_filt);
         for i in 0..3 {
-            let v = self.force_filt[i] + self.force_noise * normal();
+            let v = force[i] + self.force_noise * normal();
             out.force[i] = quantise(v, self.force_quantum);
         }
+        let torque = self.torque_delay.output(self.torque_filt);
         out.torque = match self.com {
             None => None,
             Some(_) => {
                 let mut tq = Vector3::zeros();
                 for i in 0..3 {
-                    let v = self.torque_filt[i] + self.torque_noise * normal();
+                    let v = torque[i] + self.torque_noise * normal();
                     tq[i] = quantise(v, self.torque_quantum);
                 }
                 Some(tq)
             }
         };
-        for ((reading, filt), model) in out
+        for (((reading, filt), model), delay) in out
             .accelerometers
             .iter_mut()
             .zip(&self.accel_filt)
             .zip(&self.accels)
+            .zip(&self.accel_delay)
         {
+            let filt = delay.output(*filt);
             for i in 0..3 {
                 let v = model.gain[i] * filt[i] + model.offset[i] + model.noise_std * normal();
                 let [lo, hi] = model.range;
                 let code = quantise(v - lo, model.quantum);
                 reading[i] = (lo + code).clamp(lo, hi);
             }
+        }
+        self.measure_extras();
+    }
+
+    /// The optional imperfections of a reading, each from its own generator stream: orientation
+    /// noise, timestamp jitter, the drop flag.
+    fn measure_extras(&mut self) {
+        let extra = &mut self.extra;
+        let out = &mut self.measured;
+        if extra.orientation_std > 0.0 {
+            let rng = &mut extra.orientation_rng;
+            let n = Vector3::from_fn(|_, _| StandardNormal.sample(&mut *rng));
+            out.orientation = UnitQuaternion::from_scaled_axis(n * extra.orientation_std) * self.q;
+        }
+        if extra.jitter_std > 0.0 {
+            let z: f64 = StandardNormal.sample(&mut extra.jitter_rng);
+            out.t += extra.jitter_std * z;
+        }
+        if extra.drop_probability > 0.0 {
+            let u: f64 = StandardUniform.sample(&mut extra.drop_rng);
+            self.dropped = u < extra.drop_probability;
         }
     }
 
@@ -500,6 +818,7 @@ impl Simulator {
     #[inline]
     fn step_orientation(&mut self, target: &UnitQuaternion<f64>) {
         if self.q == *target && self.omega == Vector3::zeros() {
+            self.alpha = Vector3::zeros();
             return;
         }
         let error = (target * self.q.inverse()).scaled_axis();
@@ -507,13 +826,25 @@ impl Simulator {
             self.q = *target;
             self.rot = self.q.to_rotation_matrix().into_inner();
             self.omega = Vector3::zeros();
+            self.alpha = Vector3::zeros();
             return;
         }
         let w = self.orient_omega;
         let alpha = error * (w * w) - self.omega * (2.0 * self.orient_zeta * w);
+        self.alpha = alpha;
         self.omega += alpha * self.h_sub;
         self.q = UnitQuaternion::from_scaled_axis(self.omega * self.h_sub) * self.q;
         self.rot = self.q.to_rotation_matrix().into_inner();
+    }
+
+    /// Feed the current filtered outputs of one substep into the latency delay lines.
+    #[inline]
+    fn feed_delays(&mut self) {
+        self.force_delay.feed(self.force_filt);
+        self.torque_delay.feed(self.torque_filt);
+        for (delay, filt) in self.accel_delay.iter_mut().zip(&self.accel_filt) {
+            delay.feed(*filt);
+        }
     }
 
     fn copy_measurement(&self, out: &mut Sample) {
@@ -587,6 +918,7 @@ impl RobotCell for Simulator {
             {
                 model.filter.advance(filt, x0, x1);
             }
+            self.feed_delays();
         }
         if self.omega != Vector3::zeros() {
             self.q.renormalize_fast();
@@ -630,7 +962,8 @@ pub enum SimulateError {
 }
 
 /// Run a motion program on a fresh simulator of `scenario` and record every row with its ground
-/// truth. `make_program(start, h)` builds the program from the cell's first reading; the
+/// truth (rows the scenario's `timing.drop_probability` drops are left out of both; the summary
+/// counts the controller's rows). `make_program(start, h)` builds the program from the cell's first reading; the
 /// simulator is then given the program's screens.
 pub fn simulate<P, F>(scenario: &Scenario, make_program: F) -> Result<SimulatedRun, SimulateError>
 where
@@ -661,6 +994,9 @@ where
     );
     let mut truth = GroundTruth::empty_truth();
     let summary = crate::program::run(&mut sim, &mut program, |cell, sample, command, phase| {
+        if cell.sample_dropped() {
+            return Ok(());
+        }
         builder.push(sample, command, phase.name())?;
         cell.truth().push_to(&mut truth);
         Ok::<(), SimulateError>(())
