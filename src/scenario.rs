@@ -65,7 +65,7 @@ pub struct Scenario {
 pub struct Timing {
     /// Timestamp jitter, s: each logged `t` is the true sampling instant `k·h` plus Gaussian noise
     /// of this standard deviation. Only the stamp jitters; the sensors are still sampled at
-    /// `k·h`. Must stay below `sample_period_s / 4` so that stamps keep their order.
+    /// `k·h`. Must stay below `sample_period_s / 10` so that stamps keep their order.
     #[serde(default)]
     pub jitter_std_s: f64,
     /// Probability that a sample is missing from the log, each sample independently. The
@@ -206,14 +206,15 @@ pub struct Robot {
     #[serde(default = "default_true")]
     pub payload_compensated: bool,
     /// Structural mode between the motor side and the flange, Hz (0: rigid). The effective mass
-    /// splits in half: motor side `M/2` (servo, encoders), flange side `M/2` (with the sensor and
-    /// the tool), joined by a spring–damper whose stiffness puts the undamped upper mode of the
-    /// two-mass system at this frequency. The logged position is then the motor side's. Must
-    /// exceed `√2 · natural_freq_hz` on every axis.
+    /// splits into a motor side `3M/4` (servo, encoders) and a flange side `M/4` (wrist, sensor,
+    /// tool; it must exceed `tool.mass_kg`), joined by a spring–damper whose stiffness puts the
+    /// damped frequency of the two-mass system's upper mode at this frequency. The logged
+    /// position is then the motor side's. Must be at least `1.5 · natural_freq_hz` on every
+    /// axis.
     #[serde(default)]
     pub flex_freq_hz: f64,
-    /// Damping ratio of the structural mode: the spring–damper's `d = 2 ζ ω μ`, `μ = M/4` the
-    /// reduced mass of the two halves.
+    /// Damping ratio of the structural spring–damper: `d = 2 ζ ω μ`, `μ = 3M/16` the reduced
+    /// mass of the two sides (the servo's damping adds to the mode's).
     #[serde(default = "default_flex_damping")]
     pub flex_damping_ratio: f64,
     /// Noise on the measured orientation, rad: a small rotation `exp([n]×)` (world frame) applied
@@ -437,24 +438,22 @@ impl Scenario {
         let f_s = non_negative("robot.flex_freq_hz", r.flex_freq_hz)?;
         if f_s > 0.0 {
             for (i, &f_n) in r.natural_freq_hz.iter().enumerate() {
-                if f_s <= std::f64::consts::SQRT_2 * f_n {
+                if f_s < 1.5 * f_n {
                     return Err(invalid(
                         "robot.flex_freq_hz",
                         format!(
-                            "{f_s} Hz must exceed √2·natural_freq_hz[{i}] = {:.3} Hz (the \
-                             motor half of the mass on the servo)",
-                            std::f64::consts::SQRT_2 * f_n
+                            "{f_s} Hz must be at least 1.5·natural_freq_hz[{i}] = {:.3} Hz (a \
+                             structural mode above the servo's)",
+                            1.5 * f_n
                         ),
                     ));
                 }
-                if self.tool.x_compliance.is_some()
-                    && r.effective_mass_kg[i] / 2.0 <= self.tool.mass_kg
-                {
+                if r.effective_mass_kg[i] / 4.0 <= self.tool.mass_kg {
                     return Err(invalid(
                         &format!("robot.effective_mass_kg[{i}]"),
                         format!(
-                            "half of it (the flange side) must exceed tool.mass_kg ({}) with \
-                             tool.x_compliance and robot.flex_freq_hz on",
+                            "a quarter of it (the flange side of robot.flex_freq_hz's mode) \
+                             must exceed tool.mass_kg ({})",
                             self.tool.mass_kg
                         ),
                     ));
@@ -473,12 +472,13 @@ impl Scenario {
     fn validate_timing(&self) -> Result<(), ScenarioError> {
         let t = &self.timing;
         let jitter = non_negative("timing.jitter_std_s", t.jitter_std_s)?;
-        if jitter >= self.sample_period_s / 4.0 {
+        if jitter >= self.sample_period_s / 10.0 {
             return Err(invalid(
                 "timing.jitter_std_s",
                 format!(
-                    "{jitter} s must stay below sample_period_s/4 = {} s (stamps keep their order)",
-                    self.sample_period_s / 4.0
+                    "{jitter} s must stay below sample_period_s/10 = {} s (stamps keep their \
+                     order)",
+                    self.sample_period_s / 10.0
                 ),
             ));
         }

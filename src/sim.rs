@@ -14,12 +14,15 @@
 //!   times the step at steady state);
 //! - `payload_compensated = false`: the tool's weight `m g_W` loads the servo, a static sag
 //!   `m g/K` along gravity (no rotational sag: the orientation servo stays ideal);
-//! - `flex_freq_hz`: a structural mode. The effective mass `M` splits in two halves, the motor
-//!   side (servo, encoders: the logged position) and the flange side (with the sensor and the
-//!   tool), joined by a spring–damper `k_s`, `d_s`. `k_s = M_f ω²(K − M_m ω²)/(K − M ω²)` puts
-//!   the undamped upper mode of the two masses (motor on the servo stiffness `K`, flange on
-//!   `k_s`) at `ω = 2π flex_freq_hz`; `d_s = 2 ζ_s ω M/4` (`M/4` the reduced mass of the two
-//!   halves).
+//! - `flex_freq_hz`: a structural mode. The effective mass `M` splits into the motor side
+//!   `M_m = 3M/4` (reflected motor and gear inertia, proximal links; the servo acts on it and the
+//!   encoders measure it: the logged position) and the flange side `M_f = M/4` (wrist, sensor,
+//!   tool), joined by a spring–damper `k_s`, `d_s`. `d_s = 2 ζ_s ω μ`, `μ = M_m M_f / M` the
+//!   reduced mass, `ω = 2π flex_freq_hz`; `k_s` is found (bisection) so that the upper mode of
+//!   the two masses (motor on the servo's `K`, `D`, flange on `k_s`, `d_s`) has its damped
+//!   frequency at `ω`: a free response of the tool rings at `flex_freq_hz`. The servo's damping
+//!   `D` also damps that mode, so its modal damping exceeds `ζ_s` (≈ 0.12 for 25 Hz and 0.05 on
+//!   the default cell).
 //!
 //! The simulator starts at rest in static equilibrium: the prefilter and the reference at the
 //! initial position, the servo (and the structural spring) deflected by any load it carries.
@@ -60,7 +63,7 @@
 //! jitter and drops each draw from a stream of their own, so turning one on leaves the others'
 //! draws unchanged.
 
-use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix4, SVector, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal, StandardUniform};
@@ -161,25 +164,88 @@ struct Flex {
 }
 
 impl Flex {
-    /// The mode of `robot` (None when rigid), for the servo stiffness `stiffness` (N/m).
-    fn new(robot: &crate::scenario::Robot, stiffness: &Vector3<f64>) -> Option<Self> {
+    /// Share of the effective mass on the motor side (the rest is the flange side).
+    const MOTOR_SHARE: f64 = 0.75;
+
+    /// The mode of `robot` (None when rigid), for the servo stiffness `stiffness` and damping
+    /// `damping` (N/m, N·s/m): per axis, the spring that puts the damped frequency of the
+    /// two-mass system's upper mode at `flex_freq_hz`, found by bisection on `log k_s`.
+    fn new(
+        robot: &crate::scenario::Robot,
+        stiffness: &Vector3<f64>,
+        damping: &Vector3<f64>,
+    ) -> Result<Option<Self>, SimError> {
         if robot.flex_freq_hz <= 0.0 {
-            return None;
+            return Ok(None);
         }
         let w = 2.0 * std::f64::consts::PI * robot.flex_freq_hz;
-        let w2 = w * w;
         let mass = Vector3::from(robot.effective_mass_kg);
-        let k_s = Vector3::from_fn(|i, _| {
-            let (m, k) = (mass[i], stiffness[i]);
-            let half = m / 2.0;
-            half * w2 * (k - half * w2) / (k - m * w2)
-        });
-        Some(Self {
+        let motor = mass * Self::MOTOR_SHARE;
+        let flange = mass - motor;
+        let reduced = motor.component_mul(&flange).component_div(&mass);
+        let d_s = reduced * (2.0 * robot.flex_damping_ratio * w);
+        let mut k_s = Vector3::zeros();
+        for i in 0..3 {
+            let mode = |k: f64| {
+                upper_mode_frequency(
+                    [motor[i], flange[i]],
+                    [stiffness[i], damping[i]],
+                    [k, d_s[i]],
+                )
+            };
+            let (mut lo, mut hi) = ((stiffness[i] * 1e-3).ln(), (stiffness[i] * 1e4).ln());
+            if !(mode(lo.exp()) < w && mode(hi.exp()) > w) {
+                return Err(unreachable_mode(robot.flex_freq_hz, i));
+            }
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if mode(mid.exp()) < w {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            k_s[i] = (0.5 * (lo + hi)).exp();
+            if (mode(k_s[i]) - w).abs() > 1e-6 * w {
+                return Err(unreachable_mode(robot.flex_freq_hz, i));
+            }
+        }
+        Ok(Some(Self {
             stiffness: k_s,
-            damping: mass * (2.0 * robot.flex_damping_ratio * w / 4.0),
-            inv_motor_mass: mass.map(|m| 2.0 / m),
-        })
+            damping: d_s,
+            inv_motor_mass: motor.map(|m| 1.0 / m),
+        }))
     }
+
+    /// `1/M_f` of the flange side of effective mass `mass`, 1/kg.
+    fn inv_flange_mass(mass: f64) -> f64 {
+        1.0 / (mass * (1.0 - Self::MOTOR_SHARE))
+    }
+}
+
+fn unreachable_mode(f: f64, axis: usize) -> SimError {
+    SimError::Scenario(ScenarioError::Invalid {
+        key: "robot.flex_freq_hz".to_string(),
+        reason: format!("no structural spring puts axis {axis}'s upper mode at {f} Hz"),
+    })
+}
+
+/// Damped frequency (rad/s, the largest imaginary part of the eigenvalues) of a motor mass on a
+/// servo spring–damper carrying a flange mass on a spring–damper: `masses = [M_m, M_f]`,
+/// `servo = [K, D]`, `flex = [k_s, d_s]`.
+fn upper_mode_frequency(masses: [f64; 2], servo: [f64; 2], flex: [f64; 2]) -> f64 {
+    let ([m_m, m_f], [k, d], [k_s, d_s]) = (masses, servo, flex);
+    #[rustfmt::skip]
+    let a = Matrix4::new(
+        0.0, 0.0, 1.0, 0.0,
+        0.0, 0.0, 0.0, 1.0,
+        -(k + k_s) / m_m, k_s / m_m, -(d + d_s) / m_m, d_s / m_m,
+        k_s / m_f, -k_s / m_f, d_s / m_f, -d_s / m_f,
+    );
+    a.complex_eigenvalues()
+        .iter()
+        .map(|l| l.im.abs())
+        .fold(0.0, f64::max)
 }
 
 /// A pure delay of `n` substeps on a vector signal (a ring buffer, allocated once).
@@ -334,7 +400,7 @@ pub struct Simulator {
     h_sub: f64,
     stiffness: Vector3<f64>,
     damping: Vector3<f64>,
-    /// `1/M` per axis of the flange side (`2/M` with a structural mode), 1/kg.
+    /// `1/M` per axis of the flange side (`4/M` with a structural mode), 1/kg.
     inv_mass: Vector3<f64>,
     /// Servo integral gain `k_i`, 1/s (0: none).
     integral_gain: f64,
@@ -479,7 +545,7 @@ impl Simulator {
             damping,
             inv_mass: mass_eff.map(|m| {
                 if r.flex_freq_hz > 0.0 {
-                    2.0 / m
+                    Flex::inv_flange_mass(m)
                 } else {
                     1.0 / m
                 }
@@ -489,7 +555,7 @@ impl Simulator {
                 .then(|| Matrix3::from_fn(|i, j| r.cross_coupling[i][j])),
             anchor: scenario.initial_position(),
             payload: (!r.payload_compensated).then(|| gravity_world() * scenario.tool.mass_kg),
-            flex: Flex::new(r, &stiffness),
+            flex: Flex::new(r, &stiffness, &damping)?,
             inv_tau: Vector3::from(r.prefilter_tau_s).map(|t| 1.0 / t),
             tool_mass: scenario.tool.mass_kg,
             tip: Vector3::from(scenario.tool.tip_offset_m),

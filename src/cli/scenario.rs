@@ -7,7 +7,9 @@ use forcefuse::scenario::{DEFAULT_SCENARIO_TOML, Scenario};
 
 #[derive(clap::Args, Debug)]
 pub struct ScenarioArgs {
-    /// Print the embedded default scenario (the paper's cell) to standard output.
+    /// Print the embedded default scenario (the paper's cell) to standard output, every key
+    /// with its unit; the optional keys beyond the observer's model class commented out at their
+    /// defaults.
     #[arg(long)]
     print_default: bool,
     /// Parse and validate a scenario file.

@@ -31,6 +31,7 @@ mod report_markdown;
 mod riccati_reference;
 mod sim_cli;
 mod sim_contact;
+mod sim_keys;
 mod sim_programs;
 mod sim_rest;
 mod sim_scenario;
