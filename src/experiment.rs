@@ -219,18 +219,19 @@ pub fn run_simulated(
     let (run, program) = simulate_program(scenario, |start, h| {
         Experiment::with_loop(start, h, observer, controller, &options.trajectory)
     })?;
+    // Rows dropped from the log (scenario `timing.drop_probability`) are dropped here too.
+    let (estimates, desired) = (
+        run.logged(program.estimates()),
+        run.logged(program.desired_positions()),
+    );
     let mut log = run.log;
     for (i, name) in ESTIMATE_COLUMNS.iter().enumerate() {
-        log.extra.push((
-            name.to_string(),
-            program.estimates().iter().map(|f| f[i]).collect(),
-        ));
+        log.extra
+            .push((name.to_string(), estimates.iter().map(|f| f[i]).collect()));
     }
     for (i, name) in DESIRED_COLUMNS.iter().enumerate() {
-        log.extra.push((
-            name.to_string(),
-            program.desired_positions().iter().map(|p| p[i]).collect(),
-        ));
+        log.extra
+            .push((name.to_string(), desired.iter().map(|p| p[i]).collect()));
     }
     Ok(ExperimentRun {
         log,

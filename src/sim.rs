@@ -1012,6 +1012,22 @@ pub struct SimulatedRun {
     pub truth: Truth,
     /// Rows and robot time.
     pub summary: crate::program::RunSummary,
+    /// Controller rows (from 0) left out of the log by `timing.drop_probability`, increasing.
+    pub dropped_rows: Vec<usize>,
+}
+
+impl SimulatedRun {
+    /// Keep the entries of a per-controller-row series (one entry per row of the summary, as a
+    /// program records them) that the log kept.
+    pub fn logged<T: Clone>(&self, per_row: &[T]) -> Vec<T> {
+        let mut dropped = self.dropped_rows.iter().peekable();
+        per_row
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| dropped.next_if_eq(&k).is_none())
+            .map(|(_, v)| v.clone())
+            .collect()
+    }
 }
 
 /// Errors of [`simulate`].
@@ -1059,8 +1075,10 @@ where
         scenario.tool.com_offset_m.is_some(),
     );
     let mut truth = GroundTruth::empty_truth();
+    let mut dropped_rows = Vec::new();
     let summary = crate::program::run(&mut sim, &mut program, |cell, sample, command, phase| {
         if cell.sample_dropped() {
+            dropped_rows.push(builder.len() + dropped_rows.len());
             return Ok(());
         }
         builder.push(sample, command, phase.name())?;
@@ -1072,6 +1090,7 @@ where
             log: builder.finish(),
             truth,
             summary,
+            dropped_rows,
         },
         program,
     ))

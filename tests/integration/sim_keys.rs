@@ -6,8 +6,10 @@
 use crate::support::sim_common as common;
 
 use forcefuse::cell::{Command, Plane, RobotCell, Sample};
+use forcefuse::experiment::{ExperimentOptions, run_simulated};
 use forcefuse::frames::gravity_world;
 use forcefuse::phase::{Phase, Pose};
+use forcefuse::program::Approach;
 use forcefuse::program::{MotionProgram, ProgramError};
 use forcefuse::scenario::{Scenario, ScenarioError};
 use forcefuse::sim::{GroundTruth, Simulator, simulate};
@@ -417,21 +419,46 @@ fn samples_drop_at_the_set_rate() {
     let (mean, sd) = (n as f64 * p, (n as f64 * p * (1.0 - p)).sqrt());
     eprintln!("dropped {dropped} of {n} (expected {mean} ± {sd:.1})");
     assert!((dropped - mean).abs() <= 3.0 * sd, "{dropped}");
-    // The gaps in the stamps account for every dropped row.
+    // The log keeps the other rows, stamped at their instants; the run names the dropped ones.
+    assert_eq!(run.dropped_rows.len() as f64, dropped);
+    let rows: Vec<usize> = (0..n).collect();
+    let kept_rows = run.logged(&rows);
+    assert_eq!(kept_rows.len(), kept);
     let h = s.sample_period_s;
-    let missing: f64 = run
-        .log
-        .t
-        .windows(2)
-        .map(|w| ((w[1] - w[0]) / h).round() - 1.0)
-        .sum::<f64>()
-        + (run.log.t[0] / h).round()
-        + ((n - 1) as f64 - (run.log.t[kept - 1] / h).round());
-    assert_eq!(missing, dropped);
+    for (t, k) in run.log.t.iter().zip(&kept_rows) {
+        assert_eq!(*t, *k as f64 * h);
+    }
     // Without drops, every row is logged.
     s.timing.drop_probability = 0.0;
     let run = simulate(&s, |_, _| Ok(HoldProgram { rows: 200 })).unwrap();
     assert_eq!(run.log.len(), 200);
+}
+
+#[test]
+fn closed_loop_experiment_logs_drop_the_same_rows() {
+    let s = Scenario::paper_default();
+    let (log, _) = crate::support::calibration_common::calibration_log(&s, true);
+    let cal = crate::support::calibration_common::calibrate_default(&log).0;
+    let options = ExperimentOptions::paper(Approach::Axis(forcefuse::Axis::Z));
+    let full = run_simulated(&s, &cal, &options).unwrap();
+    let mut dropping = s.clone();
+    dropping.timing.drop_probability = 0.01;
+    let thinned = run_simulated(&dropping, &cal, &options).unwrap();
+    let n = thinned.log.len();
+    eprintln!("experiment: {n} of {} rows kept", full.log.len());
+    assert!(n < full.log.len(), "{n} of {}", full.log.len());
+    // Every column, the online estimate included, has the kept rows; the controller ran as
+    // without drops (its own stream), so each kept row equals the full run's row at its time.
+    let h = s.sample_period_s;
+    for name in ["fx_hat", "fy_hat", "fz_hat"] {
+        let thin = thinned.log.extra(name).unwrap();
+        let all = full.log.extra(name).unwrap();
+        assert_eq!(thin.len(), n, "{name}");
+        for (k, t) in thinned.log.t.iter().enumerate() {
+            assert_eq!(thin[k], all[(t / h).round() as usize], "{name} row {k}");
+        }
+    }
+    assert_eq!(thinned.truth.contact_force.len(), n);
 }
 
 /// SPEC §7's minimal scenario: exactly the required keys.
