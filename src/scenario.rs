@@ -69,7 +69,8 @@ pub struct Timing {
     #[serde(default)]
     pub jitter_std_s: f64,
     /// Probability that a sample is missing from the log, each sample independently. The
-    /// controller still receives it and the cell still steps; only the log row is absent.
+    /// controller still receives it and the cell still steps; only the log row is absent (the
+    /// log then has time gaps, which `Log::validate` and the CSV writer refuse today).
     #[serde(default)]
     pub drop_probability: f64,
 }

@@ -21,8 +21,8 @@
 //!   reduced mass, `ω = 2π flex_freq_hz`; `k_s` is found (bisection) so that the upper mode of
 //!   the two masses (motor on the servo's `K`, `D`, flange on `k_s`, `d_s`) has its damped
 //!   frequency at `ω`: a free response of the tool rings at `flex_freq_hz`. The servo's damping
-//!   `D` also damps that mode, so its modal damping exceeds `ζ_s` (≈ 0.12 for 25 Hz and 0.05 on
-//!   the default cell).
+//!   `D` also damps that mode, so its modal damping exceeds `ζ_s` (on the default cell at 25 Hz:
+//!   0.12 for `ζ_s = 0.05`, 0.09 for `ζ_s = 0.02`).
 //!
 //! The simulator starts at rest in static equilibrium: the prefilter and the reference at the
 //! initial position, the servo (and the structural spring) deflected by any load it carries.
@@ -49,7 +49,8 @@
 //! - `[timing] jitter_std_s`: the reported `t` is `k h` plus Gaussian noise (only the stamp
 //!   jitters; the sensors are sampled at `k h`); `drop_probability`: each sample independently
 //!   flagged as dropped ([`Simulator::sample_dropped`]): [`simulate`] leaves it out of the log
-//!   while the controller still receives it.
+//!   while the controller still receives it. Such a log has time gaps, which
+//!   [`crate::log::Log::validate`] (and so the CSV writer) refuses today.
 //!
 //! The first-order filters are advanced exactly for an input linear over each substep.
 //! The orientation follows its reference through a second-order servo on the rotation error
