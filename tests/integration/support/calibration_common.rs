@@ -34,6 +34,8 @@ pub const FAMILY_Z: f64 = 5.0;
 #[derive(Debug)]
 pub struct Errors {
     pub mass_rel: f64,
+    /// The mass's relative standard error as the calibration reports it.
+    pub mass_rel_se: f64,
     pub sensitivity_rel_worst: f64,
     /// Per accelerometer and axis: the offset's signed error and the calibration's standard
     /// error for it, both in m/s² (volts over the true sensitivity).
@@ -86,6 +88,7 @@ pub fn errors(scenario: &Scenario, cal: &Calibration) -> Errors {
         .try_fold(0.0f64, |acc, e| e.map(|(e, _)| acc.max(e.abs())));
     Errors {
         mass_rel,
+        mass_rel_se: cal.mass_std_kg / scenario.tool.mass_kg,
         sensitivity_rel_worst,
         offset,
         bias_worst_n,
