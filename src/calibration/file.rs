@@ -11,7 +11,8 @@ use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
 use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
-    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES, STATES,
+    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES,
+    STATES, verify_stored_design,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
@@ -414,6 +415,26 @@ impl Calibration {
             return bad("accelerometer", "at least one accelerometer is needed");
         }
         self.sensor_model()?;
+        self.verify_observer_designs()
+    }
+
+    /// The stored observer of every axis against what the file's own parameters give
+    /// ([`verify_stored_design`]); an edited or corrupt design is refused with its key.
+    fn verify_observer_designs(&self) -> Result<(), CalibrationFileError> {
+        for (axis, a) in self.axis.iter() {
+            let design = a.observer.to_design(self.sample_period_s, self.mass_kg)?;
+            let model = self.axis_model(axis, a.observer.servo_stiffness_n_per_m);
+            match verify_stored_design(&model, &design) {
+                Ok(()) => {}
+                Err(DesignError::Inconsistent { key, reason }) => {
+                    return Err(CalibrationFileError::Invalid {
+                        key: format!("axis.{axis}.{key}"),
+                        reason,
+                    });
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
         Ok(())
     }
 

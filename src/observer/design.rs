@@ -93,6 +93,9 @@ pub enum DesignError {
     /// The designed observer is not stable.
     #[error("observer pole {pole} is outside the unit circle")]
     Unstable { pole: Complex<f64> },
+    /// A stored design disagrees with what its own parameters give.
+    #[error("observer.{key}: {reason}")]
+    Inconsistent { key: &'static str, reason: String },
 }
 
 /// The identified robot model of one world axis: OE(3,3,1) from position reference to
@@ -651,6 +654,130 @@ pub fn design_axis(
         transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
         rest_state_per_input: rest,
     })
+}
+
+/// Relative tolerance of [`verify_stored_design`]: stored values are written with 17 significant
+/// digits, and recomputing the Riccati solution agrees to ~1e-12; an edit shows far above this.
+const STORED_DESIGN_TOLERANCE: f64 = 1e-6;
+
+/// Checks a design read from a file against what can be recomputed from the file's own
+/// parameters (`model`): every entry finite; the robot model stable; `a`, `b`, `c` and the rest
+/// state those of the augmented model; `r` symmetric positive definite, `q` symmetric positive
+/// semi-definite; each gain set the Riccati solution of `(a, c, q, r)` with its innovation
+/// covariance and Newton correction; the error dynamics stable.
+pub fn verify_stored_design(
+    model: &AxisModel,
+    stored: &AxisObserverDesign,
+) -> Result<(), DesignError> {
+    let inconsistent =
+        |key: &'static str, reason: String| DesignError::Inconsistent { key, reason };
+    // Entry by entry: within STORED_DESIGN_TOLERANCE of itself, or of 1e-9 × the matrix's
+    // largest entry (recomputation rounding on the small entries).
+    let close = |key: &'static str, got: &[f64], want: &[f64]| -> Result<(), DesignError> {
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let excess = got
+            .iter()
+            .zip(want)
+            .map(|(g, w)| (g - w).abs() / (STORED_DESIGN_TOLERANCE * w.abs() + 1e-9 * scale))
+            .fold(
+                0.0f64,
+                |m, e| if e.is_nan() { f64::INFINITY } else { m.max(e) },
+            );
+        if got.iter().all(|v| v.is_finite()) && excess <= 1.0 {
+            Ok(())
+        } else {
+            Err(inconsistent(
+                key,
+                format!(
+                    "does not match what the file's robot model, sensors and noise give (an \
+                     entry differs by {excess:.3e} × its tolerance); the file was edited or is \
+                     corrupt: calibrate again"
+                ),
+            ))
+        }
+    };
+    let f = &model.robot.oe_f;
+    if let Some(root) = crate::lti::poly_roots(&[1.0, f[0], f[1], f[2]])
+        .ok()
+        .and_then(|r| r.into_iter().find(|z| z.norm() >= 1.0))
+    {
+        return Err(inconsistent(
+            "oe_f",
+            format!("the robot model is unstable (pole {root} outside the unit circle)"),
+        ));
+    }
+    let (a, b, c, rest) = augmented_model(model)?;
+    close("a", stored.a.as_slice(), a.as_slice())?;
+    close("b", stored.b.as_slice(), b.as_slice())?;
+    close("c", stored.c.as_slice(), c.as_slice())?;
+    close(
+        "rest_state_per_input",
+        stored.rest_state_per_input.as_slice(),
+        rest.as_slice(),
+    )?;
+    let r = &stored.r;
+    if (r - r.transpose()).abs().max() > STORED_DESIGN_TOLERANCE * r.abs().max()
+        || r.cholesky().is_none()
+    {
+        return Err(inconsistent(
+            "r",
+            "must be symmetric positive definite".to_string(),
+        ));
+    }
+    let sets = [
+        (
+            &stored.steady,
+            ["q", "gain", "innovation_covariance", "newton_correction"],
+        ),
+        (
+            &stored.transient,
+            [
+                "transient_q",
+                "transient_gain",
+                "transient_innovation_covariance",
+                "transient_newton_correction",
+            ],
+        ),
+    ];
+    for (set, [q_key, gain_key, innovation_key, newton_key]) in sets {
+        let q = &set.q;
+        let q_eig = q.symmetric_eigenvalues().min();
+        if (q - q.transpose()).abs().max() > STORED_DESIGN_TOLERANCE * q.abs().max()
+            || !(q_eig >= -STORED_DESIGN_TOLERANCE * q.abs().max())
+        {
+            return Err(inconsistent(
+                q_key,
+                "must be symmetric positive semi-definite".to_string(),
+            ));
+        }
+        let again = gain_set(&stored.a, &stored.b, &stored.c, *q, r)
+            .map_err(|e| inconsistent(gain_key, format!("cannot be recomputed: {e}")))?;
+        close(gain_key, set.gain.as_slice(), again.gain.as_slice())?;
+        close(
+            innovation_key,
+            set.innovation_covariance.as_slice(),
+            again.innovation_covariance.as_slice(),
+        )?;
+        if let Some(pole) = observer_poles(&stored.a, &stored.c, &set.gain)
+            .into_iter()
+            .find(|p| !(p.norm() < 1.0))
+        {
+            return Err(inconsistent(
+                gain_key,
+                format!("gives unstable error dynamics (pole {pole})"),
+            ));
+        }
+        if !((set.newton_correction - again.newton_correction).abs() <= STORED_DESIGN_TOLERANCE) {
+            return Err(inconsistent(
+                newton_key,
+                format!(
+                    "is {} but the gains give {}",
+                    set.newton_correction, again.newton_correction
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The paper's continuous design (13)–(14), discretised for comparison: continuous Kalman gain

@@ -12,6 +12,7 @@ mod support;
 
 mod calibration_default;
 mod calibration_errors;
+mod calibration_file_integrity;
 mod calibration_proptest;
 mod cli_outputs;
 mod demo_cli;

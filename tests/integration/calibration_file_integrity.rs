@@ -1,0 +1,117 @@
+//! A calibration file is checked on load against what its own parameters give (issue 13 item 2):
+//! an edited observer matrix, gains that no longer match `a c q r`, a negative innovation
+//! covariance, an unstable robot model are refused with the key named; a file written by
+//! `calibrate` loads.
+
+use forcefuse::calibration::{Calibration, CalibrationFileError};
+
+const FILE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/examples/data/calibration.toml"
+);
+
+fn stored() -> toml::Table {
+    std::fs::read_to_string(FILE)
+        .expect("example calibration")
+        .parse()
+        .expect("TOML")
+}
+
+/// Loads `table` through a file, as `forcefuse observe` does.
+fn load(table: &toml::Table, name: &str) -> Result<Calibration, CalibrationFileError> {
+    let dir = std::env::temp_dir().join(format!("forcefuse-integrity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join(name);
+    std::fs::write(&path, toml::to_string(table).expect("serialise")).expect("write");
+    let result = Calibration::load(&path);
+    std::fs::remove_file(&path).ok();
+    result
+}
+
+fn observer_of<'a>(t: &'a mut toml::Table, axis: &str) -> &'a mut toml::Table {
+    t["axis"][axis]["observer"]
+        .as_table_mut()
+        .expect("observer table")
+}
+
+fn entry<'a>(
+    t: &'a mut toml::Table,
+    axis: &str,
+    key: &str,
+    i: usize,
+    j: usize,
+) -> &'a mut toml::Value {
+    &mut observer_of(t, axis)[key][i][j]
+}
+
+fn scale(v: &mut toml::Value, factor: f64) {
+    *v = toml::Value::Float(v.as_float().expect("float") * factor);
+}
+
+fn refused_key(result: Result<Calibration, CalibrationFileError>) -> String {
+    match result {
+        Err(CalibrationFileError::Invalid { key, reason }) => {
+            eprintln!("{key}: {reason}");
+            key
+        }
+        Err(e) => panic!("expected a refused key, got {e}"),
+        Ok(_) => panic!("an inconsistent calibration loaded"),
+    }
+}
+
+#[test]
+fn the_stored_calibration_loads() {
+    Calibration::load(std::path::Path::new(FILE)).expect("the example calibration loads");
+    load(&stored(), "as-is.toml").expect("rewritten unchanged, it loads");
+}
+
+#[test]
+fn an_edited_state_matrix_is_refused() {
+    let mut t = stored();
+    scale(entry(&mut t, "x", "a", 0, 1), 10.0);
+    assert_eq!(refused_key(load(&t, "a.toml")), "axis.x.a");
+}
+
+#[test]
+fn gains_that_no_longer_match_the_riccati_solution_are_refused() {
+    let mut t = stored();
+    // The contact force's gain on the force reading, 1 % off.
+    scale(entry(&mut t, "y", "gain", 5, 2), 1.01);
+    assert_eq!(refused_key(load(&t, "gain.toml")), "axis.y.gain");
+    let mut t = stored();
+    scale(entry(&mut t, "z", "transient_gain", 0, 0), 0.5);
+    assert_eq!(refused_key(load(&t, "tgain.toml")), "axis.z.transient_gain");
+}
+
+#[test]
+fn a_negative_innovation_covariance_is_refused() {
+    let mut t = stored();
+    scale(entry(&mut t, "x", "innovation_covariance", 2, 2), -1.0);
+    assert_eq!(
+        refused_key(load(&t, "innov.toml")),
+        "axis.x.innovation_covariance"
+    );
+    let mut t = stored();
+    scale(entry(&mut t, "x", "r", 1, 1), -1.0);
+    assert_eq!(refused_key(load(&t, "r.toml")), "axis.x.r");
+}
+
+#[test]
+fn an_unstable_robot_model_is_refused() {
+    let mut t = stored();
+    // F(q) = 1 − 3 q⁻¹ + 3 q⁻² − q⁻³ = (1 − q⁻¹)³ · … : poles on and beyond the unit circle.
+    t["axis"]["x"]["oe_f"] = toml::Value::Array(
+        [-3.1, 3.2, -1.1]
+            .into_iter()
+            .map(toml::Value::Float)
+            .collect(),
+    );
+    assert_eq!(refused_key(load(&t, "oe_f.toml")), "axis.x.oe_f");
+}
+
+#[test]
+fn a_process_noise_that_is_not_positive_semi_definite_is_refused() {
+    let mut t = stored();
+    scale(entry(&mut t, "z", "q", 5, 5), -1.0);
+    assert_eq!(refused_key(load(&t, "q.toml")), "axis.z.q");
+}
