@@ -32,6 +32,17 @@ use crate::sim::{SimulateError, simulate_program};
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
+    /// The calibration was made at another sample period than the cell runs at.
+    #[error(
+        "the cell runs every {cell_s} s but the calibration was made at {calibration_s} s: \
+         calibrate on this cell (at its sample period)"
+    )]
+    SamplePeriod {
+        /// The cell's sample period, s.
+        cell_s: f64,
+        /// The calibration's, s.
+        calibration_s: f64,
+    },
     /// The calibration is unusable.
     #[error(transparent)]
     Calibration(#[from] CalibrationFileError),
@@ -216,6 +227,13 @@ pub fn run_simulated(
     calibration: &Calibration,
     options: &ExperimentOptions,
 ) -> Result<ExperimentRun, ExperimentError> {
+    let (cell_s, calibration_s) = (scenario.sample_period_s, calibration.sample_period_s);
+    if !((cell_s / calibration_s - 1.0).abs() <= crate::observer::SAMPLE_PERIOD_TOLERANCE) {
+        return Err(ExperimentError::SamplePeriod {
+            cell_s,
+            calibration_s,
+        });
+    }
     let (observer, controller) = closed_loop(calibration, &options.impedance)?;
     let (run, program) = simulate_program(scenario, |start, h| {
         Experiment::with_loop(start, h, observer, controller, &options.trajectory)

@@ -73,7 +73,17 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             .flat_map(|k| (0..3).map(move |i| (k, i)))
             .map(|(k, i)| (online[i][k] - observer[k][i]).abs())
             .fold(0.0, f64::max);
-        eprintln!("online estimate in the log reproduced: max |difference| = {worst:e} N");
+        // The offline run repeats the online arithmetic exactly (tested bit for bit); only a
+        // CSV round trip's last digit may differ.
+        if worst <= 1e-9 {
+            eprintln!("online estimate in the log reproduced: max |difference| = {worst:e} N");
+        } else {
+            eprintln!(
+                "warning: the log's online estimate (fx_hat fy_hat fz_hat) is NOT reproduced by \
+                 this calibration: max |difference| = {worst:e} N (another calibration, or an \
+                 edited log)"
+            );
+        }
     }
     println!(
         "wrote {} ({} rows; observer and {} baselines)",

@@ -22,7 +22,8 @@ pub use design::{
     SensorChannels, design_axis, design_axis_continuous,
 };
 pub use offline::{
-    ESTIMATE_COLUMNS, NamedEstimates, OfflineError, estimate_offline, log_row, run_estimator,
+    ESTIMATE_COLUMNS, NamedEstimates, OfflineError, SAMPLE_PERIOD_TOLERANCE, check_sample_period,
+    estimate_offline, log_row, run_estimator,
 };
 pub use runtime::{
     AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver, SensorModel,

@@ -26,6 +26,21 @@ pub enum OfflineError {
         /// Accelerometers of the observer's sensor model.
         observer: usize,
     },
+    /// The log is sampled at another period than the calibration's: the observer's model and
+    /// gains hold for one sample period only.
+    #[error(
+        "the log is sampled every {log_s} s but the calibration was made at {calibration_s} s: \
+         calibrate at the log's sample period (or resample the log to the calibration's)"
+    )]
+    SamplePeriod {
+        /// The log's sample period, s.
+        log_s: f64,
+        /// The calibration's, s.
+        calibration_s: f64,
+    },
+    /// The log's time column is unusable.
+    #[error(transparent)]
+    Timing(#[from] crate::log::LogError),
     /// A baseline cannot be built.
     #[error(transparent)]
     Baseline(#[from] LtiError),
@@ -77,6 +92,7 @@ pub fn estimate_offline(
         });
     }
     let h = observer.sample_period();
+    check_sample_period(log, h)?;
     let mut estimators: Vec<Box<dyn ContactForceEstimator>> = vec![Box::new(observer)];
     for kind in BaselineKind::ALL {
         estimators.push(Box::new(Baseline::new(kind, sensors.clone(), h)?));
@@ -86,6 +102,23 @@ pub fn estimate_offline(
         out.push((est.name(), run_estimator(log, est.as_mut())?));
     }
     Ok(out)
+}
+
+/// Relative difference between a log's sample period and the calibration's above which the
+/// log is refused (timestamp jitter and clock drift stay far below it).
+pub const SAMPLE_PERIOD_TOLERANCE: f64 = 0.01;
+
+/// Checks that `log` is sampled every `h` s (within [`SAMPLE_PERIOD_TOLERANCE`]).
+pub fn check_sample_period(log: &Log, h: f64) -> Result<(), OfflineError> {
+    if let Some(period) = log.timing()?.sample_period_s
+        && !((period / h - 1.0).abs() <= SAMPLE_PERIOD_TOLERANCE)
+    {
+        return Err(OfflineError::SamplePeriod {
+            log_s: period,
+            calibration_s: h,
+        });
+    }
+    Ok(())
 }
 
 /// Runs one estimator over every row of a log (from its current state): the estimate per row,
