@@ -51,9 +51,7 @@ impl PyImpedanceController {
         if !desired.iter().chain(force.iter()).all(|x| x.is_finite()) {
             return Err(bad_input("command: non-finite desired position or force"));
         }
-        let r = self
-            .inner
-            .command(observer.axis_states(), &desired, &force);
+        let r = self.inner.command(observer.axis_states(), &desired, &force);
         Ok(array(py, r.as_slice()))
     }
 

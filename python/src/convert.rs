@@ -91,9 +91,9 @@ pub fn accelerometers(obj: &Bound<'_, PyAny>, out: &mut [Vector3<f64>]) -> PyRes
         }
         return Ok(());
     }
-    let count = obj
-        .len()
-        .map_err(|_| bad_input("accelerometers: expected a list of 3-vectors or an (n, 3) array"))?;
+    let count = obj.len().map_err(|_| {
+        bad_input("accelerometers: expected a list of 3-vectors or an (n, 3) array")
+    })?;
     if count != n {
         return Err(bad_input(format!(
             "accelerometers: the calibration has {n}, got {count}"

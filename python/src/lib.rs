@@ -17,7 +17,10 @@ mod offline;
 /// The extension module.
 #[pymodule]
 fn _forcefuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add("ForcefuseError", m.py().get_type::<errors::ForcefuseError>())?;
+    m.add(
+        "ForcefuseError",
+        m.py().get_type::<errors::ForcefuseError>(),
+    )?;
     m.add_class::<calibration::PyCalibration>()?;
     m.add_class::<observer::PyObserver>()?;
     m.add_class::<observer::PyOutput>()?;

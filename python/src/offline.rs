@@ -119,9 +119,8 @@ pub fn plan<'py>(
 /// A plan's columns as a dict.
 fn plan_dict<'py>(py: Python<'py>, plan: &Plan) -> PyResult<Bound<'py, PyDict>> {
     let rows = &plan.rows;
-    let column = |f: &dyn Fn(&forcefuse::plan::PlanRow) -> f64| -> Vec<f64> {
-        rows.iter().map(f).collect()
-    };
+    let column =
+        |f: &dyn Fn(&forcefuse::plan::PlanRow) -> f64| -> Vec<f64> { rows.iter().map(f).collect() };
     let numeric: [Vec<f64>; 8] = [
         column(&|r| r.t),
         column(&|r| r.position_ref.x),
