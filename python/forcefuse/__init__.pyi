@@ -1,7 +1,7 @@
 """Type stubs of forcefuse (the Rust extension `forcefuse._forcefuse`)."""
 
 from os import PathLike
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -12,9 +12,21 @@ _Quat = Union[npt.NDArray[np.float64], Sequence[float]]
 _Accels = Union[npt.NDArray[np.float64], Sequence[_Vec3]]
 _F64 = npt.NDArray[np.float64]
 
+__all__ = [
+    "Calibration",
+    "ForcefuseError",
+    "ImpedanceController",
+    "Observer",
+    "Output",
+    "calibrate",
+    "observe",
+    "plan",
+]
+
 class ForcefuseError(ValueError):
     """An error of forcefuse; the message is the library's."""
 
+@final
 class Output:
     """The observer's estimate at one sample."""
 
@@ -31,6 +43,7 @@ class Output:
     def transient(self) -> Tuple[bool, bool, bool]:
         """Per world axis, whether it ran its transient gains at this sample."""
 
+@final
 class Observer:
     """The real-time 3D contact-force observer of a calibration."""
 
@@ -55,6 +68,7 @@ class Observer:
     @property
     def accelerometers(self) -> int: ...
 
+@final
 class ImpedanceController:
     """The paper's impedance control (31) on the three world axes."""
 
@@ -68,6 +82,7 @@ class ImpedanceController:
     def position_gain(self) -> _F64: ...
     def settings(self) -> Dict[str, float]: ...
 
+@final
 class Calibration:
     """A calibration (SPEC §8)."""
 
