@@ -32,6 +32,18 @@ def test_calibrate_gives_the_cli_calibration(cal, data):
     assert f"{cal.mass_kg:.6f}" in report
 
 
+def test_calibration_settings(data):
+    tuned = forcefuse.calibrate(data["cal_log"], tuning={"transient_threshold_sigma": 5.0})
+    assert tuned.to_dict()["tuning"]["transient_threshold_sigma"] == 5.0
+    with pytest.raises(forcefuse.ForcefuseError, match="tuning: unknown field `bogus`"):
+        forcefuse.calibrate(data["cal_log"], tuning={"bogus": 1.0})
+    with pytest.raises(
+        forcefuse.ForcefuseError,
+        match="accelerometer count: the log has 2 accelerometer.*expects 3",
+    ):
+        forcefuse.calibrate(data["cal_log"], accelerometers=3)
+
+
 def test_load_save_roundtrip_and_save_refuses_overwrite(cal, data, tmp_path):
     loaded = forcefuse.Calibration.load(data["cal_toml"])
     assert loaded.to_dict() == cal.to_dict()
