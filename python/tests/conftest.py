@@ -40,12 +40,13 @@ def data(cli, tmp_path_factory):
     paths = {
         "cal_log": d / "cal.csv",
         "cal_toml": d / "calibration.toml",
+        "cal_report": d / "calibration_report.md",
         "log": d / "free_contact_x.csv",
         "est": d / "est.csv",
         "dir": d,
     }
     cli("simulate", "--program", "calibration", "--seed", 3, "-o", paths["cal_log"])
-    cli("calibrate", paths["cal_log"], "-o", paths["cal_toml"])
+    cli("calibrate", paths["cal_log"], "-o", paths["cal_toml"], "--report", paths["cal_report"])
     cli("simulate", "--program", "free-contact", "--axis", "x", "--seed", 4, "-o", paths["log"])
     cli("observe", "--calibration", paths["cal_toml"], paths["log"], "-o", paths["est"])
     return paths

@@ -28,6 +28,7 @@ def test_calibrate_gives_the_cli_calibration(cal, data):
     assert len(d["accelerometer"]) == cal.accelerometers == 2
     assert "axis" in d and set(d["axis"]) == {"x", "y", "z"}
     report = cal.report()
+    assert report == data["cal_report"].read_text()
     assert report.startswith("# Calibration report")
     assert f"{cal.mass_kg:.6f}" in report
 
