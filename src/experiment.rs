@@ -34,7 +34,7 @@ use crate::sim::{SimulateError, simulate_program};
 pub enum ExperimentError {
     /// The calibration was made at another sample period than the cell runs at.
     #[error(
-        "the cell runs every {cell_s} s but the calibration was made at {calibration_s} s: \
+        "the cell runs every {cell_s:.6} s but the calibration was made at {calibration_s:.6} s: \
          calibrate on this cell (at its sample period)"
     )]
     SamplePeriod {

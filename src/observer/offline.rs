@@ -29,7 +29,7 @@ pub enum OfflineError {
     /// The log is sampled at another period than the calibration's: the observer's model and
     /// gains hold for one sample period only.
     #[error(
-        "the log is sampled every {log_s} s but the calibration was made at {calibration_s} s: \
+        "the log is sampled every {log_s:.6} s but the calibration was made at {calibration_s:.6} s: \
          calibrate at the log's sample period (or resample the log to the calibration's)"
     )]
     SamplePeriod {

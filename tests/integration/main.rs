@@ -14,6 +14,7 @@ mod calibration_default;
 mod calibration_errors;
 mod calibration_file_integrity;
 mod calibration_proptest;
+mod cli_bad_input;
 mod cli_outputs;
 mod demo_cli;
 mod demo_outputs;
