@@ -5,6 +5,7 @@ mod demo;
 mod observe;
 mod plan;
 mod scenario;
+mod score;
 mod simulate;
 
 use std::path::{Path, PathBuf};
@@ -94,6 +95,8 @@ enum Command {
     Observe(observe::ObserveArgs),
     /// Write the plan of a motion program for a cell (the reference a controller executes).
     Plan(plan::PlanArgs),
+    /// Score the estimates of `forcefuse observe` against a log's ground truth (SPEC §9).
+    Score(score::ScoreArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -106,6 +109,7 @@ pub fn main() -> std::process::ExitCode {
         Some(Command::Calibrate(args)) => calibrate::run(&args),
         Some(Command::Observe(args)) => observe::run(&args),
         Some(Command::Plan(args)) => plan::run(&args),
+        Some(Command::Score(args)) => score::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -31,6 +31,7 @@ mod plan;
 mod report_figure;
 mod report_markdown;
 mod riccati_reference;
+mod score_cli;
 mod sim_cli;
 mod sim_contact;
 mod sim_programs;
