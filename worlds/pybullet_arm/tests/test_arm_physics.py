@@ -38,7 +38,7 @@ def test_at_rest_readings_match_gravity_from_the_logged_orientation(rest_run, ph
     assert np.max(np.abs(np.mean(f, axis=0))) > 9.0
 
 
-@pytest.mark.parametrize("axis", ["y", "z"])
+@pytest.mark.parametrize("axis", ["x", "y", "z", "oblique"])
 def test_newton_residual_is_the_sensor_noise_in_motion_and_contact(axis):
     plan, surfaces, _ = make_plan("free-contact", axis)
     cfg, cols, _ = run_plan(plan, surfaces)

@@ -35,3 +35,25 @@ def test_plan_reader_names_a_missing_column(tmp_path):
     path.write_text("t,pref_x,pref_y,pref_z,qref_w,qref_x,qref_y,qref_z,phase\n0,0,0,0,1,0,0,0,a\n")
     with pytest.raises(PlanError, match="guard_force_n"):
         read_plan(str(path))
+
+
+@pytest.mark.parametrize("axis", ["x", "oblique"])
+def test_cell_moves_the_start_and_the_surface_of_the_runs_the_default_start_cannot_reach(tmp_path, axis):
+    import tomllib
+
+    from forcefuse_arm.cells import ARM_START_M
+    from plan_source import forcefuse_binary
+
+    path = tmp_path / "cell.toml"
+    args = ["cell", "--program", "free-contact", "--axis", axis, "-o", str(path), "--forcefuse", forcefuse_binary()]
+    assert main(args) == 0
+    cell = tomllib.loads(path.read_text())
+    assert cell["start_position_m"] == ARM_START_M[axis]
+    assert cell["tool"]["approximate_mass_kg"] == 4.0
+    (surface,) = cell["surface"]
+    # the surface stays 0.435 m in front of the start, across the approach
+    gap = np.dot(np.subtract(cell["start_position_m"], surface["point_m"]), surface["normal"])
+    assert abs(gap - 0.435) < 1e-9
+    # the plan of that cell starts there
+    plan, _, _ = make_plan("free-contact", axis)
+    np.testing.assert_allclose(plan.pref[0], ARM_START_M[axis], atol=1e-12)

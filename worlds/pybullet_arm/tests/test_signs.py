@@ -8,7 +8,7 @@ import pytest
 
 from forcefuse_arm.logfile import read_log
 from helpers import phase_range, run_plan
-from plan_source import make_plan
+from plan_source import make_plan, simulator_log
 
 CHANNELS = ["fx", "fy", "fz", "p_x", "p_y", "p_z"] + [f"acc{j}_{a}" for j in (1, 2) for a in "xyz"]
 # a response counts where its change from rest is at least this large
@@ -32,10 +32,14 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_channel_signs_match_the_simulator(case):
     program, axis, first, last, n_rest, windows, needed = CASES[case]
-    plan, surfaces, sim_log = make_plan(program, axis)
+    plan, surfaces, _ = make_plan(program, axis)
     sub, rows = phase_range(plan, first, last)
     cfg, arm, _ = run_plan(sub, surfaces)
-    sim = {k: np.asarray(v[rows]) for k, v in read_log(sim_log).items() if k != "phase"}
+    sim = {k: np.asarray(v[rows]) for k, v in read_log(simulator_log(program, axis)).items() if k != "phase"}
+    # the simulator ran the same plan: its reference is the plan's, row for row (no guard fired
+    # before these phases)
+    for i, c in enumerate("xyz"):
+        np.testing.assert_array_equal(sim[f"pref_{c}"], sub.pref[:, i])
     compared = set()
     for phase, start, length in windows:
         i0 = sub.phase.index(phase) + start
