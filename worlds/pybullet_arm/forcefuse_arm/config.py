@@ -19,9 +19,9 @@ DEFAULT_CONFIG: dict = {
         # The iiwa base (its axes aligned with the world's) on a 0.3 m pedestal, placed so that
         # the default cell's start pose [0.8, 0, 0.6] (tool down) and the calibration program's
         # poses A, C, B, steps, sweeps and contacts stay ≥ 0.2 rad inside the joint limits; the
-        # free-contact runs along y and z fit too, along x (0.44 m toward +x) they do not (see
-        # README: move the base for those).
-        "base_position_m": [0.2, 0.3, 0.3],  # the runs along x and oblique start elsewhere: cells.py
+        # free-contact runs along y and z fit too; along x (0.48 m toward +x) and oblique they do
+        # not from that start: their cells start elsewhere (`cells.ARM_START_M`, README).
+        "base_position_m": [0.2, 0.3, 0.3],
         # Start configuration guess for the first inverse kinematics (null-space pull toward it).
         "rest_joints_rad": [-1.018, 1.236, 1.231, -1.212, 2.01, -1.39, 0.096],
         "servo_freq_hz": 8.0,  # joint PD: K_i = M_ii ω², D_i = 2 ζ ω M_ii (M at the start pose)
