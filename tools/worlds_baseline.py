@@ -27,6 +27,7 @@ import concurrent.futures
 import glob
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -51,8 +52,19 @@ def run(cmd: list[str], env: dict | None = None) -> str:
     if out.returncode != 0:
         lines = [l for l in out.stderr.strip().splitlines() if l.strip()]
         errors = [l for l in lines if l.startswith("error")]
-        raise StepError((errors or lines or [f"exit {out.returncode}"])[-1].removeprefix("error: "))
+        raise StepError(clean((errors or lines or [f"exit {out.returncode}"])[-1]))
     return out.stdout
+
+
+def clean(message: str) -> str:
+    """An error line for the table: without `error: ` and the file the command was working on
+    (`calibrating from PATH: `, `scoring PATH: `), each part of the error chain shown once."""
+    message = re.sub(r"^(\w+ from |\w+ )?/\S+: ", "", message.removeprefix("error: "))
+    parts: list[str] = []
+    for part in message.split(": "):
+        if part not in parts:
+            parts.append(part)
+    return ": ".join(parts)
 
 
 class World:
@@ -166,17 +178,27 @@ def fmt(v) -> str:
 
 
 def table(results: list[dict]) -> str:
-    """The Markdown table of `baseline` results."""
+    """The Markdown table of `baseline` results, failures as numbered notes below it."""
+    notes: list[str] = []
+
+    def note(text: str) -> str:
+        if text.startswith("fails: ") or text.startswith("calibration run fails: "):
+            kind, _, why = text.partition(": ")
+            if why not in notes:
+                notes.append(why)
+            return f"{kind} [{notes.index(why) + 1}]"
+        return text
+
     head = ["world", "calibration", "experiment", "phase", "observer", "naive", "naive-fused",
             "low-pass", "observer / naive-fused"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 3 + "---|" + "--:|" * 5]
     for r in results:
         first = True
         for axis, exp in r["experiments"].items():
-            lead = [f"`{r['world']}`", r["calibration"]] if first else ["", ""]
+            lead = [f"`{r['world']}`", note(r["calibration"])] if first else ["", ""]
             first = False
             if isinstance(exp, str):
-                lines.append("| " + " | ".join(lead + [axis, exp] + [""] * 5) + " |")
+                lines.append("| " + " | ".join(lead + [axis, note(exp)] + [""] * 5) + " |")
                 continue
             for i, phase in enumerate(PHASES):
                 vals = [exp.get(e, {}).get(phase) for e in ESTIMATORS]
@@ -187,7 +209,8 @@ def table(results: list[dict]) -> str:
                                               + ([f"**{ratio:.2f}**" if ratio > 1 else f"{ratio:.2f}"]
                                                  if ratio is not None else ["—"])) + " |")
                 lead = ["", ""]
-    return "\n".join(lines)
+    lines += [""] + [f"[{i}] {text}" + "  " * (i < len(notes)) for i, text in enumerate(notes, 1)]
+    return "\n".join(lines).rstrip() + "\n"
 
 
 def worlds(args, out: str) -> list[World]:
@@ -222,7 +245,7 @@ def main(argv=None) -> int:
         found = worlds(args, out)
         with concurrent.futures.ThreadPoolExecutor(max(args.jobs, 1)) as pool:
             results = list(pool.map(lambda w: baseline(w, approaches), found))
-    print(table(results))
+    print(table(results), end="")
     return 0
 
 

@@ -60,7 +60,7 @@ fn read_estimates(path: &Path) -> anyhow::Result<EstimateFile> {
         .from_path(path)
         .with_context(|| format!("reading {}", path.display()))?;
     let header: Vec<String> = reader.headers()?.iter().map(str::to_string).collect();
-    if header.first().map(String::as_str) != Some("t") || (header.len() - 1) % 3 != 0 {
+    if header.first().map(String::as_str) != Some("t") || !(header.len() - 1).is_multiple_of(3) {
         bail!(
             "{}: expected the columns `t` and then triples fx_<name>,fy_<name>,fz_<name> (the \
              output of `forcefuse observe`), got {}",

@@ -17,7 +17,7 @@ def test_quick_baseline_prints_a_table_for_the_arm_and_the_default_scenario(tmp_
         capture_output=True, text=True, timeout=300,
     )
     assert out.returncode == 0, out.stderr
-    lines = out.stdout.strip().splitlines()
+    lines = [l for l in out.stdout.splitlines() if l.startswith("|")]
     assert lines[0].startswith("| world | calibration | experiment | phase | observer | naive |")
     rows = [[c.strip() for c in l.strip("|").split("|")] for l in lines[2:]]
     assert all(len(r) == 9 for r in rows), out.stdout
