@@ -33,6 +33,7 @@ mod plan;
 mod report_figure;
 mod report_markdown;
 mod riccati_reference;
+mod score_cli;
 mod sim_cli;
 mod sim_contact;
 mod sim_keys;
