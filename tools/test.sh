@@ -22,7 +22,6 @@ if ((${#missing[@]})); then
   echo "install them with: pip install ./python ./worlds/pybullet_arm pytest" >&2
   exit 1
 fi
-suites=()
-[ -d python/tests ] && suites+=(python/tests)
-suites+=(worlds/pybullet_arm/tests)
-"$python" -m pytest -q "${suites[@]}"
+# One pytest run per suite: each has its own conftest.py.
+"$python" -m pytest -q python/tests
+"$python" -m pytest -q worlds/pybullet_arm/tests
