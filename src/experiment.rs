@@ -228,7 +228,8 @@ pub fn run_simulated(
     options: &ExperimentOptions,
 ) -> Result<ExperimentRun, ExperimentError> {
     let (cell_s, calibration_s) = (scenario.sample_period_s, calibration.sample_period_s);
-    if !((cell_s / calibration_s - 1.0).abs() <= crate::observer::SAMPLE_PERIOD_TOLERANCE) {
+    let mismatch = (cell_s / calibration_s - 1.0).abs();
+    if mismatch.is_nan() || mismatch > crate::observer::SAMPLE_PERIOD_TOLERANCE {
         return Err(ExperimentError::SamplePeriod {
             cell_s,
             calibration_s,

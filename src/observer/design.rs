@@ -743,7 +743,8 @@ pub fn verify_stored_design(
         let q = &set.q;
         let q_eig = q.symmetric_eigenvalues().min();
         if (q - q.transpose()).abs().max() > STORED_DESIGN_TOLERANCE * q.abs().max()
-            || !(q_eig >= -STORED_DESIGN_TOLERANCE * q.abs().max())
+            || q_eig.is_nan()
+            || q_eig < -STORED_DESIGN_TOLERANCE * q.abs().max()
         {
             return Err(inconsistent(
                 q_key,
@@ -760,14 +761,15 @@ pub fn verify_stored_design(
         )?;
         if let Some(pole) = observer_poles(&stored.a, &stored.c, &set.gain)
             .into_iter()
-            .find(|p| !(p.norm() < 1.0))
+            .find(|p| p.norm().is_nan() || p.norm() >= 1.0)
         {
             return Err(inconsistent(
                 gain_key,
                 format!("gives unstable error dynamics (pole {pole})"),
             ));
         }
-        if !((set.newton_correction - again.newton_correction).abs() <= STORED_DESIGN_TOLERANCE) {
+        let newton_difference = (set.newton_correction - again.newton_correction).abs();
+        if newton_difference.is_nan() || newton_difference > STORED_DESIGN_TOLERANCE {
             return Err(inconsistent(
                 newton_key,
                 format!(

@@ -111,7 +111,7 @@ pub const SAMPLE_PERIOD_TOLERANCE: f64 = 0.01;
 /// Checks that `log` is sampled every `h` s (within [`SAMPLE_PERIOD_TOLERANCE`]).
 pub fn check_sample_period(log: &Log, h: f64) -> Result<(), OfflineError> {
     if let Some(period) = log.timing()?.sample_period_s
-        && !((period / h - 1.0).abs() <= SAMPLE_PERIOD_TOLERANCE)
+        && ((period / h - 1.0).abs().is_nan() || (period / h - 1.0).abs() > SAMPLE_PERIOD_TOLERANCE)
     {
         return Err(OfflineError::SamplePeriod {
             log_s: period,
