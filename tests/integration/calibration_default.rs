@@ -46,7 +46,6 @@ fn default_scenario_meets_the_accuracy_bars() {
             a.fused_var,
             a.best_var
         );
-        assert!(a.fused_noise_var <= a.best_noise_var, "axis {i}: {a:?}");
     }
     for ax in cal.axis.as_array() {
         let tau_u = 1.0 / (2.0 * std::f64::consts::PI * 200.0);

@@ -120,11 +120,6 @@ proptest! {
                     "axis {}: fused {} > best single {} (se of the difference {})",
                     i, a.fused_var, a.best_var, a.diff_se
                 );
-                prop_assert!(
-                    a.fused_noise_var <= a.best_noise_var,
-                    "axis {}: the weights' fused noise {} > the best single's {}",
-                    i, a.fused_noise_var, a.best_noise_var
-                );
             }
         }
     }

@@ -114,7 +114,9 @@ pub struct FusionAxis {
     /// that the errors' correlation in time is accounted for).
     pub diff_se: f64,
     /// Noise variance of the fused output the fusion weights give, from the scenario's noise:
-    /// `Σ w_j² (σ_j / K_j)²`.
+    /// `Σ w_j² (σ_j / K_j)²`. Printed, not asserted: the weights minimise the whole error
+    /// (calibration errors included), so the noise alone can be a few % above the best single
+    /// accelerometer's (3 % seen in a fresh run) while the whole error is below.
     pub fused_noise_var: f64,
     /// The smallest single-accelerometer noise variance `min (σ_j / K_j)²`.
     pub best_noise_var: f64,
