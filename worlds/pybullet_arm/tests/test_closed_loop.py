@@ -138,3 +138,32 @@ def test_the_online_estimate_is_the_offline_observer_of_the_log(experiment, cali
     for phase in ("free", "transition", "contact"):
         o, nf = (rms[e][phase]["rms_n"][rms[e]["axis"]] for e in ("observer", "naive_fused"))
         print(f"{phase}: RMS observer {o:.3f} N, naive-fused {nf:.3f} N")
+
+
+def test_run_impedance_command_writes_the_log_and_refuses_a_guarded_plan(calibration, tmp_path, capsys):
+    from forcefuse_arm.__main__ import main
+    from forcefuse_arm.logfile import write_plan
+    from helpers import phases_upto
+
+    _, cal_path = calibration
+    plan, _, cell = make_plan("experiment", AXIS)
+    short = phases_upto(plan, "accelerate")
+    plan_path, log_path = tmp_path / "plan.csv", tmp_path / "log.csv"
+    write_plan(short, str(plan_path))
+    args = ["run-impedance", str(plan_path), "--cell", cell, "--calibration", str(cal_path), "-o", str(log_path),
+            "--seed", "2"]
+    assert main(args) == 0
+    log = read_log(str(log_path))
+    assert len(log["t"]) == len(short)
+    names = list(log)
+    for c in ["pref_x", "fz", "acc2_z", "pdes_x", "pdes_z", *ESTIMATE_COLUMNS, "true_fy", "true_pz"]:
+        assert c in names
+    assert names.index("fz_hat") < names.index("true_fx")
+    # the same run through the Python API gives the same log
+    api = run_closed_loop(short, cal_path, load_config(), make_plan("experiment", AXIS)[1], seed=2)
+    np.testing.assert_array_equal(log["fy_hat"], api["fy_hat"])
+    # a guarded plan (the calibration's) is refused with a clear error
+    cal_plan, _, _ = make_plan("calibration")
+    write_plan(cal_plan, str(plan_path))
+    assert main(args[:-2] + ["--force"]) == 1
+    assert "guarded plan" in capsys.readouterr().err
