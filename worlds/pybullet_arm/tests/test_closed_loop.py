@@ -103,7 +103,8 @@ def test_the_steady_contact_force_follows_the_impedance_law(experiment, calibrat
     rows = np.flatnonzero([p == "contact" for p in log["phase"]])
     steady = rows[-int(round(STEADY_S / plan.sample_period)):]
     depth = float(np.mean((vec(log, "pdes_x", "pdes_y", "pdes_z")[steady] - surface["point_m"]) @ n))
-    k_d = 1000.0  # forcefuse's default target stiffness, N/m
+    # the target stiffness the run used (forcefuse's default), N/m
+    k_d = cal.impedance_controller().settings()["stiffness_n_per_m"]
     k_s = cfg["screen"]["stiffness_n_per_m"]
     k_servo = cal.to_dict()["axis"][AXIS]["servo_stiffness_n_per_m"]
     law = depth / (1 / k_d + 1 / k_s)
