@@ -86,7 +86,8 @@ pub struct ExperimentOptions {
 impl ExperimentOptions {
     /// The paper's experiment along `approach`: 300 mm/s, ≥ 1 s of free cruise, the desired
     /// position pressing 40 mm past the surface (≈ 30 N with the default impedance on the
-    /// default cardboard), a 40 mm slide and back, no retreat.
+    /// default cardboard), a 40 mm slide and back, no retreat; the paper's controller
+    /// ([`ImpedanceSettings::paper`]: no contact-loop check, so its damping is not raised).
     pub fn paper(approach: Approach) -> Self {
         Self {
             trajectory: FreeContactOptions {
@@ -94,7 +95,7 @@ impl ExperimentOptions {
                 retreat: false,
                 ..FreeContactOptions::approach(approach)
             },
-            impedance: ImpedanceSettings::default(),
+            impedance: ImpedanceSettings::paper(),
         }
     }
 }

@@ -80,6 +80,9 @@ class ImpedanceController:
     def lqr_gain(self) -> _F64: ...
     @property
     def position_gain(self) -> _F64: ...
+    @property
+    def damping_ns_per_m(self) -> _F64:
+        """The target damping each world axis runs (raised where the contact loop needs it)."""
     def settings(self) -> Dict[str, float]: ...
 
 @final
@@ -120,8 +123,12 @@ class Calibration:
         mass_kg: Optional[float] = None,
         output_weight: Optional[float] = None,
         command_weight: Optional[float] = None,
+        max_environment_stiffness_n_per_m: Optional[float] = None,
+        min_contact_damping_ratio: Optional[float] = None,
     ) -> ImpedanceController:
-        """The impedance controller (31) on this calibration's robot models."""
+        """The impedance controller (31) on this calibration's robot models; the target damping
+        is raised where the contact loop needs it to stay damped on environments up to
+        `max_environment_stiffness_n_per_m` (default 100 kN/m; 0: no check)."""
 
 def calibrate(
     log: _Path,

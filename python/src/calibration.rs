@@ -168,9 +168,13 @@ impl PyCalibration {
 
     /// The paper's impedance controller (31) on the three world axes, designed on this
     /// calibration's robot models: target stiffness (N/m), damping (N·s/m) and inertia (kg),
-    /// and the LQR weights on the model output and on the command (1/m²).
+    /// the LQR weights on the model output and on the command (1/m²), and the stiffest
+    /// environment (N/m, 0: no check) on which the contact loop must keep every pole's damping
+    /// ratio ≥ `min_contact_damping_ratio` (the damping is raised where it must be).
     #[pyo3(signature = (*, stiffness_n_per_m=None, damping_ns_per_m=None, mass_kg=None,
-                        output_weight=None, command_weight=None))]
+                        output_weight=None, command_weight=None,
+                        max_environment_stiffness_n_per_m=None, min_contact_damping_ratio=None))]
+    #[allow(clippy::too_many_arguments)]
     fn impedance_controller(
         &self,
         stiffness_n_per_m: Option<f64>,
@@ -178,6 +182,8 @@ impl PyCalibration {
         mass_kg: Option<f64>,
         output_weight: Option<f64>,
         command_weight: Option<f64>,
+        max_environment_stiffness_n_per_m: Option<f64>,
+        min_contact_damping_ratio: Option<f64>,
     ) -> PyResult<PyImpedanceController> {
         let d = ImpedanceSettings::default();
         let settings = ImpedanceSettings {
@@ -186,6 +192,10 @@ impl PyCalibration {
             mass_kg: mass_kg.unwrap_or(d.mass_kg),
             output_weight: output_weight.unwrap_or(d.output_weight),
             command_weight: command_weight.unwrap_or(d.command_weight),
+            max_environment_stiffness_n_per_m: max_environment_stiffness_n_per_m
+                .unwrap_or(d.max_environment_stiffness_n_per_m),
+            min_contact_damping_ratio: min_contact_damping_ratio
+                .unwrap_or(d.min_contact_damping_ratio),
         };
         PyImpedanceController::new(&self.inner, &settings)
     }

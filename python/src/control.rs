@@ -81,7 +81,16 @@ impl PyImpedanceController {
         array(py, &[0, 1, 2].map(|i| axes[i].position_gain()))
     }
 
-    /// The settings: target stiffness (N/m), damping (N·s/m), inertia (kg), LQR weights.
+    /// The target damping each world axis runs, N·s/m: the requested one, or more where the
+    /// contact loop needed it to stay damped up to `max_environment_stiffness_n_per_m`.
+    #[getter]
+    fn damping_ns_per_m<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let axes = self.inner.axes();
+        array(py, &[0, 1, 2].map(|i| axes[i].damping_ns_per_m()))
+    }
+
+    /// The settings as requested: target stiffness (N/m), damping (N·s/m), inertia (kg), LQR
+    /// weights, the stiffest environment (N/m) and the contact loop's smallest damping ratio.
     fn settings(&self) -> std::collections::BTreeMap<&'static str, f64> {
         let s = &self.settings;
         [
@@ -90,6 +99,11 @@ impl PyImpedanceController {
             ("mass_kg", s.mass_kg),
             ("output_weight", s.output_weight),
             ("command_weight", s.command_weight),
+            (
+                "max_environment_stiffness_n_per_m",
+                s.max_environment_stiffness_n_per_m,
+            ),
+            ("min_contact_damping_ratio", s.min_contact_damping_ratio),
         ]
         .into_iter()
         .collect()

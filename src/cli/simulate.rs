@@ -40,6 +40,11 @@ pub struct SimulateArgs {
     /// Calibration file for --program experiment (from `forcefuse calibrate`).
     #[arg(long, value_name = "calibration.toml")]
     calibration: Option<PathBuf>,
+    /// For --program experiment: the stiffest environment (N/m) the impedance loop must stay
+    /// damped on; the target damping is raised where needed (default: the paper's controller
+    /// as published, damped (ζ ≥ 0.2) up to ≈ 13 kN/m on the default servo).
+    #[arg(long, value_name = "N_PER_M")]
+    environment_stiffness: Option<f64>,
     /// Calibration without the contact phases (a cell without screens).
     #[arg(long)]
     no_contact: bool,
@@ -112,11 +117,18 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 }
                 let mut options = ExperimentOptions::paper(approach);
                 options.trajectory.tool_tip = tool_tip;
+                if let Some(k) = args.environment_stiffness {
+                    options.impedance.max_environment_stiffness_n_per_m = k;
+                }
+                impedance_notes(&calibration, &options, scenario.screen.stiffness_n_per_m)?;
                 let run = run_simulated(&scenario, &calibration, &options)?;
                 (run.log, run.truth, run.duration_s)
             }
         }
     };
+    if args.environment_stiffness.is_some() && args.program != ProgramKind::Experiment {
+        bail!("--environment-stiffness applies to --program experiment only");
+    }
     write_log(&args.output, &log, Some(&truth), args.force)
         .with_context(|| format!("writing {}", args.output.display()))?;
     print_summary(&log, &truth, duration_s, &args.output);
@@ -200,4 +212,43 @@ fn print_summary(log: &Log, truth: &Truth, duration_s: f64, output: &std::path::
             p.peak_accel
         );
     }
+}
+
+/// Prints what the impedance controller runs: its damping where it was raised, how stiff an
+/// environment its contact loop stays damped on, and a warning when the simulated screen is
+/// stiffer than that.
+fn impedance_notes(
+    calibration: &forcefuse::calibration::Calibration,
+    options: &ExperimentOptions,
+    screen_stiffness: f64,
+) -> anyhow::Result<()> {
+    use forcefuse::ImpedanceController;
+    use forcefuse::observer::AxisObserver;
+    let observer = calibration.observer()?;
+    let designs = observer.axes().each_ref().map(AxisObserver::design);
+    let controller = ImpedanceController::new(designs, &options.impedance)?;
+    let settings = &options.impedance;
+    let mut limit = f64::INFINITY;
+    for (axis, name) in controller.axes().iter().zip(["x", "y", "z"]) {
+        if axis.damping_ns_per_m() > settings.damping_ns_per_m {
+            eprintln!(
+                "note: impedance {name}: target damping raised from {:.0} to {:.0} N·s/m so the \
+                 contact loop stays damped (ζ ≥ {}) up to {:.0} N/m",
+                settings.damping_ns_per_m,
+                axis.damping_ns_per_m(),
+                settings.min_contact_damping_ratio,
+                settings.max_environment_stiffness_n_per_m
+            );
+        }
+        limit = limit.min(axis.damped_up_to_n_per_m());
+    }
+    if screen_stiffness > limit {
+        eprintln!(
+            "warning: the scenario's screen ({screen_stiffness:.0} N/m) is stiffer than the \
+             impedance loop stays damped on ({limit:.0} N/m, ζ ≥ {}): expect the tool to bounce; \
+             pass --environment-stiffness {screen_stiffness:.0}",
+            settings.min_contact_damping_ratio
+        );
+    }
+    Ok(())
 }

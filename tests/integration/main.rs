@@ -22,6 +22,7 @@ mod ident_errors;
 mod ident_orders;
 mod ident_proptest;
 mod ident_reference;
+mod impedance_stiff;
 mod log_csv;
 mod log_format;
 mod lti_reference;

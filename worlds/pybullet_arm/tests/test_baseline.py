@@ -14,7 +14,8 @@ SCRIPT = os.path.join(REPO, "tools", "worlds_baseline.py")
 def test_quick_baseline_prints_a_table_for_the_arm_and_the_default_scenario(tmp_path):
     out = subprocess.run(
         [sys.executable, SCRIPT, "--quick", "--out", str(tmp_path), "--forcefuse", forcefuse_binary()],
-        capture_output=True, text=True, timeout=300,
+        # A guard against a hang only (≈ 20 s on 2 idle cores; a loaded machine took > 300 s).
+        capture_output=True, text=True, timeout=3600,
     )
     assert out.returncode == 0, out.stderr
     lines = [l for l in out.stdout.splitlines() if l.startswith("|")]
