@@ -57,6 +57,281 @@ pub struct Scenario {
     /// Timestamps and dropped samples of the log (default: exact stamps, nothing dropped).
     #[serde(default)]
     pub timing: Timing,
+    /// Faults injected into the sensor signals (`[[fault]]` tables, none by default). See
+    /// [`Fault`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fault: Vec<Fault>,
+}
+
+/// What a [`Fault`] does to its channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// Accelerometer channel: the output is a constant, `value_v` (default: the channel's
+    /// `offset_v`), whatever the motion.
+    Dead,
+    /// Accelerometer channel: the output holds the reading of the first sample of the window.
+    Stuck,
+    /// Force channel (`value_n`, N) or accelerometer channel (`value_v`, V, clipped to
+    /// `range_v`): every sample of the window reads that value.
+    Spike,
+    /// Force channel: the reading is clipped to `±level_n` N. Accelerometer channel: clipped to
+    /// `offset_v ± level_v` V.
+    Saturated,
+    /// Accelerometer channel: `rate_v_per_s · (t − start_s)` V is added to the reading.
+    Drift,
+    /// Channel `timing`: the samples of the window are missing from the log (at most two in a
+    /// row, what the log format tolerates) and the cell delivers the last reading before the
+    /// window again in their place, its time stamp unchanged (a late, stale sample).
+    Gap,
+}
+
+impl FaultKind {
+    /// The name used in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::Dead => "dead",
+            FaultKind::Stuck => "stuck",
+            FaultKind::Spike => "spike",
+            FaultKind::Saturated => "saturated",
+            FaultKind::Drift => "drift",
+            FaultKind::Gap => "gap",
+        }
+    }
+}
+
+/// One fault in the sensor signals over a window of time (a `[[fault]]` table).
+///
+/// The window holds the samples whose sampling instant `k·h` lies in
+/// `[start_s, start_s + duration_s)`; `duration_s = inf` lasts to the end of the run. Faults act
+/// on the logged reading only (after noise and quantisation): the physics and the ground truth
+/// are untouched, and no random draw is added or skipped, so outside the window the readings are
+/// those of the same scenario without the fault, bit for bit (in an open-loop program).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// `force_x`, `force_y`, `force_z`; `accelerometer{j}_x|y|z` (`j` from 1); or `timing`.
+    pub channel: String,
+    /// What happens: `dead`, `stuck`, `spike`, `saturated`, `drift` (accelerometer channels);
+    /// `saturated`, `spike` (force channels); `gap` (`timing`).
+    pub kind: FaultKind,
+    /// Start of the window, s from the start of the run.
+    pub start_s: f64,
+    /// Length of the window, s (`inf`: to the end).
+    pub duration_s: f64,
+    /// Spike on a force channel: the reading during the window, N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_n: Option<f64>,
+    /// Spike or dead accelerometer channel: the output during the window, V.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_v: Option<f64>,
+    /// Saturated force channel: the clipping level, N (the reading stays within `±level_n`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level_n: Option<f64>,
+    /// Saturated accelerometer channel: the clipping half-span about the channel's `offset_v`,
+    /// V.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level_v: Option<f64>,
+    /// Drifting accelerometer channel: the drift rate, V/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_v_per_s: Option<f64>,
+}
+
+/// The signal a [`Fault`] acts on, parsed from its `channel`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultChannel {
+    /// Force-sensor axis 0, 1, 2 (tool x, y, z).
+    Force(usize),
+    /// Accelerometer `j` (from 0), axis 0, 1, 2 of its own frame.
+    Accelerometer(usize, usize),
+    /// The sample stream itself.
+    Timing,
+}
+
+impl FaultChannel {
+    /// Parse a channel name (`force_x`, `accelerometer2_z`, `timing`); None when it names none.
+    pub fn parse(name: &str) -> Option<Self> {
+        let axis = |a: &str| ["x", "y", "z"].iter().position(|n| *n == a);
+        if name == "timing" {
+            return Some(Self::Timing);
+        }
+        if let Some(a) = name.strip_prefix("force_") {
+            return axis(a).map(Self::Force);
+        }
+        let rest = name.strip_prefix("accelerometer")?;
+        let (j, a) = rest.split_once('_')?;
+        if j.is_empty() || !j.bytes().all(|b| b.is_ascii_digit()) || j.starts_with('0') {
+            return None;
+        }
+        let j: usize = j.parse().ok()?;
+        Some(Self::Accelerometer(j - 1, axis(a)?))
+    }
+}
+
+impl Fault {
+    /// The channel, once validated.
+    pub fn parsed_channel(&self) -> Option<FaultChannel> {
+        FaultChannel::parse(&self.channel)
+    }
+
+    /// The samples of the window at sample period `h` (s): indices `k` (sample `k` taken at
+    /// `k·h`, the initial reading `k = 0`) with `first ≤ k < end`; `end = u64::MAX` for an
+    /// endless window. Instants within 1e-9 h of an end count as on it.
+    pub fn sample_window(&self, h: f64) -> (u64, u64) {
+        let index = |t: f64| {
+            let k = (t / h - 1e-9).ceil().max(0.0);
+            if k >= u64::MAX as f64 {
+                u64::MAX
+            } else {
+                k as u64
+            }
+        };
+        let first = index(self.start_s);
+        let end = if self.duration_s.is_infinite() {
+            u64::MAX
+        } else {
+            index(self.start_s + self.duration_s)
+        };
+        (first, end)
+    }
+
+    /// Check fault `i` of a scenario with `accelerometers` accelerometers sampled at `h`; the
+    /// error names the key `fault[i].…`.
+    fn validate(&self, i: usize, accelerometers: usize, h: f64) -> Result<(), ScenarioError> {
+        let key = |name: &str| format!("fault[{i}].{name}");
+        let channel = self.parsed_channel().ok_or_else(|| {
+            invalid(
+                &key("channel"),
+                format!(
+                    "`{}` is not a channel: use force_x, force_y, force_z, accelerometer{{j}}_x|y|z                      (j from 1) or timing",
+                    self.channel
+                ),
+            )
+        })?;
+        if let FaultChannel::Accelerometer(j, _) = channel {
+            if j >= accelerometers {
+                return Err(invalid(
+                    &key("channel"),
+                    format!(
+                        "`{}` names accelerometer {}, the scenario has {accelerometers}",
+                        self.channel,
+                        j + 1
+                    ),
+                ));
+            }
+        }
+        use FaultKind::*;
+        let allowed: &[FaultKind] = match channel {
+            FaultChannel::Force(_) => &[Saturated, Spike],
+            FaultChannel::Accelerometer(..) => &[Dead, Stuck, Spike, Saturated, Drift],
+            FaultChannel::Timing => &[Gap],
+        };
+        if !allowed.contains(&self.kind) {
+            let names: Vec<&str> = allowed.iter().map(|k| k.name()).collect();
+            return Err(invalid(
+                &key("kind"),
+                format!(
+                    "`{}` does not apply to channel `{}`: use {}",
+                    self.kind.name(),
+                    self.channel,
+                    names.join(", ")
+                ),
+            ));
+        }
+        non_negative(&key("start_s"), self.start_s)?;
+        if self.duration_s.is_nan() || self.duration_s <= 0.0 {
+            return Err(invalid(
+                &key("duration_s"),
+                format!("must be > 0 (inf: to the end), got {}", self.duration_s),
+            ));
+        }
+        let (first, end) = self.sample_window(h);
+        if first >= end {
+            return Err(invalid(
+                &key("duration_s"),
+                format!(
+                    "the window [{}, {}) s holds no sampling instant k·h (h = {h} s): lengthen it",
+                    self.start_s,
+                    self.start_s + self.duration_s
+                ),
+            ));
+        }
+        // Which parameter the kind takes on this channel, and whether it is required.
+        let force = matches!(channel, FaultChannel::Force(_));
+        let wanted: Option<(&str, bool)> = match self.kind {
+            Spike if force => Some(("value_n", true)),
+            Spike => Some(("value_v", true)),
+            Dead => Some(("value_v", false)),
+            Saturated if force => Some(("level_n", true)),
+            Saturated => Some(("level_v", true)),
+            Drift => Some(("rate_v_per_s", true)),
+            Stuck | Gap => None,
+        };
+        let given = [
+            ("value_n", self.value_n),
+            ("value_v", self.value_v),
+            ("level_n", self.level_n),
+            ("level_v", self.level_v),
+            ("rate_v_per_s", self.rate_v_per_s),
+        ];
+        for (name, value) in given {
+            let is_wanted = wanted.is_some_and(|(w, _)| w == name);
+            match value {
+                Some(_) if !is_wanted => {
+                    return Err(invalid(
+                        &key(name),
+                        format!(
+                            "does not apply to a `{}` fault on `{}`{}",
+                            self.kind.name(),
+                            self.channel,
+                            match wanted {
+                                Some((w, _)) => format!(" (it takes `{w}`)"),
+                                None => " (it takes no parameter)".to_string(),
+                            }
+                        ),
+                    ));
+                }
+                Some(v) => {
+                    finite(&key(name), v)?;
+                    if name.starts_with("level") && v <= 0.0 {
+                        return Err(invalid(&key(name), format!("must be > 0, got {v}")));
+                    }
+                }
+                None => {}
+            }
+        }
+        if let Some((name, true)) = wanted
+            && given.iter().any(|&(n, v)| n == name && v.is_none())
+        {
+            return Err(invalid(
+                &key(name),
+                format!(
+                    "a `{}` fault on `{}` needs `{name}`",
+                    self.kind.name(),
+                    self.channel
+                ),
+            ));
+        }
+        if self.kind == Gap {
+            if first == 0 {
+                return Err(invalid(
+                    &key("start_s"),
+                    "a gap cannot hold the first sample (t = 0): nothing before it to deliver",
+                ));
+            }
+            if end - first > MAX_GAP_SAMPLES {
+                return Err(invalid(
+                    &key("duration_s"),
+                    format!(
+                        "the gap holds {} samples; the log format tolerates at most \
+                         {MAX_GAP_SAMPLES} missing in a row (docs/log-format.md): shorten it",
+                        end.saturating_sub(first)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Imperfections of the sample stream a real cell's log shows.
@@ -282,6 +557,16 @@ const MAX_LATENCY_S: f64 = 1.0;
 /// Largest Frobenius distance of `robot.cross_coupling` from the identity.
 const MAX_COUPLING: f64 = 0.5;
 
+/// Smallest and largest sample period accepted, s: the log holds one row per sample.
+const MIN_SAMPLE_PERIOD_S: f64 = 1e-4;
+const MAX_SAMPLE_PERIOD_S: f64 = 1.0;
+/// Most integration substeps per sample, and per simulated second (the work of a run).
+const MAX_SUBSTEPS: u32 = 10_000;
+const MAX_SUBSTEPS_PER_S: f64 = 1e6;
+
+/// Most samples a `gap` fault (or several joined) may remove in a row: what the log tolerates.
+const MAX_GAP_SAMPLES: u64 = 2;
+
 /// Largest `ω·h/substeps` accepted for the fastest mode, keeping RK4 accurate.
 const MAX_OMEGA_SUBSTEP: f64 = 0.5;
 
@@ -373,11 +658,70 @@ impl Scenario {
         Vector3::from(self.robot.initial_position_m)
     }
 
+    /// The `[[fault]]` entries, and gaps that join into too long a run of missing samples.
+    fn validate_faults(&self) -> Result<(), ScenarioError> {
+        let h = self.sample_period_s;
+        for (i, fault) in self.fault.iter().enumerate() {
+            fault.validate(i, self.accelerometer.len(), h)?;
+        }
+        let mut gaps: Vec<(usize, (u64, u64))> = self
+            .fault
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.kind == FaultKind::Gap)
+            .map(|(i, f)| (i, f.sample_window(h)))
+            .collect();
+        gaps.sort_by_key(|(_, w)| *w);
+        let mut run: Option<(u64, u64)> = None;
+        for &(i, (first, end)) in &gaps {
+            run = match run {
+                Some((a, b)) if first <= b => Some((a, b.max(end))),
+                _ => Some((first, end)),
+            };
+            if let Some((a, b)) = run {
+                if b - a > MAX_GAP_SAMPLES {
+                    return Err(invalid(
+                        &format!("fault[{i}]"),
+                        format!(
+                            "this gap joins another into {} missing samples in a row; the log \
+                             format tolerates at most {MAX_GAP_SAMPLES}",
+                            b - a
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Check every value; the error names the offending key.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         positive("sample_period_s", self.sample_period_s)?;
+        if !(MIN_SAMPLE_PERIOD_S..=MAX_SAMPLE_PERIOD_S).contains(&self.sample_period_s) {
+            return Err(invalid(
+                "sample_period_s",
+                format!(
+                    "{} s is outside [{MIN_SAMPLE_PERIOD_S}, {MAX_SAMPLE_PERIOD_S}] s (a log row \
+                     per sample: at 1e-4 s a 60 s program already writes 600 000 rows)",
+                    self.sample_period_s
+                ),
+            ));
+        }
         if self.substeps == 0 {
             return Err(invalid("substeps", "must be ≥ 1"));
+        }
+        let rate = f64::from(self.substeps) / self.sample_period_s;
+        if self.substeps > MAX_SUBSTEPS || rate > MAX_SUBSTEPS_PER_S {
+            return Err(invalid(
+                "substeps",
+                format!(
+                    "{} substeps per {} s sample ({rate:.3e} integration steps per simulated \
+                     second) exceed the limits of {MAX_SUBSTEPS} per sample and \
+                     {MAX_SUBSTEPS_PER_S:e} per simulated second (about a CPU second per \
+                     simulated second)",
+                    self.substeps, self.sample_period_s
+                ),
+            ));
         }
         self.validate_tool()?;
         self.validate_force_sensor()?;
@@ -396,7 +740,8 @@ impl Scenario {
         self.validate_compliance()?;
         self.validate_robot_extensions()?;
         self.validate_timing()?;
-        self.validate_substeps()
+        self.validate_substeps()?;
+        self.validate_faults()
     }
 
     /// The optional servo keys: integral gain, cross coupling, structural mode, orientation

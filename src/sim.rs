@@ -52,6 +52,13 @@
 //!   while the controller still receives it. Such a log has time gaps, which
 //!   [`crate::log::Log::validate`] (and so the CSV writer) refuses today.
 //!
+//! - `[[fault]]` entries ([`crate::scenario::Fault`]): over a window of samples, a force or
+//!   accelerometer channel's reading is replaced (dead, stuck, spike), clipped (saturated) or
+//!   offset by a ramp (drift), accelerometers within `range_v`; a `timing` gap leaves samples out
+//!   of the log and delivers the last reading before it again (a stale sample). Applied to the
+//!   reading after noise and quantisation, without random draws of their own: physics, ground
+//!   truth and every other reading are unchanged.
+//!
 //! The first-order filters are advanced exactly for an input linear over each substep.
 //! The orientation follows its reference through a second-order servo on the rotation error
 //! `e = log(R_ref R⁻¹)` (world frame): `ω̇ = ω_o² e − 2 ζ_o ω_o ω`.
@@ -73,7 +80,7 @@ use crate::cell::Plane;
 use crate::cell::{CellError, Command, RobotCell, Sample};
 use crate::frames::{gravity_world, rot_x, rot_y, rot_z};
 use crate::log::Truth;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Fault, FaultChannel, FaultKind, Scenario, ScenarioError};
 
 /// Rotation error (rad) and angular velocity (rad/s) below which the orientation has settled.
 const SETTLED: f64 = 1e-10;
@@ -461,6 +468,88 @@ pub struct Simulator {
     dropped: bool,
     rng: ChaCha8Rng,
     extra: ExtraNoise,
+    /// The scenario's `[[fault]]` entries.
+    faults: Vec<ActiveFault>,
+    /// The last reading delivered outside a `gap` fault (what a gap delivers again).
+    delivered: Sample,
+}
+
+/// A scenario fault prepared for the simulator.
+#[derive(Clone, Debug)]
+struct ActiveFault {
+    channel: FaultChannel,
+    kind: FaultKind,
+    /// Sample indices `first ≤ k < end` of the window.
+    first: u64,
+    end: u64,
+    /// Start of the window, s.
+    start_s: f64,
+    /// The kind's parameter (spike or dead value, saturation level, drift rate; 0 when none).
+    parameter: f64,
+    /// A stuck channel's held reading.
+    held: f64,
+}
+
+impl ActiveFault {
+    fn new(fault: &Fault, h: f64, accels: &[AccelModel]) -> Self {
+        // The scenario is validated: the channel parses and the parameters are present.
+        let channel = fault.parsed_channel().unwrap_or(FaultChannel::Timing);
+        let (first, end) = fault.sample_window(h);
+        let parameter = match (fault.kind, channel) {
+            (FaultKind::Dead, FaultChannel::Accelerometer(j, i)) => {
+                fault.value_v.unwrap_or(accels[j].offset[i])
+            }
+            _ => [
+                fault.value_n,
+                fault.value_v,
+                fault.level_n,
+                fault.level_v,
+                fault.rate_v_per_s,
+            ]
+            .into_iter()
+            .flatten()
+            .next()
+            .unwrap_or(0.0),
+        };
+        Self {
+            channel,
+            kind: fault.kind,
+            first,
+            end,
+            start_s: fault.start_s,
+            parameter,
+            held: 0.0,
+        }
+    }
+
+    /// The faulty value of a reading `v` at sample `k`, taken at `t` (s). `centre` is the
+    /// channel's zero (0 N, the accelerometer's offset).
+    #[inline]
+    fn apply(&mut self, k: u64, t: f64, v: f64, centre: f64) -> f64 {
+        let p = self.parameter;
+        match self.kind {
+            FaultKind::Dead | FaultKind::Spike => p,
+            FaultKind::Stuck => {
+                if k == self.first {
+                    self.held = v;
+                }
+                self.held
+            }
+            FaultKind::Saturated => v.clamp(centre - p, centre + p),
+            FaultKind::Drift => v + p * (t - self.start_s),
+            FaultKind::Gap => v,
+        }
+    }
+}
+
+/// Copy a reading into another of the same accelerometer count (no allocation).
+fn copy_sample(from: &Sample, to: &mut Sample) {
+    to.t = from.t;
+    to.position = from.position;
+    to.orientation = from.orientation;
+    to.force = from.force;
+    to.torque = from.torque;
+    to.accelerometers.copy_from_slice(&from.accelerometers);
 }
 
 /// The screens with their normals made unit; a non-finite or zero normal is an error naming
@@ -601,7 +690,14 @@ impl Simulator {
             dropped: false,
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             extra: ExtraNoise::new(scenario),
+            faults: Vec::new(),
+            delivered: Sample::zeros(n_a),
         };
+        sim.faults = scenario
+            .fault
+            .iter()
+            .map(|f| ActiveFault::new(f, scenario.sample_period_s, &sim.accels))
+            .collect();
         let p0 = scenario.initial_position();
         sim.x.fixed_rows_mut::<3>(0).copy_from(&p0);
         sim.x.fixed_rows_mut::<3>(6).copy_from(&p0);
@@ -857,6 +953,42 @@ impl Simulator {
             }
         }
         self.measure_extras();
+        if !self.faults.is_empty() {
+            self.apply_faults();
+        }
+    }
+
+    /// The scenario's faults on the reading of the current sample (`self.steps`): force and
+    /// accelerometer channels changed in place (accelerometers kept within `range_v`); in a
+    /// `gap` the sample is dropped from the log and the last reading before it delivered again.
+    fn apply_faults(&mut self) {
+        let k = self.steps;
+        let t = k as f64 * self.h;
+        let out = &mut self.measured;
+        let mut gap = false;
+        for fault in &mut self.faults {
+            if k < fault.first || k >= fault.end {
+                continue;
+            }
+            match fault.channel {
+                FaultChannel::Force(i) => {
+                    out.force[i] = fault.apply(k, t, out.force[i], 0.0);
+                }
+                FaultChannel::Accelerometer(j, i) => {
+                    let model = &self.accels[j];
+                    let [lo, hi] = model.range;
+                    let v = fault.apply(k, t, out.accelerometers[j][i], model.offset[i]);
+                    out.accelerometers[j][i] = v.clamp(lo, hi);
+                }
+                FaultChannel::Timing => gap = true,
+            }
+        }
+        if gap {
+            self.dropped = true;
+            copy_sample(&self.delivered, &mut self.measured);
+        } else {
+            copy_sample(&self.measured, &mut self.delivered);
+        }
     }
 
     /// The optional imperfections of a reading, each from its own generator stream: orientation
@@ -864,6 +996,7 @@ impl Simulator {
     fn measure_extras(&mut self) {
         let extra = &mut self.extra;
         let out = &mut self.measured;
+        self.dropped = false;
         if extra.orientation_std > 0.0 {
             let rng = &mut extra.orientation_rng;
             let n = Vector3::from_fn(|_, _| StandardNormal.sample(&mut *rng));

@@ -36,6 +36,7 @@ mod riccati_reference;
 mod score_cli;
 mod sim_cli;
 mod sim_contact;
+mod sim_faults;
 mod sim_keys;
 mod sim_programs;
 mod sim_rest;
