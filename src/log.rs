@@ -1112,6 +1112,9 @@ struct Row {
     accel_time: Vec<f64>,
     contact: Vector3<f64>,
     phase: u16,
+    /// Per further `true_` column, whether a field of it was text (the column is then dropped:
+    /// ground truth beyond the contact force is nobody's input, so a text note is no error).
+    text_truth: Vec<bool>,
 }
 
 impl Row {
@@ -1125,6 +1128,7 @@ impl Row {
             accel_time: vec![0.0; accel_count],
             contact: Vector3::zeros(),
             phase: 0,
+            text_truth: Vec::new(),
         }
     }
 
@@ -1142,6 +1146,18 @@ impl Row {
         for ((field, slot), name) in record.iter().zip(&header.slots).zip(&header.names) {
             if let Slot::Phase = slot {
                 self.phase = phase_index(field, k, &mut log.phase_names)?;
+                continue;
+            }
+            if let Slot::Truth(i) = *slot
+                && field.parse::<f64>().is_err()
+            {
+                if self.text_truth.len() <= i {
+                    self.text_truth.resize(i + 1, false);
+                }
+                self.text_truth[i] = true;
+                if let Some(tr) = truth.as_mut() {
+                    tr.columns[i].1.push(f64::NAN);
+                }
                 continue;
             }
             let v: f64 = field.parse().map_err(|_| LogError::Value {
@@ -1273,6 +1289,14 @@ pub fn read_log_from<R: std::io::Read>(input: R) -> Result<(Log, Option<Truth>),
         let record = record.map_err(|e| LogError::Csv(format!("data row {}: {e}", k + 1)))?;
         row.parse(&record, k, &header, &mut log, &mut truth)?;
         row.push(&mut log, &mut truth);
+    }
+    if let Some(tr) = truth.as_mut() {
+        let mut i = 0;
+        tr.columns.retain(|_| {
+            let keep = !row.text_truth.get(i).copied().unwrap_or(false);
+            i += 1;
+            keep
+        });
     }
     log.validate()?;
     if let Some(tr) = &truth {

@@ -7,7 +7,10 @@
 //! gravity specific force of a static hold is `f = R_WTᵀ(−g_W)` (m/s², tool frame) from the
 //! logged orientation. Uncertainties are standard errors (1σ).
 
-use super::checks::{check_log, check_saturation};
+use super::checks::{
+    check_channel_map, check_dead, check_force_saturation, check_force_spikes, check_log,
+    check_saturation, check_time_units,
+};
 use super::file::{AccelerometerCalibration, Axes, AxisCalibration, Calibration, ObserverMatrices};
 use super::fusion::{Fusion, fusion};
 use super::lags::lags;
@@ -116,6 +119,9 @@ pub fn calibrate(
     settings: &CalibrationSettings,
 ) -> Result<(Calibration, Provenance), CalibrationError> {
     check_log(log, settings)?;
+    check_time_units(log)?;
+    check_force_spikes(log)?;
+    check_dead(log)?;
     let seg = if log.phase.is_some() {
         segments::from_phases(log)?
     } else {
@@ -125,6 +131,8 @@ pub fn calibrate(
     let holds = hold_statistics(log, &seg.statics);
     let noise = noise_at_rest(&holds, log.accelerometer_count());
     check_saturation(log, &noise.volt_var)?;
+    check_force_saturation(log, &noise.force_var)?;
+    check_channel_map(log, &seg.steps)?;
     let statics = statics(&holds, &seg)?;
     let poses = StepPoses::of(log, &seg);
     let sensitivities = sensitivities(log, &seg, &poses, &holds, &noise, &statics)?;

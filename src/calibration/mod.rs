@@ -104,6 +104,42 @@ pub enum CalibrationError {
         value: f64,
         samples: usize,
     },
+    /// A force-sensor channel sits at a constant extreme value (clipped).
+    #[error(
+        "phase {phase}: force column `{column}` is saturated at {value} N: {samples} consecutive \
+         samples at its extreme, data rows {first_row}–{last_row} (the sensor was clipped: \
+         recalibrate with a larger measuring range or a lighter load)"
+    )]
+    ForceSaturated {
+        phase: String,
+        column: String,
+        value: f64,
+        samples: usize,
+        first_row: usize,
+        last_row: usize,
+    },
+    /// An isolated sample far from its neighbours.
+    #[error(
+        "phase {phase}: column `{column}` has an isolated spike at data row {row}: {value} against \
+         {neighbours} around it (more than {threshold:.3e} away; repair or remove the sample)"
+    )]
+    Spike {
+        phase: String,
+        column: String,
+        row: usize,
+        value: f64,
+        neighbours: f64,
+        threshold: f64,
+    },
+    /// The time column is not in seconds.
+    #[error(
+        "column `t`: the sample period is {h} (median step), so `t` is not in seconds{hint}: the \
+         log format wants seconds (SPEC §8)"
+    )]
+    TimeUnits { h: f64, hint: String },
+    /// Sensor channels disagree in sign or are swapped.
+    #[error("phase {phase}: {diagnosis}")]
+    ChannelMap { phase: String, diagnosis: String },
     /// The data cannot determine a parameter.
     #[error("phase {phase}: {reason}")]
     Degenerate { phase: String, reason: String },

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use forcefuse::calibration::{CalibrationSettings, StiffnessSource, calibrate, render_report};
 use forcefuse::frames::Axis;
-use forcefuse::log::read_log;
 
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
-    /// Calibration log (CSV). `true_` columns, if any, are never read.
+    /// Calibration log (CSV). `true_` columns, if any, are never read. `-` reads it from
+    /// standard input.
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
     /// Output calibration file (TOML).
@@ -35,8 +35,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         .collect();
     super::check_outputs(&[&args.log], &outputs, args.force)?;
     // The ground truth a simulated log carries is dropped here, unread.
-    let (log, _) =
-        read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let (log, _) = super::read_log_arg(&args.log)?;
     let settings = CalibrationSettings {
         servo_stiffness_n_per_m: args.servo_stiffness,
         expected_accelerometers: args.accelerometers,

@@ -29,11 +29,79 @@ fn resolved(path: &Path) -> PathBuf {
     }
 }
 
+/// Whether a path argument is `-`: standard input for an input log, standard output for an
+/// output log.
+pub(crate) fn is_stdio(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
+/// Read the log a command takes: a file, or standard input for `-`.
+pub(crate) fn read_log_arg(
+    path: &Path,
+) -> anyhow::Result<(forcefuse::log::Log, Option<forcefuse::log::Truth>)> {
+    use anyhow::Context;
+    if is_stdio(path) {
+        forcefuse::log::read_log_from(std::io::stdin().lock()).context("reading the log from stdin")
+    } else {
+        forcefuse::log::read_log(path).with_context(|| format!("reading {}", path.display()))
+    }
+}
+
+/// Checks that `out` can be written, without changing it: a directory is refused, an existing
+/// file must open for writing, and a new file's directory must take a file (a probe file is
+/// created there and removed at once).
+fn check_writable(out: &Path, dir: &Path) -> anyhow::Result<()> {
+    if out.is_dir() {
+        bail!(
+            "cannot write {}: it is a directory (give a file path)",
+            out.display()
+        );
+    }
+    if out.exists() {
+        if let Err(e) = std::fs::OpenOptions::new().append(true).open(out) {
+            bail!(
+                "cannot write {}: {e} (check its permissions or choose another path)",
+                out.display()
+            );
+        }
+        return Ok(());
+    }
+    let probe = dir.join(format!(
+        ".forcefuse-probe-{}-{}",
+        std::process::id(),
+        out.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default()
+    ));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => bail!(
+            "cannot write {}: directory {} does not take a new file: {e} (check its permissions \
+             or choose another directory)",
+            out.display(),
+            dir.display()
+        ),
+    }
+}
+
 /// Checks, before anything is written, that the command's outputs can be written without
 /// losing what the user gave: no output is also an input or another output (not even with
 /// `--force`), every output's directory exists, and an existing output is replaced only with
-/// `--force`.
+/// `--force`, and every output can be written (see `check_writable`). `-` (standard input or
+/// output) takes part in none of these checks.
 fn check_outputs(inputs: &[&Path], outputs: &[&Path], force: bool) -> anyhow::Result<()> {
+    if outputs.iter().filter(|p| is_stdio(p)).count() > 1 {
+        bail!("two outputs are `-` (standard output): at most one may be");
+    }
+    let inputs: Vec<&Path> = inputs.iter().copied().filter(|p| !is_stdio(p)).collect();
+    let outputs: Vec<&Path> = outputs.iter().copied().filter(|p| !is_stdio(p)).collect();
     for (i, out) in outputs.iter().enumerate() {
         let target = resolved(out);
         if let Some(input) = inputs.iter().find(|p| resolved(p) == target) {
@@ -68,6 +136,7 @@ fn check_outputs(inputs: &[&Path], outputs: &[&Path], force: bool) -> anyhow::Re
                 out.display()
             );
         }
+        check_writable(out, dir)?;
     }
     Ok(())
 }

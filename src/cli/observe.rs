@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use anyhow::Context;
 use forcefuse::calibration::Calibration;
 use forcefuse::frames::Axis;
-use forcefuse::log::read_log;
 use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
 
 #[derive(clap::Args, Debug)]
@@ -14,11 +13,12 @@ pub struct ObserveArgs {
     /// Calibration file (from `forcefuse calibrate`).
     #[arg(long, value_name = "calibration.toml")]
     calibration: PathBuf,
-    /// Log to estimate the contact force of (CSV, SPEC §8; `true_` columns are ignored).
+    /// Log to estimate the contact force of (CSV, SPEC §8; `true_` columns are ignored); `-`
+    /// reads it from standard input.
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
     /// Output CSV: `t`, `fx_hat fy_hat fz_hat` (observer, tool frame, N), then each baseline's
-    /// `fx_<name> fy_<name> fz_<name>`.
+    /// `fx_<name> fy_<name> fz_<name>`. `-` writes it to standard output.
     #[arg(short = 'o', long = "output", value_name = "EST.csv")]
     output: PathBuf,
     /// Overwrite the output if it exists.
@@ -32,8 +32,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     for note in calibration.stiffness_notes() {
         eprintln!("note: {note}");
     }
-    let (log, _truth) =
-        read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let (log, _truth) = super::read_log_arg(&args.log)?;
     let estimates = estimate_offline(&log, calibration.observer()?)?;
 
     let mut header = vec!["t".to_string()];
@@ -46,10 +45,16 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             });
         }
     }
-    let mut out = std::io::BufWriter::new(
-        std::fs::File::create(&args.output)
-            .with_context(|| format!("creating {}", args.output.display()))?,
-    );
+    let to_stdout = super::is_stdio(&args.output);
+    let sink: Box<dyn Write> = if to_stdout {
+        Box::new(std::io::stdout().lock())
+    } else {
+        Box::new(
+            std::fs::File::create(&args.output)
+                .with_context(|| format!("creating {}", args.output.display()))?,
+        )
+    };
+    let mut out = std::io::BufWriter::new(sink);
     writeln!(out, "{}", header.join(","))?;
     for k in 0..log.len() {
         write!(out, "{}", log.t[k])?;
@@ -60,6 +65,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
         writeln!(out)?;
     }
     out.flush()?;
+    drop(out);
 
     // A log made by `simulate --program experiment` carries the online estimate: say whether the
     // offline run reproduces it.
@@ -85,11 +91,16 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             );
         }
     }
-    println!(
+    let summary = format!(
         "wrote {} ({} rows; observer and {} baselines)",
         args.output.display(),
         log.len(),
         estimates.len() - 1
     );
+    if to_stdout {
+        eprintln!("{summary}");
+    } else {
+        println!("{summary}");
+    }
     Ok(())
 }

@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use forcefuse::experiment::{EstimatorScore, axis_of_interest, score_estimate};
-use forcefuse::log::read_log;
 use forcefuse::metrics::Phase;
 use forcefuse::program::Approach;
 use nalgebra::Vector3;
@@ -148,8 +147,7 @@ fn table(scores: &[EstimatorScore]) -> String {
 pub fn run(args: &ScoreArgs) -> anyhow::Result<()> {
     let outputs: Vec<&Path> = args.json.iter().map(PathBuf::as_path).collect();
     super::check_outputs(&[&args.log, &args.estimates], &outputs, args.force)?;
-    let (log, truth) =
-        read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
+    let (log, truth) = super::read_log_arg(&args.log)?;
     let Some(truth) = truth else {
         bail!(
             "{} has no ground truth (`true_fx true_fy true_fz`): only a simulated log can be scored",

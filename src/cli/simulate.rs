@@ -49,7 +49,8 @@ pub struct SimulateArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Output log (CSV).
+    /// Output log (CSV); `-` writes it to standard output (the summary then goes to standard
+    /// error).
     #[arg(short = 'o', long = "output", value_name = "LOG.csv")]
     output: PathBuf,
 }
@@ -117,9 +118,28 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         }
     };
-    write_log(&args.output, &log, Some(&truth), args.force)
-        .with_context(|| format!("writing {}", args.output.display()))?;
-    print_summary(&log, &truth, duration_s, &args.output);
+    if super::is_stdio(&args.output) {
+        forcefuse::log::write_log_to(std::io::stdout().lock(), &log, Some(&truth))
+            .context("writing the log to stdout")?;
+        // Standard output carries the log: the summary goes to standard error.
+        print_summary(
+            &mut std::io::stderr(),
+            &log,
+            &truth,
+            duration_s,
+            &args.output,
+        );
+    } else {
+        write_log(&args.output, &log, Some(&truth), args.force)
+            .with_context(|| format!("writing {}", args.output.display()))?;
+        print_summary(
+            &mut std::io::stdout(),
+            &log,
+            &truth,
+            duration_s,
+            &args.output,
+        );
+    }
     Ok(())
 }
 
@@ -171,25 +191,34 @@ fn phase_stats(log: &Log, truth: &Truth, h: f64) -> Vec<PhaseStats> {
         .collect()
 }
 
-fn print_summary(log: &Log, truth: &Truth, duration_s: f64, output: &std::path::Path) {
+fn print_summary(
+    out: &mut dyn std::io::Write,
+    log: &Log,
+    truth: &Truth,
+    duration_s: f64,
+    output: &std::path::Path,
+) {
     let rows = log.len();
     let h = if rows > 0 {
         duration_s / rows as f64
     } else {
         0.0
     };
-    println!(
+    let _ = writeln!(
+        out,
         "wrote {} ({} rows); program duration {:.3} s of robot time",
         output.display(),
         rows,
         duration_s
     );
-    println!(
+    let _ = writeln!(
+        out,
         "{:<14} {:>8} {:>8} {:>10} {:>10} {:>10} {:>11}",
         "phase", "start_s", "dur_s", "mean|u|_N", "mean|F|_N", "peak|F|_N", "peak|a|_m/s2"
     );
     for p in phase_stats(log, truth, h) {
-        println!(
+        let _ = writeln!(
+            out,
             "{:<14} {:>8.3} {:>8.3} {:>10.2} {:>10.2} {:>10.2} {:>11.3}",
             p.name,
             p.start,
