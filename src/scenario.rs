@@ -203,22 +203,22 @@ impl Fault {
             invalid(
                 &key("channel"),
                 format!(
-                    "`{}` is not a channel: use force_x, force_y, force_z, accelerometer{{j}}_x|y|z                      (j from 1) or timing",
+                    "`{}` is not a channel: use force_x, force_y, force_z, accelerometer{{j}}_x|y|z (j from 1) or timing",
                     self.channel
                 ),
             )
         })?;
-        if let FaultChannel::Accelerometer(j, _) = channel {
-            if j >= accelerometers {
-                return Err(invalid(
-                    &key("channel"),
-                    format!(
-                        "`{}` names accelerometer {}, the scenario has {accelerometers}",
-                        self.channel,
-                        j + 1
-                    ),
-                ));
-            }
+        if let FaultChannel::Accelerometer(j, _) = channel
+            && j >= accelerometers
+        {
+            return Err(invalid(
+                &key("channel"),
+                format!(
+                    "`{}` names accelerometer {}, the scenario has {accelerometers}",
+                    self.channel,
+                    j + 1
+                ),
+            ));
         }
         use FaultKind::*;
         let allowed: &[FaultKind] = match channel {
@@ -678,17 +678,17 @@ impl Scenario {
                 Some((a, b)) if first <= b => Some((a, b.max(end))),
                 _ => Some((first, end)),
             };
-            if let Some((a, b)) = run {
-                if b - a > MAX_GAP_SAMPLES {
-                    return Err(invalid(
-                        &format!("fault[{i}]"),
-                        format!(
-                            "this gap joins another into {} missing samples in a row; the log \
+            if let Some((a, b)) = run
+                && b - a > MAX_GAP_SAMPLES
+            {
+                return Err(invalid(
+                    &format!("fault[{i}]"),
+                    format!(
+                        "this gap joins another into {} missing samples in a row; the log \
                              format tolerates at most {MAX_GAP_SAMPLES}",
-                            b - a
-                        ),
-                    ));
-                }
+                        b - a
+                    ),
+                ));
             }
         }
         Ok(())

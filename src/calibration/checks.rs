@@ -185,7 +185,7 @@ pub(super) fn check_force_spikes(log: &Log) -> Result<(), CalibrationError> {
                 .collect();
             let mut nb = neighbours;
             nb.sort_by(f64::total_cmp);
-            let centre = if nb.len() % 2 == 0 {
+            let centre = if nb.len().is_multiple_of(2) {
                 0.5 * (nb[nb.len() / 2 - 1] + nb[nb.len() / 2])
             } else {
                 nb[nb.len() / 2]
@@ -355,23 +355,23 @@ pub(super) fn check_channel_map(
                     columns::force(axis),
                     rho[t]
                 ));
-            } else if rho[t].abs() < IGNORES {
-                if let Some(other) = (0..3).find(|&i| i != t && rho[i].abs() >= FOLLOWS) {
-                    problems.push(format!(
-                        "accelerometer {} axis {axis} does not follow force column `{}` \
+            } else if rho[t].abs() < IGNORES
+                && let Some(other) = (0..3).find(|&i| i != t && rho[i].abs() >= FOLLOWS)
+            {
+                problems.push(format!(
+                    "accelerometer {} axis {axis} does not follow force column `{}` \
                          (correlation {:.2}) but its axis {} does ({:.2}): its channels {axis} and \
                          {} are swapped (check the column order acc{}_x acc{}_y acc{}_z)",
-                        j + 1,
-                        columns::force(axis),
-                        rho[t],
-                        Axis::ALL[other],
-                        rho[other],
-                        Axis::ALL[other],
-                        j + 1,
-                        j + 1,
-                        j + 1
-                    ));
-                }
+                    j + 1,
+                    columns::force(axis),
+                    rho[t],
+                    Axis::ALL[other],
+                    rho[other],
+                    Axis::ALL[other],
+                    j + 1,
+                    j + 1,
+                    j + 1
+                ));
             }
         }
         if !log.accelerometers.is_empty() && reversed.len() == log.accelerometers.len() {
