@@ -99,7 +99,7 @@ fn mutate_csv(text: &str, rng: &mut ChaCha8Rng) -> String {
                 *l = f.join(",");
             }
         }
-        5 | 6 | 7 => {
+        5..=7 => {
             // One field: a spike, NaN, inf, text, empty.
             let mut f: Vec<String> = lines[row].split(',').map(str::to_string).collect();
             let c = rng.random_range(0..f.len());

@@ -232,7 +232,7 @@ fn timing_gap_leaves_rows_out_and_delivers_a_stale_sample() {
         seen.push((out.t, out.force.z, sim.sample_dropped()));
     }
     // Steps deliver samples 1..=15; samples 10 and 11 (t = 0.04, 0.044) are the gap.
-    assert_eq!(seen[8].2, false);
+    assert!(!seen[8].2);
     assert!((seen[8].0 - 0.036).abs() < 1e-12);
     for k in [9, 10] {
         assert!(seen[k].2, "sample {} flagged", k + 1);
