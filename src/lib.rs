@@ -74,6 +74,7 @@
 //! | `scenario`, `sim` | the simulated cell (feature `sim`) |
 //! | `experiment` | the paper's experiments on the simulated cell (feature `sim`) |
 //! | `demo`, `report` | the demo pipeline; figures and Markdown reports (feature `report`) |
+//! | `study` | Monte Carlo error analysis of the calibration, `forcefuse study` (feature `cli`) |
 //!
 //! Estimation code ([`calibration`], [`observer`]) knows nothing of the simulator: it reads
 //! [`Log`] data or drives a [`RobotCell`].
@@ -84,7 +85,7 @@
 //! - `report`: figures, reports and the demo (adds `plotters`, `dejavu`, `serde_json`; implies
 //!   `sim`);
 //! - `cli` (default): the `forcefuse` command-line tool (adds `clap`, `indicatif`, `anyhow`,
-//!   `libc`; implies `report`).
+//!   `libc`, `rayon`; implies `report`).
 //!
 //! With `default-features = false` the crate is the core above (models, identification,
 //! Riccati, accelerometers, calibration, observer, control, logs, metrics) on `nalgebra`,
@@ -115,6 +116,8 @@ pub mod scenario;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod stats;
+#[cfg(feature = "cli")]
+pub mod study;
 
 pub use calibration::{
     Calibration, CalibrationError, CalibrationSettings, calibrate, calibrate_cell,

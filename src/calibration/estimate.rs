@@ -65,6 +65,11 @@ pub struct Provenance {
     pub dc_gain: [(f64, f64); 3],
     /// Reduced χ² of the mass/bias fit over the static holds.
     pub statics_chi2: f64,
+    /// Covariance of `[m, b_x, b_y, b_z]` (kg, N) of the mass/bias fit.
+    pub mass_bias_covariance: [[f64; 4]; 4],
+    /// Per accelerometer and tool axis, the static holds' mean specific force `f̄` its offset
+    /// refers to, m/s² (see [`super::budget`]).
+    pub offset_reference_mps2: Vec<[f64; 3]>,
     /// Ripple gains of each world axis with their standard errors, 1/s; `None` for an axis
     /// without a sweep phase (the observer uses zero).
     pub ripple: [Option<AxisRipple>; 3],
@@ -323,6 +328,15 @@ impl Steps {
                 .each_ref()
                 .map(|m| (m.dc_gain.value, m.dc_gain.std_err)),
             statics_chi2: self.statics.chi2,
+            mass_bias_covariance: std::array::from_fn(|r| {
+                std::array::from_fn(|c| self.statics.cov[(r, c)])
+            }),
+            offset_reference_mps2: self
+                .offsets
+                .reference_mps2
+                .iter()
+                .map(|v| [v.x, v.y, v.z])
+                .collect(),
             ripple: self.ripple.axes,
         }
     }

@@ -29,6 +29,7 @@
 mod checks;
 use crate::frames::Axis;
 
+pub mod budget;
 pub mod estimate;
 pub mod file;
 mod fusion;
@@ -45,6 +46,7 @@ mod sensitivities;
 mod statics;
 mod stiffness;
 
+pub use budget::{BudgetAxis, ForceBudget, force_budget};
 pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, CalibrationFileError,

@@ -23,6 +23,10 @@ pub(super) struct Offsets {
     pub value: Vec<V3>,
     /// Their standard errors.
     pub std: Vec<V3>,
+    /// The holds' weighted mean specific force `f̄` along each axis, m/s²: the offset's error is
+    /// `δV̄ − f̄ δK`, so the calibrated channel's error at a specific force `f` is
+    /// `δV̄ + (f − f̄) δK` (smallest at `f̄`).
+    pub reference_mps2: Vec<V3>,
 }
 
 /// The offsets from the static holds' statistics and the sensitivities.
@@ -31,6 +35,7 @@ pub(super) fn offsets(holds: &[HoldStats], sens: &Sensitivities) -> Offsets {
     let mut offsets = Offsets {
         value: vec![V3::zeros(); n_acc],
         std: vec![V3::zeros(); n_acc],
+        reference_mps2: vec![V3::zeros(); n_acc],
     };
     for j in 0..n_acc {
         for t in 0..3 {
@@ -44,6 +49,7 @@ pub(super) fn offsets(holds: &[HoldStats], sens: &Sensitivities) -> Offsets {
             let g_mean = swg / sw;
             offsets.value[j][t] = swy / sw - sens.value[j][t] * g_mean;
             offsets.std[j][t] = (1.0 / sw + (g_mean * sens.std[j][t]).powi(2)).sqrt();
+            offsets.reference_mps2[j][t] = g_mean;
         }
     }
     offsets

@@ -2,8 +2,10 @@
 
 use super::estimate::{MODEL_DISTURBANCE_FACTOR, Provenance, StiffnessSource};
 use super::file::Calibration;
+use super::budget::force_budget;
 use super::segments::SegmentSource;
 use crate::frames::Axis;
+use crate::phase::Pose;
 
 /// The paper's robot time for the calibration on the ABB robot (§III.B), s.
 pub const PAPER_ROBOT_TIME_S: f64 = 40.0;
@@ -21,6 +23,7 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
     tool_and_force_sensor(&mut md, cal, prov);
     accelerometers(&mut md, cal, prov);
     robot_model_and_observer(&mut md, cal, prov);
+    force_error_budget(&mut md, cal, prov);
     md.text
 }
 
@@ -237,5 +240,68 @@ fn noise_levels(md: &mut Markdown, cal: &Calibration) {
     }
     md.line(format!(
         "\nModel disturbance = {MODEL_DISTURBANCE_FACTOR}× the RMS of the OE residual on the validation step (an engineering margin for model error beyond the clean step)."
+    ));
+}
+
+/// The force-error budget: how much of the observer's static error (tool held still, moving at
+/// constant velocity, or in steady contact) each calibrated parameter causes, per pose and
+/// tool axis, from the standard errors above ([`super::budget`]).
+fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    md.line("");
+    md.line("## Predicted force error from the calibration");
+    md.line("");
+    md.line("First-order propagation of the standard errors (with the mass–bias covariance) through the observer's DC gains: the standard deviation of the contact-force estimate's error that the calibration causes with the tool still, at constant velocity or in steady contact. Parts are the share of the variance; the mass–bias covariance part is negative when the fit anti-correlates them.");
+    md.line("");
+    md.line("| pose | tool axis | predicted SD at rest, N | mass, % | bias, % | mass–bias, % | offsets, % | sensitivities, % |");
+    md.line("|---|---|---|---|---|---|---|---|");
+    for pose in [Pose::B, Pose::A, Pose::C] {
+        let budget = match force_budget(cal, prov, &pose.orientation(), &nalgebra::Vector3::zeros()) {
+            Ok(b) => b,
+            Err(e) => {
+                md.line("");
+                md.line(format!("No force-error budget: {e}."));
+                return;
+            }
+        };
+        for (t, b) in budget.axes.iter().enumerate() {
+            let total = b.total_var_n2();
+            let share = |v: f64| format!("{:.1}", 100.0 * v / total);
+            md.line(format!(
+                "| {pose:?} | {} | {:.4} | {} | {} | {} | {} | {} |",
+                Axis::ALL[t],
+                b.total_std_n(),
+                share(b.mass_n2),
+                share(b.bias_n2),
+                share(b.mass_bias_n2),
+                share(b.offsets_n2),
+                share(b.sensitivities_n2)
+            ));
+        }
+    }
+    md.line("");
+    md.line("");
+    md.line("At a constant velocity the ripple gains' errors add (pose B, per world axis of motion at 0.3 m/s, the paper's cruise speed):");
+    md.line("");
+    md.line("| motion along | tool axis | predicted SD, N | ripple, % |");
+    md.line("|---|---|---|---|");
+    for (i, axis) in Axis::ALL.iter().enumerate() {
+        let v = axis.unit() * 0.3;
+        if let Ok(b) = force_budget(cal, prov, &Pose::B.orientation(), &v) {
+            for (t, a) in b.axes.iter().enumerate() {
+                if a.ripple_n2 > 0.0 && i == t {
+                    md.line(format!(
+                        "| {axis} | {} | {:.4} | {:.1} |",
+                        Axis::ALL[t],
+                        a.total_std_n(),
+                        100.0 * a.ripple_n2 / a.total_var_n2()
+                    ));
+                }
+            }
+        }
+    }
+    md.line("");
+    md.line(format!(
+        "In accelerated motion the mass's error adds {:.2e} N per m/s² of the tool's acceleration (its standard error), the sensitivities' about `m σ_K/K` per m/s².",
+        cal.mass_std_kg
     ));
 }

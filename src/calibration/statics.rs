@@ -25,6 +25,8 @@ pub(super) struct Statics {
     pub bias: V3,
     /// Standard error of the bias, N.
     pub bias_std: V3,
+    /// Covariance of `[m, b_x, b_y, b_z]` (kg, N), the standard errors' squares on its diagonal.
+    pub cov: Matrix4<f64>,
     /// Reduced χ² of the fit.
     pub chi2: f64,
     /// The paper's two-pose mass (24), `|ū_z^B − ū_z^A| / g`, kg, when both poses are named.
@@ -60,6 +62,7 @@ pub(super) fn statics(
         bias: Vector3::new(fit.theta[1], fit.theta[2], fit.theta[3]),
         bias_std: Vector3::new(cov[(1, 1)].sqrt(), cov[(2, 2)].sqrt(), cov[(3, 3)].sqrt()),
         chi2: fit.chi2,
+        cov,
         two_pose_mass_kg,
     })
 }
@@ -132,7 +135,22 @@ fn mass_and_bias(holds: &[HoldStats], windows: &[Window]) -> Result<MassBiasFit,
     }
     let dof = (3 * holds.len()).saturating_sub(4).max(1) as f64;
     let chi2 = chi2 / dof;
-    // Scatter between holds beyond their noise (settling, drift) widens the uncertainty.
-    let cov = cov * chi2.max(1.0);
+    let cov = cov * widening(chi2, dof);
     Ok(MassBiasFit { theta, cov, chi2 })
+}
+
+/// Upper-tail normal quantile of [`widening`]'s test (5 %).
+const CHI2_TEST_Z: f64 = 1.645;
+
+/// The factor the noise-only covariance is widened by for a reduced χ² `chi2` on `dof`
+/// degrees of freedom. Scatter between holds beyond their noise (settling, drift) widens the
+/// uncertainty by `chi2`, but only when `chi2` is significantly above 1 (above its 95 %
+/// quantile, Wilson–Hilferty): a reduced χ² drawn from the noise alone scatters around 1
+/// (±0.38 on the default program's 14 degrees of freedom), and widening by every draw above 1
+/// made the standard errors ≈ 7 % pessimistic on average (Monte Carlo of
+/// `docs/error-analysis.md`).
+fn widening(chi2: f64, dof: f64) -> f64 {
+    let a = 2.0 / (9.0 * dof);
+    let quantile = (1.0 - a + CHI2_TEST_Z * a.sqrt()).powi(3);
+    if chi2 > quantile { chi2 } else { 1.0 }
 }

@@ -7,6 +7,7 @@ mod plan;
 mod scenario;
 mod score;
 mod simulate;
+mod study;
 
 use std::path::{Path, PathBuf};
 
@@ -97,6 +98,9 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Score the estimates of `forcefuse observe` against a log's ground truth (SPEC §9).
     Score(score::ScoreArgs),
+    /// Monte Carlo error analysis of the calibration: many calibrations and experiments on all
+    /// cores over ranges of noise, accelerometers, programs, tool mass and servo bandwidth.
+    Study(study::StudyArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -110,6 +114,7 @@ pub fn main() -> std::process::ExitCode {
         Some(Command::Observe(args)) => observe::run(&args),
         Some(Command::Plan(args)) => plan::run(&args),
         Some(Command::Score(args)) => score::run(&args),
+        Some(Command::Study(args)) => study::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

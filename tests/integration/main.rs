@@ -10,9 +10,11 @@
 
 mod support;
 
+mod calibration_budget;
 mod calibration_default;
 mod calibration_errors;
 mod calibration_file_integrity;
+mod calibration_montecarlo;
 mod calibration_proptest;
 mod cli_bad_input;
 mod cli_outputs;
@@ -41,3 +43,4 @@ mod sim_programs;
 mod sim_rest;
 mod sim_scenario;
 mod sim_step;
+mod study_cli;

@@ -1,0 +1,194 @@
+//! The force-error budget of a calibration: how far the observer's contact-force estimate is off
+//! because of the calibrated parameters' errors, and how much of it comes from each parameter.
+//!
+//! First-order propagation of the standard errors (and of the covariances the estimator knows)
+//! through the observer, for the tool held still or moving at constant velocity in an
+//! orientation `R_WT` (the cruise and the steady contact of an experiment):
+//!
+//! - the per-axis observer (world axis `i`) sees the gravity-compensated force
+//!   `u'_i = (R (u − b̂))_i + m̂ g_i` and the kinematic acceleration `â_i = (R f̂)_i + g_i`; a
+//!   parameter error shifts them by `δu'_i = −(R δb)_i + g_i δm` and `δâ_i = (R δf̂)_i`;
+//! - the observer is linear and time invariant: a constant shift of its measurements shifts its
+//!   estimate by the DC gains `G_u`, `G_a` of its steady Kalman filter (computed from the
+//!   design, not assumed), so `δF̂_Wi = G_u,i δu'_i + G_a,i δâ_i`, and the tool-frame estimate by
+//!   `Rᵀ δF̂_W`;
+//! - mass and bias come from one least-squares fit: their full covariance is used (the mass–bias
+//!   term, usually negative, is reported on its own so that the parts add up);
+//! - the fused specific force's error per tool axis `t` at the specific force `f_t` is
+//!   `δf̂_t = −Σ_j w_jt (δV0_jt + f_t δK_jt) / K_jt`, with `δV0 = δV̄ − f̄ δK` (the offset is the
+//!   hold mean `V̄` minus `K f̄`, `f̄` the holds' mean specific force, the mean's error uncorrelated
+//!   with the slope's): the offset part `σ_V̄²` and the sensitivity part `(f_t − f̄)² σ_K²` are
+//!   uncorrelated and add.
+//!
+//! - at a constant velocity `v_i` along world axis `i` the observer expects the sensor chains'
+//!   ripple `γ_u v_i`, `γ_a v_i` (m/s²): a ripple gain's error acts as a constant measurement
+//!   error `m δγ_u v_i` of the force and `δγ_a v_i` of the acceleration, through the same DC
+//!   gains (zero at rest and in steady contact).
+//!
+//! Neglected (second order or not known to the estimator): the small correlation of the dynamic
+//! sensitivities with the mass, cross-axis correlations of the accelerometer parameters, and
+//! the noise of the experiment itself (the budget is the part that a longer experiment does not
+//! average away). In motion, the mass error also adds `δm · |a|` for a kinematic acceleration
+//! `a` ([`ForceBudget::mass_std_kg`] per m/s²), and the sensitivity errors `m σ_K/K · |a|`.
+
+use nalgebra::{Matrix3, Matrix4, UnitQuaternion, Vector3, Vector4};
+use serde::{Deserialize, Serialize};
+
+use super::estimate::Provenance;
+use super::file::Calibration;
+use super::file::CalibrationFileError;
+use crate::frames::gravity_world;
+use crate::observer::design::{AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, StateMatrix};
+
+/// Measurement index of the kinematic acceleration in the per-axis observer.
+const ACCELERATION_MEASUREMENT: usize = 1;
+
+/// The variance contributions (N²) to the error of one tool axis of the force estimate; they
+/// add up to [`BudgetAxis::total_var_n2`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BudgetAxis {
+    /// From the mass's error alone, N².
+    pub mass_n2: f64,
+    /// From the force bias's errors alone, N².
+    pub bias_n2: f64,
+    /// Twice the mass–bias covariance term (negative when the fit anti-correlates them), N².
+    pub mass_bias_n2: f64,
+    /// From the accelerometers' offsets (the hold means), N².
+    pub offsets_n2: f64,
+    /// From the accelerometers' sensitivities, N².
+    pub sensitivities_n2: f64,
+    /// From the ripple gains (force sensor's and accelerometers' chains) at the given
+    /// velocity, N² (zero at rest).
+    pub ripple_n2: f64,
+}
+
+impl BudgetAxis {
+    /// The whole variance, N².
+    pub fn total_var_n2(&self) -> f64 {
+        self.mass_n2
+            + self.bias_n2
+            + self.mass_bias_n2
+            + self.offsets_n2
+            + self.sensitivities_n2
+            + self.ripple_n2
+    }
+
+    /// The predicted standard deviation of the force estimate's error, N.
+    pub fn total_std_n(&self) -> f64 {
+        self.total_var_n2().max(0.0).sqrt()
+    }
+}
+
+/// The force-error budget at rest (or at constant velocity) in one orientation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ForceBudget {
+    /// Per tool axis x, y, z.
+    pub axes: [BudgetAxis; 3],
+    /// The DC gains `(G_a, G_u)` of each world axis's observer: from a constant kinematic
+    /// acceleration error (N per m/s²) and from a constant force error (N per N).
+    pub dc_gains: [(f64, f64); 3],
+    /// The mass's standard error, kg: in motion it adds this many N per m/s² of acceleration.
+    pub mass_std_kg: f64,
+}
+
+/// The part of the observer's error that the calibration's errors cause, with the tool in
+/// orientation `r_wt` still (`velocity_w` zero: at rest, in steady contact) or moving at the
+/// constant velocity `velocity_w` (world, m/s).
+pub fn force_budget(
+    cal: &Calibration,
+    prov: &Provenance,
+    r_wt: &UnitQuaternion<f64>,
+    velocity_w: &Vector3<f64>,
+) -> Result<ForceBudget, CalibrationFileError> {
+    let observer = cal.observer()?;
+    let dc_gains = observer.axes().each_ref().map(|a| dc_gains(a.design()));
+    let rot: Matrix3<f64> = r_wt.to_rotation_matrix().into_inner();
+    let g = gravity_world();
+    let f = r_wt.inverse_transform_vector(&(-g));
+    let cov = Matrix4::from_fn(|r, c| prov.mass_bias_covariance[r][c]);
+    let weights = observer.sensors().fusion.weights().to_vec();
+    // Variance of the fused specific force's error per tool axis: offset and sensitivity parts.
+    let mut acc_offset = Vector3::zeros();
+    let mut acc_sens = Vector3::zeros();
+    for (j, a) in cal.accelerometer.iter().enumerate() {
+        for t in 0..3 {
+            let k = a.sensitivity_v_per_mps2[t];
+            let (sv0, sk) = (a.offset_std_v[t], a.sensitivity_std_v_per_mps2[t]);
+            let fbar = prov.offset_reference_mps2[j][t];
+            let mean_var = (sv0 * sv0 - (fbar * sk).powi(2)).max(0.0);
+            let w2 = (weights[j][t] / k).powi(2);
+            acc_offset[t] += w2 * mean_var;
+            acc_sens[t] += w2 * ((f[t] - fbar) * sk).powi(2);
+        }
+    }
+    let axes = std::array::from_fn(|k| {
+        // δF̂_tool,k = Σ_i R_ik (G_u,i δu'_i + G_a,i δâ_i).
+        let mut c = Vector4::<f64>::zeros(); // coefficients on [δm, δb_x, δb_y, δb_z]
+        let mut d = Vector3::<f64>::zeros(); // coefficients on δf̂_t
+        for i in 0..3 {
+            let (ga, gu) = dc_gains[i];
+            let w = rot[(i, k)];
+            c[0] += w * gu * g[i];
+            for t in 0..3 {
+                c[1 + t] -= w * gu * rot[(i, t)];
+                d[t] += w * ga * rot[(i, t)];
+            }
+        }
+        let mass_n2 = c[0] * c[0] * cov[(0, 0)];
+        let mut bias_n2 = 0.0;
+        let mut mass_bias_n2 = 0.0;
+        for t in 1..4 {
+            mass_bias_n2 += 2.0 * c[0] * c[t] * cov[(0, t)];
+            for s in 1..4 {
+                bias_n2 += c[t] * c[s] * cov[(t, s)];
+            }
+        }
+        let d2 = d.component_mul(&d);
+        // Ripple: world axis i's chains, independent across axes and chains.
+        let mut ripple_n2 = 0.0;
+        for i in 0..3 {
+            if let Some(r) = prov.ripple[i] {
+                let (ga, gu) = dc_gains[i];
+                let w = rot[(i, k)] * velocity_w[i];
+                ripple_n2 += (w * gu * cal.mass_kg * r.force_sensor.std_err).powi(2)
+                    + (w * ga * r.accelerometer.std_err).powi(2);
+            }
+        }
+        BudgetAxis {
+            ripple_n2,
+            mass_n2,
+            bias_n2,
+            mass_bias_n2,
+            offsets_n2: d2.dot(&acc_offset),
+            sensitivities_n2: d2.dot(&acc_sens),
+        }
+    });
+    Ok(ForceBudget {
+        axes,
+        dc_gains,
+        mass_std_kg: cal.mass_std_kg,
+    })
+}
+
+/// DC gains of an axis observer's force estimate `(G_a, G_u)`: its steady response to a
+/// constant unit error of the acceleration and of the force measurement (reference and
+/// position unchanged). With `M = A (I − K C)`, the a-priori state settles at
+/// `s = (I − M)⁻¹ A K z`; the estimate is `[s + K (z − C s)]_F + n (z − C s)_u`.
+pub fn dc_gains(design: &AxisObserverDesign) -> (f64, f64) {
+    let gains = &design.steady;
+    let k = &gains.gain;
+    let eye = StateMatrix::identity();
+    let m = design.a * (eye - k * design.c);
+    let Some(inv) = (eye - m).try_inverse() else {
+        return (f64::NAN, f64::NAN);
+    };
+    let gain = |index: usize| {
+        let mut z = Vector3::zeros();
+        z[index] = 1.0;
+        let s = inv * design.a * k * z;
+        let innovation = z - design.c * s;
+        let post = s + k * innovation;
+        post[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
+    };
+    (gain(ACCELERATION_MEASUREMENT), gain(FORCE_MEASUREMENT))
+}
