@@ -25,6 +25,10 @@
 //!   error `m δγ_u v_i` of the force and `δγ_a v_i` of the acceleration, through the same DC
 //!   gains (zero at rest and in steady contact).
 //!
+//! - in steady contact with a force `F_i` along world axis `i` the robot deflects `F_i / K_i`
+//!   while the observer's model expects `F_i / K̂_i`: a relative stiffness error `ρ` acts as a
+//!   constant position-measurement error `F_i ρ / K_i`, through the position DC gain `G_p,i`.
+//!
 //! Neglected (second order or not known to the estimator): the small correlation of the dynamic
 //! sensitivities with the mass, cross-axis correlations of the accelerometer parameters, and
 //! the noise of the experiment itself (the budget is the part that a longer experiment does not
@@ -40,6 +44,8 @@ use super::file::CalibrationFileError;
 use crate::frames::gravity_world;
 use crate::observer::design::{AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, StateMatrix};
 
+/// Measurement index of the position in the per-axis observer.
+const POSITION_MEASUREMENT: usize = 0;
 /// Measurement index of the kinematic acceleration in the per-axis observer.
 const ACCELERATION_MEASUREMENT: usize = 1;
 
@@ -60,6 +66,9 @@ pub struct BudgetAxis {
     /// From the ripple gains (force sensor's and accelerometers' chains) at the given
     /// velocity, N² (zero at rest).
     pub ripple_n2: f64,
+    /// From the servo stiffnesses at the given contact force, N² (zero out of contact or when
+    /// the stiffness was given, hence of unknown error).
+    pub stiffness_n2: f64,
 }
 
 impl BudgetAxis {
@@ -71,6 +80,7 @@ impl BudgetAxis {
             + self.offsets_n2
             + self.sensitivities_n2
             + self.ripple_n2
+            + self.stiffness_n2
     }
 
     /// The predicted standard deviation of the force estimate's error, N.
@@ -87,21 +97,55 @@ pub struct ForceBudget {
     /// The DC gains `(G_a, G_u)` of each world axis's observer: from a constant kinematic
     /// acceleration error (N per m/s²) and from a constant force error (N per N).
     pub dc_gains: [(f64, f64); 3],
+    /// The DC gain `G_p` of each world axis's observer from a constant position error, N/m.
+    pub position_dc_gains: [f64; 3],
     /// The mass's standard error, kg: in motion it adds this many N per m/s² of acceleration.
     pub mass_std_kg: f64,
 }
 
-/// The part of the observer's error that the calibration's errors cause, with the tool in
-/// orientation `r_wt` still (`velocity_w` zero: at rest, in steady contact) or moving at the
-/// constant velocity `velocity_w` (world, m/s).
+/// The tool's state the budget is made for: still, at constant velocity, or in steady contact.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BudgetState {
+    /// Orientation `R_WT`.
+    pub orientation: UnitQuaternion<f64>,
+    /// Constant velocity, world, m/s (zero at rest and in steady contact).
+    pub velocity_w: Vector3<f64>,
+    /// Steady contact force, world, N (zero out of contact).
+    pub contact_force_w: Vector3<f64>,
+}
+
+impl BudgetState {
+    /// At rest in orientation `orientation`.
+    pub fn at_rest(orientation: UnitQuaternion<f64>) -> Self {
+        Self {
+            orientation,
+            velocity_w: Vector3::zeros(),
+            contact_force_w: Vector3::zeros(),
+        }
+    }
+}
+
+/// The part of the observer's error that the calibration's errors cause, with the tool in the
+/// state `state`.
 pub fn force_budget(
     cal: &Calibration,
     prov: &Provenance,
-    r_wt: &UnitQuaternion<f64>,
-    velocity_w: &Vector3<f64>,
+    state: &BudgetState,
 ) -> Result<ForceBudget, CalibrationFileError> {
+    let r_wt = &state.orientation;
+    let velocity_w = &state.velocity_w;
     let observer = cal.observer()?;
     let dc_gains = observer.axes().each_ref().map(|a| dc_gains(a.design()));
+    let position_dc_gains = observer
+        .axes()
+        .each_ref()
+        .map(|a| dc_gain_of(a.design(), POSITION_MEASUREMENT));
+    let stiffness = cal.axis.as_array().map(|a| {
+        (
+            a.observer.servo_stiffness_n_per_m,
+            a.servo_stiffness_std_n_per_m.unwrap_or(0.0),
+        )
+    });
     let rot: Matrix3<f64> = r_wt.to_rotation_matrix().into_inner();
     let g = gravity_world();
     let f = r_wt.inverse_transform_vector(&(-g));
@@ -154,8 +198,15 @@ pub fn force_budget(
                     + (w * ga * r.accelerometer.std_err).powi(2);
             }
         }
+        let mut stiffness_n2 = 0.0;
+        for i in 0..3 {
+            let (k_i, sk) = stiffness[i];
+            let dp = state.contact_force_w[i] / k_i * (sk / k_i);
+            stiffness_n2 += (rot[(i, k)] * position_dc_gains[i] * dp).powi(2);
+        }
         BudgetAxis {
             ripple_n2,
+            stiffness_n2,
             mass_n2,
             bias_n2,
             mass_bias_n2,
@@ -166,6 +217,7 @@ pub fn force_budget(
     Ok(ForceBudget {
         axes,
         dc_gains,
+        position_dc_gains,
         mass_std_kg: cal.mass_std_kg,
     })
 }
@@ -175,20 +227,26 @@ pub fn force_budget(
 /// position unchanged). With `M = A (I − K C)`, the a-priori state settles at
 /// `s = (I − M)⁻¹ A K z`; the estimate is `[s + K (z − C s)]_F + n (z − C s)_u`.
 pub fn dc_gains(design: &AxisObserverDesign) -> (f64, f64) {
+    (
+        dc_gain_of(design, ACCELERATION_MEASUREMENT),
+        dc_gain_of(design, FORCE_MEASUREMENT),
+    )
+}
+
+/// DC gain of the force estimate from measurement `index` (0 position, 1 acceleration,
+/// 2 force), as [`dc_gains`]; NaN when the filter has no steady state.
+pub fn dc_gain_of(design: &AxisObserverDesign, index: usize) -> f64 {
     let gains = &design.steady;
     let k = &gains.gain;
     let eye = StateMatrix::identity();
     let m = design.a * (eye - k * design.c);
     let Some(inv) = (eye - m).try_inverse() else {
-        return (f64::NAN, f64::NAN);
+        return f64::NAN;
     };
-    let gain = |index: usize| {
-        let mut z = Vector3::zeros();
-        z[index] = 1.0;
-        let s = inv * design.a * k * z;
-        let innovation = z - design.c * s;
-        let post = s + k * innovation;
-        post[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
-    };
-    (gain(ACCELERATION_MEASUREMENT), gain(FORCE_MEASUREMENT))
+    let mut z = Vector3::zeros();
+    z[index] = 1.0;
+    let s = inv * design.a * k * z;
+    let innovation = z - design.c * s;
+    let post = s + k * innovation;
+    post[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
 }

@@ -46,7 +46,7 @@ mod sensitivities;
 mod statics;
 mod stiffness;
 
-pub use budget::{BudgetAxis, ForceBudget, force_budget};
+pub use budget::{BudgetAxis, BudgetState, ForceBudget, force_budget};
 pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, CalibrationFileError,

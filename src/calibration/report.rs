@@ -1,8 +1,8 @@
 //! The human-readable calibration report (Markdown).
 
+use super::budget::{BudgetState, force_budget};
 use super::estimate::{MODEL_DISTURBANCE_FACTOR, Provenance, StiffnessSource};
 use super::file::Calibration;
-use super::budget::force_budget;
 use super::segments::SegmentSource;
 use crate::frames::Axis;
 use crate::phase::Pose;
@@ -255,7 +255,7 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     md.line("| pose | tool axis | predicted SD at rest, N | mass, % | bias, % | mass–bias, % | offsets, % | sensitivities, % |");
     md.line("|---|---|---|---|---|---|---|---|");
     for pose in [Pose::B, Pose::A, Pose::C] {
-        let budget = match force_budget(cal, prov, &pose.orientation(), &nalgebra::Vector3::zeros()) {
+        let budget = match force_budget(cal, prov, &BudgetState::at_rest(pose.orientation())) {
             Ok(b) => b,
             Err(e) => {
                 md.line("");
@@ -285,8 +285,11 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     md.line("| motion along | tool axis | predicted SD, N | ripple, % |");
     md.line("|---|---|---|---|");
     for (i, axis) in Axis::ALL.iter().enumerate() {
-        let v = axis.unit() * 0.3;
-        if let Ok(b) = force_budget(cal, prov, &Pose::B.orientation(), &v) {
+        let state = BudgetState {
+            velocity_w: axis.unit() * 0.3,
+            ..BudgetState::at_rest(Pose::B.orientation())
+        };
+        if let Ok(b) = force_budget(cal, prov, &state) {
             for (t, a) in b.axes.iter().enumerate() {
                 if a.ripple_n2 > 0.0 && i == t {
                     md.line(format!(
@@ -297,6 +300,28 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
                     ));
                 }
             }
+        }
+    }
+    md.line("");
+    md.line(
+        "In steady contact the servo stiffness's error adds (pose B, 30 N along each world axis):",
+    );
+    md.line("");
+    md.line("| contact along | tool axis | predicted SD, N | stiffness, % |");
+    md.line("|---|---|---|---|");
+    for (i, axis) in Axis::ALL.iter().enumerate() {
+        let state = BudgetState {
+            contact_force_w: axis.unit() * 30.0,
+            ..BudgetState::at_rest(Pose::B.orientation())
+        };
+        if let Ok(b) = force_budget(cal, prov, &state) {
+            let a = &b.axes[i];
+            md.line(format!(
+                "| {axis} | {} | {:.4} | {:.1} |",
+                Axis::ALL[i],
+                a.total_std_n(),
+                100.0 * a.stiffness_n2 / a.total_var_n2()
+            ));
         }
     }
     md.line("");

@@ -125,9 +125,10 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         ProgressDrawTarget::hidden()
     };
     let bar = ProgressBar::with_draw_target(Some(total as u64), target);
-    let style = ProgressStyle::with_template("study [{bar:30}] {pos}/{len} runs, {elapsed} ({eta} left)")
-        .map(|s| s.progress_chars("=> "))
-        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    let style =
+        ProgressStyle::with_template("study [{bar:30}] {pos}/{len} runs, {elapsed} ({eta} left)")
+            .map(|s| s.progress_chars("=> "))
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     let tick = || bar.inc(1);
     let results = run_study(&base, &config, &tick);

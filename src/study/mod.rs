@@ -31,7 +31,7 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::{Calibration, CalibrationSettings, calibrate, force_budget};
+use crate::calibration::{BudgetState, Calibration, CalibrationSettings, calibrate, force_budget};
 use crate::experiment::{ExperimentOptions, axis_of_interest, run_simulated, score_estimate};
 use crate::metrics::Phase as MetricsPhase;
 use crate::observer::ESTIMATE_COLUMNS;
@@ -137,7 +137,10 @@ impl Default for StudyConfig {
             seed: 1,
             noise_factors: vec![0.5, 1.0, 2.0, 4.0],
             accelerometers: vec![1, 2, 3, 4],
-            programs: vec![StudyProgram::Calibration, StudyProgram::CalibrationNoContact],
+            programs: vec![
+                StudyProgram::Calibration,
+                StudyProgram::CalibrationNoContact,
+            ],
             tool_mass_kg: vec![2.0, 6.5, 13.0, 26.0],
             servo_bandwidth_hz: vec![5.0, 8.0, 10.0],
             baseline_weight: 4,
@@ -308,7 +311,11 @@ impl StudyConfig {
                 .filter(|&&v| v != 1.0)
                 .map(|&v| Factor::Noise(v)),
         );
-        f.extend(self.accelerometers.iter().map(|&n| Factor::Accelerometers(n)));
+        f.extend(
+            self.accelerometers
+                .iter()
+                .map(|&n| Factor::Accelerometers(n)),
+        );
         f.extend(
             self.programs
                 .iter()
@@ -376,12 +383,12 @@ pub struct ForceResult {
     /// The calibration's budget at the cruise velocity: predicted standard deviation of the
     /// cruise mean error over calibrations, N.
     pub predicted_cruise_std_n: f64,
-    /// Its parts, N² (mass, bias, mass–bias, offsets, sensitivities, ripple).
-    pub predicted_cruise_parts_n2: [f64; 6],
+    /// Its parts, N² (mass, bias, mass–bias, offsets, sensitivities, ripple, stiffness).
+    pub predicted_cruise_parts_n2: [f64; 7],
     /// The budget at rest: predicted standard deviation of the steady-contact mean error, N.
     pub predicted_contact_std_n: f64,
-    /// Its parts, N² (as the cruise's; ripple zero).
-    pub predicted_contact_parts_n2: [f64; 6],
+    /// Its parts, N² (as the cruise's; ripple zero, stiffness at the contact force).
+    pub predicted_contact_parts_n2: [f64; 7],
 }
 
 /// One run: what the calibration got wrong and how the observer did.
@@ -519,9 +526,20 @@ pub fn experiment_errors(
         .map_err(|e| e.to_string())?;
     let q = scenario.initial_orientation();
     let k = axis_of_interest(approach).index();
-    let velocity = approach.directions().0 * options.trajectory.speed_mps;
-    let cruise = force_budget(cal, prov, &q, &velocity).map_err(|e| e.to_string())?.axes[k];
-    let rest = force_budget(cal, prov, &q, &Vector3::zeros()).map_err(|e| e.to_string())?.axes[k];
+    let cruise_state = BudgetState {
+        velocity_w: approach.directions().0 * options.trajectory.speed_mps,
+        ..BudgetState::at_rest(q)
+    };
+    let contact_state = BudgetState {
+        contact_force_w: steady_contact_force_w(&run.log, &run.truth)?,
+        ..BudgetState::at_rest(q)
+    };
+    let budget = |state: &BudgetState| {
+        force_budget(cal, prov, state)
+            .map(|b| b.axes[k])
+            .map_err(|e| e.to_string())
+    };
+    let (cruise, rest) = (budget(&cruise_state)?, budget(&contact_state)?);
     let parts = |b: crate::calibration::BudgetAxis| {
         [
             b.mass_n2,
@@ -530,6 +548,7 @@ pub fn experiment_errors(
             b.offsets_n2,
             b.sensitivities_n2,
             b.ripple_n2,
+            b.stiffness_n2,
         ]
     };
     let rms = |p| score.metrics.rms_n(p).unwrap_or(f64::NAN);
@@ -543,6 +562,31 @@ pub fn experiment_errors(
         predicted_contact_std_n: rest.total_std_n(),
         predicted_contact_parts_n2: parts(rest),
     })
+}
+
+/// The true contact force (world, N) averaged over the second half of the experiment's
+/// `contact` phase: the steady contact the budget is made for.
+fn steady_contact_force_w(
+    log: &crate::log::Log,
+    truth: &crate::log::Truth,
+) -> Result<Vector3<f64>, String> {
+    let phase = log
+        .phase
+        .as_ref()
+        .ok_or("the experiment log has no phase column")?;
+    let name = crate::phase::Phase::InContact.name();
+    let rows: Vec<usize> = (0..log.len())
+        .filter(|&k| log.phase_names[phase[k] as usize] == name)
+        .collect();
+    if rows.is_empty() {
+        return Err("the experiment never reached its contact phase".to_string());
+    }
+    let half = &rows[rows.len() / 2..];
+    let sum: Vector3<f64> = half
+        .iter()
+        .map(|&k| log.orientation[k] * truth.contact_force[k])
+        .sum();
+    Ok(sum / half.len() as f64)
 }
 
 /// One run of case `case_index` (factor `factor`) with calibration noise seed `seed`.
@@ -652,15 +696,13 @@ pub fn run_study(
     let outcomes: Vec<Result<RunResult, RunFailure>> = jobs
         .par_iter()
         .map(|&(i, seed)| {
-            let r = run_one(base, i, &cases[i].factor, seed, experiment).map_err(|e| {
-                RunFailure {
-                    case: i,
-                    seed,
-                    reason: match e {
-                        StudyError::Run { reason, .. } => reason,
-                        other => other.to_string(),
-                    },
-                }
+            let r = run_one(base, i, &cases[i].factor, seed, experiment).map_err(|e| RunFailure {
+                case: i,
+                seed,
+                reason: match e {
+                    StudyError::Run { reason, .. } => reason,
+                    other => other.to_string(),
+                },
             });
             progress();
             r
@@ -740,7 +782,10 @@ pub fn se_checks(runs: &[&RunResult]) -> Vec<SeCheck> {
     out.push(SeCheck::of("mass", &collect(&|r| Some(r.mass_rel))));
     let axes = ["x", "y", "z"];
     for (t, a) in axes.iter().enumerate() {
-        out.push(SeCheck::of(format!("bias {a}"), &collect(&|r| Some(r.bias_n[t]))));
+        out.push(SeCheck::of(
+            format!("bias {a}"),
+            &collect(&|r| Some(r.bias_n[t])),
+        ));
     }
     let n_acc = runs[0].sensitivity_rel.len();
     for j in 0..n_acc {

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{Factor, ParamError, RunResult, SeCheck, StudyResults, se_checks};
-use crate::report::{Figure, LegendPosition, Panel, ReportError, Series, format_value, markdown_table};
+use crate::report::{
+    Figure, LegendPosition, Panel, ReportError, Series, format_value, markdown_table,
+};
 
 /// Size of every figure, px.
 const FIGURE_SIZE: (u32, u32) = (1500, 900);
@@ -111,8 +113,12 @@ pub fn summarise(label: &str, factor: Factor, runs: &[&RunResult]) -> CaseSummar
         contact_rms_n: force_stat(&|f| f.contact_rms_n),
         cruise_mean_sd_n: spread
             .then(|| sd(&force.iter().map(|f| f.cruise_mean_n).collect::<Vec<_>>())),
-        contact_mean_sd_n: spread
-            .then(|| sd(&force.iter().map(|f| f.steady_contact_mean_n).collect::<Vec<_>>())),
+        contact_mean_sd_n: spread.then(|| {
+            sd(&force
+                .iter()
+                .map(|f| f.steady_contact_mean_n)
+                .collect::<Vec<_>>())
+        }),
         predicted_cruise_sd_n: has_force
             .then(|| rms(force.iter().map(|f| f.predicted_cruise_std_n))),
         predicted_contact_sd_n: has_force
@@ -257,10 +263,7 @@ fn x_of(kind: &str, factor: &Factor, base: (f64, f64)) -> Option<f64> {
 }
 
 /// The summaries along one factor, sorted by its value.
-fn along<'a>(
-    results: &'a ResultsFile,
-    kind: &str,
-) -> Vec<(f64, &'a CaseSummary)> {
+fn along<'a>(results: &'a ResultsFile, kind: &str) -> Vec<(f64, &'a CaseSummary)> {
     let base_mass = results.study.base_tool_mass_kg;
     let base_bw = results.study.base_servo_bandwidth_hz;
     let mut v: Vec<(f64, &CaseSummary)> = if kind == "program" {
@@ -305,15 +308,29 @@ fn with_lines(mut panel: Panel, lines: Vec<Option<Series>>) -> Panel {
 /// The parameter-error panels along one factor: relative errors (%) and absolute ones.
 fn parameter_panels(pts: &[(f64, &CaseSummary)], title: &str, x_label: &str) -> (Panel, Panel) {
     let rel = with_lines(
-        Panel::new(format!("{title}: relative errors (RMS)"), x_label, "RMS error (%)").log_y(),
+        Panel::new(
+            format!("{title}: relative errors (RMS)"),
+            x_label,
+            "RMS error (%)",
+        )
+        .log_y(),
         vec![
             series("mass", pts, &|s| Some(100.0 * s.mass_rms_rel)),
-            series("sensitivities", pts, &|s| Some(100.0 * s.sensitivity_rms_rel)),
-            series("stiffness", pts, &|s| s.stiffness_rms_rel.map(|k| 100.0 * k)),
+            series("sensitivities", pts, &|s| {
+                Some(100.0 * s.sensitivity_rms_rel)
+            }),
+            series("stiffness", pts, &|s| {
+                s.stiffness_rms_rel.map(|k| 100.0 * k)
+            }),
         ],
     );
     let abs = with_lines(
-        Panel::new(format!("{title}: bias, offsets, force (RMS)"), x_label, "RMS error").log_y(),
+        Panel::new(
+            format!("{title}: bias, offsets, force (RMS)"),
+            x_label,
+            "RMS error",
+        )
+        .log_y(),
         vec![
             series("bias (N)", pts, &|s| Some(s.bias_rms_n)),
             series("offsets (m/s²)", pts, &|s| Some(s.offset_rms_mps2)),
@@ -328,17 +345,26 @@ fn parameter_panels(pts: &[(f64, &CaseSummary)], title: &str, x_label: &str) -> 
 fn figures(results: &ResultsFile) -> Vec<(&'static str, Figure)> {
     let mut out = Vec::new();
     let base = results.study.runs_of(0);
-    let pick = |f: &dyn Fn(&RunResult) -> Vec<f64>| -> Vec<f64> { base.iter().flat_map(|r| f(r)).collect() };
+    let pick = |f: &dyn Fn(&RunResult) -> Vec<f64>| -> Vec<f64> {
+        base.iter().flat_map(|r| f(r)).collect()
+    };
     let axes = ["x", "y", "z"];
     let mut hist = Figure::new(
-        format!("Baseline: errors over {} calibrations (calibrated − true)", base.len()),
+        format!(
+            "Baseline: errors over {} calibrations (calibrated − true)",
+            base.len()
+        ),
         2,
         3,
     );
     hist = hist.panel(
         0,
         0,
-        histogram_panel("mass", "error (%)", &[("mass", pick(&|r| vec![100.0 * r.mass_rel.error]))]),
+        histogram_panel(
+            "mass",
+            "error (%)",
+            &[("mass", pick(&|r| vec![100.0 * r.mass_rel.error]))],
+        ),
     );
     let bias: Vec<(&str, Vec<f64>)> = (0..3)
         .map(|t| (axes[t], pick(&|r| vec![r.bias_n[t].error])))
@@ -346,24 +372,64 @@ fn figures(results: &ResultsFile) -> Vec<(&'static str, Figure)> {
     hist = hist.panel(0, 1, histogram_panel("force bias", "error (N)", &bias));
     let sens: Vec<(&str, Vec<f64>)> = (0..3)
         .map(|t| {
-            (axes[t], pick(&|r| r.sensitivity_rel.iter().map(|s| 100.0 * s[t].error).collect()))
+            (
+                axes[t],
+                pick(&|r| {
+                    r.sensitivity_rel
+                        .iter()
+                        .map(|s| 100.0 * s[t].error)
+                        .collect()
+                }),
+            )
         })
         .collect();
-    hist = hist.panel(0, 2, histogram_panel("sensitivities (every accelerometer)", "error (%)", &sens));
+    hist = hist.panel(
+        0,
+        2,
+        histogram_panel("sensitivities (every accelerometer)", "error (%)", &sens),
+    );
     let off: Vec<(&str, Vec<f64>)> = (0..3)
-        .map(|t| (axes[t], pick(&|r| r.offset_mps2.iter().map(|s| s[t].error).collect())))
+        .map(|t| {
+            (
+                axes[t],
+                pick(&|r| r.offset_mps2.iter().map(|s| s[t].error).collect()),
+            )
+        })
         .collect();
-    hist = hist.panel(1, 0, histogram_panel("offsets (every accelerometer)", "error (m/s²)", &off));
+    hist = hist.panel(
+        1,
+        0,
+        histogram_panel("offsets (every accelerometer)", "error (m/s²)", &off),
+    );
     let stiff: Vec<(&str, Vec<f64>)> = (0..3)
-        .map(|t| (axes[t], pick(&|r| r.stiffness_rel[t].map(|k| 100.0 * k.error).into_iter().collect())))
+        .map(|t| {
+            (
+                axes[t],
+                pick(&|r| {
+                    r.stiffness_rel[t]
+                        .map(|k| 100.0 * k.error)
+                        .into_iter()
+                        .collect()
+                }),
+            )
+        })
         .filter(|(_, v)| !v.is_empty())
         .collect();
     if !stiff.is_empty() {
-        hist = hist.panel(1, 1, histogram_panel("servo stiffness", "error (%)", &stiff));
+        hist = hist.panel(
+            1,
+            1,
+            histogram_panel("servo stiffness", "error (%)", &stiff),
+        );
     }
     let cruise = pick(&|r| r.force.map(|f| f.cruise_mean_n).into_iter().collect());
     if !cruise.is_empty() {
-        let contact = pick(&|r| r.force.map(|f| f.steady_contact_mean_n).into_iter().collect());
+        let contact = pick(&|r| {
+            r.force
+                .map(|f| f.steady_contact_mean_n)
+                .into_iter()
+                .collect()
+        });
         hist = hist.panel(
             1,
             2,
@@ -379,12 +445,22 @@ fn figures(results: &ResultsFile) -> Vec<(&'static str, Figure)> {
     let acc = along(results, "accelerometers");
     if !acc.is_empty() {
         let (rel, abs) = parameter_panels(&acc, "accelerometers", "number of accelerometers");
-        out.push(("accelerometers.png", Figure::new("Error versus number of accelerometers (one grade)", 1, 2).panel(0, 0, rel).panel(0, 1, abs)));
+        out.push((
+            "accelerometers.png",
+            Figure::new("Error versus number of accelerometers (one grade)", 1, 2)
+                .panel(0, 0, rel)
+                .panel(0, 1, abs),
+        ));
     }
     let prog = along(results, "program");
     if prog.len() >= 2 {
         let (rel, abs) = parameter_panels(&prog, "programs", "robot time of the calibration (s)");
-        out.push(("robot_time.png", Figure::new("Error versus robot time (the calibration programs)", 1, 2).panel(0, 0, rel).panel(0, 1, abs)));
+        out.push((
+            "robot_time.png",
+            Figure::new("Error versus robot time (the calibration programs)", 1, 2)
+                .panel(0, 0, rel)
+                .panel(0, 1, abs),
+        ));
     }
     let noise = along(results, "noise");
     if !noise.is_empty() {
@@ -394,9 +470,13 @@ fn figures(results: &ResultsFile) -> Vec<(&'static str, Figure)> {
             vec![
                 series("RMS, free motion", &noise, &|s| s.free_rms_n),
                 series("RMS, contact", &noise, &|s| s.contact_rms_n),
-                series("SD of the cruise mean (calibration)", &noise, &|s| s.cruise_mean_sd_n),
+                series("SD of the cruise mean (calibration)", &noise, &|s| {
+                    s.cruise_mean_sd_n
+                }),
                 series("its budget", &noise, &|s| s.predicted_cruise_sd_n).map(Series::dashed),
-                series("SD of the steady-contact mean", &noise, &|s| s.contact_mean_sd_n),
+                series("SD of the steady-contact mean", &noise, &|s| {
+                    s.contact_mean_sd_n
+                }),
                 series("its budget", &noise, &|s| s.predicted_contact_sd_n).map(Series::dashed),
             ],
         );
@@ -413,7 +493,8 @@ fn figures(results: &ResultsFile) -> Vec<(&'static str, Figure)> {
     let bw = along(results, "bandwidth");
     if mass.len() >= 2 && bw.len() >= 2 {
         let (m_rel, m_abs) = parameter_panels(&mass, "tool mass", "tool mass (kg)");
-        let (b_rel, b_abs) = parameter_panels(&bw, "servo bandwidth", "servo natural frequency (Hz)");
+        let (b_rel, b_abs) =
+            parameter_panels(&bw, "servo bandwidth", "servo natural frequency (Hz)");
         out.push((
             "mass_and_bandwidth.png",
             Figure::new("Error versus tool mass and servo bandwidth", 2, 2)
@@ -462,8 +543,20 @@ fn markdown(results: &ResultsFile, command: &str, figures: &[&str]) -> Result<St
     ));
     md.push_str("## Cases\n\nOne factor varied at a time around the baseline (the base scenario). RMS over the runs of calibrated − true, pooled over axes and accelerometers; the observer's errors are on the experiment's axis of interest.\n\n");
     let headers = [
-        "case", "runs", "robot time, s", "mass, %", "bias, N", "sensitivity, %", "offset, m/s²", "stiffness, %",
-        "free RMS, N", "contact RMS, N", "SD cruise mean, N", "its budget, N", "SD contact mean, N", "its budget, N",
+        "case",
+        "runs",
+        "robot time, s",
+        "mass, %",
+        "bias, N",
+        "sensitivity, %",
+        "offset, m/s²",
+        "stiffness, %",
+        "free RMS, N",
+        "contact RMS, N",
+        "SD cruise mean, N",
+        "its budget, N",
+        "SD contact mean, N",
+        "its budget, N",
     ];
     let rows: Vec<Vec<String>> = results
         .summaries
@@ -490,7 +583,15 @@ fn markdown(results: &ResultsFile, command: &str, figures: &[&str]) -> Result<St
     md.push_str(&markdown_table(&headers, &rows)?);
     md.push_str("\n\n## Are the reported standard errors honest? (baseline)\n\n");
     md.push_str("Over the baseline's runs (same scenario, different noise seeds): the scatter of each parameter's error (standard deviation over the runs) against the mean standard error the calibration reported. Honest: ratio within 1 ± 0.2. The force rows compare the budget's predicted standard deviation with the spread of the experiment's cruise and steady-contact mean errors. Units: mass, sensitivities and stiffness relative; bias and force N; offsets m/s².\n\n");
-    let headers = ["parameter", "runs", "mean error", "scatter (SD)", "RMS error", "mean reported SE", "SE / scatter"];
+    let headers = [
+        "parameter",
+        "runs",
+        "mean error",
+        "scatter (SD)",
+        "RMS error",
+        "mean reported SE",
+        "SE / scatter",
+    ];
     let rows: Vec<Vec<String>> = results
         .baseline_se_checks
         .iter()
@@ -535,8 +636,8 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         return Ok(());
     }
     let n = force.len() as f64;
-    let mean_parts = |f: &dyn Fn(&super::ForceResult) -> [f64; 6]| -> Vec<f64> {
-        (0..6)
+    let mean_parts = |f: &dyn Fn(&super::ForceResult) -> [f64; 7]| -> Vec<f64> {
+        (0..7)
             .map(|p| force.iter().map(|x| f(x)[p]).sum::<f64>() / n)
             .collect()
     };
@@ -552,9 +653,10 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         "accelerometer offsets",
         "accelerometer sensitivities",
         "ripple gains",
+        "servo stiffness",
     ];
     let share = |v: f64, t: f64| format_value(Some(100.0 * v / t), 1);
-    let mut rows: Vec<Vec<String>> = (0..6)
+    let mut rows: Vec<Vec<String>> = (0..7)
         .map(|p| {
             vec![
                 names[p].to_string(),
@@ -572,7 +674,8 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         format!("{tk:.3e}"),
         "100".to_string(),
     ]);
-    let sd_of = |f: &dyn Fn(&super::ForceResult) -> f64| sd(&force.iter().map(f).collect::<Vec<_>>());
+    let sd_of =
+        |f: &dyn Fn(&super::ForceResult) -> f64| sd(&force.iter().map(f).collect::<Vec<_>>());
     rows.push(vec![
         "predicted SD, N".to_string(),
         format!("{:.4}", tc.max(0.0).sqrt()),
@@ -588,7 +691,13 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         String::new(),
     ]);
     md.push_str(&markdown_table(
-        &["part", "cruise, N²", "share, %", "steady contact, N²", "share, %"],
+        &[
+            "part",
+            "cruise, N²",
+            "share, %",
+            "steady contact, N²",
+            "share, %",
+        ],
         &rows,
     )?);
     md.push('\n');

@@ -3,7 +3,7 @@
 //! against the Monte Carlo spread is in `calibration_montecarlo`.)
 
 use forcefuse::calibration::budget::dc_gains;
-use forcefuse::calibration::{Calibration, force_budget};
+use forcefuse::calibration::{BudgetState, Calibration, force_budget};
 use forcefuse::observer::AxisObserver;
 use forcefuse::phase::Pose;
 use nalgebra::Vector3;
@@ -36,8 +36,14 @@ fn dc_gains_are_the_observers_steady_response_to_constant_measurement_errors() {
             f
         };
         let (fa, fu) = (settle(1e-3, 0.0) / 1e-3, settle(0.0, 1e-3) / 1e-3);
-        assert!((fa - ga).abs() <= 1e-6 * (1.0 + ga.abs()), "acceleration: run {fa}, DC gain {ga}");
-        assert!((fu - gu).abs() <= 1e-6 * (1.0 + gu.abs()), "force: run {fu}, DC gain {gu}");
+        assert!(
+            (fa - ga).abs() <= 1e-6 * (1.0 + ga.abs()),
+            "acceleration: run {fa}, DC gain {ga}"
+        );
+        assert!(
+            (fu - gu).abs() <= 1e-6 * (1.0 + gu.abs()),
+            "force: run {fu}, DC gain {gu}"
+        );
     }
 }
 
@@ -46,10 +52,11 @@ fn the_budget_parts_add_up_and_the_mass_part_is_the_mass_error_times_gravity() {
     let s = forcefuse::scenario::Scenario::paper_default();
     let (log, _) = common::calibration_log(&s, true);
     let (cal, prov) = common::calibrate_default(&log);
-    let budget = force_budget(&cal, &prov, &Pose::B.orientation(), &Vector3::zeros()).unwrap();
+    let budget = force_budget(&cal, &prov, &BudgetState::at_rest(Pose::B.orientation())).unwrap();
     let gains = budget.dc_gains;
     for (t, b) in budget.axes.iter().enumerate() {
         assert_eq!(b.ripple_n2, 0.0, "no ripple at rest");
+        assert_eq!(b.stiffness_n2, 0.0, "no stiffness part out of contact");
         let parts = [b.mass_n2, b.bias_n2, b.offsets_n2, b.sensitivities_n2];
         assert!(parts.iter().all(|p| *p >= 0.0), "axis {t}: {b:?}");
         assert!(b.total_var_n2() > 0.0);
@@ -65,8 +72,11 @@ fn the_budget_parts_add_up_and_the_mass_part_is_the_mass_error_times_gravity() {
     // Horizontal tool axes in pose B see no gravity: the mass does not enter them.
     assert!(budget.axes[0].mass_n2 < 1e-12 * expected);
     // Cruising along world z at 0.3 m/s adds the z ripple gains' part to tool z only.
-    let moving =
-        force_budget(&cal, &prov, &Pose::B.orientation(), &Vector3::new(0.0, 0.0, 0.3)).unwrap();
+    let state = BudgetState {
+        velocity_w: Vector3::new(0.0, 0.0, 0.3),
+        ..BudgetState::at_rest(Pose::B.orientation())
+    };
+    let moving = force_budget(&cal, &prov, &state).unwrap();
     let r = prov.ripple[2].expect("a z sweep");
     let (ga, gu) = gains[2];
     let ripple = (0.3 * gu * cal.mass_kg * r.force_sensor.std_err).powi(2)

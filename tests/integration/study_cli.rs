@@ -53,7 +53,12 @@ fn a_tiny_study_writes_its_files_and_agrees_with_a_direct_calibration() {
         );
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    for fig in ["histograms.png", "accelerometers.png", "robot_time.png", "noise.png"] {
+    for fig in [
+        "histograms.png",
+        "accelerometers.png",
+        "robot_time.png",
+        "noise.png",
+    ] {
         assert!(report.contains(&format!("]({fig})")), "report lacks {fig}");
     }
     // A second run refuses to overwrite.
@@ -84,20 +89,38 @@ fn a_tiny_study_writes_its_files_and_agrees_with_a_direct_calibration() {
         .log;
     let (cal, _) = calibrate(&log, &CalibrationSettings::default()).unwrap();
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
-    assert!(close(first.mass_rel.error, cal.mass_kg / s.tool.mass_kg - 1.0));
-    assert!(close(first.mass_rel.std_err, cal.mass_std_kg / s.tool.mass_kg));
+    assert!(close(
+        first.mass_rel.error,
+        cal.mass_kg / s.tool.mass_kg - 1.0
+    ));
+    assert!(close(
+        first.mass_rel.std_err,
+        cal.mass_std_kg / s.tool.mass_kg
+    ));
     for i in 0..3 {
-        assert!(close(first.bias_n[i].error, cal.force_bias_n[i] - s.force_sensor.bias_n[i]));
+        assert!(close(
+            first.bias_n[i].error,
+            cal.force_bias_n[i] - s.force_sensor.bias_n[i]
+        ));
         assert!(close(first.bias_n[i].std_err, cal.force_bias_std_n[i]));
         for (j, a) in cal.accelerometer.iter().enumerate() {
             let k = s.accelerometer[j].sensitivity_v_per_mps2[i];
-            assert!(close(first.sensitivity_rel[j][i].error, a.sensitivity_v_per_mps2[i] / k - 1.0));
-            assert!(close(first.offset_mps2[j][i].error, (a.offset_v[i] - s.accelerometer[j].offset_v[i]) / k));
+            assert!(close(
+                first.sensitivity_rel[j][i].error,
+                a.sensitivity_v_per_mps2[i] / k - 1.0
+            ));
+            assert!(close(
+                first.offset_mps2[j][i].error,
+                (a.offset_v[i] - s.accelerometer[j].offset_v[i]) / k
+            ));
         }
         let k = cal.axis.as_array()[i].servo_stiffness_n_per_m.unwrap();
         let wn = 2.0 * std::f64::consts::PI * s.robot.natural_freq_hz[i];
         let truth = s.robot.effective_mass_kg[i] * wn * wn;
-        assert!(close(first.stiffness_rel[i].unwrap().error, k / truth - 1.0));
+        assert!(close(
+            first.stiffness_rel[i].unwrap().error,
+            k / truth - 1.0
+        ));
     }
     assert!(close(first.robot_time_s, cal.robot_time_s));
     // Every run of the study has its experiment's errors and a positive budget.
@@ -111,7 +134,9 @@ fn a_tiny_study_writes_its_files_and_agrees_with_a_direct_calibration() {
     for (i, c) in study.cases.iter().enumerate() {
         for r in study.runs_of(i) {
             match c.label.as_str() {
-                "program calibration-no-contact" => assert!(r.stiffness_rel.iter().all(Option::is_none)),
+                "program calibration-no-contact" => {
+                    assert!(r.stiffness_rel.iter().all(Option::is_none))
+                }
                 "3 accelerometer(s)" => assert_eq!(r.sensitivity_rel.len(), 3),
                 _ => {}
             }
