@@ -449,17 +449,17 @@ pub fn calibrate_run(
     calibrate(&run.log, &settings).map_err(|e| e.to_string())
 }
 
-/// The errors of `cal` against the truth of `scenario`.
-pub fn parameter_errors(
-    scenario: &Scenario,
-    cal: &Calibration,
-) -> (
+/// A calibration's errors: mass, bias, sensitivities, offsets, stiffnesses (as [`RunResult`]).
+pub type ParameterErrors = (
     ParamError,
     [ParamError; 3],
     Vec<[ParamError; 3]>,
     Vec<[ParamError; 3]>,
     [Option<ParamError>; 3],
-) {
+);
+
+/// The errors of `cal` against the truth of `scenario`.
+pub fn parameter_errors(scenario: &Scenario, cal: &Calibration) -> ParameterErrors {
     let m = scenario.tool.mass_kg;
     let mass = ParamError {
         error: cal.mass_kg / m - 1.0,
