@@ -123,6 +123,6 @@ pub use cell::{CellError, Command, Plane, RobotCell, Sample};
 pub use control::{ImpedanceController, ImpedanceSettings};
 pub use frames::Axis;
 pub use log::{Log, LogBuilder, read_log};
-pub use observer::{EstimatorInput, ForceObserver, estimate_offline};
+pub use observer::{EstimatorInput, EstimatorOutput, ForceObserver, Status, estimate_offline};
 pub use phase::Phase;
 pub use plan::{CellDescription, Plan, PlanError, PlanExecutor};

@@ -2,7 +2,7 @@
 """The baseline table of the worlds (issue 10, item 4; docs/worlds.md): today's calibration and
 observer against naive, naive-fused and the low-pass, in every world.
 
-    python3 tools/worlds_baseline.py [--quick] [--out DIR] [--forcefuse BIN] [--scenarios DIR]
+    python3 tools/worlds_baseline.py [--quick] [--out DIR [--reuse]] [--forcefuse BIN] [--scenarios DIR]
 
 Worlds: the PyBullet arm (worlds/pybullet_arm) with arm-only gravity compensation and with the
 payload in the servo's gravity model; `scenarios/paper_cell.toml` and every `scenarios/keys/*.toml`
@@ -13,6 +13,10 @@ open loop: x, y, z, oblique), `forcefuse observe` and `forcefuse score` on each.
 Markdown table on stdout: world, calibration (relative mass error, or the error), experiment,
 phase, and the RMS error on the experiment's axis of interest (SPEC §9, N) of the observer,
 naive, naive-fused, low-pass, and observer / naive-fused. Progress goes to stderr.
+
+`--reuse` with `--out`: keep the logs and calibrations a previous run left in DIR (same seeds, so
+the same files) and only rerun `observe` and `score` where they exist: the table of a changed
+observer in seconds instead of the arm's minutes.
 
 `--quick` (CI): the arm with arm-only gravity compensation and the default scenario, one
 experiment (x). Seeds: calibration 1, experiments 2. Needs target/release/forcefuse (built with
@@ -40,6 +44,14 @@ APPROACHES = ["x", "y", "z", "oblique"]
 ESTIMATORS = ["observer", "naive", "naive_fused", "lowpass"]
 PHASES = ["free", "transition", "contact"]
 CAL_SEED, RUN_SEED = "1", "2"
+
+
+REUSE = False  # --reuse: keep logs and calibrations already in --out
+
+
+def reused(path: str) -> bool:
+    """Whether `path` is kept from a previous run (`--reuse`)."""
+    return REUSE and os.path.exists(path)
 
 
 class StepError(RuntimeError):
@@ -98,6 +110,8 @@ class ArmWorld(World):
         name = program if axis is None else f"{program}_{axis}"
         cell, plan, log = (self.path(f"{k}_{name}.{e}") for k, e in
                            (("cell", "toml"), ("plan", "csv"), ("log", "csv")))
+        if reused(log):
+            return log
         approach = [] if axis is None else ["--axis", axis]
         self.arm("cell", "--program", program, *approach, "-o", cell, "--forcefuse", self.ff, "--force")
         run([self.ff, "plan", "--program", program, *approach, "--cell", cell, "-o", plan, "--force"])
@@ -121,6 +135,8 @@ class SimWorld(World):
     def log(self, program: str, axis: str | None, seed: str) -> str:
         name = program if axis is None else f"{program}_{axis}"
         log = self.path(f"log_{name}.csv")
+        if reused(log):
+            return log
         approach = [] if axis is None else ["--axis", axis]
         run([self.ff, "simulate", *self.scenario, "--program", program, *approach,
              "-o", log, "--seed", seed, "--force"])
@@ -135,7 +151,8 @@ def calibrate(world: World) -> tuple[str | None, str]:
         return None, f"calibration run fails: {e}"
     cal = world.path("cal.toml")
     try:
-        run([world.ff, "calibrate", log, "-o", cal, "--force"])
+        if not reused(cal):
+            run([world.ff, "calibrate", log, "-o", cal, "--force"])
     except StepError as e:
         return None, f"fails: {e}"
     with open(cal, "rb") as f:
@@ -232,11 +249,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="two worlds, one experiment (for CI)")
     ap.add_argument("--out", help="keep every log, plan, calibration and score here (default: a temporary directory)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="with --out: keep the logs and calibrations already there, rerun observe and score")
     ap.add_argument("--forcefuse", default=os.path.join(REPO, "target", "release", "forcefuse"))
     ap.add_argument("--scenarios", default=os.path.join(REPO, "scenarios"),
                     help="where paper_cell.toml and keys/*.toml are (default: the repo's scenarios/)")
     ap.add_argument("--jobs", type=int, default=2, help="worlds run in parallel (default 2)")
     args = ap.parse_args(argv)
+    global REUSE
+    REUSE = args.reuse and args.out is not None
     if not os.path.exists(args.forcefuse):
         subprocess.run(["cargo", "build", "--release"], cwd=REPO, check=True)
     approaches = ["x"] if args.quick else APPROACHES

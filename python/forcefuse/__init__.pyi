@@ -42,6 +42,24 @@ class Output:
     @property
     def transient(self) -> Tuple[bool, bool, bool]:
         """Per world axis, whether it ran its transient gains at this sample."""
+    @property
+    def flags(self) -> int:
+        """Status bit flags (the `status` column of `forcefuse observe`): 1, 2, 4 transient
+        x, y, z; 8, 16, 32 reduced trust x, y, z; 64 force reading gated; 128 accelerometer
+        channel excluded (reserved); 256 sample gap."""
+    @property
+    def trust(self) -> Tuple[float, float, float]:
+        """Trust in the robot model per world axis, in [0, 1] (1: the observer's estimate,
+        0: the naive-fused one)."""
+    @property
+    def reduced_trust(self) -> Tuple[bool, bool, bool]:
+        """Per world axis, whether the trust is reduced."""
+    @property
+    def force_gated(self) -> bool:
+        """Whether the force reading was gated (not used) at this sample."""
+    @property
+    def sample_gap(self) -> bool:
+        """Whether the time since the previous sample shows a gap."""
 
 @final
 class Observer:
@@ -54,9 +72,12 @@ class Observer:
         orientation_wxyz: _Quat,
         force: _Vec3,
         accelerometers: _Accels,
+        reference: Optional[_Vec3] = None,
     ) -> Output:
         """Measurement update: time (s), measured position (world, m), orientation R_WT
-        [w, x, y, z], raw force (tool, N), accelerometer outputs (V, (n, 3))."""
+        [w, x, y, z], raw force (tool, N), accelerometer outputs (V, (n, 3)); the position
+        reference applied from this sample (world, m; the observer starts at rest on it at its
+        first sample; default: the measured position)."""
     def propagate(self, reference: _Vec3) -> None:
         """Time update with the position reference (world, m) sent for the coming period."""
     def reset(self) -> None:

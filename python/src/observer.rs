@@ -1,6 +1,6 @@
 //! `forcefuse.Observer`: the real-time 3D contact-force observer, one sample at a time.
 
-use forcefuse::observer::{AxisObserver, EstimatorInput, ForceObserver};
+use forcefuse::observer::{AxisObserver, EstimatorInput, ForceObserver, Status};
 use nalgebra::Vector3;
 use numpy::PyArray1;
 use numpy::PyArray2;
@@ -42,6 +42,8 @@ pub struct PyOutput {
     force_tool: Vector3<f64>,
     force_world: Vector3<f64>,
     transient: [bool; 3],
+    trust: Vector3<f64>,
+    flags: Status,
 }
 
 #[pymethods]
@@ -76,13 +78,52 @@ impl PyOutput {
         (x, y, z)
     }
 
+    /// The status bit flags of this sample as an integer (the `status` column of `forcefuse
+    /// observe`; bits in `docs/observer.md` §8: 1, 2, 4 transient x, y, z; 8, 16, 32 reduced
+    /// trust x, y, z; 64 force reading gated; 128 accelerometer channel excluded; 256 sample gap).
+    #[getter]
+    fn flags(&self) -> u32 {
+        self.flags.bits()
+    }
+
+    /// Trust in the robot model per world axis (x, y, z), in [0, 1]: 1 is the observer's own
+    /// estimate, 0 the naive-fused one.
+    #[getter]
+    fn trust(&self) -> (f64, f64, f64) {
+        (self.trust.x, self.trust.y, self.trust.z)
+    }
+
+    /// Per world axis (x, y, z), whether the trust is reduced (its status flag).
+    #[getter]
+    fn reduced_trust(&self) -> (bool, bool, bool) {
+        let f = |i| self.flags.contains(Status::reduced_trust(i));
+        (f(0), f(1), f(2))
+    }
+
+    /// Whether the force reading was gated (not used) at this sample.
+    #[getter]
+    fn force_gated(&self) -> bool {
+        self.flags.contains(Status::FORCE_GATED)
+    }
+
+    /// Whether the time since the previous sample shows a gap (a dropped or late sample).
+    #[getter]
+    fn sample_gap(&self) -> bool {
+        self.flags.contains(Status::SAMPLE_GAP)
+    }
+
     fn __repr__(&self) -> String {
         let f = self.force_tool;
+        let t = self.trust;
         format!(
-            "Output(force_tool=[{}, {}, {}], status={})",
+            "Output(force_tool=[{}, {}, {}], trust=[{}, {}, {}], flags={}, status={})",
             f.x,
             f.y,
             f.z,
+            t.x,
+            t.y,
+            t.z,
+            self.flags.bits(),
             if self.transient.iter().any(|&t| t) {
                 "transient"
             } else {
@@ -97,7 +138,10 @@ impl PyObserver {
     /// Measurement update with this sample's readings: time `t` (s), measured `position` (world,
     /// m), `orientation_wxyz` (`R_WT`), the raw force-sensor reading `force` (tool frame, N) and
     /// the accelerometer outputs (V; a list of 3-vectors or an `(n, 3)` array, in calibration
-    /// order). Must be followed by `propagate`.
+    /// order). `reference`: the position reference applied from this sample (world, m); the
+    /// observer starts at rest on it at its first sample (default: the measured position). Must
+    /// be followed by `propagate`.
+    #[pyo3(signature = (t, position, orientation_wxyz, force, accelerometers, reference=None))]
     fn update(
         &mut self,
         t: f64,
@@ -105,26 +149,32 @@ impl PyObserver {
         orientation_wxyz: &Bound<'_, PyAny>,
         force: &Bound<'_, PyAny>,
         accelerometers: &Bound<'_, PyAny>,
+        reference: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyOutput> {
         let position = vec3(position, "position")?;
+        let reference = match reference {
+            Some(r) => vec3(r, "reference")?,
+            None => position,
+        };
         let orientation = orientation(orientation_wxyz)?;
         let force = vec3(force, "force")?;
         crate::convert::accelerometers(accelerometers, &mut self.volts)?;
         let input = EstimatorInput {
             t,
-            // `update` does not use the reference (it only checks it is finite).
-            position_ref: &position,
+            // `update` uses the reference at the first sample only (and checks it is finite).
+            position_ref: &reference,
             position: &position,
             orientation: &orientation,
             force: &force,
             accelerometers: &self.volts,
         };
-        let (force_tool, force_world) = self.inner.update(&input).map_err(to_py)?;
-        let axes = self.inner.axes();
+        let out = self.inner.update_output(&input).map_err(to_py)?;
         Ok(PyOutput {
-            force_tool,
-            force_world,
-            transient: [0, 1, 2].map(|i| axes[i].in_transient()),
+            force_tool: out.force_tool,
+            force_world: out.force_world,
+            transient: [0, 1, 2].map(|i| out.status.contains(Status::transient(i))),
+            trust: out.trust,
+            flags: out.status,
         })
     }
 

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use forcefuse::experiment::ExperimentOptions;
 use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
-use forcefuse::observer::estimate_offline;
+use forcefuse::observer::{estimate_offline, run_observer};
 use forcefuse::plan::{CellDescription, PLAN_COLUMNS, Plan, PlanProgram};
 use forcefuse::program::{Approach, CalibrationOptions, FreeContactOptions};
 use numpy::IntoPyArray;
@@ -27,7 +27,8 @@ fn estimate_column(name: &str, axis: Axis) -> String {
 
 /// The observer (from rest) and every baseline run over the log at `log`: a dict of NumPy arrays
 /// with the columns `forcefuse observe` writes (`t`, `fx_hat fy_hat fz_hat`, then each
-/// baseline's `fx_<name> fy_<name> fz_<name>`; tool frame, N).
+/// baseline's `fx_<name> fy_<name> fz_<name>`; tool frame, N; then the observer's `status`, bit
+/// flags as float64, and `trust_x trust_y trust_z`).
 #[pyfunction]
 pub fn observe<'py>(
     py: Python<'py>,
@@ -41,12 +42,20 @@ pub fn observe<'py>(
             read_log(&log).map_err(|e| with_context(format!("reading {shown}"))(&e))?;
         let observer = cal.observer().map_err(to_py)?;
         let estimates = estimate_offline(&data, observer).map_err(to_py)?;
-        let mut columns = Vec::with_capacity(3 * estimates.len());
+        let outputs =
+            run_observer(&data, &mut cal.observer().map_err(to_py)?).map_err(to_py)?;
+        let mut columns = Vec::with_capacity(3 * estimates.len() + 4);
         for (name, series) in &estimates {
             for axis in Axis::ALL {
                 let values: Vec<f64> = series.iter().map(|f| f[axis.index()]).collect();
                 columns.push((estimate_column(name, axis), values));
             }
+        }
+        let status: Vec<f64> = outputs.iter().map(|o| f64::from(o.status.bits())).collect();
+        columns.push(("status".to_string(), status));
+        for axis in Axis::ALL {
+            let trust: Vec<f64> = outputs.iter().map(|o| o.trust[axis.index()]).collect();
+            columns.push((format!("trust_{axis}"), trust));
         }
         Ok((data.t, columns))
     })?;

@@ -87,7 +87,7 @@ def test_per_sample_loop_equals_observe_offline(cal, data):
         args = (pos[k], quat[k], force[k], acc[k])
         if k % 2:
             args = tuple(a.tolist() for a in args)
-        out = obs.update(t[k], *args)
+        out = obs.update(t[k], *args, reference=pref[k])
         obs.propagate(pref[k])
         tool[k] = out.force_tool
         statuses.add(out.status)

@@ -7,7 +7,7 @@ use anyhow::Context;
 use forcefuse::calibration::Calibration;
 use forcefuse::frames::Axis;
 use forcefuse::log::read_log;
-use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline, run_observer};
 
 #[derive(clap::Args, Debug)]
 pub struct ObserveArgs {
@@ -18,7 +18,8 @@ pub struct ObserveArgs {
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
     /// Output CSV: `t`, `fx_hat fy_hat fz_hat` (observer, tool frame, N), then each baseline's
-    /// `fx_<name> fy_<name> fz_<name>`.
+    /// `fx_<name> fy_<name> fz_<name>`, then the observer's `status` (integer bit flags) and its
+    /// trust per world axis `trust_x trust_y trust_z` (docs/observer.md §8).
     #[arg(short = 'o', long = "output", value_name = "EST.csv")]
     output: PathBuf,
     /// Overwrite the output if it exists.
@@ -35,6 +36,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     let (log, _truth) =
         read_log(&args.log).with_context(|| format!("reading {}", args.log.display()))?;
     let estimates = estimate_offline(&log, calibration.observer()?)?;
+    let outputs = run_observer(&log, &mut calibration.observer()?)?;
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {
@@ -50,6 +52,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
         std::fs::File::create(&args.output)
             .with_context(|| format!("creating {}", args.output.display()))?,
     );
+    header.push("status".to_string());
+    header.extend(Axis::ALL.iter().map(|axis| format!("trust_{axis}")));
     writeln!(out, "{}", header.join(","))?;
     for k in 0..log.len() {
         write!(out, "{}", log.t[k])?;
@@ -57,6 +61,15 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             let f = series[k];
             write!(out, ",{},{},{}", f.x, f.y, f.z)?;
         }
+        let o = &outputs[k];
+        write!(
+            out,
+            ",{},{},{},{}",
+            o.status.bits(),
+            o.trust.x,
+            o.trust.y,
+            o.trust.z
+        )?;
         writeln!(out)?;
     }
     out.flush()?;

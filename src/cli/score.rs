@@ -59,11 +59,19 @@ fn read_estimates(path: &Path) -> anyhow::Result<EstimateFile> {
         .trim(csv::Trim::All)
         .from_path(path)
         .with_context(|| format!("reading {}", path.display()))?;
-    let header: Vec<String> = reader.headers()?.iter().map(str::to_string).collect();
+    let mut header: Vec<String> = reader.headers()?.iter().map(str::to_string).collect();
+    // The observer's status and trust columns (the last four) are not estimates.
+    let observer_columns = ["status", "trust_x", "trust_y", "trust_z"];
+    let estimate_columns = if header.len() >= 4 && header[header.len() - 4..] == observer_columns {
+        header.len() - 4
+    } else {
+        header.len()
+    };
+    header.truncate(estimate_columns);
     if header.first().map(String::as_str) != Some("t") || !(header.len() - 1).is_multiple_of(3) {
         bail!(
             "{}: expected the columns `t` and then triples fx_<name>,fy_<name>,fz_<name> (the \
-             output of `forcefuse observe`), got {}",
+             output of `forcefuse observe`, optionally ending with status,trust_x,trust_y,trust_z), got {}",
             path.display(),
             header.join(",")
         );

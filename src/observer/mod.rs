@@ -4,6 +4,8 @@
 //!   continuous design for comparison), the Newton constraint (27).
 //! - [`runtime`]: the real-time estimator ([`ForceObserver`]); `step` does no allocation and no
 //!   I/O.
+//! - [`monitor`]: the observer's watch on itself: trust, status flags ([`Status`]) and the
+//!   per-sample [`EstimatorOutput`].
 //! - [`baselines`]: raw, naive, naive-fused and low-pass, behind the same
 //!   [`ContactForceEstimator`] interface.
 //! - [`offline`]: the observer and every baseline run over a recorded log
@@ -13,6 +15,7 @@
 
 pub mod baselines;
 pub mod design;
+pub mod monitor;
 pub mod offline;
 pub mod runtime;
 
@@ -21,9 +24,10 @@ pub use design::{
     AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, RobotModel,
     SensorChannels, design_axis, design_axis_continuous,
 };
+pub use monitor::{EstimatorOutput, MonitorSettings, Status};
 pub use offline::{
     ESTIMATE_COLUMNS, NamedEstimates, OfflineError, SAMPLE_PERIOD_TOLERANCE, check_sample_period,
-    estimate_offline, log_row, run_estimator,
+    estimate_offline, log_row, run_estimator, run_observer,
 };
 pub use runtime::{
     AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver, SensorModel,

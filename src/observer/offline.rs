@@ -5,6 +5,7 @@
 use nalgebra::Vector3;
 
 use super::baselines::{Baseline, BaselineKind};
+use super::monitor::EstimatorOutput;
 use super::runtime::{ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver};
 use crate::log::Log;
 use crate::lti::LtiError;
@@ -131,6 +132,21 @@ pub fn run_estimator(
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
         out.push(estimator.estimate(&log_row(log, k, &mut volts))?);
+    }
+    Ok(out)
+}
+
+/// Runs the observer over every row of a log (from its current state): its whole output per
+/// row (estimate, trust per world axis, status flags). The estimates are those
+/// [`estimate_offline`] gives.
+pub fn run_observer(
+    log: &Log,
+    observer: &mut ForceObserver,
+) -> Result<Vec<EstimatorOutput>, EstimatorError> {
+    let mut out = Vec::with_capacity(log.len());
+    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
+    for k in 0..log.len() {
+        out.push(observer.step_output(&log_row(log, k, &mut volts))?);
     }
     Ok(out)
 }

@@ -3,10 +3,14 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use nalgebra::RowVector3;
+
 use super::design::{
-    AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, GainSet, MODEL_ORDER, OFFSET_STATE,
-    ROBOT_STATES, StateVector,
+    ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
+    FORCE_STATE, GainMatrix, GainSet, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES,
+    StateMatrix, StateVector,
 };
+use super::monitor::{Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio};
 use crate::accel::{AccelError, AccelerometerFusion};
 use crate::frames::gravity_world;
 
@@ -136,40 +140,81 @@ impl SensorModel {
 }
 
 /// One axis of the observer (world axis), running the steady gains and switching to the
-/// transient gains for a while after a force innovation above threshold.
+/// transient gains for a while after a force innovation above threshold. It monitors its own
+/// innovations against what its design predicts (the covariance of the switching filter is
+/// propagated alongside the state) and reduces its trust in the model where they disagree
+/// (`docs/observer.md` §8).
 #[derive(Clone, Debug)]
 pub struct AxisObserver {
     design: AxisObserverDesign,
+    monitor: MonitorSettings,
     /// A-priori state `s_{k|k-1}`.
     predicted: StateVector,
     /// A-posteriori state `s_{k|k}` of the last step.
     filtered: StateVector,
+    /// A-priori covariance of the state error of the filter as it runs (gain switches
+    /// included), under the design's model.
+    covariance: StateMatrix,
+    /// The steady gains' a-priori covariance (the Riccati solution): the start.
+    steady_covariance: StateMatrix,
     transient_left: u32,
     started: bool,
     /// Force-innovation thresholds (N) under the steady and the transient gains, from the design.
     thresholds: (f64, f64),
+    /// Window weight per sample, `1 − exp(−h / window)`.
+    alpha: f64,
+    /// Windowed `d = F̂_obs − F̂_nf` against its predicted mean square.
+    difference: Consistency,
+    /// Windowed position innovation against its predicted variance.
+    position: Consistency,
+    /// Trust of the last step.
+    trust: f64,
+    /// The observer's own estimate (before the trust blend) of the last step, N.
+    model_estimate: f64,
+    /// Consecutive samples whose force reading was gated, and whether the last one was.
+    gated_run: u32,
 }
 
 impl AxisObserver {
-    /// An observer at rest; it initialises itself from its first sample.
+    /// An observer at rest with the default monitor; it initialises itself from its first sample.
     pub fn new(design: AxisObserverDesign) -> Self {
+        Self::with_monitor(design, MonitorSettings::default())
+    }
+
+    /// An observer at rest with the given monitor settings.
+    pub fn with_monitor(design: AxisObserverDesign, monitor: MonitorSettings) -> Self {
         let sigma = design.transient_threshold_sigma;
+        let steady_covariance = steady_covariance(&design);
         Self {
             thresholds: (
                 sigma * design.steady.force_innovation_std(),
                 sigma * design.transient.force_innovation_std(),
             ),
-            design,
+            alpha: window_weight(design.sample_period, monitor.window_s),
+            monitor,
             predicted: StateVector::zeros(),
             filtered: StateVector::zeros(),
+            covariance: steady_covariance,
+            steady_covariance,
             transient_left: 0,
             started: false,
+            difference: Consistency::default(),
+            position: Consistency::default(),
+            trust: 1.0,
+            model_estimate: 0.0,
+            gated_run: 0,
+            design,
         }
     }
 
     /// The design it runs.
     pub fn design(&self) -> &AxisObserverDesign {
         &self.design
+    }
+
+    /// The monitor settings.
+    pub fn monitor(&self) -> &MonitorSettings {
+        &self.monitor
     }
 
     /// A-posteriori state of the last step (`x1..x3`, `a_u`, `a_a`, `F`, `d`).
@@ -188,41 +233,87 @@ impl AxisObserver {
         self.transient_left > 0
     }
 
+    /// Trust in the robot model at the last step, `[0, 1]` (1: the observer's estimate, 0: the
+    /// naive-fused one).
+    pub fn trust(&self) -> f64 {
+        self.trust
+    }
+
+    /// Whether the last step gated (did not use) the force reading.
+    pub fn force_gated(&self) -> bool {
+        self.gated_run > 0
+    }
+
+    /// The observer's own estimate at the last step, before the trust blend, N.
+    pub fn model_estimate(&self) -> f64 {
+        self.model_estimate
+    }
+
+    /// Windowed observed over predicted mean square of `d = F̂_obs − F̂_nf` (1 where the design
+    /// explains it) and of the position innovation, at the last step.
+    pub fn consistency(&self) -> (f64, f64) {
+        (self.difference.ratio(), self.position.ratio())
+    }
+
     /// Forget all state.
     pub fn reset(&mut self) {
         self.started = false;
         self.transient_left = 0;
         self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
+        self.covariance = self.steady_covariance;
+        self.difference.reset();
+        self.position.reset();
+        self.trust = 1.0;
+        self.model_estimate = 0.0;
+        self.gated_run = 0;
     }
 
-    /// Start at rest, consistent with the first sample: model at rest at the measured position,
-    /// offset absorbing the model's static error, `F = u' − m â`.
-    fn start(&mut self, p: f64, acc: f64, force: f64) {
+    /// Start at rest, consistent with the first sample: the model at rest on the reference `r`
+    /// it holds, loaded by the contact force `F = u' − m â` (equivalent input `v = r − F/K`), and
+    /// the offset taking what the measured position differs from the model's (a payload's sag,
+    /// the model's static error), so that no innovation is left.
+    fn start(&mut self, r: f64, p: f64, acc: f64, force: f64) {
         let d = &self.design;
         let mut s = StateVector::zeros();
-        for i in ROBOT_STATES {
-            s[i] = d.rest_state_per_input[i] * p;
+        let contact = force - d.tool_mass * acc;
+        let v = r - contact / d.servo_stiffness;
+        for i in 0..MODEL_STATES {
+            s[i] = d.rest_state_per_input[i] * v;
         }
-        s[FORCE_STATE] = force - d.tool_mass * acc;
+        s[FORCE_STATE] = contact;
         let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
         self.predicted = s;
+        self.covariance = self.steady_covariance;
         self.started = true;
     }
 
-    /// Measurement update at one sample: position `p` (m), kinematic acceleration `acc` (m/s²)
-    /// and gravity-compensated force `force` (N), all along this world axis. Returns `F̂` (N).
-    /// Must be followed by [`AxisObserver::propagate`] with the reference applied from this
-    /// sample on.
+    /// Measurement update at one sample: the position reference `r` applied from this sample
+    /// (m; used only at the first sample, where the robot is at rest on it), position `p` (m),
+    /// kinematic acceleration `acc` (m/s²) and gravity-compensated force `force` (N), all along
+    /// this world axis. Returns `F̂` (N): the observer's estimate blended with the naive-fused
+    /// one `force − m acc` by the trust. Must be followed by [`AxisObserver::propagate`] with
+    /// the reference applied from this sample on.
     #[inline]
-    pub fn update(&mut self, p: f64, acc: f64, force: f64) -> f64 {
+    pub fn update(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
         if !self.started {
-            self.start(p, acc, force);
+            self.start(r, p, acc, force);
         }
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
-        let innovation = z - d.c * self.predicted;
+        let mut innovation = z - d.c * self.predicted;
+        // A reading no physical force change explains (a spike, a glitch) is not used, for at
+        // most a few samples in a row: a force that stays is real.
+        let gated = innovation[FORCE_MEASUREMENT].abs()
+            > self.monitor.force_gate_sigma * d.transient.force_innovation_std()
+            && self.gated_run < self.monitor.force_gate_max_samples;
+        if gated {
+            innovation[FORCE_MEASUREMENT] = 0.0;
+            self.gated_run += 1;
+        } else {
+            self.gated_run = 0;
+        }
         // The test compares the innovation with what the gains that made this prediction expect:
         // the transient gains expect larger innovations, so a transient ends once the force is
         // quiet again instead of re-triggering itself.
@@ -240,8 +331,37 @@ impl AxisObserver {
         } else {
             &d.steady
         };
-        self.filtered = self.predicted + gains.gain * innovation;
-        self.filtered[FORCE_STATE] + gains.newton_correction * innovation[FORCE_MEASUREMENT]
+        let mut gain = gains.gain;
+        if gated {
+            gain.column_mut(FORCE_MEASUREMENT).fill(0.0);
+        }
+        self.filtered = self.predicted + gain * innovation;
+        let newton = if gated { 0.0 } else { gains.newton_correction };
+        let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
+        self.model_estimate = own;
+
+        // What the design predicts: innovation covariance of the filter as it runs.
+        let s = d.c * self.covariance * d.c.transpose() + d.r;
+        if gated {
+            // The naive-fused estimate uses the reading that was refused: the observer's own.
+            self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+            return own;
+        }
+        // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
+        let m = d.tool_mass;
+        let naive = force - m * acc;
+        let lag_difference =
+            m * (self.predicted[ACCELEROMETER_ACC_STATE] - self.predicted[FORCE_SENSOR_ACC_STATE]);
+        let mut l: RowVector3<f64> = gain.row(FORCE_STATE).into_owned();
+        l[FORCE_MEASUREMENT] += newton - 1.0;
+        l[1] += m;
+        let predicted_variance = lag_difference * lag_difference + (l * s * l.transpose())[0];
+        self.difference
+            .add(own - naive, predicted_variance, self.alpha);
+        self.position.add(innovation[0], s[(0, 0)], self.alpha);
+        self.trust = trust_from_ratio(self.difference.ratio(), self.monitor.consistency_ratio);
+        self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+        naive + self.trust * (own - naive)
     }
 
     /// Time update with the position reference `r` (m) applied over the coming period.
@@ -254,10 +374,65 @@ impl AxisObserver {
     /// [`update`](Self::update) then [`propagate`](Self::propagate).
     #[inline]
     pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
-        let f = self.update(p, acc, force);
+        let f = self.update(r, p, acc, force);
         self.propagate(r);
         f
     }
+}
+
+/// The filter's a-priori covariance after this sample's update with `gain` (Joseph form: right
+/// for any gain) and the model's propagation with the running gain set's `q`.
+#[inline]
+fn propagate_covariance(
+    d: &AxisObserverDesign,
+    covariance: &StateMatrix,
+    q: &StateMatrix,
+    gain: &GainMatrix,
+) -> StateMatrix {
+    let ikc = StateMatrix::identity() - gain * d.c;
+    let posterior = ikc * covariance * ikc.transpose() + gain * d.r * gain.transpose();
+    let next = d.a * posterior * d.a.transpose() + q;
+    // Symmetric to rounding.
+    (next + next.transpose()) * 0.5
+}
+
+/// Window weight per sample of an exponential window of time constant `window` (s).
+fn window_weight(h: f64, window: f64) -> f64 {
+    if window > 0.0 && h > 0.0 {
+        1.0 - (-h / window).exp()
+    } else {
+        1.0
+    }
+}
+
+/// The steady gains' a-priori covariance: the Riccati solution of the design's `(a, c, q, r)`
+/// (the gains are that solution's); if it cannot be recomputed, the Joseph recursion with the
+/// steady gains iterated to its fixed point.
+fn steady_covariance(d: &AxisObserverDesign) -> StateMatrix {
+    use crate::lti::matrix::{to_dynamic, to_static};
+    if let Ok(k) = crate::riccati::kalman_discrete(
+        &to_dynamic(&d.a),
+        &to_dynamic(&d.c),
+        &to_dynamic(&d.steady.q),
+        &to_dynamic(&d.r),
+    ) {
+        let p: StateMatrix = to_static(&k.prior_covariance);
+        if p.iter().all(|v| v.is_finite()) {
+            return p;
+        }
+    }
+    let ikc = StateMatrix::identity() - d.steady.gain * d.c;
+    let krk = d.steady.gain * d.r * d.steady.gain.transpose();
+    let mut p = d.steady.q;
+    for _ in 0..20_000 {
+        let next = d.a * (ikc * p * ikc.transpose() + krk) * d.a.transpose() + d.steady.q;
+        let done = (next - p).abs().max() <= 1e-12 * next.abs().max();
+        p = next;
+        if done {
+            break;
+        }
+    }
+    p
 }
 
 /// The 3D contact-force observer (SPEC §4): one [`AxisObserver`] per world axis, fed with the
@@ -266,19 +441,35 @@ impl AxisObserver {
 pub struct ForceObserver {
     sensors: SensorModel,
     axes: [AxisObserver; 3],
+    /// Time of the previous sample, s (`NaN` before the first).
+    last_t: f64,
+    /// The output of the last update.
+    output: EstimatorOutput,
 }
 
 impl ForceObserver {
-    /// An observer from the sensor model and the three axis designs (world x, y, z).
+    /// An observer from the sensor model and the three axis designs (world x, y, z), with the
+    /// default monitor.
     pub fn new(sensors: SensorModel, axes: [AxisObserverDesign; 3]) -> Self {
+        Self::with_monitor(sensors, axes, MonitorSettings::default())
+    }
+
+    /// An observer with the given monitor settings.
+    pub fn with_monitor(
+        sensors: SensorModel,
+        axes: [AxisObserverDesign; 3],
+        monitor: MonitorSettings,
+    ) -> Self {
         let [x, y, z] = axes;
         Self {
             sensors,
             axes: [
-                AxisObserver::new(x),
-                AxisObserver::new(y),
-                AxisObserver::new(z),
+                AxisObserver::with_monitor(x, monitor),
+                AxisObserver::with_monitor(y, monitor),
+                AxisObserver::with_monitor(z, monitor),
             ],
+            last_t: f64::NAN,
+            output: EstimatorOutput::default(),
         }
     }
 
@@ -297,22 +488,69 @@ impl ForceObserver {
         self.axes[0].design().sample_period
     }
 
-    /// Measurement update: the estimate in both frames `(F̂_T, F̂_W)`, N. The position
-    /// reference of `input` is not used here; call [`ForceObserver::propagate`] with the
-    /// reference applied from this sample (a controller computes it from this estimate).
+    /// The output of the last update: the estimate with its trust and status flags.
+    pub fn output(&self) -> &EstimatorOutput {
+        &self.output
+    }
+
+    /// Measurement update: the estimate in both frames `(F̂_T, F̂_W)`, N (its trust and status:
+    /// [`output`](Self::output), or use [`update_output`](Self::update_output)). The position
+    /// reference of `input` is used at the first sample only (the robot is at rest on it);
+    /// call [`ForceObserver::propagate`] with the reference applied from this sample (a
+    /// controller computes it from this estimate).
     #[inline]
     pub fn update(
         &mut self,
         input: &EstimatorInput<'_>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
+        let out = self.update_output(input)?;
+        Ok((out.force_tool, out.force_world))
+    }
+
+    /// [`update`](Self::update) returning the whole [`EstimatorOutput`]: the estimate in both
+    /// frames, the trust per world axis and the status flags.
+    #[inline]
+    pub fn update_output(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<EstimatorOutput, EstimatorError> {
         input.check()?;
         let rot = input.orientation.to_rotation_matrix().into_inner();
         let (acc_w, force_w) = self.sensors.world_signals_with(input, &rot)?;
-        let mut f_w = Vector3::zeros();
-        for (i, axis) in self.axes.iter_mut().enumerate() {
-            f_w[i] = axis.update(input.position[i], acc_w[i], force_w[i]);
+        let mut status = Status::NONE;
+        let h = self.sample_period();
+        let gap = self.axes[0].monitor().gap_periods * h;
+        if input.t - self.last_t > gap {
+            status |= Status::SAMPLE_GAP;
         }
-        Ok((rot.transpose() * f_w, f_w))
+        self.last_t = input.t;
+        let mut f_w = Vector3::zeros();
+        let mut trust = Vector3::zeros();
+        for (i, axis) in self.axes.iter_mut().enumerate() {
+            f_w[i] = axis.update(
+                input.position_ref[i],
+                input.position[i],
+                acc_w[i],
+                force_w[i],
+            );
+            trust[i] = axis.trust();
+            if axis.in_transient() {
+                status |= Status::transient(i);
+            }
+            if axis.trust() < axis.monitor().reduced_trust_below {
+                status |= Status::reduced_trust(i);
+            }
+            if axis.force_gated() {
+                status |= Status::FORCE_GATED;
+            }
+        }
+        self.output = EstimatorOutput {
+            force_tool: rot.transpose() * f_w,
+            force_world: f_w,
+            trust,
+            status,
+        };
+        Ok(self.output)
     }
 
     /// Time update with the position reference (world, m) applied over the coming period.
@@ -333,6 +571,18 @@ impl ForceObserver {
         self.propagate(input.position_ref);
         Ok(out)
     }
+
+    /// [`update_output`](Self::update_output) then [`propagate`](Self::propagate) with the
+    /// input's reference.
+    #[inline]
+    pub fn step_output(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<EstimatorOutput, EstimatorError> {
+        let out = self.update_output(input)?;
+        self.propagate(input.position_ref);
+        Ok(out)
+    }
 }
 
 impl ContactForceEstimator for ForceObserver {
@@ -348,5 +598,7 @@ impl ContactForceEstimator for ForceObserver {
         for a in &mut self.axes {
             a.reset();
         }
+        self.last_t = f64::NAN;
+        self.output = EstimatorOutput::default();
     }
 }

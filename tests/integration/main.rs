@@ -29,6 +29,7 @@ mod metrics_core;
 mod metrics_spectral;
 mod observer_design;
 mod observer_experiments;
+mod observer_monitor;
 mod plan;
 mod report_figure;
 mod report_markdown;

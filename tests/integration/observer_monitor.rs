@@ -1,0 +1,241 @@
+//! The observer that knows when its model is wrong (issue 11 item 2, issue 13 item 3): it starts
+//! on the reference, monitors its innovations, lowers its trust where its model disagrees with
+//! the sensors, and reports it per sample. Worlds are calibrated by the procedure; only the
+//! scoring reads the truth.
+
+use forcefuse::Axis;
+use forcefuse::calibration::Calibration;
+use forcefuse::experiment::score;
+use forcefuse::log::{Log, Truth};
+use forcefuse::metrics::Phase;
+use forcefuse::observer::design::paper_cell;
+use forcefuse::observer::{
+    AxisObserver, BaselineKind, EstimatorInput, EstimatorOutput, ForceObserver, Status,
+    estimate_offline, run_observer,
+};
+use forcefuse::program::{Approach, FreeContact, FreeContactOptions};
+use forcefuse::scenario::Scenario;
+use forcefuse::sim::simulate;
+use nalgebra::Vector3;
+
+use crate::support::calibration_common as common;
+
+fn calibrated(scenario: &Scenario) -> Calibration {
+    let (log, _truth) = common::calibration_log(scenario, true);
+    common::calibrate_default(&log).0
+}
+
+/// The open-loop free-contact experiment (as `forcefuse simulate --program free-contact`).
+fn free_contact(scenario: &Scenario, approach: Approach) -> (Log, Truth) {
+    let mut s = scenario.clone();
+    s.seed = 2;
+    let options = FreeContactOptions::approach(approach);
+    let run = simulate(&s, |start, h| FreeContact::new(start, h, &options)).expect("runs");
+    (run.log, run.truth)
+}
+
+fn scenario_file(name: &str) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name);
+    Scenario::load(&path).expect("scenario loads")
+}
+
+/// RMS of the observer and of naive-fused per phase (free, transition, contact), and the
+/// observer's outputs.
+fn phase_rms(
+    cal: &Calibration,
+    log: &Log,
+    truth: &Truth,
+    approach: Approach,
+) -> ([(f64, f64); 3], Vec<EstimatorOutput>) {
+    let estimates = estimate_offline(log, cal.observer().unwrap()).expect("offline");
+    let outputs = run_observer(log, &mut cal.observer().unwrap()).expect("offline");
+    let scores = score(log, truth, approach, &estimates).expect("scored");
+    let get = |name: &str| scores.iter().find(|s| s.name == name).unwrap();
+    let (obs, fused) = (get("observer"), get(BaselineKind::NaiveFused.name()));
+    let rms = |p| {
+        (
+            obs.metrics.rms_n(p).unwrap(),
+            fused.metrics.rms_n(p).unwrap(),
+        )
+    };
+    (
+        [
+            rms(Phase::Free),
+            rms(Phase::Transition),
+            rms(Phase::Contact),
+        ],
+        outputs,
+    )
+}
+
+#[test]
+fn starting_on_the_reference_removes_the_start_transient_under_a_sag() {
+    // The robot holds the reference 0.5 m but sags 2 mm under its payload: the observer must not
+    // see a reference step (it once started at rest on the measured position, and the first
+    // propagation with the reference moved its model by the sag: tens of newtons).
+    let design = paper_cell::example_design();
+    let sag = 2e-3;
+    let mut obs = AxisObserver::new(design);
+    let mut worst: f64 = 0.0;
+    for _ in 0..1000 {
+        let f = obs.step(0.5, 0.5 - sag, 0.0, 0.0);
+        worst = worst.max(f.abs());
+        assert!(!obs.in_transient(), "a sag is no impact");
+    }
+    assert!(worst < 1e-6, "estimate reached {worst} N");
+    // The offset took the sag, the model sits on the reference.
+    let s = obs.state();
+    assert!((s[6] + sag).abs() < 1e-9, "offset {}", s[6]);
+    assert!((obs.trust() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_single_huge_force_sample_is_gated_and_forgotten_within_two_samples() {
+    let design = paper_cell::example_design();
+    let mut healthy = AxisObserver::new(design.clone());
+    let mut faulty = AxisObserver::new(design);
+    let mut errors = Vec::new();
+    for k in 0..600 {
+        let force = if k >= 200 { 30.0 } else { 0.0 };
+        let r = 0.5;
+        let p = 0.5 - force / 1.5e5;
+        let h = healthy.step(r, p, 0.0, force);
+        let spike = if k == 400 { 1e9 } else { force };
+        let f = faulty.step(r, p, 0.0, spike);
+        if k == 400 {
+            assert!(faulty.force_gated(), "the 1e9 sample is gated");
+        }
+        if (401..=402).contains(&k) || k > 402 {
+            errors.push((k, (f - h).abs()));
+        }
+    }
+    // Within two samples of the spike and ever after, within 0.5 N of the healthy estimate.
+    for (k, e) in errors {
+        assert!(e <= 0.5, "sample {k}: {e} N from the healthy estimate");
+    }
+}
+
+/// A world whose model is wrong: the paper's cell with the compliant tool mount along x.
+#[test]
+fn trust_falls_where_the_model_is_wrong_and_the_observer_is_then_no_worse_than_naive_fused() {
+    let scenario = scenario_file("scenarios/paper_cell.toml");
+    let cal = calibrated(&scenario);
+    let (log, truth) = free_contact(&scenario, Approach::Axis(Axis::X));
+    let (rms, outputs) = phase_rms(&cal, &log, &truth, Approach::Axis(Axis::X));
+    let min_trust = outputs.iter().map(|o| o.trust.x).fold(1.0, f64::min);
+    assert!(min_trust < 0.5, "trust along x only fell to {min_trust}");
+    assert!(
+        outputs
+            .iter()
+            .any(|o| o.status.contains(Status::REDUCED_TRUST_X)),
+        "reduced trust is flagged"
+    );
+    for ((obs, fused), phase) in rms.iter().zip(["free", "transition", "contact"]) {
+        eprintln!("paper cell x {phase}: observer {obs:.3} naive-fused {fused:.3}");
+        assert!(
+            obs <= fused,
+            "{phase}: observer {obs:.3} N > naive-fused {fused:.3} N"
+        );
+    }
+}
+
+#[test]
+fn trust_stays_near_one_on_the_default_scenario() {
+    let scenario = Scenario::paper_default();
+    let cal = calibrated(&scenario);
+    for approach in [Approach::Axis(Axis::X), Approach::Axis(Axis::Z)] {
+        let (log, truth) = free_contact(&scenario, approach);
+        let (rms, outputs) = phase_rms(&cal, &log, &truth, approach);
+        let mean: f64 = outputs.iter().map(|o| o.trust.min()).sum::<f64>() / outputs.len() as f64;
+        let reduced = outputs
+            .iter()
+            .filter(|o| (0..3).any(|i| o.status.contains(Status::reduced_trust(i))))
+            .count();
+        eprintln!(
+            "default {}: mean trust {mean:.4}, {reduced} of {} samples reduced, rms {rms:.3?}",
+            approach.name(),
+            outputs.len()
+        );
+        assert!(mean >= 0.99, "mean trust {mean}");
+        assert!(
+            reduced * 100 <= outputs.len(),
+            "{reduced} of {} samples with reduced trust",
+            outputs.len()
+        );
+        // The large gain is kept (the bars of observer_experiments.rs hold with the monitor).
+        assert!(rms[0].0 <= 0.2 * rms[0].1, "free {:?}", rms[0]);
+        assert!(rms[2].0 <= 0.5 * rms[2].1, "contact {:?}", rms[2]);
+    }
+}
+
+#[test]
+fn status_flags_are_set_as_documented() {
+    assert_eq!(Status::TRANSIENT_X.bits(), 1);
+    assert_eq!(Status::TRANSIENT_Y.bits(), 2);
+    assert_eq!(Status::TRANSIENT_Z.bits(), 4);
+    assert_eq!(Status::REDUCED_TRUST_X.bits(), 8);
+    assert_eq!(Status::REDUCED_TRUST_Z.bits(), 32);
+    assert_eq!(Status::FORCE_GATED.bits(), 64);
+    assert_eq!(Status::ACCELEROMETER_EXCLUDED.bits(), 128);
+    assert_eq!(Status::SAMPLE_GAP.bits(), 256);
+    assert_eq!(Status::transient(1), Status::TRANSIENT_Y);
+    assert_eq!(Status::reduced_trust(1), Status::REDUCED_TRUST_Y);
+
+    // A free-contact run on the default cell: the impact is a transient on its axis, and a
+    // sample removed from the log is a gap, flagged at the sample after it only.
+    let scenario = Scenario::paper_default();
+    let cal = Calibration::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
+    )
+    .expect("the example calibration loads");
+    let (log, _truth) = free_contact(&scenario, Approach::Axis(Axis::X));
+    let outputs = run_observer(&log, &mut cal.observer().unwrap()).unwrap();
+    assert!(
+        outputs
+            .iter()
+            .any(|o| o.status.contains(Status::TRANSIENT_X))
+    );
+    assert!(
+        outputs
+            .iter()
+            .all(|o| !o.status.contains(Status::SAMPLE_GAP))
+    );
+    for o in &outputs {
+        for i in 0..3 {
+            let flagged = o.status.contains(Status::reduced_trust(i));
+            assert_eq!(flagged, o.trust[i] < 0.99, "flag and trust agree");
+        }
+    }
+
+    let mut observer = cal.observer().unwrap();
+    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
+    let mut gaps = Vec::new();
+    for k in (0..400).filter(|&k| k != 200) {
+        let input: EstimatorInput = forcefuse::observer::log_row(&log, k, &mut volts);
+        let out = observer.step_output(&input).unwrap();
+        if out.status.contains(Status::SAMPLE_GAP) {
+            gaps.push(k);
+        }
+        assert_eq!(out.force_tool, observer.output().force_tool);
+    }
+    assert_eq!(gaps, vec![201]);
+}
+
+#[test]
+fn update_returns_what_the_output_reports() {
+    let cal = Calibration::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
+    )
+    .unwrap();
+    let (log, _truth) = free_contact(&Scenario::paper_default(), Approach::Axis(Axis::Z));
+    let mut a: ForceObserver = cal.observer().unwrap();
+    let mut b = cal.observer().unwrap();
+    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
+    for k in 0..log.len() {
+        let input = forcefuse::observer::log_row(&log, k, &mut volts);
+        let (tool, world) = a.step(&input).unwrap();
+        let out = b.step_output(&input).unwrap();
+        assert_eq!((tool, world), (out.force_tool, out.force_world));
+        assert_eq!(out, *a.output());
+    }
+}
