@@ -72,12 +72,9 @@ class Observer:
         orientation_wxyz: _Quat,
         force: _Vec3,
         accelerometers: _Accels,
-        reference: Optional[_Vec3] = None,
     ) -> Output:
         """Measurement update: time (s), measured position (world, m), orientation R_WT
-        [w, x, y, z], raw force (tool, N), accelerometer outputs (V, (n, 3)); the position
-        reference applied from this sample (world, m; the observer starts at rest on it at its
-        first sample; default: the measured position)."""
+        [w, x, y, z], raw force (tool, N), accelerometer outputs (V, (n, 3))."""
     def propagate(self, reference: _Vec3) -> None:
         """Time update with the position reference (world, m) sent for the coming period."""
     def reset(self) -> None:

@@ -138,10 +138,8 @@ impl PyObserver {
     /// Measurement update with this sample's readings: time `t` (s), measured `position` (world,
     /// m), `orientation_wxyz` (`R_WT`), the raw force-sensor reading `force` (tool frame, N) and
     /// the accelerometer outputs (V; a list of 3-vectors or an `(n, 3)` array, in calibration
-    /// order). `reference`: the position reference applied from this sample (world, m); the
-    /// observer starts at rest on it at its first sample (default: the measured position). Must
-    /// be followed by `propagate`.
-    #[pyo3(signature = (t, position, orientation_wxyz, force, accelerometers, reference=None))]
+    /// order). Must be followed by `propagate` (at the first sample the observer seats its
+    /// model at rest on that reference).
     fn update(
         &mut self,
         t: f64,
@@ -149,20 +147,15 @@ impl PyObserver {
         orientation_wxyz: &Bound<'_, PyAny>,
         force: &Bound<'_, PyAny>,
         accelerometers: &Bound<'_, PyAny>,
-        reference: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyOutput> {
         let position = vec3(position, "position")?;
-        let reference = match reference {
-            Some(r) => vec3(r, "reference")?,
-            None => position,
-        };
         let orientation = orientation(orientation_wxyz)?;
         let force = vec3(force, "force")?;
         crate::convert::accelerometers(accelerometers, &mut self.volts)?;
         let input = EstimatorInput {
             t,
-            // `update` uses the reference at the first sample only (and checks it is finite).
-            position_ref: &reference,
+            // `update` does not use the reference (it only checks it is finite).
+            position_ref: &position,
             position: &position,
             orientation: &orientation,
             force: &force,

@@ -82,21 +82,28 @@ def test_per_sample_loop_equals_observe_offline(cal, data):
     obs = cal.observer()
     tool = np.empty((len(t), 3))
     statuses = set()
+    trusts, flags = [], []
     for k in range(len(t)):
         # NumPy rows on even samples, lists on odd ones: both are accepted.
         args = (pos[k], quat[k], force[k], acc[k])
         if k % 2:
             args = tuple(a.tolist() for a in args)
-        out = obs.update(t[k], *args, reference=pref[k])
+        out = obs.update(t[k], *args)
         obs.propagate(pref[k])
         tool[k] = out.force_tool
         statuses.add(out.status)
+        trusts.extend(out.trust)
+        flags.append(out.flags)
+        assert out.transient == tuple(bool(out.flags & (1 << i)) for i in range(3))
         world = out.force_world
         assert world.shape == (3,)
     for i, axis in enumerate("xyz"):
         np.testing.assert_allclose(tool[:, i], offline[f"f{axis}_hat"], rtol=0, atol=1e-12)
     # The impact of the free-contact run is a transient.
     assert statuses == {"steady", "transient"}
+    # The new per-sample fields agree with the offline columns.
+    assert 0.0 <= min(trusts) and max(trusts) <= 1.0
+    np.testing.assert_array_equal(np.array(flags, dtype=float), offline["status"])
     # Contact hold: the estimate along x carries the contact (~29 N).
     hold = [k for k, p in enumerate(log["phase"]) if p == "contact_hold"]
     assert np.linalg.norm(tool[hold[len(hold) // 2]]) > 20.0

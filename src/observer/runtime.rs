@@ -159,6 +159,8 @@ pub struct AxisObserver {
     steady_covariance: StateMatrix,
     transient_left: u32,
     started: bool,
+    /// Whether the model has been seated on the reference (at the first propagation).
+    seated: bool,
     /// Force-innovation thresholds (N) under the steady and the transient gains, from the design.
     thresholds: (f64, f64),
     /// Window weight per sample, `1 − exp(−h / window)`.
@@ -198,6 +200,7 @@ impl AxisObserver {
             steady_covariance,
             transient_left: 0,
             started: false,
+            seated: false,
             difference: Consistency::default(),
             position: Consistency::default(),
             trust: 1.0,
@@ -258,6 +261,7 @@ impl AxisObserver {
     /// Forget all state.
     pub fn reset(&mut self) {
         self.started = false;
+        self.seated = false;
         self.transient_left = 0;
         self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
@@ -269,15 +273,15 @@ impl AxisObserver {
         self.gated_run = 0;
     }
 
-    /// Start at rest, consistent with the first sample: the model at rest on the reference `r`
-    /// it holds, loaded by the contact force `F = u' − m â` (equivalent input `v = r − F/K`), and
-    /// the offset taking what the measured position differs from the model's (a payload's sag,
-    /// the model's static error), so that no innovation is left.
-    fn start(&mut self, r: f64, p: f64, acc: f64, force: f64) {
+    /// Start consistent with the first sample: the force `F = u' − m â`, the model at rest on
+    /// the measured position and the offset zero, so that no innovation is left; the first
+    /// [`propagate`](Self::propagate) then seats the model at rest on the reference the robot
+    /// holds ([`seat_on_reference`](Self::seat_on_reference)).
+    fn start(&mut self, p: f64, acc: f64, force: f64) {
         let d = &self.design;
         let mut s = StateVector::zeros();
         let contact = force - d.tool_mass * acc;
-        let v = r - contact / d.servo_stiffness;
+        let v = p - contact / d.servo_stiffness;
         for i in 0..MODEL_STATES {
             s[i] = d.rest_state_per_input[i] * v;
         }
@@ -287,18 +291,37 @@ impl AxisObserver {
         self.predicted = s;
         self.covariance = self.steady_covariance;
         self.started = true;
+        self.seated = false;
     }
 
-    /// Measurement update at one sample: the position reference `r` applied from this sample
-    /// (m; used only at the first sample, where the robot is at rest on it), position `p` (m),
-    /// kinematic acceleration `acc` (m/s²) and gravity-compensated force `force` (N), all along
-    /// this world axis. Returns `F̂` (N): the observer's estimate blended with the naive-fused
-    /// one `force − m acc` by the trust. Must be followed by [`AxisObserver::propagate`] with
-    /// the reference applied from this sample on.
+    /// At the first sample the robot is at rest on the reference `r` it holds: the model is put
+    /// at rest on it, loaded by the contact force (equivalent input `v = r − F/K`), and the
+    /// offset takes what the measured position differs from the model's (a payload's sag, the
+    /// model's static error). The first sample's estimate does not change (its innovations are
+    /// zero either way); the model no longer sees a sag as a reference step.
+    fn seat_on_reference(&mut self, r: f64) {
+        let d = &self.design;
+        let s = &mut self.filtered;
+        let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
+        let p = model_p + s[OFFSET_STATE];
+        let v = r - s[FORCE_STATE] / d.servo_stiffness;
+        for i in 0..MODEL_STATES {
+            s[i] = d.rest_state_per_input[i] * v;
+        }
+        let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
+        s[OFFSET_STATE] = p - model_p;
+        self.seated = true;
+    }
+
+    /// Measurement update at one sample: position `p` (m), kinematic acceleration `acc` (m/s²)
+    /// and gravity-compensated force `force` (N), all along this world axis. Returns `F̂` (N):
+    /// the observer's estimate blended with the naive-fused one `force − m acc` by the trust.
+    /// Must be followed by [`AxisObserver::propagate`] with the reference applied from this
+    /// sample on.
     #[inline]
-    pub fn update(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
+    pub fn update(&mut self, p: f64, acc: f64, force: f64) -> f64 {
         if !self.started {
-            self.start(r, p, acc, force);
+            self.start(p, acc, force);
         }
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
@@ -364,9 +387,13 @@ impl AxisObserver {
         naive + self.trust * (own - naive)
     }
 
-    /// Time update with the position reference `r` (m) applied over the coming period.
+    /// Time update with the position reference `r` (m) applied over the coming period (after
+    /// the first sample: the model seated at rest on it first).
     #[inline]
     pub fn propagate(&mut self, r: f64) {
+        if self.started && !self.seated {
+            self.seat_on_reference(r);
+        }
         let d = &self.design;
         self.predicted = d.a * self.filtered + d.b * r;
     }
@@ -374,7 +401,7 @@ impl AxisObserver {
     /// [`update`](Self::update) then [`propagate`](Self::propagate).
     #[inline]
     pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
-        let f = self.update(r, p, acc, force);
+        let f = self.update(p, acc, force);
         self.propagate(r);
         f
     }
@@ -495,9 +522,9 @@ impl ForceObserver {
 
     /// Measurement update: the estimate in both frames `(F̂_T, F̂_W)`, N (its trust and status:
     /// [`output`](Self::output), or use [`update_output`](Self::update_output)). The position
-    /// reference of `input` is used at the first sample only (the robot is at rest on it);
-    /// call [`ForceObserver::propagate`] with the reference applied from this sample (a
-    /// controller computes it from this estimate).
+    /// reference of `input` is not used here; call [`ForceObserver::propagate`] with the
+    /// reference applied from this sample (a controller computes it from this estimate; at the
+    /// first sample the observer seats its model at rest on it).
     #[inline]
     pub fn update(
         &mut self,
@@ -527,12 +554,7 @@ impl ForceObserver {
         let mut f_w = Vector3::zeros();
         let mut trust = Vector3::zeros();
         for (i, axis) in self.axes.iter_mut().enumerate() {
-            f_w[i] = axis.update(
-                input.position_ref[i],
-                input.position[i],
-                acc_w[i],
-                force_w[i],
-            );
+            f_w[i] = axis.update(input.position[i], acc_w[i], force_w[i]);
             trust[i] = axis.trust();
             if axis.in_transient() {
                 status |= Status::transient(i);
