@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use forcefuse::calibration::Calibration;
 use forcefuse::frames::Axis;
-use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
+use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline, run_observer};
 
 #[derive(clap::Args, Debug)]
 pub struct ObserveArgs {
@@ -18,7 +18,9 @@ pub struct ObserveArgs {
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
     /// Output CSV: `t`, `fx_hat fy_hat fz_hat` (observer, tool frame, N), then each baseline's
-    /// `fx_<name> fy_<name> fz_<name>`. `-` writes it to standard output.
+    /// `fx_<name> fy_<name> fz_<name>`, then the observer's `status` (integer bit flags) and its
+    /// trust per world axis `trust_x trust_y trust_z` (docs/observer.md §8). `-` writes it to
+    /// standard output.
     #[arg(short = 'o', long = "output", value_name = "EST.csv")]
     output: PathBuf,
     /// Overwrite the output if it exists.
@@ -34,6 +36,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     }
     let (log, _truth) = super::read_log_arg(&args.log)?;
     let estimates = estimate_offline(&log, calibration.observer()?)?;
+    let outputs = run_observer(&log, &mut calibration.observer()?)?;
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {
@@ -55,6 +58,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
         )
     };
     let mut out = std::io::BufWriter::new(sink);
+    header.push("status".to_string());
+    header.extend(Axis::ALL.iter().map(|axis| format!("trust_{axis}")));
     writeln!(out, "{}", header.join(","))?;
     for k in 0..log.len() {
         write!(out, "{}", log.t[k])?;
@@ -62,6 +67,15 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             let f = series[k];
             write!(out, ",{},{},{}", f.x, f.y, f.z)?;
         }
+        let o = &outputs[k];
+        write!(
+            out,
+            ",{},{},{},{}",
+            o.status.bits(),
+            o.trust.x,
+            o.trust.y,
+            o.trust.z
+        )?;
         writeln!(out)?;
     }
     out.flush()?;
