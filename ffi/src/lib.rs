@@ -55,11 +55,33 @@ pub const FF_ERR_PANIC: ff_code = 8;
 /// The observer panicked earlier and has not been reset since.
 pub const FF_ERR_POISONED: ff_code = 9;
 
-/// Bit of `ff_output::status`: some world axis ran its contact-transient gains at this sample
-/// (a force innovation above threshold: an impact or a fast change of the contact force).
-/// The other bits are reserved for more per-sample flags and are 0 today; test bits, do not
-/// compare the whole field with a value.
-pub const FF_STATUS_TRANSIENT: u32 = 1;
+/// Bits of `ff_output::status`, the observer's per-sample flags (docs/observer.md §8; the same
+/// values as the `status` column of `forcefuse observe`). Test bits, do not compare the whole
+/// field with a value: bits not defined here are reserved and 0 today.
+///
+/// World axis x ran its contact-transient gains (a force innovation above threshold: an impact
+/// or a fast change of the contact force).
+pub const FF_STATUS_TRANSIENT_X: u32 = 1 << 0;
+/// World axis y ran its contact-transient gains.
+pub const FF_STATUS_TRANSIENT_Y: u32 = 1 << 1;
+/// World axis z ran its contact-transient gains.
+pub const FF_STATUS_TRANSIENT_Z: u32 = 1 << 2;
+/// Any world axis ran its contact-transient gains (mask of the three bits above).
+pub const FF_STATUS_TRANSIENT_ANY: u32 = FF_STATUS_TRANSIENT_X | FF_STATUS_TRANSIENT_Y | FF_STATUS_TRANSIENT_Z;
+/// World axis x trusts its robot model less than fully (`ff_output::trust[0] < 1`).
+pub const FF_STATUS_REDUCED_TRUST_X: u32 = 1 << 3;
+/// World axis y trusts its robot model less than fully.
+pub const FF_STATUS_REDUCED_TRUST_Y: u32 = 1 << 4;
+/// World axis z trusts its robot model less than fully.
+pub const FF_STATUS_REDUCED_TRUST_Z: u32 = 1 << 5;
+/// The force reading was rejected by the innovation gate (a physically implausible spike).
+pub const FF_STATUS_FORCE_GATED: u32 = 1 << 6;
+/// An accelerometer channel was excluded from the fusion (reserved: not set yet).
+pub const FF_STATUS_ACCELEROMETER_EXCLUDED: u32 = 1 << 7;
+/// This sample came more than 1.5 sample periods after the previous one (dropped samples).
+pub const FF_STATUS_SAMPLE_GAP: u32 = 1 << 8;
+/// Every bit defined above.
+pub const FF_STATUS_DEFINED: u32 = (1 << 9) - 1;
 
 /// Size of `ff_error::message` in bytes, terminating NUL included.
 pub const FF_ERROR_MESSAGE_LEN: usize = 256;
@@ -150,7 +172,10 @@ pub struct ff_output {
     pub force_tool: [f64; 3],
     /// Contact force `F̂`, world frame, N.
     pub force_world: [f64; 3],
-    /// Bit flags: `FF_STATUS_TRANSIENT`; more bits will follow (reserved bits are 0).
+    /// Trust in the robot model per world axis, `[0, 1]`: 1 is the observer's estimate, 0 the
+    /// naive-fused one (`u' − m â`), in between a blend.
+    pub trust: [f64; 3],
+    /// Bit flags `FF_STATUS_*` (reserved bits are 0).
     pub status: u32,
 }
 
@@ -159,6 +184,7 @@ impl ff_output {
     const FAILED: Self = Self {
         force_tool: [f64::NAN; 3],
         force_world: [f64::NAN; 3],
+        trust: [f64::NAN; 3],
         status: 0,
     };
 }
@@ -415,18 +441,18 @@ fn update(obs: &mut ff_observer, input: &ff_input, output: &mut ff_output) -> Re
         force: &force,
         accelerometers: &obs.volts,
     };
-    let (force_tool, force_world) = obs.observer.update(&sample).map_err(|e| {
+    let out = obs.observer.update_output(&sample).map_err(|e| {
         let code = match e {
             EstimatorError::NonFinite { .. } => FF_ERR_NON_FINITE,
             EstimatorError::Accelerometers(_) => FF_ERR_ACCELEROMETER_COUNT,
         };
         fail(&mut obs.last_error, code, format_args!("{e}"))
     })?;
-    let transient = obs.observer.axes().iter().any(|a| a.in_transient());
     *output = ff_output {
-        force_tool: force_tool.into(),
-        force_world: force_world.into(),
-        status: if transient { FF_STATUS_TRANSIENT } else { 0 },
+        force_tool: out.force_tool.into(),
+        force_world: out.force_world.into(),
+        trust: out.trust.into(),
+        status: out.status.bits(),
     };
     Ok(())
 }

@@ -11,7 +11,7 @@ use std::process::Command;
 use forcefuse::calibration::Calibration;
 use forcefuse::log::read_log;
 use forcefuse::observer::log_row;
-use forcefuse_c::{FF_STATUS_TRANSIENT, ff_error, ff_input, ff_output};
+use forcefuse_c::{FF_STATUS_DEFINED, FF_STATUS_TRANSIENT_ANY, ff_error, ff_input, ff_output};
 
 /// The workspace root.
 fn root() -> PathBuf {
@@ -188,7 +188,7 @@ fn replay_matches_observe(axis: &str) {
         .fold(0.0, f64::max);
     assert!(peak > 10.0, "peak estimate {peak} N");
 
-    // The status flags are the Rust observer's transient modes, row by row.
+    // The status flags are the Rust observer's, row by row.
     let calibration = Calibration::load(&cal).unwrap();
     let mut observer = calibration.observer().unwrap();
     let (log, _) = read_log(&log).unwrap();
@@ -196,15 +196,11 @@ fn replay_matches_observe(axis: &str) {
     let mut transient_rows = 0;
     for (k, c) in c_rows.iter().enumerate() {
         let input = log_row(&log, k, &mut volts);
-        observer.step(&input).unwrap();
-        let transient = observer.axes().iter().any(|a| a.in_transient());
+        let rust = observer.step_output(&input).unwrap().status.bits();
+        let transient = rust & FF_STATUS_TRANSIENT_ANY != 0;
         let status = c[4] as u32;
-        assert_eq!(status & !FF_STATUS_TRANSIENT, 0, "reserved bits at row {k}");
-        assert_eq!(
-            status & FF_STATUS_TRANSIENT != 0,
-            transient,
-            "status at row {k}"
-        );
+        assert_eq!(status & !FF_STATUS_DEFINED, 0, "reserved bits at row {k}");
+        assert_eq!(status, rust, "status at row {k}");
         transient_rows += usize::from(transient);
     }
     assert!(
@@ -274,6 +270,7 @@ fn c_program_gets_error_codes_and_messages_and_the_layouts_agree() {
             size_of::<ff_output>(),
             offset_of!(ff_output, force_tool),
             offset_of!(ff_output, force_world),
+            offset_of!(ff_output, trust),
             offset_of!(ff_output, status),
         ]
     );

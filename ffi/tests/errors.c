@@ -47,9 +47,9 @@ int main(int argc, char **argv) {
            offsetof(ff_input, t), offsetof(ff_input, position),
            offsetof(ff_input, orientation_wxyz), offsetof(ff_input, force),
            offsetof(ff_input, accelerometer_count), offsetof(ff_input, accelerometers));
-    printf("layout ff_output %zu %zu %zu %zu\n", sizeof(ff_output),
+    printf("layout ff_output %zu %zu %zu %zu %zu\n", sizeof(ff_output),
            offsetof(ff_output, force_tool), offsetof(ff_output, force_world),
-           offsetof(ff_output, status));
+           offsetof(ff_output, trust), offsetof(ff_output, status));
 
     ff_error err;
     memset(&err, 0x55, sizeof err); /* not zeroed: forcefuse fills it */
@@ -136,7 +136,7 @@ int main(int argc, char **argv) {
 
     /* After all that, the observer runs as if nothing happened. */
     CHECK_CODE(ff_observer_update(obs, &in, &out), FF_OK, "good sample", obs);
-    check(isfinite(out.force_tool[0]) && (out.status & ~(uint32_t)FF_STATUS_TRANSIENT) == 0,
+    check(isfinite(out.force_tool[0]) && (out.status & ~(uint32_t)FF_STATUS_DEFINED) == 0,
           "finite output, no reserved status bit", NULL);
     check(ff_observer_last_error(obs)->code == FF_OK && last(obs)[0] == '\0',
           "record cleared after a success", last(obs));
