@@ -71,6 +71,7 @@
 //! | [`observer`] | the 3D contact-force observer, its baselines, offline estimation |
 //! | [`control`] | impedance control with the observer in the loop |
 //! | [`metrics`] | how an observer is judged (RMS per phase, noise, onset delay) |
+//! | `bag` | ROS 2 bags in: CDR, MCAP and sqlite3 readers, alignment onto the log's grid (feature `ros2`) |
 //! | `scenario`, `sim` | the simulated cell (feature `sim`) |
 //! | `experiment` | the paper's experiments on the simulated cell (feature `sim`) |
 //! | `demo`, `report` | the demo pipeline; figures and Markdown reports (feature `report`) |
@@ -83,14 +84,18 @@
 //! - `sim`: the simulated cell and experiments (adds `rand`, `rand_chacha`, `rand_distr`);
 //! - `report`: figures, reports and the demo (adds `plotters`, `dejavu`, `serde_json`; implies
 //!   `sim`);
+//! - `ros2`: reading ROS 2 bags, module `bag` (adds `mcap`, `rusqlite` with its bundled
+//!   SQLite, `zstd`);
 //! - `cli` (default): the `forcefuse` command-line tool (adds `clap`, `indicatif`, `anyhow`,
-//!   `libc`; implies `report`).
+//!   `libc`; implies `report` and `ros2`).
 //!
 //! With `default-features = false` the crate is the core above (models, identification,
 //! Riccati, accelerometers, calibration, observer, control, logs, metrics) on `nalgebra`,
 //! `serde`, `toml`, `csv`, `realfft` and `thiserror` alone.
 
 pub mod accel;
+#[cfg(feature = "ros2")]
+pub mod bag;
 pub mod calibration;
 pub mod cell;
 pub mod control;

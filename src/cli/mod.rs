@@ -2,6 +2,7 @@
 
 mod calibrate;
 mod demo;
+mod import;
 mod observe;
 mod plan;
 mod scenario;
@@ -95,6 +96,8 @@ enum Command {
     Observe(observe::ObserveArgs),
     /// Write the plan of a motion program for a cell (the reference a controller executes).
     Plan(plan::PlanArgs),
+    /// Import a ROS 2 bag (MCAP, sqlite3 or a bag directory) as a log, through a topic map.
+    Import(import::ImportArgs),
     /// Score the estimates of `forcefuse observe` against a log's ground truth (SPEC §9).
     Score(score::ScoreArgs),
 }
@@ -109,6 +112,7 @@ pub fn main() -> std::process::ExitCode {
         Some(Command::Calibrate(args)) => calibrate::run(&args),
         Some(Command::Observe(args)) => observe::run(&args),
         Some(Command::Plan(args)) => plan::run(&args),
+        Some(Command::Import(args)) => import::run(&args),
         Some(Command::Score(args)) => score::run(&args),
     };
     match result {

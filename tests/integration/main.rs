@@ -10,6 +10,8 @@
 
 mod support;
 
+#[cfg(feature = "ros2")]
+mod bag_import;
 mod calibration_default;
 mod calibration_errors;
 mod calibration_file_integrity;
