@@ -21,7 +21,7 @@ own stamps: a rate of its own (250 Hz to 1 kHz), a phase offset of its own, and 
 stamped by the receive time, no header), `acc2` as sensor_msgs/msg/Imu in m/s²: the source's
 volts through a fixed affine conversion `a = (v - IMU_OFFSET_V) / IMU_V_PER_MPS2` (a driver's
 scale and offset; `forcefuse calibrate` finds the rest). Every value is rounded to a
-resolution (RESOLUTION: a sensor's counts, far below the noise). The phase goes out once per change as
+resolution (RESOLUTION: a sensor's counts, far below the noise); the commanded pose is not. The phase goes out once per change as
 std_msgs/msg/String, received 0.2-1 ms after the change. The bag clock puts the source's
 t = 0 at EPOCH_NS, a whole multiple of the 4 ms sample period, so the import's grid falls on
 the source's samples.
@@ -47,8 +47,8 @@ EPOCH_NS = 1_765_000_000_000_000_000  # 2025-12-06, a multiple of 4 ms
 IMU_OFFSET_V = 2.5
 IMU_V_PER_MPS2 = 0.1
 SEED = 20261216
-# Resolution (one count) of each signal as the topics carry it, a power of two as a sensor's
-# counts times a binary scale: well below the noise (force 0.2 N, volts 3 mV, position 1 µm),
+# Resolution (one count) of each measured signal as the topics carry it (the commanded pose is
+# a controller's double, not rounded), a power of two as a sensor's counts times a binary scale: well below the noise (force 0.2 N, volts 3 mV, position 1 µm),
 # and it leaves the low bytes of each double zero, so the bags compress.
 RESOLUTION = {
     'force_n': 2.0 ** -10,
@@ -201,8 +201,11 @@ def main() -> int:
                                    ('qref_w', 'qref_x', 'qref_y', 'qref_z'))):
             topic, ty, rate, off, jit, frame = topics[key]
             s = stamps(rng, rate, off, jit, t_end)
-            p = quantize(interp(t_src, cols(*pcols), s), RESOLUTION['position_m'])
-            q = quantize(slerp_series(t_src, cols(*qcols), s), RESOLUTION['quaternion'])
+            p = interp(t_src, cols(*pcols), s)
+            q = slerp_series(t_src, cols(*qcols), s)
+            if key == 'pose':  # a measurement: counts; the reference is a command, exact
+                p = quantize(p, RESOLUTION['position_m'])
+                q = quantize(q, RESOLUTION['quaternion'])
             for k in range(len(s)):
                 m = PoseStamped(header=header(s[k], frame), pose=Pose(
                     position=Point(x=p[k, 0], y=p[k, 1], z=p[k, 2]),

@@ -33,7 +33,11 @@ struct Fixture {
 }
 
 impl Fixture {
+    /// One count of `name`; `exact` (the commanded pose, not rounded) is 0.
     fn lsb(&self, name: &str) -> f64 {
+        if name == "exact" {
+            return 0.0;
+        }
         self.resolution[name].as_float().unwrap()
     }
 }
@@ -120,9 +124,16 @@ fn check_signal(
     (worst, worst_ratio)
 }
 
-/// Rotation vector of `a⁻¹ b`.
+/// Rotation vector of `a⁻¹ b`, accurate for tiny rotations (an `acos` of the scalar part
+/// would lose everything below ~1e-8 rad).
 fn rotvec(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> Vector3<f64> {
-    (a.inverse() * b).scaled_axis()
+    let d = (a.inverse() * b).into_inner();
+    let (w, v) = if d.w < 0.0 { (-d.w, -d.imag()) } else { (d.w, d.imag()) };
+    let n = v.norm();
+    if n == 0.0 {
+        return Vector3::zeros();
+    }
+    v * (2.0 * n.atan2(w) / n)
 }
 
 /// Checks orientations: the angle between imported and source within the rotation analogue
@@ -162,7 +173,7 @@ fn check_orientation(
         if side > 0.0 {
             bound += side * (d2(k.saturating_sub(1)) + d2(k + 1));
         }
-        let e = q.angle_to(&source[k]);
+        let e = rotvec(&source[k], q).norm();
         assert!(
             e <= bound,
             "{what}, source row {}: {e:e} rad from the source, above the bound {bound:e}",
@@ -214,7 +225,7 @@ fn check_against_source(bag: &str, imported: &Imported, source: &Log, fx: &Fixtu
                 &log.position_ref,
                 &source.position_ref,
                 "reference",
-                "position_m",
+                "exact",
             ),
             (
                 "acc1_",
@@ -267,7 +278,7 @@ fn check_against_source(bag: &str, imported: &Imported, source: &Log, fx: &Fixtu
         log.orientation_ref.as_ref().unwrap(),
         source.orientation_ref.as_ref().unwrap(),
         k0,
-        (interval("reference"), fx.lsb("quaternion")),
+        (interval("reference"), 0.0),
         h,
     );
     report.push(format!("qref {e:.2e} rad"));
