@@ -122,8 +122,9 @@ def slerp_series(t_src, q, ns):
     out = np.empty((len(t), 4))
     for i in range(len(t)):
         a, b, u = q[k[i]], q[k[i] + 1], min(max(w[i], 0.0), 1.0)
-        d = min(1.0, float(np.dot(a, b)))
-        th = math.acos(d)
+        # The angle between the unit 4-vectors, accurate for tiny angles (acos of the dot
+        # product would lose everything below ~1e-8 and misplace the point along the arc).
+        th = 2.0 * math.atan2(float(np.linalg.norm(a - b)), float(np.linalg.norm(a + b)))
         if th < 1e-12:
             r = a + (b - a) * u
         else:

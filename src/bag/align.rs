@@ -614,16 +614,30 @@ impl<'a, const N: usize> Cursor<'a, N> {
     /// The quaternion in components `3..7` (`w x y z`), by slerp.
     fn slerp(&mut self, g: i64) -> UnitQuaternion<f64> {
         let (a, b, w) = self.bracket(g);
-        let q =
-            |v: &[f64; N]| UnitQuaternion::new_unchecked(Quaternion::new(v[3], v[4], v[5], v[6]));
-        let qa = q(a);
-        if w == 0.0 || a[3..7] == b[3..7] {
-            return qa;
-        }
-        let qb = q(b);
-        let out = qa.try_slerp(&qb, w, 1e-12).unwrap_or(qa);
-        UnitQuaternion::new_normalize(out.into_inner())
+        let qa = [a[3], a[4], a[5], a[6]];
+        let qb = [b[3], b[4], b[5], b[6]];
+        let q = if w == 0.0 || qa == qb {
+            qa
+        } else {
+            slerp(&qa, &qb, w)
+        };
+        UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3]))
     }
+}
+
+/// Slerp between unit 4-vectors `a` and `b` (same hemisphere) at `u ∈ [0, 1]`. The angle comes
+/// from `atan2(|a − b|, |a + b|)`, accurate for the µrad rotations between a pose topic's
+/// messages (an `acos` of the dot product loses everything below ~1e-8 rad).
+fn slerp(a: &[f64; 4], b: &[f64; 4], u: f64) -> [f64; 4] {
+    let diff: f64 = (0..4).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    let sum: f64 = (0..4).map(|i| (a[i] + b[i]).powi(2)).sum::<f64>().sqrt();
+    let theta = 2.0 * diff.atan2(sum);
+    let sin = theta.sin();
+    if sin == 0.0 {
+        return std::array::from_fn(|i| a[i] + (b[i] - a[i]) * u);
+    }
+    let (wa, wb) = (((1.0 - u) * theta).sin() / sin, (u * theta).sin() / sin);
+    std::array::from_fn(|i| wa * a[i] + wb * b[i])
 }
 
 /// Aligns and resamples the mapped topics of `bag`: the log, the epoch time of its first

@@ -128,7 +128,11 @@ fn check_signal(
 /// would lose everything below ~1e-8 rad).
 fn rotvec(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> Vector3<f64> {
     let d = (a.inverse() * b).into_inner();
-    let (w, v) = if d.w < 0.0 { (-d.w, -d.imag()) } else { (d.w, d.imag()) };
+    let (w, v) = if d.w < 0.0 {
+        (-d.w, -d.imag())
+    } else {
+        (d.w, d.imag())
+    };
     let n = v.norm();
     if n == 0.0 {
         return Vector3::zeros();
