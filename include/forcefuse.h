@@ -10,11 +10,43 @@
 #include <stddef.h>
 #include <stdint.h>
 
-// Bit of `ff_output::status`: some world axis ran its contact-transient gains at this sample
-// (a force innovation above threshold: an impact or a fast change of the contact force).
-// The other bits are reserved for more per-sample flags and are 0 today; test bits, do not
-// compare the whole field with a value.
-#define FF_STATUS_TRANSIENT 1
+// Bits of `ff_output::status`, the observer's per-sample flags (docs/observer.md §8; the same
+// values as the `status` column of `forcefuse observe`). Test bits, do not compare the whole
+// field with a value: bits not defined here are reserved and 0 today.
+//
+// World axis x ran its contact-transient gains (a force innovation above threshold: an impact
+// or a fast change of the contact force).
+#define FF_STATUS_TRANSIENT_X (1 << 0)
+
+// World axis y ran its contact-transient gains.
+#define FF_STATUS_TRANSIENT_Y (1 << 1)
+
+// World axis z ran its contact-transient gains.
+#define FF_STATUS_TRANSIENT_Z (1 << 2)
+
+// Any world axis ran its contact-transient gains (mask of the three bits above).
+#define FF_STATUS_TRANSIENT_ANY ((FF_STATUS_TRANSIENT_X | FF_STATUS_TRANSIENT_Y) | FF_STATUS_TRANSIENT_Z)
+
+// World axis x trusts its robot model less than fully (`ff_output::trust[0] < 1`).
+#define FF_STATUS_REDUCED_TRUST_X (1 << 3)
+
+// World axis y trusts its robot model less than fully.
+#define FF_STATUS_REDUCED_TRUST_Y (1 << 4)
+
+// World axis z trusts its robot model less than fully.
+#define FF_STATUS_REDUCED_TRUST_Z (1 << 5)
+
+// The force reading was rejected by the innovation gate (a physically implausible spike).
+#define FF_STATUS_FORCE_GATED (1 << 6)
+
+// An accelerometer channel was excluded from the fusion (reserved: not set yet).
+#define FF_STATUS_ACCELEROMETER_EXCLUDED (1 << 7)
+
+// This sample came more than 1.5 sample periods after the previous one (dropped samples).
+#define FF_STATUS_SAMPLE_GAP (1 << 8)
+
+// Every bit defined above.
+#define FF_STATUS_DEFINED ((1 << 9) - 1)
 
 // Size of `ff_error::message` in bytes, terminating NUL included.
 #define FF_ERROR_MESSAGE_LEN 256
@@ -58,7 +90,10 @@ typedef struct {
   double force_tool[3];
   // Contact force `F̂`, world frame, N.
   double force_world[3];
-  // Bit flags: `FF_STATUS_TRANSIENT`; more bits will follow (reserved bits are 0).
+  // Trust in the robot model per world axis, `[0, 1]`: 1 is the observer's estimate, 0 the
+  // naive-fused one (`u' − m â`), in between a blend.
+  double trust[3];
+  // Bit flags `FF_STATUS_*` (reserved bits are 0).
   uint32_t status;
 } ff_output;
 

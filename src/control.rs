@@ -524,18 +524,27 @@ mod tests {
     #[test]
     fn closed_loop_static_gain_is_one_and_compliance_is_one_over_stiffness() {
         let design = crate::observer::design::paper_cell::example_design();
-        let settings = ImpedanceSettings::default();
-        let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
-        // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.
-        let (phi, gamma, c) = design.robot_model();
-        let mut x = Vector3::zeros();
-        let force = 20.0;
-        for _ in 0..5000 {
-            let r = ctl.command(&x, 0.1, force);
-            x = phi * x + gamma * r;
+        // The paper's controller and the one whose damping the contact-loop check raised: the
+        // static compliance is 1/K either way (the damping only slows the way there).
+        for settings in [ImpedanceSettings::paper(), ImpedanceSettings::default()] {
+            let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
+            // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.
+            let (phi, gamma, c) = design.robot_model();
+            let mut x = Vector3::zeros();
+            let force = 20.0;
+            let time_constant = ctl.damping_ns_per_m() / settings.stiffness_n_per_m;
+            let steps = (40.0 * time_constant / design.sample_period).ceil() as usize;
+            for _ in 0..steps.max(5000) {
+                let r = ctl.command(&x, 0.1, force);
+                x = phi * x + gamma * r;
+            }
+            let y = (c * x)[0];
+            let expected = 0.1 - force / settings.stiffness_n_per_m;
+            assert!(
+                (y - expected).abs() < 1e-9,
+                "D {}: y = {y}, expected {expected}",
+                ctl.damping_ns_per_m()
+            );
         }
-        let y = (c * x)[0];
-        let expected = 0.1 - force / settings.stiffness_n_per_m;
-        assert!((y - expected).abs() < 1e-9, "y = {y}, expected {expected}");
     }
 }

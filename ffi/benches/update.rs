@@ -62,6 +62,7 @@ fn bench(c: &mut Criterion) {
             let mut out = ff_output {
                 force_tool: [0.0; 3],
                 force_world: [0.0; 3],
+                trust: [0.0; 3],
                 status: 0,
             };
             let code = unsafe { ff_observer_update(obs, black_box(&input), &mut out) };

@@ -67,7 +67,8 @@ pub const FF_STATUS_TRANSIENT_Y: u32 = 1 << 1;
 /// World axis z ran its contact-transient gains.
 pub const FF_STATUS_TRANSIENT_Z: u32 = 1 << 2;
 /// Any world axis ran its contact-transient gains (mask of the three bits above).
-pub const FF_STATUS_TRANSIENT_ANY: u32 = FF_STATUS_TRANSIENT_X | FF_STATUS_TRANSIENT_Y | FF_STATUS_TRANSIENT_Z;
+pub const FF_STATUS_TRANSIENT_ANY: u32 =
+    FF_STATUS_TRANSIENT_X | FF_STATUS_TRANSIENT_Y | FF_STATUS_TRANSIENT_Z;
 /// World axis x trusts its robot model less than fully (`ff_output::trust[0] < 1`).
 pub const FF_STATUS_REDUCED_TRUST_X: u32 = 1 << 3;
 /// World axis y trusts its robot model less than fully.

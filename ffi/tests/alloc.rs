@@ -55,6 +55,7 @@ fn update_and_propagate_do_not_allocate_even_on_error() {
             let mut out = ff_output {
                 force_tool: [0.0; 3],
                 force_world: [0.0; 3],
+                trust: [0.0; 3],
                 status: 0,
             };
             let code = unsafe { ff_observer_update(obs, &input, &mut out) };

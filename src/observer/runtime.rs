@@ -157,6 +157,9 @@ pub struct AxisObserver {
     covariance: StateMatrix,
     /// The steady gains' a-priori covariance (the Riccati solution): the start.
     steady_covariance: StateMatrix,
+    /// Whether `covariance` is `steady_covariance`: the steady gains keep it there (their
+    /// fixed point), so its propagation is skipped until a transient or a gated sample.
+    covariance_settled: bool,
     transient_left: u32,
     started: bool,
     /// Whether the model has been seated on the reference (at the first propagation).
@@ -198,6 +201,7 @@ impl AxisObserver {
             filtered: StateVector::zeros(),
             covariance: steady_covariance,
             steady_covariance,
+            covariance_settled: true,
             transient_left: 0,
             started: false,
             seated: false,
@@ -266,6 +270,7 @@ impl AxisObserver {
         self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
         self.covariance = self.steady_covariance;
+        self.covariance_settled = true;
         self.difference.reset();
         self.position.reset();
         self.trust = 1.0;
@@ -290,6 +295,7 @@ impl AxisObserver {
         s[OFFSET_STATE] = p - model_p;
         self.predicted = s;
         self.covariance = self.steady_covariance;
+        self.covariance_settled = true;
         self.started = true;
         self.seated = false;
     }
@@ -348,7 +354,8 @@ impl AxisObserver {
         if innovation[FORCE_MEASUREMENT].abs() > threshold {
             self.transient_left = d.transient_hold_samples.max(1);
         }
-        let gains: &GainSet = if self.transient_left > 0 {
+        let transient = self.transient_left > 0;
+        let gains: &GainSet = if transient {
             self.transient_left -= 1;
             &d.transient
         } else {
@@ -368,6 +375,7 @@ impl AxisObserver {
         if gated {
             // The naive-fused estimate uses the reading that was refused: the observer's own.
             self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+            self.covariance_settled = false;
             return own;
         }
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
@@ -383,7 +391,17 @@ impl AxisObserver {
             .add(own - naive, predicted_variance, self.alpha);
         self.position.add(innovation[0], s[(0, 0)], self.alpha);
         self.trust = trust_from_ratio(self.difference.ratio(), self.monitor.consistency_ratio);
-        self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+        // The steady gains on the steady covariance leave it where it is: no work. After a
+        // transient it converges back geometrically and is snapped once within rounding.
+        if transient || !self.covariance_settled {
+            let next = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+            self.covariance_settled = !transient && settled(&next, &self.steady_covariance);
+            self.covariance = if self.covariance_settled {
+                self.steady_covariance
+            } else {
+                next
+            };
+        }
         naive + self.trust * (own - naive)
     }
 
@@ -421,6 +439,14 @@ fn propagate_covariance(
     let next = d.a * posterior * d.a.transpose() + q;
     // Symmetric to rounding.
     (next + next.transpose()) * 0.5
+}
+
+/// Whether a running covariance has converged to the steady one (every entry within 1e-10 of
+/// the largest): from there the steady gains keep it at the steady one to rounding.
+#[inline]
+fn settled(covariance: &StateMatrix, steady: &StateMatrix) -> bool {
+    let scale = steady.amax();
+    (covariance - steady).amax() <= 1e-10 * scale
 }
 
 /// Window weight per sample of an exponential window of time constant `window` (s).

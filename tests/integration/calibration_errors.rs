@@ -108,6 +108,21 @@ fn dead_accelerometer_channel() {
         v.y = 2.5;
     }
     let e = run(&log);
+    // Constant over the whole log: called dead before any phase is fitted.
+    assert!(
+        matches!(&e, CalibrationError::DeadChannel { accelerometer: 2, axis: Axis::Y, phase, .. } if phase == "(every phase)"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("2.5 V on every one of"), "{e}");
+}
+
+#[test]
+fn accelerometer_channel_dead_during_one_step() {
+    let mut log = base().clone();
+    for k in rows_of(&log, "step_y") {
+        log.accelerometers[1][k].y = 2.5;
+    }
+    let e = run(&log);
     assert!(
         matches!(&e, CalibrationError::DeadChannel { accelerometer: 2, axis: Axis::Y, phase, .. } if phase == "step_y"),
         "{e}"
