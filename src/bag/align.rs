@@ -398,8 +398,8 @@ fn pose_series(bag: &Bag, key: &str, topic_name: &str) -> Result<Series<7>, Impo
         let (a, b) = (&prev[i - 1], &mut rest[0]);
         let dot: f64 = (3..7).map(|c| a[c] * b[c]).sum();
         if dot < 0.0 {
-            for c in 3..7 {
-                b[c] = -b[c];
+            for v in &mut b[3..7] {
+                *v = -*v;
             }
         }
     }

@@ -377,7 +377,7 @@ mod tests {
             }
         }
         fn pad(&mut self, n: usize) {
-            while (self.buf.len() - 4) % n != 0 {
+            while !(self.buf.len() - 4).is_multiple_of(n) {
                 self.buf.push(0);
             }
         }
@@ -413,7 +413,7 @@ mod tests {
             self.string(frame);
         }
         fn done(mut self) -> Vec<u8> {
-            while self.buf.len() % 4 != 0 {
+            while !self.buf.len().is_multiple_of(4) {
                 self.buf.push(0);
             }
             self.buf

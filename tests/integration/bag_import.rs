@@ -16,6 +16,15 @@ use forcefuse::calibration::{Calibration, CalibrationSettings, calibrate};
 use forcefuse::log::{Log, read_log_from};
 use nalgebra::{UnitQuaternion, Vector3};
 
+/// A signal to compare: column prefix, imported, source, map key, fixture key.
+type SignalCheck<'a> = (
+    &'a str,
+    &'a [Vector3<f64>],
+    &'a [Vector3<f64>],
+    &'a str,
+    &'a str,
+);
+
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bags")
 }
@@ -221,7 +230,7 @@ fn check_against_source(bag: &str, imported: &Imported, source: &Log, fx: &Fixtu
     let mut report = Vec::new();
     for axis in 0..3 {
         let name = ["x", "y", "z"][axis];
-        let checks: [(&str, &[Vector3<f64>], &[Vector3<f64>], &str, &str); 4] = [
+        let checks: [SignalCheck<'_>; 4] = [
             ("f", &log.force, &source.force, "wrench", "force_n"),
             ("p_", &log.position, &source.position, "pose", "position_m"),
             (
