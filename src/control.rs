@@ -71,7 +71,10 @@ pub struct ImpedanceSettings {
     /// LQR weight on the command, 1/m².
     pub command_weight: f64,
     /// The stiffest environment (workpiece in series with the tool) the contact loop must stay
-    /// stable and damped on, N/m; 0 turns the check off. See [`AxisImpedance::new`].
+    /// stable and damped on, N/m; 0 (the default) turns the check off. See
+    /// [`AxisImpedance::new`]. Not every servo can be made damped up to any stiffness: the
+    /// PyBullet arm's cannot up to 100 kN/m, which is then an error
+    /// ([`ControlError::ContactUnstable`]).
     pub max_environment_stiffness_n_per_m: f64,
     /// The smallest damping ratio any pole of the contact loop may have on environments up to
     /// `max_environment_stiffness_n_per_m`.
@@ -86,19 +89,25 @@ impl Default for ImpedanceSettings {
             mass_kg: 10.0,
             output_weight: 1.0,
             command_weight: 1.0,
-            max_environment_stiffness_n_per_m: 100_000.0,
+            max_environment_stiffness_n_per_m: 0.0,
             min_contact_damping_ratio: 0.2,
         }
     }
 }
 
 impl ImpedanceSettings {
-    /// The paper's controller as published: the default target impedance and weights, with no
-    /// contact-loop check (on the default servo it stays damped (ζ ≥ 0.2) up to ≈ 13 kN/m and stable up to ≈ 30 kN/m: the paper's
-    /// cardboard, not a steel workpiece).
+    /// The paper's controller as published (the default): no contact-loop check. On the
+    /// default servo it stays damped (ζ ≥ 0.2) up to ≈ 13 kN/m and stable up to ≈ 30 kN/m: the
+    /// paper's cardboard, not a steel workpiece.
     pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// The default target impedance with its contact loop checked, and its damping raised where
+    /// needed, on environments up to `max_environment_stiffness_n_per_m` (N/m).
+    pub fn for_environments_up_to(max_environment_stiffness_n_per_m: f64) -> Self {
         Self {
-            max_environment_stiffness_n_per_m: 0.0,
+            max_environment_stiffness_n_per_m,
             ..Self::default()
         }
     }
@@ -526,7 +535,10 @@ mod tests {
         let design = crate::observer::design::paper_cell::example_design();
         // The paper's controller and the one whose damping the contact-loop check raised: the
         // static compliance is 1/K either way (the damping only slows the way there).
-        for settings in [ImpedanceSettings::paper(), ImpedanceSettings::default()] {
+        for settings in [
+            ImpedanceSettings::paper(),
+            ImpedanceSettings::for_environments_up_to(1e5),
+        ] {
             let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
             // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.
             let (phi, gamma, c) = design.robot_model();

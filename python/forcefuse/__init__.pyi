@@ -146,7 +146,7 @@ class Calibration:
     ) -> ImpedanceController:
         """The impedance controller (31) on this calibration's robot models; the target damping
         is raised where the contact loop needs it to stay damped on environments up to
-        `max_environment_stiffness_n_per_m` (default 100 kN/m; 0: no check)."""
+        `max_environment_stiffness_n_per_m` (default 0: the paper's controller, no check)."""
 
 def calibrate(
     log: _Path,

@@ -170,7 +170,8 @@ impl PyCalibration {
     /// calibration's robot models: target stiffness (N/m), damping (N·s/m) and inertia (kg),
     /// the LQR weights on the model output and on the command (1/m²), and the stiffest
     /// environment (N/m, 0: no check) on which the contact loop must keep every pole's damping
-    /// ratio ≥ `min_contact_damping_ratio` (the damping is raised where it must be).
+    /// ratio ≥ `min_contact_damping_ratio` (the damping is raised where it must be; default 0: the
+    /// paper's controller, no check).
     #[pyo3(signature = (*, stiffness_n_per_m=None, damping_ns_per_m=None, mass_kg=None,
                         output_weight=None, command_weight=None,
                         max_environment_stiffness_n_per_m=None, min_contact_damping_ratio=None))]

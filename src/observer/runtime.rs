@@ -157,8 +157,8 @@ pub struct AxisObserver {
     covariance: StateMatrix,
     /// The steady gains' a-priori covariance (the Riccati solution): the start.
     steady_covariance: StateMatrix,
-    /// Whether `covariance` is `steady_covariance`: the steady gains keep it there (their
-    /// fixed point), so its propagation is skipped until a transient or a gated sample.
+    /// Whether `covariance` sits at the steady gains' fixed point (it starts at the Riccati
+    /// solution): its propagation is skipped until a transient or a gated sample.
     covariance_settled: bool,
     transient_left: u32,
     started: bool,
@@ -391,16 +391,13 @@ impl AxisObserver {
             .add(own - naive, predicted_variance, self.alpha);
         self.position.add(innovation[0], s[(0, 0)], self.alpha);
         self.trust = trust_from_ratio(self.difference.ratio(), self.monitor.consistency_ratio);
-        // The steady gains on the steady covariance leave it where it is: no work. After a
-        // transient it converges back geometrically and is snapped once within rounding.
+        // The steady gains on their fixed point leave the covariance where it is: no work. After
+        // a transient it converges back geometrically; once a step moves it by no more than
+        // rounding it is taken as settled.
         if transient || !self.covariance_settled {
             let next = propagate_covariance(d, &self.covariance, &gains.q, &gain);
-            self.covariance_settled = !transient && settled(&next, &self.steady_covariance);
-            self.covariance = if self.covariance_settled {
-                self.steady_covariance
-            } else {
-                next
-            };
+            self.covariance_settled = !transient && settled(&next, &self.covariance);
+            self.covariance = next;
         }
         naive + self.trust * (own - naive)
     }
@@ -441,12 +438,11 @@ fn propagate_covariance(
     (next + next.transpose()) * 0.5
 }
 
-/// Whether a running covariance has converged to the steady one (every entry within 1e-10 of
-/// the largest): from there the steady gains keep it at the steady one to rounding.
+/// Whether one propagation under the steady gains moved the covariance by no more than 1e-10
+/// of its largest entry: it has reached the steady gains' fixed point to rounding.
 #[inline]
-fn settled(covariance: &StateMatrix, steady: &StateMatrix) -> bool {
-    let scale = steady.amax();
-    (covariance - steady).amax() <= 1e-10 * scale
+fn settled(next: &StateMatrix, previous: &StateMatrix) -> bool {
+    (next - previous).amax() <= 1e-10 * next.amax()
 }
 
 /// Window weight per sample of an exponential window of time constant `window` (s).

@@ -63,7 +63,7 @@ fn the_contact_loop_check_predicts_where_the_paper_controller_is_damped() {
             ImpedanceSettings::paper().damping_ns_per_m
         );
     }
-    let robust = controller(&cal, &ImpedanceSettings::default());
+    let robust = controller(&cal, &ImpedanceSettings::for_environments_up_to(1e5));
     for axis in robust.axes() {
         eprintln!(
             "default controller: D raised to {:.0} N·s/m, damped up to {:.0} N/m",
@@ -88,7 +88,11 @@ fn impedance_control_keeps_contact_on_stiff_surfaces() {
         "the paper's controller was expected to bounce: {out} of {n}"
     );
     for stiffness in [5e3, 5e4, 1e5] {
-        let (out, n, t_on) = samples_out_of_contact(&cal, stiffness, ImpedanceSettings::default());
+        let (out, n, t_on) = samples_out_of_contact(
+            &cal,
+            stiffness,
+            ImpedanceSettings::for_environments_up_to(1e5),
+        );
         eprintln!(
             "checked controller, {stiffness:.0} N/m: {out} of {n} samples out of contact after t_on + 0.3 s (t_on {t_on:.3} s)"
         );
@@ -113,10 +117,7 @@ fn contact_check_settings_are_validated() {
         assert!(ImpedanceController::new(designs, &s).is_err(), "{k} {zeta}");
     }
     // An environment no damping can cope with is a clear error, not an absurd controller.
-    let s = ImpedanceSettings {
-        max_environment_stiffness_n_per_m: 1e9,
-        ..Default::default()
-    };
+    let s = ImpedanceSettings::for_environments_up_to(1e9);
     let err = ImpedanceController::new(designs, &s)
         .unwrap_err()
         .to_string();
