@@ -35,6 +35,35 @@ fn rows() -> Vec<Row> {
         .collect()
 }
 
+/// The tool at rest in pose B (tool z down), touching nothing, with a little deterministic
+/// sensor noise: the readings the sensor model predicts, so the steady (quiet) path runs.
+fn rows_at_rest() -> Vec<Row> {
+    let sensors = sensors();
+    let g = forcefuse::frames::gravity_world();
+    let rot = forcefuse::frames::pose_b().to_rotation_matrix();
+    let specific_force_tool = rot.inverse() * (-g);
+    (0..4096)
+        .map(|k| {
+            let noise = ((k * 7919) % 13) as f64 / 13.0 - 0.5;
+            let force = sensors.force_bias
+                + specific_force_tool * sensors.mass
+                + Vector3::repeat(0.05 * noise);
+            let volts = [0, 1].map(|j| {
+                let a = &sensors.fusion.accelerometers()[j];
+                a.offset
+                    + a.sensitivity.component_mul(&specific_force_tool)
+                    + Vector3::repeat(0.002 * noise)
+            });
+            Row {
+                pref: Vector3::new(0.8, 0.0, 0.6),
+                pos: Vector3::new(0.8, 0.0, 0.6 + 1e-6 * noise),
+                force,
+                volts,
+            }
+        })
+        .collect()
+}
+
 fn sensors() -> SensorModel {
     let acc = vec![
         Accelerometer::new(
@@ -58,8 +87,12 @@ fn sensors() -> SensorModel {
     }
 }
 
-fn bench_estimator(c: &mut Criterion, name: &str, est: &mut dyn ContactForceEstimator) {
-    let rows = rows();
+fn bench_estimator(
+    c: &mut Criterion,
+    name: &str,
+    rows: &[Row],
+    est: &mut dyn ContactForceEstimator,
+) {
     let q = forcefuse::frames::pose_b();
     let mut k = 0usize;
     c.bench_function(name, |b| {
@@ -82,12 +115,18 @@ fn bench_estimator(c: &mut Criterion, name: &str, est: &mut dyn ContactForceEsti
 fn observer_step(c: &mut Criterion) {
     let d = example_design();
     let mut observer = ForceObserver::new(sensors(), [d.clone(), d.clone(), d]);
-    bench_estimator(c, "observer step (3 axes)", &mut observer);
+    let moving = rows();
+    let at_rest = rows_at_rest();
+    bench_estimator(c, "observer step (3 axes)", &moving, &mut observer);
+    let d = example_design();
+    let mut observer = ForceObserver::new(sensors(), [d.clone(), d.clone(), d]);
+    bench_estimator(c, "observer step at rest (3 axes)", &at_rest, &mut observer);
     for kind in [BaselineKind::NaiveFused, BaselineKind::LowPass] {
         let mut b = Baseline::new(kind, sensors(), 0.004).unwrap();
         bench_estimator(
             c,
             &format!("baseline {} step (3 axes)", kind.name()),
+            &moving,
             &mut b,
         );
     }

@@ -1,14 +1,14 @@
 //! The real-time observer: per-axis steady-state Kalman filters with a contact-transient mode,
 //! and the 3D estimator that feeds them from the sensors. `step` does no allocation and no I/O.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
 use super::design::{
     ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
     FORCE_STATE, GainMatrix, GainSet, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES,
-    StateMatrix, StateVector,
+    STATES, StateMatrix, StateVector,
 };
 use super::monitor::{Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio};
 use crate::accel::{AccelError, AccelerometerFusion};
@@ -160,6 +160,11 @@ pub struct AxisObserver {
     /// Whether `covariance` sits at the steady gains' fixed point (it starts at the Riccati
     /// solution): its propagation is skipped until a transient or a gated sample.
     covariance_settled: bool,
+    /// The covariance recursion of the steady and of the transient gains.
+    recursions: [CovarianceRecursion; 2],
+    /// What the monitor predicts on the settled steady path: the innovation covariance
+    /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
+    steady_prediction: (Matrix3<f64>, f64),
     transient_left: u32,
     started: bool,
     /// Whether the model has been seated on the reference (at the first propagation).
@@ -189,8 +194,24 @@ impl AxisObserver {
     /// An observer at rest with the given monitor settings.
     pub fn with_monitor(design: AxisObserverDesign, monitor: MonitorSettings) -> Self {
         let sigma = design.transient_threshold_sigma;
-        let steady_covariance = steady_covariance(&design);
+        let recursions = [
+            CovarianceRecursion::new(&design, &design.steady),
+            CovarianceRecursion::new(&design, &design.transient),
+        ];
+        let steady_covariance = steady_covariance(&design, &recursions[0]);
+        let steady_innovation = design.c * steady_covariance * design.c.transpose() + design.r;
+        let steady_l = difference_row(
+            &design,
+            &design.steady.gain,
+            design.steady.newton_correction,
+        );
+        let steady_prediction = (
+            steady_innovation,
+            (steady_l * steady_innovation * steady_l.transpose())[0],
+        );
         Self {
+            recursions,
+            steady_prediction,
             thresholds: (
                 sigma * design.steady.force_innovation_std(),
                 sigma * design.transient.force_innovation_std(),
@@ -244,6 +265,12 @@ impl AxisObserver {
     /// naive-fused one).
     pub fn trust(&self) -> f64 {
         self.trust
+    }
+
+    /// Whether the covariance sits on the steady gains' fixed point: the monitor then uses the
+    /// steady innovation covariance without propagating (the cheap path of every quiet sample).
+    pub fn covariance_settled(&self) -> bool {
+        self.covariance_settled
     }
 
     /// Whether the last step gated (did not use) the force reading.
@@ -370,23 +397,27 @@ impl AxisObserver {
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         self.model_estimate = own;
 
-        // What the design predicts: innovation covariance of the filter as it runs.
-        let s = d.c * self.covariance * d.c.transpose() + d.r;
         if gated {
             // The naive-fused estimate uses the reading that was refused: the observer's own.
             self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
             self.covariance_settled = false;
             return own;
         }
+        // What the design predicts: innovation covariance of the filter as it runs.
+        let quiet = self.covariance_settled && !transient;
+        let (s, l_variance) = if quiet {
+            self.steady_prediction
+        } else {
+            let s = d.c * self.covariance * d.c.transpose() + d.r;
+            let l = difference_row(d, &gain, newton);
+            (s, (l * s * l.transpose())[0])
+        };
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
         let m = d.tool_mass;
         let naive = force - m * acc;
         let lag_difference =
             m * (self.predicted[ACCELEROMETER_ACC_STATE] - self.predicted[FORCE_SENSOR_ACC_STATE]);
-        let mut l: RowVector3<f64> = gain.row(FORCE_STATE).into_owned();
-        l[FORCE_MEASUREMENT] += newton - 1.0;
-        l[1] += m;
-        let predicted_variance = lag_difference * lag_difference + (l * s * l.transpose())[0];
+        let predicted_variance = lag_difference * lag_difference + l_variance;
         self.difference
             .add(own - naive, predicted_variance, self.alpha);
         self.position.add(innovation[0], s[(0, 0)], self.alpha);
@@ -394,8 +425,8 @@ impl AxisObserver {
         // The steady gains on their fixed point leave the covariance where it is: no work. After
         // a transient it converges back geometrically; once a step moves it by no more than
         // rounding it is taken as settled.
-        if transient || !self.covariance_settled {
-            let next = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+        if !quiet {
+            let next = self.recursions[usize::from(transient)].next(&self.covariance);
             self.covariance_settled = !transient && settled(&next, &self.covariance);
             self.covariance = next;
         }
@@ -419,6 +450,42 @@ impl AxisObserver {
         let f = self.update(p, acc, force);
         self.propagate(r);
         f
+    }
+}
+
+/// The row `L` with `d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν`: the force row of the gain, the
+/// Newton correction on the force entry, minus the naive-fused estimate's `e_u − m e_a`.
+#[inline]
+fn difference_row(d: &AxisObserverDesign, gain: &GainMatrix, newton: f64) -> RowVector3<f64> {
+    let mut l: RowVector3<f64> = gain.row(FORCE_STATE).into_owned();
+    l[FORCE_MEASUREMENT] += newton - 1.0;
+    l[1] += d.tool_mass;
+    l
+}
+
+/// The a-priori covariance recursion of one fixed gain set, `P ← F P Fᵀ + W` with
+/// `F = A (I − K C)` and `W = A K R Kᵀ Aᵀ + Q` (the Joseph form with the products that do not
+/// depend on `P` made once).
+#[derive(Clone, Debug)]
+struct CovarianceRecursion {
+    transition: StateMatrix,
+    noise: StateMatrix,
+}
+
+impl CovarianceRecursion {
+    fn new(d: &AxisObserverDesign, gains: &GainSet) -> Self {
+        let ak = d.a * gains.gain;
+        Self {
+            transition: d.a * (StateMatrix::identity() - gains.gain * d.c),
+            noise: ak * d.r * ak.transpose() + gains.q,
+        }
+    }
+
+    #[inline]
+    fn next(&self, covariance: &StateMatrix) -> StateMatrix {
+        let next = self.transition * covariance * self.transition.transpose() + self.noise;
+        // Symmetric to rounding.
+        (next + next.transpose()) * 0.5
     }
 }
 
@@ -454,28 +521,24 @@ fn window_weight(h: f64, window: f64) -> f64 {
     }
 }
 
-/// The steady gains' a-priori covariance: the Riccati solution of the design's `(a, c, q, r)`
-/// (the gains are that solution's); if it cannot be recomputed, the Joseph recursion with the
-/// steady gains iterated to its fixed point.
-fn steady_covariance(d: &AxisObserverDesign) -> StateMatrix {
+/// The steady gains' a-priori covariance: the fixed point of their covariance recursion, reached
+/// from the Riccati solution of the design's `(a, c, q, r)` (the gains are that solution's, to the
+/// rounding of a calibration file) or, if that cannot be recomputed, from `q`.
+fn steady_covariance(d: &AxisObserverDesign, recursion: &CovarianceRecursion) -> StateMatrix {
     use crate::lti::matrix::{to_dynamic, to_static};
-    if let Ok(k) = crate::riccati::kalman_discrete(
+    let riccati = crate::riccati::kalman_discrete(
         &to_dynamic(&d.a),
         &to_dynamic(&d.c),
         &to_dynamic(&d.steady.q),
         &to_dynamic(&d.r),
-    ) {
-        let p: StateMatrix = to_static(&k.prior_covariance);
-        if p.iter().all(|v| v.is_finite()) {
-            return p;
-        }
-    }
-    let ikc = StateMatrix::identity() - d.steady.gain * d.c;
-    let krk = d.steady.gain * d.r * d.steady.gain.transpose();
-    let mut p = d.steady.q;
+    )
+    .ok()
+    .map(|k| to_static::<STATES, STATES>(&k.prior_covariance))
+    .filter(|p: &StateMatrix| p.iter().all(|v| v.is_finite()));
+    let mut p = riccati.unwrap_or(d.steady.q);
     for _ in 0..20_000 {
-        let next = d.a * (ikc * p * ikc.transpose() + krk) * d.a.transpose() + d.steady.q;
-        let done = (next - p).abs().max() <= 1e-12 * next.abs().max();
+        let next = recursion.next(&p);
+        let done = settled(&next, &p);
         p = next;
         if done {
             break;
