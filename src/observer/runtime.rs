@@ -7,8 +7,8 @@ use nalgebra::RowVector3;
 
 use super::design::{
     ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
-    FORCE_STATE, GainMatrix, GainSet, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES,
-    STATES, StateMatrix, StateVector,
+    FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
+    StateMatrix, StateVector,
 };
 use super::monitor::{Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio};
 use crate::accel::{AccelError, AccelerometerFusion};
@@ -160,8 +160,6 @@ pub struct AxisObserver {
     /// Whether `covariance` sits at the steady gains' fixed point (it starts at the Riccati
     /// solution): its propagation is skipped until a transient or a gated sample.
     covariance_settled: bool,
-    /// The covariance recursion of the steady and of the transient gains.
-    recursions: [CovarianceRecursion; 2],
     /// What the monitor predicts on the settled steady path: the innovation covariance
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
@@ -169,8 +167,6 @@ pub struct AxisObserver {
     started: bool,
     /// Whether the model has been seated on the reference (at the first propagation).
     seated: bool,
-    /// Force-innovation thresholds (N) under the steady and the transient gains, from the design.
-    thresholds: (f64, f64),
     /// Window weight per sample, `1 − exp(−h / window)`.
     alpha: f64,
     /// Windowed `d = F̂_obs − F̂_nf` against its predicted mean square.
@@ -193,12 +189,7 @@ impl AxisObserver {
 
     /// An observer at rest with the given monitor settings.
     pub fn with_monitor(design: AxisObserverDesign, monitor: MonitorSettings) -> Self {
-        let sigma = design.transient_threshold_sigma;
-        let recursions = [
-            CovarianceRecursion::new(&design, &design.steady),
-            CovarianceRecursion::new(&design, &design.transient),
-        ];
-        let steady_covariance = steady_covariance(&design, &recursions[0]);
+        let steady_covariance = steady_covariance(&design);
         let steady_innovation = design.c * steady_covariance * design.c.transpose() + design.r;
         let steady_l = difference_row(
             &design,
@@ -210,12 +201,7 @@ impl AxisObserver {
             (steady_l * steady_innovation * steady_l.transpose())[0],
         );
         Self {
-            recursions,
             steady_prediction,
-            thresholds: (
-                sigma * design.steady.force_innovation_std(),
-                sigma * design.transient.force_innovation_std(),
-            ),
             alpha: window_weight(design.sample_period, monitor.window_s),
             monitor,
             predicted: StateVector::zeros(),
@@ -359,6 +345,14 @@ impl AxisObserver {
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
         let mut innovation = z - d.c * self.predicted;
+        // What the running filter expects of this innovation: on the quiet path the steady
+        // prediction made once, otherwise from the covariance it propagates.
+        let quiet = self.covariance_settled && self.transient_left == 0;
+        let mut s = if quiet {
+            self.steady_prediction.0
+        } else {
+            d.c * self.covariance * d.c.transpose() + d.r
+        };
         // A reading no physical force change explains (a spike, a glitch) is not used, for at
         // most a few samples in a row: a force that stays is real.
         let gated = innovation[FORCE_MEASUREMENT].abs()
@@ -370,47 +364,66 @@ impl AxisObserver {
         } else {
             self.gated_run = 0;
         }
-        // The test compares the innovation with what the gains that made this prediction expect:
-        // the transient gains expect larger innovations, so a transient ends once the force is
-        // quiet again instead of re-triggering itself.
-        let threshold = if self.transient_left > 0 {
-            self.thresholds.1
-        } else {
-            self.thresholds.0
-        };
-        if innovation[FORCE_MEASUREMENT].abs() > threshold {
+        // A force change the running filter does not expect starts (or extends) a transient.
+        // The test uses the innovation covariance of the filter as it runs, so a transient ends
+        // once the force is quiet again instead of re-triggering itself. The transient's
+        // process noise enters the covariance at once (as if the last period had been one of
+        // the transient), and the force variance takes at least what this innovation shows:
+        // the gain computed from it catches the step at this sample.
+        let nu_f = innovation[FORCE_MEASUREMENT];
+        if nu_f.abs()
+            > d.transient_threshold_sigma * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt()
+        {
             self.transient_left = d.transient_hold_samples.max(1);
+            self.covariance += d.transient.q;
+            let s_ff = (d.c * self.covariance * d.c.transpose() + d.r)
+                [(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
+            let unexplained = nu_f * nu_f - s_ff;
+            if unexplained > 0.0 {
+                self.covariance[(FORCE_STATE, FORCE_STATE)] += unexplained;
+            }
+            self.covariance_settled = false;
+            s = d.c * self.covariance * d.c.transpose() + d.r;
         }
+        let quiet = self.covariance_settled && self.transient_left == 0;
         let transient = self.transient_left > 0;
-        let gains: &GainSet = if transient {
+        if transient {
             self.transient_left -= 1;
-            &d.transient
+        }
+        // The gain: the stored steady one on the quiet path; otherwise the Kalman gain of the
+        // covariance as it runs, `K = P Cᵀ S⁻¹`, which returns to the steady gain smoothly as
+        // the covariance settles (no switch between gain sets).
+        let (mut gain, newton) = if quiet {
+            (d.steady.gain, d.steady.newton_correction)
         } else {
-            &d.steady
+            match running_gain(d, &self.covariance, &s) {
+                Some(k) => (k, 0.0),
+                None => (d.steady.gain, d.steady.newton_correction),
+            }
         };
-        let mut gain = gains.gain;
         if gated {
             gain.column_mut(FORCE_MEASUREMENT).fill(0.0);
         }
         self.filtered = self.predicted + gain * innovation;
-        let newton = if gated { 0.0 } else { gains.newton_correction };
+        let newton = if gated { 0.0 } else { newton };
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         self.model_estimate = own;
-
+        let q = if transient {
+            &d.transient.q
+        } else {
+            &d.steady.q
+        };
         if gated {
             // The naive-fused estimate uses the reading that was refused: the observer's own.
-            self.covariance = propagate_covariance(d, &self.covariance, &gains.q, &gain);
+            self.covariance = propagate_covariance(d, &self.covariance, q, &gain);
             self.covariance_settled = false;
             return own;
         }
-        // What the design predicts: innovation covariance of the filter as it runs.
-        let quiet = self.covariance_settled && !transient;
-        let (s, l_variance) = if quiet {
-            self.steady_prediction
+        let l_variance = if quiet {
+            self.steady_prediction.1
         } else {
-            let s = d.c * self.covariance * d.c.transpose() + d.r;
             let l = difference_row(d, &gain, newton);
-            (s, (l * s * l.transpose())[0])
+            (l * s * l.transpose())[0]
         };
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
         let m = d.tool_mass;
@@ -422,13 +435,17 @@ impl AxisObserver {
             .add(own - naive, predicted_variance, self.alpha);
         self.position.add(innovation[0], s[(0, 0)], self.alpha);
         self.trust = trust_from_ratio(self.difference.ratio(), self.monitor.consistency_ratio);
-        // The steady gains on their fixed point leave the covariance where it is: no work. After
-        // a transient it converges back geometrically; once a step moves it by no more than
-        // rounding it is taken as settled.
+        // On the quiet path the covariance stays where it is: no work. After a transient it
+        // converges back geometrically; once a step moves it by no more than rounding it is
+        // taken as settled and the stored steady gains run again.
         if !quiet {
-            let next = self.recursions[usize::from(transient)].next(&self.covariance);
+            let next = propagate_covariance(d, &self.covariance, q, &gain);
             self.covariance_settled = !transient && settled(&next, &self.covariance);
-            self.covariance = next;
+            self.covariance = if self.covariance_settled {
+                self.steady_covariance
+            } else {
+                next
+            };
         }
         naive + self.trust * (own - naive)
     }
@@ -463,30 +480,18 @@ fn difference_row(d: &AxisObserverDesign, gain: &GainMatrix, newton: f64) -> Row
     l
 }
 
-/// The a-priori covariance recursion of one fixed gain set, `P ← F P Fᵀ + W` with
-/// `F = A (I − K C)` and `W = A K R Kᵀ Aᵀ + Q` (the Joseph form with the products that do not
-/// depend on `P` made once).
-#[derive(Clone, Debug)]
-struct CovarianceRecursion {
-    transition: StateMatrix,
-    noise: StateMatrix,
-}
-
-impl CovarianceRecursion {
-    fn new(d: &AxisObserverDesign, gains: &GainSet) -> Self {
-        let ak = d.a * gains.gain;
-        Self {
-            transition: d.a * (StateMatrix::identity() - gains.gain * d.c),
-            noise: ak * d.r * ak.transpose() + gains.q,
-        }
-    }
-
-    #[inline]
-    fn next(&self, covariance: &StateMatrix) -> StateMatrix {
-        let next = self.transition * covariance * self.transition.transpose() + self.noise;
-        // Symmetric to rounding.
-        (next + next.transpose()) * 0.5
-    }
+/// The Kalman gain `K = P Cᵀ S⁻¹` of the a-priori covariance `P` with innovation covariance
+/// `S = C P Cᵀ + R` (`None` if `S` is not positive definite).
+#[inline]
+fn running_gain(
+    d: &AxisObserverDesign,
+    covariance: &StateMatrix,
+    s: &Matrix3<f64>,
+) -> Option<GainMatrix> {
+    let cp = d.c * covariance;
+    let chol = s.cholesky()?;
+    let k = chol.solve(&cp).transpose();
+    k.iter().all(|v| v.is_finite()).then_some(k)
 }
 
 /// The filter's a-priori covariance after this sample's update with `gain` (Joseph form: right
@@ -524,7 +529,7 @@ fn window_weight(h: f64, window: f64) -> f64 {
 /// The steady gains' a-priori covariance: the fixed point of their covariance recursion, reached
 /// from the Riccati solution of the design's `(a, c, q, r)` (the gains are that solution's, to the
 /// rounding of a calibration file) or, if that cannot be recomputed, from `q`.
-fn steady_covariance(d: &AxisObserverDesign, recursion: &CovarianceRecursion) -> StateMatrix {
+fn steady_covariance(d: &AxisObserverDesign) -> StateMatrix {
     use crate::lti::matrix::{to_dynamic, to_static};
     let riccati = crate::riccati::kalman_discrete(
         &to_dynamic(&d.a),
@@ -537,7 +542,7 @@ fn steady_covariance(d: &AxisObserverDesign, recursion: &CovarianceRecursion) ->
     .filter(|p: &StateMatrix| p.iter().all(|v| v.is_finite()));
     let mut p = riccati.unwrap_or(d.steady.q);
     for _ in 0..20_000 {
-        let next = recursion.next(&p);
+        let next = propagate_covariance(d, &p, &d.steady.q, &d.steady.gain);
         let done = settled(&next, &p);
         p = next;
         if done {
