@@ -21,11 +21,11 @@ pub struct Status(u32);
 impl Status {
     /// Nothing to report: steady gains, full trust, every channel used.
     pub const NONE: Status = Status(0);
-    /// World axis x ran its contact-transient gains (bit 0, value 1).
+    /// World axis x ran its contact-transient mode (bit 0, value 1).
     pub const TRANSIENT_X: Status = Status(1 << 0);
-    /// World axis y ran its contact-transient gains (bit 1, value 2).
+    /// World axis y ran its contact-transient mode (bit 1, value 2).
     pub const TRANSIENT_Y: Status = Status(1 << 1);
-    /// World axis z ran its contact-transient gains (bit 2, value 4).
+    /// World axis z ran its contact-transient mode (bit 2, value 4).
     pub const TRANSIENT_Z: Status = Status(1 << 2);
     /// World axis x's trust in its model is reduced (bit 3, value 8).
     pub const REDUCED_TRUST_X: Status = Status(1 << 3);
@@ -73,7 +73,7 @@ impl Status {
         self.0 == 0
     }
 
-    /// Whether any axis ran its transient gains.
+    /// Whether any axis ran its transient mode.
     pub const fn any_transient(self) -> bool {
         self.0 & 0b111 != 0
     }

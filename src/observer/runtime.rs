@@ -139,11 +139,11 @@ impl SensorModel {
     }
 }
 
-/// One axis of the observer (world axis), running the steady gains and switching to the
-/// transient gains for a while after a force innovation above threshold. It monitors its own
-/// innovations against what its design predicts (the covariance of the switching filter is
-/// propagated alongside the state) and reduces its trust in the model where they disagree
-/// (`docs/observer.md` §8).
+/// One axis of the observer (world axis), running the steady gains and, for a while after a
+/// force innovation above threshold, a transient mode: the transient's process noise and the
+/// Kalman gain of the covariance it propagates, until that covariance has settled back on the
+/// steady one (`docs/observer.md` §3). It monitors its own innovations against what its design
+/// predicts and reduces its trust in the model where they disagree (§8).
 #[derive(Clone, Debug)]
 pub struct AxisObserver {
     design: AxisObserverDesign,
@@ -160,6 +160,9 @@ pub struct AxisObserver {
     /// Whether `covariance` sits at the steady gains' fixed point (it starts at the Riccati
     /// solution): its propagation is skipped until a transient or a gated sample.
     covariance_settled: bool,
+    /// The weight of the robot model's own estimate through a transient (`docs/observer.md` §3):
+    /// the fraction of the naive-fused estimate's error variance the transient design removes.
+    transient_model_weight: f64,
     /// What the monitor predicts on the settled steady path: the innovation covariance
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
@@ -200,7 +203,9 @@ impl AxisObserver {
             steady_innovation,
             (steady_l * steady_innovation * steady_l.transpose())[0],
         );
+        let transient_model_weight = transient_model_weight(&design);
         Self {
+            transient_model_weight,
             steady_prediction,
             alpha: window_weight(design.sample_period, monitor.window_s),
             monitor,
@@ -242,7 +247,14 @@ impl AxisObserver {
         self.filtered.fixed_rows::<MODEL_ORDER>(0).into_owned()
     }
 
-    /// Whether the last step ran the transient gains.
+    /// The weight of the robot model's own estimate through a transient, `[0, 1]`: the share of
+    /// the naive-fused estimate's error variance that the transient design removes
+    /// (`docs/observer.md` §3).
+    pub fn transient_model_weight(&self) -> f64 {
+        self.transient_model_weight
+    }
+
+    /// Whether the last step ran the transient mode.
     pub fn in_transient(&self) -> bool {
         self.transient_left > 0
     }
@@ -447,7 +459,19 @@ impl AxisObserver {
                 next
             };
         }
-        naive + self.trust * (own - naive)
+        // During a transient the robot model is suspect (the transient's disturbance says so):
+        // the estimate is the naive-fused one corrected by what the calibrated sensor dynamics
+        // add to it (the lag difference of the two sensors), plus the model's own contribution
+        // weighed by the share of the sensors' noise the transient design says it removes;
+        // otherwise the observer's own estimate. Both are blended by the trust.
+        let model_part = if transient {
+            let lag = m
+                * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
+            lag + self.transient_model_weight * (own - naive - lag)
+        } else {
+            own - naive
+        };
+        naive + self.trust * model_part
     }
 
     /// Time update with the position reference `r` (m) applied over the coming period (after
@@ -478,6 +502,31 @@ fn difference_row(d: &AxisObserverDesign, gain: &GainMatrix, newton: f64) -> Row
     l[FORCE_MEASUREMENT] += newton - 1.0;
     l[1] += d.tool_mass;
     l
+}
+
+/// The fraction `1 − P⁺_FF / (m² R_aa + R_uu)` of the naive-fused estimate's error variance that
+/// the transient design's own estimate removes, by the design (its steady a-posteriori force
+/// variance against the sensors' noise), clamped to `[0, 1]`; 0 if it cannot be computed.
+fn transient_model_weight(d: &AxisObserverDesign) -> f64 {
+    use crate::lti::matrix::{to_dynamic, to_static};
+    let Ok(k) = crate::riccati::kalman_discrete(
+        &to_dynamic(&d.a),
+        &to_dynamic(&d.c),
+        &to_dynamic(&d.transient.q),
+        &to_dynamic(&d.r),
+    ) else {
+        return 0.0;
+    };
+    let prior: StateMatrix = to_static(&k.prior_covariance);
+    let posterior = (StateMatrix::identity() - d.transient.gain * d.c) * prior;
+    let m = d.tool_mass;
+    let naive = m * m * d.r[(1, 1)] + d.r[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
+    let w = 1.0 - posterior[(FORCE_STATE, FORCE_STATE)] / naive;
+    if w.is_finite() {
+        w.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// The Kalman gain `K = P Cᵀ S⁻¹` of the a-priori covariance `P` with innovation covariance
