@@ -19,6 +19,8 @@
 use crate::frames::Axis;
 use nalgebra::{UnitQuaternion, Vector3};
 
+pub mod resample;
+
 /// A log's measured signals (everything but ground truth), struct-of-arrays, one entry per row.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Log {

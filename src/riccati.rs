@@ -65,6 +65,10 @@ pub enum RiccatiError {
     /// A mode on the stability boundary is unobservable through `Q`: no stabilising solution.
     #[error("(Q, A) has an unobservable mode {eigenvalue} on the stability boundary")]
     NotDetectable { eigenvalue: Complex<f64> },
+    /// An eigenvalue decomposition of an input did not converge (entries too large to be
+    /// decomposed in floating point).
+    #[error("the eigenvalues of {what} did not converge (are its entries far too large?)")]
+    NoConvergence { what: &'static str },
     /// The iteration failed or gave a non-stabilising result for another reason.
     #[error("no stabilising solution: {reason}")]
     NoStabilisingSolution { reason: &'static str },
@@ -157,6 +161,27 @@ struct Problem {
     g: DMatrix<f64>,
 }
 
+/// Iteration cap of the eigenvalue and singular-value decompositions, per row of the matrix:
+/// nalgebra's default (no cap) loops for ever on a matrix whose entries overflow on the way (a
+/// hand-edited calibration with an entry of 1e300), where a few dozen sweeps per row always
+/// suffice for a finite one.
+const DECOMPOSITION_ITERATIONS_PER_ROW: usize = 100;
+
+/// The iteration cap for an `n`-row decomposition.
+fn decomposition_cap(n: usize) -> usize {
+    DECOMPOSITION_ITERATIONS_PER_ROW * n.max(10)
+}
+
+/// Eigenvalues of the symmetric matrix `m` (named `what` in the error), with an iteration cap.
+fn symmetric_eigenvalues(
+    m: &DMatrix<f64>,
+    what: &'static str,
+) -> Result<nalgebra::DVector<f64>, RiccatiError> {
+    nalgebra::linalg::SymmetricEigen::try_new(m.clone(), f64::EPSILON, decomposition_cap(m.nrows()))
+        .map(|e| e.eigenvalues)
+        .ok_or(RiccatiError::NoConvergence { what })
+}
+
 fn max_abs(m: &DMatrix<f64>) -> f64 {
     m.iter().fold(0.0, |acc, v| acc.max(v.abs()))
 }
@@ -210,7 +235,7 @@ fn validate(
     let q = symmetrised(q, labels.q)?;
     let r = symmetrised(r, labels.r)?;
 
-    let q_eig = q.clone().symmetric_eigenvalues();
+    let q_eig = symmetric_eigenvalues(&q, labels.q)?;
     let q_max = q_eig.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
     let q_min = q_eig.min();
     if q_min < -SYMMETRY_TOL * q_max {
@@ -219,7 +244,7 @@ fn validate(
             min_eigenvalue: q_min,
         });
     }
-    let r_eig = r.clone().symmetric_eigenvalues();
+    let r_eig = symmetric_eigenvalues(&r, labels.r)?;
     let r_min = r_eig.min();
     if r_min <= 1e-14 * r_eig.max().abs() || r_min <= 0.0 {
         return Err(RiccatiError::NotPositiveDefinite {
@@ -614,7 +639,9 @@ fn diagnose(p: &Problem, discrete: bool) -> RiccatiError {
         };
     };
     let n = p.a.nrows();
-    let a_scale = p.a.norm().max(1.0);
+    // Largest entries, not Frobenius norms: those overflow to inf for entries near 1e300 (and
+    // inf / inf made the stacked matrix NaN, on which the SVD never converged).
+    let a_scale = max_abs(&p.a).max(1.0);
     let boundary_distance = |l: &Complex<f64>| {
         if discrete {
             l.norm() - 1.0
@@ -632,7 +659,7 @@ fn diagnose(p: &Problem, discrete: bool) -> RiccatiError {
             d - Complex::new(p.a[(i, j)], 0.0)
         });
         let other_c = other.map(|v| Complex::new(v, 0.0));
-        let other_scale = other.norm().max(f64::MIN_POSITIVE);
+        let other_scale = max_abs(other).max(f64::MIN_POSITIVE);
         let stacked = if stack_below {
             let mut m = DMatrix::<Complex<f64>>::zeros(n + other.nrows(), n);
             m.view_mut((0, 0), (n, n)).copy_from(&shifted);
@@ -646,8 +673,12 @@ fn diagnose(p: &Problem, discrete: bool) -> RiccatiError {
                 .copy_from(&(other_c / Complex::new(other_scale / a_scale, 0.0)));
             m
         };
-        let sv = stacked.svd(false, false).singular_values;
-        sv.min() <= TOL * (a_scale + lambda.norm())
+        // An SVD that does not converge within its cap decides nothing: the mode is not
+        // called rank deficient (the caller then reports no stabilising solution).
+        let cap = decomposition_cap(stacked.nrows());
+        stacked
+            .try_svd(false, false, f64::EPSILON, cap)
+            .is_some_and(|svd| svd.singular_values.min() <= TOL * (a_scale + lambda.norm()))
     };
     for &lambda in &eigs {
         if boundary_distance(&lambda) >= -TOL && rank_deficient(lambda, &p.b, false) {

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use forcefuse::calibration::{CalibrationSettings, StiffnessSource, calibrate, render_report};
 use forcefuse::frames::Axis;
 
@@ -12,10 +12,12 @@ pub struct CalibrateArgs {
     /// standard input.
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
-    /// Output calibration file (TOML).
+    /// Output calibration file (TOML); `-` writes it to standard output (the summary and the
+    /// warnings then go to standard error).
     #[arg(short = 'o', long = "output", value_name = "calibration.toml")]
     output: PathBuf,
-    /// Also write the Markdown calibration report here.
+    /// Also write the Markdown calibration report here; `-` writes it to standard output (not
+    /// together with `-o -`).
     #[arg(long, value_name = "report.md")]
     report: Option<PathBuf>,
     /// Overwrite existing outputs.
@@ -33,7 +35,23 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let outputs: Vec<&std::path::Path> = std::iter::once(args.output.as_path())
         .chain(args.report.as_deref())
         .collect();
+    if super::is_stdio(&args.output) && args.report.as_deref().is_some_and(super::is_stdio) {
+        bail!(
+            "`-o -` and `--report -` would both write to standard output: write the calibration \
+             or the report to a file"
+        );
+    }
     super::check_outputs(&[&args.log], &outputs, args.force)?;
+    // Whatever goes to standard output is the calibration or the report alone: the summary
+    // then goes to standard error.
+    let to_stdout = outputs.iter().any(|p| super::is_stdio(p));
+    let say = |line: String| {
+        if to_stdout {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
     // The ground truth a simulated log carries is dropped here, unread.
     let (log, _) = super::read_log_arg(&args.log)?;
     let settings = CalibrationSettings {
@@ -62,14 +80,24 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             );
         }
     }
-    cal.save(&args.output, args.force)?;
-    println!("wrote {}", args.output.display());
-    if let Some(path) = &args.report {
-        std::fs::write(path, render_report(&cal, &prov))
-            .with_context(|| format!("writing {}", path.display()))?;
-        println!("wrote {}", path.display());
+    if super::is_stdio(&args.output) {
+        write_stdout(&cal.to_toml()).context("writing the calibration to standard output")?;
+        say("wrote the calibration to standard output".to_string());
+    } else {
+        cal.save(&args.output, args.force)?;
+        say(format!("wrote {}", args.output.display()));
     }
-    println!(
+    if let Some(path) = &args.report {
+        let report = render_report(&cal, &prov);
+        if super::is_stdio(path) {
+            write_stdout(&report).context("writing the report to standard output")?;
+            say("wrote the report to standard output".to_string());
+        } else {
+            std::fs::write(path, report).with_context(|| format!("writing {}", path.display()))?;
+            say(format!("wrote {}", path.display()));
+        }
+    }
+    say(format!(
         "mass {:.4} ± {:.4} kg, robot time {:.1} s (paper: ~40 s), OE validation fit {:.3} / {:.3} / {:.3} %",
         cal.mass_kg,
         cal.mass_std_kg,
@@ -77,9 +105,17 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         cal.axis.x.oe_fit_percent,
         cal.axis.y.oe_fit_percent,
         cal.axis.z.oe_fit_percent
-    );
+    ));
     for w in &cal.warnings {
         eprintln!("warning: {w}");
     }
     Ok(())
+}
+
+/// Write `text` to standard output and flush it.
+fn write_stdout(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())?;
+    out.flush()
 }

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use forcefuse::bag::{BagMap, import_bag};
-use forcefuse::log::write_log;
 
 #[derive(clap::Args, Debug)]
 pub struct ImportArgs {
@@ -19,7 +18,8 @@ pub struct ImportArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Output log (CSV).
+    /// Output log (CSV); `-` writes it to standard output (the report goes to standard error
+    /// in any case).
     #[arg(short = 'o', long = "output", value_name = "LOG.csv")]
     output: PathBuf,
 }
@@ -33,7 +33,7 @@ pub fn run(args: &ImportArgs) -> anyhow::Result<()> {
     let map = BagMap::load(&args.map)?;
     let imported =
         import_bag(&args.bag, &map).with_context(|| format!("importing {}", args.bag.display()))?;
-    write_log(&args.output, &imported.log, None, args.force)?;
+    super::write_log_arg(&args.output, &imported.log, None, args.force)?;
     let files: Vec<String> = imported
         .files
         .iter()

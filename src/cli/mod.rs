@@ -49,6 +49,41 @@ pub(crate) fn read_log_arg(
     }
 }
 
+/// Read a calibration file argument: a file, or standard input for `-` (e.g. from
+/// `forcefuse calibrate -o -`), checked as on load.
+pub(crate) fn load_calibration_arg(
+    path: &Path,
+) -> anyhow::Result<forcefuse::calibration::Calibration> {
+    use anyhow::Context;
+    if !is_stdio(path) {
+        return Ok(forcefuse::calibration::Calibration::load(path)?);
+    }
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut std::io::stdin().lock(), &mut text)
+        .context("reading the calibration from stdin")?;
+    let cal: forcefuse::calibration::Calibration =
+        toml::from_str(&text).context("the calibration from stdin")?;
+    cal.validate().context("the calibration from stdin")?;
+    Ok(cal)
+}
+
+/// Write a log to a file or, for `-`, to standard output.
+pub(crate) fn write_log_arg(
+    path: &Path,
+    log: &forcefuse::log::Log,
+    truth: Option<&forcefuse::log::Truth>,
+    force: bool,
+) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if is_stdio(path) {
+        forcefuse::log::write_log_to(std::io::stdout().lock(), log, truth)
+            .context("writing the log to standard output")
+    } else {
+        forcefuse::log::write_log(path, log, truth, force)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+}
+
 /// Checks that `out` can be written, without changing it: a directory is refused, an existing
 /// file must open for writing, and a new file's directory must take a file (a probe file is
 /// created there and removed at once).
@@ -101,6 +136,9 @@ fn check_writable(out: &Path, dir: &Path) -> anyhow::Result<()> {
 fn check_outputs(inputs: &[&Path], outputs: &[&Path], force: bool) -> anyhow::Result<()> {
     if outputs.iter().filter(|p| is_stdio(p)).count() > 1 {
         bail!("two outputs are `-` (standard output): at most one may be");
+    }
+    if inputs.iter().filter(|p| is_stdio(p)).count() > 1 {
+        bail!("two inputs are `-` (standard input): at most one may be, give the other as a file");
     }
     let inputs: Vec<&Path> = inputs.iter().copied().filter(|p| !is_stdio(p)).collect();
     let outputs: Vec<&Path> = outputs.iter().copied().filter(|p| !is_stdio(p)).collect();

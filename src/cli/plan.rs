@@ -28,7 +28,8 @@ pub struct PlanArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     force: bool,
-    /// Output plan (CSV).
+    /// Output plan (CSV); `-` writes it to standard output (the summary then goes to standard
+    /// error).
     #[arg(short = 'o', long = "output", value_name = "PLAN.csv")]
     output: Option<PathBuf>,
 }
@@ -90,14 +91,20 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
             Plan::free_contact(&cell, &ExperimentOptions::paper(approach).trajectory)?
         }
     };
-    plan.write(output)
-        .with_context(|| format!("writing {}", output.display()))?;
+    let to_stdout = super::is_stdio(output);
+    if to_stdout {
+        plan.write_csv(std::io::stdout().lock())
+            .context("writing the plan to standard output")?;
+    } else {
+        plan.write(output)
+            .with_context(|| format!("writing {}", output.display()))?;
+    }
     let guarded = plan
         .rows
         .iter()
         .filter(|r| r.guard_force_n.is_some())
         .count();
-    println!(
+    let summary = format!(
         "wrote {} ({} rows, {:.3} s at h = {} s; {} guarded rows)",
         output.display(),
         plan.rows.len(),
@@ -105,5 +112,10 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
         plan.sample_period_s,
         guarded
     );
+    if to_stdout {
+        eprintln!("{summary}");
+    } else {
+        println!("{summary}");
+    }
     Ok(())
 }

@@ -17,13 +17,15 @@ pub struct ScoreArgs {
     #[arg(value_name = "LOG.csv")]
     log: PathBuf,
     /// Estimates of that log, as `forcefuse observe` writes them (`t`, then `fx_hat fy_hat
-    /// fz_hat` for the observer and `fx_<name> fy_<name> fz_<name>` per baseline).
+    /// fz_hat` for the observer and `fx_<name> fy_<name> fz_<name>` per baseline); `-` reads
+    /// them from standard input (`observe … -o - | score LOG.csv -`).
     #[arg(value_name = "EST.csv")]
     estimates: PathBuf,
     /// Approach of the experiment: x, y, z or oblique (its axis of interest is scored).
     #[arg(long)]
     approach: Approach,
-    /// Also write the scores as JSON.
+    /// Also write the scores as JSON; `-` writes it to standard output (the table then goes to
+    /// standard error).
     #[arg(long, value_name = "OUT.json")]
     json: Option<PathBuf>,
     /// Overwrite the JSON output if it exists.
@@ -54,10 +56,14 @@ type EstimateFile = (Vec<f64>, Vec<(String, Vec<Vector3<f64>>)>);
 
 /// Reads an `observe` output: `t`, then triples `fx_<s> fy_<s> fz_<s>` (`_hat`: the observer).
 fn read_estimates(path: &Path) -> anyhow::Result<EstimateFile> {
+    let input: Box<dyn std::io::Read> = if super::is_stdio(path) {
+        Box::new(std::io::stdin().lock())
+    } else {
+        Box::new(std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?)
+    };
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("reading {}", path.display()))?;
+        .from_reader(input);
     let mut header: Vec<String> = reader.headers()?.iter().map(str::to_string).collect();
     // The observer's status and trust columns (the last four) are not estimates.
     let observer_columns = ["status", "trust_x", "trust_y", "trust_z"];
@@ -190,14 +196,20 @@ pub fn run(args: &ScoreArgs) -> anyhow::Result<()> {
         bail!("{} holds no estimate", args.estimates.display());
     };
     let approach = approach_name(args.approach);
-    println!(
+    let json_to_stdout = args.json.as_deref().is_some_and(super::is_stdio);
+    let mut text = format!(
         "approach {approach}: tool axis {}, contact onset t_on = {:.4} s; RMS, HF noise (> {} Hz, \
-         contact) and biases in N on that axis, onset delay in ms",
+         contact) and biases in N on that axis, onset delay in ms\n",
         axis_of_interest(args.approach),
         first.metrics.t_on_s,
         first.metrics.config.hf_cutoff_hz
     );
-    print!("{}", table(&scores));
+    text += &table(&scores);
+    if json_to_stdout {
+        eprint!("{text}");
+    } else {
+        print!("{text}");
+    }
     if let Some(path) = &args.json {
         let report = ScoreReport {
             log: &args.log,
@@ -206,8 +218,16 @@ pub fn run(args: &ScoreArgs) -> anyhow::Result<()> {
             t_on_s: first.metrics.t_on_s,
             estimators: &scores,
         };
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+        let text = serde_json::to_string_pretty(&report)? + "\n";
+        if json_to_stdout {
+            use std::io::Write;
+            let mut out = std::io::stdout().lock();
+            out.write_all(text.as_bytes())
+                .and_then(|()| out.flush())
+                .context("writing the JSON to standard output")?;
+        } else {
+            std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        }
     }
     Ok(())
 }

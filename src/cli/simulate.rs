@@ -37,7 +37,8 @@ pub struct SimulateArgs {
     /// tool z axis).
     #[arg(long)]
     axis: Option<Approach>,
-    /// Calibration file for --program experiment (from `forcefuse calibrate`).
+    /// Calibration file for --program experiment (from `forcefuse calibrate`); `-` reads it
+    /// from standard input.
     #[arg(long, value_name = "calibration.toml")]
     calibration: Option<PathBuf>,
     /// For --program experiment: the stiffest environment (N/m) the impedance loop must stay
@@ -115,7 +116,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 let Some(path) = &args.calibration else {
                     bail!("--program experiment needs --calibration calibration.toml");
                 };
-                let calibration = forcefuse::calibration::Calibration::load(path)?;
+                let calibration = super::load_calibration_arg(path)?;
                 for note in calibration.stiffness_notes() {
                     eprintln!("note: {note}");
                 }

@@ -93,14 +93,34 @@ pub(crate) fn eigenvalues(m: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, LtiErro
     if m.nrows() == 0 {
         return Ok(Vec::new());
     }
-    let mut balanced = m.clone();
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(LtiError::NoConvergence {
+            what: "eigenvalues of a matrix with a non-finite entry",
+        });
+    }
+    // Scaled by a power of two (exact) to a largest entry near 1 first: nalgebra's balancing
+    // loops for ever once its row and column norms overflow (entries near 1e300, e.g. a
+    // hand-edited calibration), and the eigenvalues scale back exactly.
+    let largest = m.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+    if largest == 0.0 {
+        return Ok(vec![Complex::new(0.0, 0.0); m.nrows()]);
+    }
+    let scale = 2f64.powi(-(largest.log2().round().clamp(-1000.0, 1000.0) as i32));
+    let mut balanced = m * scale;
     nalgebra::linalg::balancing::balance_parlett_reinsch(&mut balanced);
+    if balanced.iter().any(|v| !v.is_finite()) {
+        balanced = m * scale;
+    }
     let schur = Schur::try_new(balanced, f64::EPSILON, 100 * m.nrows().max(10)).ok_or(
         LtiError::NoConvergence {
             what: "eigenvalue (Schur) iteration",
         },
     )?;
-    Ok(schur.complex_eigenvalues().iter().copied().collect())
+    Ok(schur
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z / scale)
+        .collect())
 }
 
 /// Linear time-invariant state-space model, `y = C x + D u` with

@@ -269,16 +269,53 @@ fn fuzzed_logs_never_panic_nor_give_non_finite_estimates() {
     );
 }
 
+/// The two mutations that once hung the calibration loader (an entry of 1e300: nalgebra's SVD
+/// in the Riccati diagnosis and its eigenvalue balancing loop for ever once norms overflow) are
+/// refused at once, with the key named.
 #[test]
-#[ignore = "open: a run of the 2 000 cases did not finish within 15 min on the loaded CI machine (a slow or hanging case not yet found); run with --ignored"]
+fn the_calibrations_that_hung_the_loader_are_refused_at_once() {
+    for (entry, key) in [
+        // A diagonal entry of transient_q (the Riccati diagnosis's SVD on a NaN matrix).
+        (
+            "0.00000000000000000000000006249921750746339",
+            "transient_gain",
+        ),
+        // oe_f[1] of axis y (balancing the companion matrix of the OE polynomial).
+        ("1.7962231802182302", "axis.y.oe_f"),
+    ] {
+        let text = example_calibration_text().replacen(entry, "1e300", 1);
+        assert_ne!(text, example_calibration_text());
+        let path = dir().join("hung.toml");
+        std::fs::write(&path, &text).unwrap();
+        let started = std::time::Instant::now();
+        let err = Calibration::load(&path).expect_err("refused").to_string();
+        assert!(
+            started.elapsed().as_secs_f64() < 5.0,
+            "took {:?}",
+            started.elapsed()
+        );
+        assert!(err.contains(key), "{err}");
+    }
+}
+
+#[test]
 fn every_calibration_that_loads_gives_finite_estimates() {
+    // Timed per case; the slowest are printed (`-- --nocapture`), and
+    // FORCEFUSE_FUZZ_TRACE=FILE writes each case's calibration to FILE before it runs (the file
+    // then holds the case that hangs, if one does).
+    //
     // Item 2: for any calibration that loads, estimation can never emit NaN or inf — over
     // mutated calibrations, on the clean log and on mutated logs that read.
     let (log, text) = short_log();
     let mut rng = seeded(1302);
     let (mut loaded, mut refused) = (0, 0);
+    let mut slowest: Vec<(std::time::Duration, usize)> = Vec::new();
     for case in 0..CASES {
+        let started = std::time::Instant::now();
         let mutated = mutate_toml(example_calibration_text(), &mut rng);
+        if let Some(trace) = std::env::var_os("FORCEFUSE_FUZZ_TRACE") {
+            std::fs::write(&trace, &mutated).unwrap();
+        }
         let log_text = if case % 4 == 3 {
             Some(mutate_csv(text, &mut rng))
         } else {
@@ -309,7 +346,15 @@ fn every_calibration_that_loads_gives_finite_estimates() {
             Ok(Some(true)) => loaded += 1,
             Ok(None) => refused += 1,
         }
+        let took = started.elapsed();
+        if took.as_secs_f64() > 0.5 {
+            eprintln!("case {case} took {took:?}:\n{mutated}");
+        }
+        slowest.push((took, case));
+        slowest.sort_by(|a, b| b.cmp(a));
+        slowest.truncate(5);
     }
+    eprintln!("slowest cases: {slowest:?}");
     eprintln!("fuzzed calibrations: {loaded} loaded and estimated finitely, {refused} refused");
     assert!(
         loaded > CASES / 10 && refused > CASES / 10,

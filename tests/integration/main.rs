@@ -20,6 +20,7 @@ mod calibration_montecarlo;
 mod calibration_proptest;
 mod cli_bad_input;
 mod cli_outputs;
+mod cli_resample;
 mod demo_cli;
 mod demo_outputs;
 mod fuzz;

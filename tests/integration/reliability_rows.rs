@@ -379,3 +379,234 @@ fn an_output_that_will_fail_is_detected_before_any_is_replaced() {
         .collect();
     assert!(leftovers.is_empty());
 }
+
+/// Run the binary with `input` on standard input.
+fn forcefuse_stdin(args: &[&str], input: &[u8]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_forcefuse"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::Write;
+        // The command may refuse before reading: a closed pipe is then fine.
+        let _ = child.stdin.take().unwrap().write_all(input);
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// The default calibration log as a file, made once.
+fn calibration_log_file() -> &'static Path {
+    static F: OnceLock<PathBuf> = OnceLock::new();
+    F.get_or_init(|| {
+        let path = dir().join("dash-cal.csv");
+        let mut csv = Vec::new();
+        let (log, truth) = clean_run();
+        write_log_to(&mut csv, log, Some(truth)).unwrap();
+        std::fs::write(&path, csv).unwrap();
+        path
+    })
+}
+
+#[test]
+fn calibrate_dash_o_writes_the_calibration_to_stdout() {
+    use forcefuse::calibration::Calibration;
+    let log = calibration_log_file();
+    let file = dir().join("dash-o.toml");
+    let o = forcefuse(&["calibrate", s(log), "-o", s(&file)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // -o -: stdout is the calibration file and nothing else; the summary is on stderr.
+    let o = forcefuse(&["calibrate", s(log), "-o", "-"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout.clone()).unwrap();
+    let cal: Calibration = toml::from_str(&text).expect("stdout parses as a calibration");
+    cal.validate().expect("and passes the checks on load");
+    assert_eq!(text, std::fs::read_to_string(&file).unwrap());
+    let err = stderr(&o);
+    assert!(
+        err.contains("wrote the calibration to standard output") && err.contains("mass "),
+        "{err}"
+    );
+
+    // --report - with a calibration file: stdout is the report.
+    let file2 = dir().join("dash-o-2.toml");
+    let o = forcefuse(&["calibrate", s(log), "-o", s(&file2), "--report", "-"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        report.starts_with('#') && !report.contains("wrote "),
+        "{report:.200}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&file2).unwrap(),
+        std::fs::read_to_string(&file).unwrap()
+    );
+
+    // Both on stdout: refused before anything is written.
+    let o = forcefuse(&["calibrate", s(log), "-o", "-", "--report", "-"]);
+    assert!(!o.status.success());
+    assert!(o.stdout.is_empty());
+    let err = stderr(&o);
+    assert!(
+        err.contains("`-o -` and `--report -`") && err.contains("standard output"),
+        "{err}"
+    );
+
+    // The calibration piped on: `observe --calibration -` gives what the file gives.
+    let exp = dir().join("dash-free.csv");
+    let o = forcefuse(&[
+        "simulate",
+        "--program",
+        "free-contact",
+        "--axis",
+        "z",
+        "-o",
+        s(&exp),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (from_file, from_pipe) = (dir().join("dash-est-a.csv"), dir().join("dash-est-b.csv"));
+    let o = forcefuse(&[
+        "observe",
+        "--calibration",
+        s(&file),
+        s(&exp),
+        "-o",
+        s(&from_file),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = forcefuse_stdin(
+        &[
+            "observe",
+            "--calibration",
+            "-",
+            s(&exp),
+            "-o",
+            s(&from_pipe),
+        ],
+        text.as_bytes(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(&from_file).unwrap(),
+        std::fs::read_to_string(&from_pipe).unwrap()
+    );
+    // A calibration on stdin that does not load names its problem.
+    let bad = text.replacen("sample_period_s = ", "sample_period_s = -", 1);
+    assert_ne!(bad, text);
+    let o = forcefuse_stdin(
+        &[
+            "observe",
+            "--calibration",
+            "-",
+            s(&exp),
+            "-o",
+            s(&dir().join("x.csv")),
+        ],
+        bad.as_bytes(),
+    );
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(
+        err.contains("stdin") && err.contains("sample_period_s"),
+        "{err}"
+    );
+    // Calibration and log both on stdin: refused.
+    let o = forcefuse_stdin(
+        &[
+            "observe",
+            "--calibration",
+            "-",
+            "-",
+            "-o",
+            s(&dir().join("y.csv")),
+        ],
+        text.as_bytes(),
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("two inputs are `-`"), "{}", stderr(&o));
+}
+
+#[test]
+fn dash_works_for_plan_score_and_the_resampled_log() {
+    // plan -o -: the plan on stdout, the summary on stderr.
+    let o = forcefuse(&[
+        "plan",
+        "--program",
+        "free-contact",
+        "--axis",
+        "x",
+        "-o",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan = forcefuse::plan::Plan::read_csv(o.stdout.as_slice()).expect("stdout is a plan");
+    assert!(plan.rows.len() > 100);
+    assert!(stderr(&o).contains("wrote - ("), "{}", stderr(&o));
+    assert!(!Path::new("-").exists(), "no file named `-`");
+
+    // observe -o - | score LOG - --json -: estimates from stdin, JSON on stdout, table on stderr.
+    let exp = dir().join("dash-score.csv");
+    let o = forcefuse(&[
+        "simulate",
+        "--program",
+        "free-contact",
+        "--axis",
+        "x",
+        "-o",
+        s(&exp),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cal = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/data/calibration.toml"
+    );
+    let est = forcefuse(&["observe", "--calibration", cal, s(&exp), "-o", "-"]);
+    assert!(est.status.success(), "{}", stderr(&est));
+    let o = forcefuse_stdin(
+        &["score", s(&exp), "-", "--approach", "x", "--json", "-"],
+        &est.stdout,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is the JSON");
+    assert_eq!(json["estimators"][0]["name"], "observer");
+    assert!(
+        stderr(&o).lines().any(|l| l.starts_with("observer")),
+        "{}",
+        stderr(&o)
+    );
+    // The same scores from the files.
+    let est_file = dir().join("dash-score-est.csv");
+    std::fs::write(&est_file, &est.stdout).unwrap();
+    let f = forcefuse(&["score", s(&exp), s(&est_file), "--approach", "x"]);
+    assert!(f.status.success(), "{}", stderr(&f));
+    assert_eq!(String::from_utf8_lossy(&f.stdout), stderr(&o));
+
+    // observe --resample --resampled-log -: the resampled log on stdout.
+    let text = std::fs::read_to_string(&exp).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    // Every other row dropped: an 8 ms log.
+    let coarse: Vec<&str> = std::iter::once(lines[0])
+        .chain(lines[1..].iter().step_by(2).copied())
+        .collect();
+    let coarse_path = dir().join("dash-8ms.csv");
+    std::fs::write(&coarse_path, coarse.join("\n") + "\n").unwrap();
+    let est2 = dir().join("dash-8ms-est.csv");
+    let o = forcefuse(&[
+        "observe",
+        "--calibration",
+        cal,
+        s(&coarse_path),
+        "-o",
+        s(&est2),
+        "--resample",
+        "--resampled-log",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (resampled, truth) = read_log_from(o.stdout.as_slice()).expect("stdout is the log");
+    assert!(truth.is_some());
+    assert_eq!(resampled.len(), 2 * (coarse.len() - 2) + 1);
+}
