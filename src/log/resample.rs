@@ -318,7 +318,8 @@ fn quaternion_mean(
             });
         // Sign-consistent neighbours are within 180° of each other, so their mean has norm
         // ≥ 1/√2 unless the rotation within one window exceeds 90°.
-        if !(q.norm() >= std::f64::consts::FRAC_1_SQRT_2) {
+        let norm = q.norm();
+        if norm.is_nan() || norm < std::f64::consts::FRAC_1_SQRT_2 {
             return Err(ResampleError::Orientation {
                 row: held[i] + 1,
                 t: grid[i],
