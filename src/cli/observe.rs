@@ -32,8 +32,9 @@ pub struct ObserveArgs {
     /// Resample a log recorded at another sample period onto the calibration's before
     /// estimating (without it such a log is refused). Downsampling: each measured signal is
     /// averaged over one calibration period around the new instant (anti-alias); upsampling:
-    /// linear interpolation; references and `phase` are held (last value at or before), the
-    /// orientation is a normalised quaternion interpolation. The output is on the new grid
+    /// linear interpolation; references are averaged over their hold (zero-order hold), `phase`
+    /// is held (last value at or before), the orientation is a normalised quaternion
+    /// interpolation. The output is on the new grid
     /// (`t₀ + i·h`, h the calibration's period); docs/reliability.md has the details.
     #[arg(long)]
     resample: bool,
@@ -60,7 +61,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     let (log, truth) = match check_sample_period(&log, h) {
         Ok(()) if args.resample => {
             eprintln!(
-                "note: --resample: {} is already at the calibration's sample period {h} s;                  not resampled",
+                "note: --resample: {} is already at the calibration's sample period {h} s; \
+                 not resampled",
                 args.log.display()
             );
             (log, truth)
@@ -70,7 +72,9 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             let out = resample(&log, truth.as_ref(), h)
                 .with_context(|| format!("resampling {}", args.log.display()))?;
             eprintln!(
-                "resampled {} from {log_s:.6} s ({} rows) onto the calibration's {h} s grid                  ({} rows, t = t0 + i·{h} s; measured signals: {}; references and phase held):                  the output is on the new grid",
+                "resampled {} from {log_s:.6} s ({} rows) onto the calibration's {h} s grid \
+                 ({} rows, t = t0 + i·{h} s; measured signals: {}; references averaged over \
+                 their hold, phase held): the output is on the new grid",
                 args.log.display(),
                 log.len(),
                 out.log.len(),
@@ -146,7 +150,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     // offline run reproduces it (not after resampling: it was computed on the original grid).
     if resampled_from.is_some() && ESTIMATE_COLUMNS.iter().all(|c| log.extra(c).is_some()) {
         eprintln!(
-            "note: the log's online estimate (fx_hat fy_hat fz_hat) is not compared: the log was              resampled"
+            "note: the log's online estimate (fx_hat fy_hat fz_hat) is not compared: the log was \
+             resampled"
         );
     } else if let Some(online) = ESTIMATE_COLUMNS
         .iter()
