@@ -556,10 +556,19 @@ pub fn static_gains(
     Ok(out)
 }
 
-/// Poles of the observer's error dynamics `A (I − K C)` (z-plane).
+/// Poles of the observer's error dynamics `A (I − K C)` (z-plane); NaN poles if the matrix is
+/// not finite or its Schur decomposition does not converge (iterations capped: a loaded file's
+/// extreme entries must not hang the loader).
 pub fn observer_poles(a: &StateMatrix, c: &OutputMatrix, gain: &GainMatrix) -> Vec<Complex<f64>> {
     let closed = a * (StateMatrix::identity() - gain * c);
-    closed.complex_eigenvalues().iter().copied().collect()
+    let failed = || vec![Complex::new(f64::NAN, f64::NAN); STATES];
+    if !closed.iter().all(|v| v.is_finite()) {
+        return failed();
+    }
+    match nalgebra::linalg::Schur::try_new(closed, f64::EPSILON, 100 * STATES) {
+        Some(schur) => schur.complex_eigenvalues().iter().copied().collect(),
+        None => failed(),
+    }
 }
 
 fn gain_set(
@@ -635,7 +644,7 @@ pub fn design_axis(
     for set in [&steady, &transient] {
         if let Some(p) = observer_poles(&a, &c, &set.gain)
             .into_iter()
-            .find(|p| p.norm() >= 1.0)
+            .find(|p| p.norm().is_nan() || p.norm() >= 1.0)
         {
             return Err(DesignError::Unstable { pole: p });
         }
@@ -741,7 +750,13 @@ pub fn verify_stored_design(
     ];
     for (set, [q_key, gain_key, innovation_key, newton_key]) in sets {
         let q = &set.q;
-        let q_eig = q.symmetric_eigenvalues().min();
+        // Iterations capped: extreme entries give NaN (refused), never a hang.
+        let q_eig = if q.iter().all(|v| v.is_finite()) {
+            nalgebra::linalg::SymmetricEigen::try_new(*q, f64::EPSILON, 100 * STATES)
+                .map_or(f64::NAN, |e| e.eigenvalues.min())
+        } else {
+            f64::NAN
+        };
         if (q - q.transpose()).abs().max() > STORED_DESIGN_TOLERANCE * q.abs().max()
             || q_eig.is_nan()
             || q_eig < -STORED_DESIGN_TOLERANCE * q.abs().max()
