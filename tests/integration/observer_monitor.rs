@@ -115,6 +115,50 @@ fn a_single_huge_force_sample_is_gated_and_forgotten_within_two_samples() {
     }
 }
 
+#[test]
+fn a_force_step_runs_the_transient_and_the_gain_returns_to_the_steady_one() {
+    // A 30 N contact force appears at rest (the servo deflected by F/K): the transient starts at
+    // that sample, the estimate follows the step within a few samples, and after the hold the
+    // covariance settles back so that the stored steady gains run again (the quiet path).
+    let design = paper_cell::example_design();
+    let k = design.servo_stiffness;
+    let hold = design.transient_hold_samples as usize;
+    let mut obs = AxisObserver::new(design);
+    let w = obs.transient_model_weight();
+    assert!((0.0..=1.0).contains(&w), "weight {w}");
+    let (r, step_at) = (0.5, 200);
+    let mut settled_at = None;
+    for n in 0..20_000 {
+        let force = if n >= step_at { 30.0 } else { 0.0 };
+        let f = obs.step(r, r - force / k, 0.0, force);
+        if n < step_at {
+            assert!(
+                !obs.in_transient() && obs.covariance_settled(),
+                "quiet at rest"
+            );
+        } else if n == step_at {
+            assert!(obs.in_transient(), "the step starts a transient");
+            assert!(!obs.covariance_settled());
+        } else if n >= step_at + 3 && n < step_at + hold {
+            assert!(
+                (f - 30.0).abs() < 3.0,
+                "sample {n}: {f} N during the transient"
+            );
+        } else if n > step_at + hold && settled_at.is_none() && obs.covariance_settled() {
+            settled_at = Some(n - step_at);
+        }
+        if let Some(after) = settled_at
+            && n > step_at + after + 10
+        {
+            assert!(!obs.in_transient(), "no re-trigger once settled");
+            assert!((f - 30.0).abs() < 0.05, "sample {n}: {f} N once settled");
+            break;
+        }
+    }
+    let after = settled_at.expect("the covariance settles back on the steady one");
+    assert!(after > hold, "settled {after} samples after the step");
+}
+
 /// A world whose model is wrong: the paper's cell with the compliant tool mount along x.
 #[test]
 fn trust_falls_where_the_model_is_wrong_and_the_observer_is_then_no_worse_than_naive_fused() {
