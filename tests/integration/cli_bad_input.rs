@@ -2,29 +2,14 @@
 //! an honest message: a log at another sample period than the calibration, a simulated
 //! experiment with a calibration of another period, an edited online estimate.
 
+use crate::support::cli::{forcefuse, fresh_dir, s};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::OnceLock;
-
-fn forcefuse(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
 
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("forcefuse-bad-input-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    DIR.get_or_init(|| fresh_dir("bad-input"))
 }
 
 fn ok(out: &Output) -> String {

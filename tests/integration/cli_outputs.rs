@@ -2,29 +2,14 @@
 //! one path, or an output whose directory is missing are refused before anything is written,
 //! even with `--force`.
 
+use crate::support::cli::{forcefuse, fresh_dir, s};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::OnceLock;
-
-fn forcefuse(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
 
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("forcefuse-cli-outputs-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    DIR.get_or_init(|| fresh_dir("cli-outputs"))
 }
 
 /// A calibration log and its calibration file, made once.

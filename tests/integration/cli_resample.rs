@@ -6,9 +6,10 @@
 //! (`-- --nocapture`) and quoted in docs/reliability.md.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::OnceLock;
 
+use crate::support::cli::{forcefuse, fresh_dir, s, stderr};
 use forcefuse::experiment::score_estimate;
 use forcefuse::frames::Axis;
 use forcefuse::log::{Log, Truth, read_log};
@@ -16,29 +17,9 @@ use forcefuse::metrics::Phase;
 use forcefuse::program::Approach;
 use nalgebra::Vector3;
 
-fn forcefuse(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
-
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("forcefuse-resample-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
+    DIR.get_or_init(|| fresh_dir("resample"))
 }
 
 fn ok(out: &Output) -> String {

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+use crate::support::cli::fresh_dir;
 use crate::support::randomised::test_seed;
 use forcefuse::calibration::Calibration;
 use forcefuse::cell::{Command as CellCommand, RobotCell, Sample};
@@ -414,12 +415,7 @@ fn fuzzed_scenarios_never_panic_nor_give_non_finite_readings() {
 
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("forcefuse-fuzz-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    })
+    DIR.get_or_init(|| fresh_dir("fuzz"))
 }
 
 /// Runs the binary; on success no output holds NaN or inf, on failure no output exists.

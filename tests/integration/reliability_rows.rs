@@ -9,6 +9,7 @@ use std::process::{Command, Output, Stdio};
 use std::sync::OnceLock;
 
 use crate::support::calibration_common::calibration_log;
+use crate::support::cli::{forcefuse, fresh_dir, s, stderr};
 use forcefuse::calibration::{CalibrationError, CalibrationSettings, calibrate};
 use forcefuse::log::{Log, Truth, read_log_from, write_log_to};
 use forcefuse::scenario::{DEFAULT_SCENARIO_TOML, Scenario, ScenarioError};
@@ -254,29 +255,9 @@ fn scenarios_too_fine_to_simulate_are_refused() {
     assert!(!log.exists());
 }
 
-fn forcefuse(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
-
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("forcefuse-rows-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    })
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    DIR.get_or_init(|| fresh_dir("rows"))
 }
 
 #[test]
