@@ -2,8 +2,8 @@
 //! reader, the limits, and the guard rule of the executor.
 
 use std::path::PathBuf;
-use std::process::Command;
 
+use crate::support::cli::forcefuse;
 use forcefuse::cell::Sample;
 use forcefuse::plan::{
     CellDescription, PLAN_COLUMNS, Plan, PlanError, PlanExecutor, PlanProgram, PlanRow,
@@ -15,13 +15,6 @@ use forcefuse::program::{
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use nalgebra::{UnitQuaternion, Vector3};
-
-fn forcefuse(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("forcefuse-plan-{name}-{}", std::process::id()));

@@ -2,21 +2,14 @@
 //! `experiment::score` on the same log, and bad inputs are clear errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use crate::support::cli::forcefuse;
 use forcefuse::calibration::Calibration;
 use forcefuse::experiment::score;
 use forcefuse::log::read_log;
 use forcefuse::metrics::Phase;
 use forcefuse::observer::estimate_offline;
 use forcefuse::program::Approach;
-
-fn forcefuse(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
 
 fn ok(args: &[&str]) -> String {
     let out = forcefuse(args);

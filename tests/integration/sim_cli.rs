@@ -1,13 +1,6 @@
 //! The `simulate` and `scenario` subcommands end to end.
 
-use std::process::Command;
-
-fn forcefuse(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
+use crate::support::cli::forcefuse;
 
 #[test]
 fn simulate_writes_a_readable_log_and_refuses_to_overwrite() {

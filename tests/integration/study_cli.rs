@@ -1,21 +1,13 @@
 //! `forcefuse study` end to end on a tiny study: the files are written, the JSON parses, and its
 //! numbers are those of a direct calibration (and experiment) of the same seed.
 
-use std::process::Command;
-
+use crate::support::cli::forcefuse;
 use forcefuse::calibration::{CalibrationSettings, calibrate};
 use forcefuse::program::{CalibrationOptions, CalibrationProgram};
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
 use forcefuse::study::report::{OUTPUT_FILES, ResultsFile};
 use nalgebra::Vector3;
-
-fn forcefuse(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_forcefuse"))
-        .args(args)
-        .output()
-        .expect("run forcefuse")
-}
 
 #[test]
 fn a_tiny_study_writes_its_files_and_agrees_with_a_direct_calibration() {
