@@ -38,8 +38,10 @@ fn scratch(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// Compiles `ffi/tests/<source>` against the static library; returns the executable.
-fn compile_c(source: &str) -> PathBuf {
+/// Compiles `ffi/tests/<source>` against the static library into an executable of its own for
+/// `user` (the calling test): tests run in parallel, and one test's compiler must never rewrite
+/// the executable another test is running ("Text file busy").
+fn compile_c(source: &str, user: &str) -> PathBuf {
     // Cargo leaves the library built for the tests in deps/ (`cargo build` copies it up).
     let lib = profile_dir().join("deps/libforcefuse_c.a");
     assert!(
@@ -47,7 +49,7 @@ fn compile_c(source: &str) -> PathBuf {
         "{} is missing: cargo builds it with the test (crate-type staticlib)",
         lib.display()
     );
-    let exe = scratch(source.trim_end_matches(".c"));
+    let exe = scratch(&format!("{}_{user}", source.trim_end_matches(".c")));
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".to_string());
     let out = Command::new(&cc)
         .args([
@@ -151,7 +153,7 @@ fn replay_matches_observe(axis: &str) {
         estimates.as_os_str(),
     ]);
 
-    let replay = compile_c("replay.c");
+    let replay = compile_c("replay.c", axis);
     let out = Command::new(&replay).arg(&cal).arg(&log).output().unwrap();
     assert!(
         out.status.success(),
@@ -222,7 +224,7 @@ fn c_replay_of_an_oblique_experiment_matches_forcefuse_observe() {
 
 #[test]
 fn c_program_gets_error_codes_and_messages_and_the_layouts_agree() {
-    let exe = compile_c("errors.c");
+    let exe = compile_c("errors.c", "errors");
     let out = Command::new(&exe).arg(calibration()).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     eprintln!("{stdout}");
