@@ -39,14 +39,19 @@
 // The force reading was rejected by the innovation gate (a physically implausible spike).
 #define FF_STATUS_FORCE_GATED (1 << 6)
 
-// An accelerometer channel was excluded from the fusion (reserved: not set yet).
+// An accelerometer channel was excluded from the fusion (dead, stuck, saturated, spiking or
+// drifting); the other accelerometers carry on.
 #define FF_STATUS_ACCELEROMETER_EXCLUDED (1 << 7)
 
 // This sample came more than 1.5 sample periods after the previous one (dropped samples).
 #define FF_STATUS_SAMPLE_GAP (1 << 8)
 
+// A force-sensor channel is excluded (clipped at its range, dead or stuck): the contact force
+// on the world axes it feeds comes from the robot's motion alone.
+#define FF_STATUS_FORCE_CHANNEL_EXCLUDED (1 << 9)
+
 // Every bit defined above.
-#define FF_STATUS_DEFINED ((1 << 9) - 1)
+#define FF_STATUS_DEFINED ((1 << 10) - 1)
 
 // Size of `ff_error::message` in bytes, terminating NUL included.
 #define FF_ERROR_MESSAGE_LEN 256

@@ -11,7 +11,9 @@
 //! fault of the simulator's kinds (`[[fault]]`, `src/sim.rs`) hits a channel: a one-sample
 //! 1e9 N force spike, a force channel clipped at ±100 N for 10 s, an accelerometer axis dead
 //! (its offset) for 20 s, stuck for 20 s, drifting by 0.05 V/s for 20 s, saturated at
-//! `offset ± 0.01 V` for 20 s, or two samples missing (a time-stamp gap).
+//! `offset ± 0.01 V` for 20 s, or two samples missing (a time-stamp gap). Inside the windows of
+//! the accelerometer faults the error must stay within 1.5× the healthy error (the faulty axis is
+//! excluded online, the other accelerometer carries on).
 //!
 //! Release mode only (`cargo test --release`); in a debug build it is ignored.
 
@@ -100,6 +102,11 @@ fn a_day_at_250_hz_with_faults() {
     let mut clean_n = vec![0u64; hours];
     let mut all_sse = vec![0.0f64; hours];
     let mut worst = 0.0f64;
+    // Per fault kind (slot % 7): squared error and samples inside its window, and the samples
+    // it was flagged in (accelerometer excluded, force gated, gap).
+    let mut kind_sse = [0.0f64; 7];
+    let mut kind_n = [0u64; 7];
+    let mut kind_flagged = [0u64; 7];
     let mut non_finite = 0u64;
     let mut t = 0.0;
 
@@ -126,6 +133,9 @@ fn a_day_at_250_hz_with_faults() {
             let j = (slot as usize / 7) % n_acc;
             let axis = (slot as usize / 2) % 3;
             let mut dt = h;
+            let kind = (slot % 7) as usize;
+            let length = [1, 2_500, 5_000, 5_000, 5_000, 5_000, 1][kind];
+            let in_fault = window(length);
             match slot % 7 {
                 0 if window(1) => force[axis] = 1e9,
                 1 if window(2_500) => force[axis] = force[axis].clamp(-100.0, 100.0),
@@ -155,8 +165,13 @@ fn a_day_at_250_hz_with_faults() {
                 force: &force,
                 accelerometers: &volts,
             };
-            let estimate = match observer.update(&input) {
-                Ok((tool, _world)) => tool,
+            let estimate = match observer.update_output(&input) {
+                Ok(out) => {
+                    if in_fault && !out.status.is_empty() {
+                        kind_flagged[kind] += 1;
+                    }
+                    out.force_tool
+                }
                 Err(_) => {
                     non_finite += 1;
                     continue;
@@ -170,6 +185,10 @@ fn a_day_at_250_hz_with_faults() {
             let e2 = (estimate - f_t).norm_squared();
             let hour = (k / per_hour) as usize;
             all_sse[hour] += e2;
+            if in_fault {
+                kind_sse[kind] += e2;
+                kind_n[kind] += 1;
+            }
             // Outside the fault slot's first minute from its start: the healthy error.
             if !(start..start + 15_000).contains(&into) {
                 clean_sse[hour] += e2;
@@ -189,6 +208,34 @@ fn a_day_at_250_hz_with_faults() {
     eprintln!("healthy RMS error per hour (N): {clean:.4?}");
     eprintln!("RMS error per hour, faults included (N): {all:.4?}");
     eprintln!("worst |error| {worst:.3e} N");
+    let kinds = [
+        "force spike 1e9 N",
+        "force clipped ±100 N",
+        "accelerometer axis dead",
+        "accelerometer axis stuck",
+        "accelerometer axis drifting",
+        "accelerometer axis saturated",
+        "gap",
+    ];
+    let mut kind_rms = [0.0f64; 7];
+    for (i, name) in kinds.iter().enumerate() {
+        kind_rms[i] = (kind_sse[i] / kind_n[i].max(1) as f64).sqrt();
+        eprintln!(
+            "{name}: RMS error inside its windows {:.4} N over {} samples, flagged in {}",
+            kind_rms[i], kind_n[i], kind_flagged[i]
+        );
+    }
+    // A faulty accelerometer axis is excluded and the other accelerometer carries on: inside
+    // the faults' windows the error stays that of the healthy hours (issue 13: ≤ 1.5×).
+    let healthy = clean.iter().sum::<f64>() / hours as f64;
+    for i in 2..6 {
+        assert!(
+            kind_rms[i] <= 1.5 * healthy,
+            "{}: RMS {:.4} N inside its windows against {healthy:.4} N healthy",
+            kinds[i],
+            kind_rms[i]
+        );
+    }
     // No growing error: the last hours' healthy error is that of the first hours (each hour
     // holds the same mix of presses and faults).
     let first = (clean[0] + clean[1]) / 2.0;

@@ -77,12 +77,16 @@ pub const FF_STATUS_REDUCED_TRUST_Y: u32 = 1 << 4;
 pub const FF_STATUS_REDUCED_TRUST_Z: u32 = 1 << 5;
 /// The force reading was rejected by the innovation gate (a physically implausible spike).
 pub const FF_STATUS_FORCE_GATED: u32 = 1 << 6;
-/// An accelerometer channel was excluded from the fusion (reserved: not set yet).
+/// An accelerometer channel was excluded from the fusion (dead, stuck, saturated, spiking or
+/// drifting); the other accelerometers carry on.
 pub const FF_STATUS_ACCELEROMETER_EXCLUDED: u32 = 1 << 7;
 /// This sample came more than 1.5 sample periods after the previous one (dropped samples).
 pub const FF_STATUS_SAMPLE_GAP: u32 = 1 << 8;
+/// A force-sensor channel is excluded (clipped at its range, dead or stuck): the contact force
+/// on the world axes it feeds comes from the robot's motion alone.
+pub const FF_STATUS_FORCE_CHANNEL_EXCLUDED: u32 = 1 << 9;
 /// Every bit defined above.
-pub const FF_STATUS_DEFINED: u32 = (1 << 9) - 1;
+pub const FF_STATUS_DEFINED: u32 = (1 << 10) - 1;
 
 /// Size of `ff_error::message` in bytes, terminating NUL included.
 pub const FF_ERROR_MESSAGE_LEN: usize = 256;

@@ -46,7 +46,8 @@ class Output:
     def flags(self) -> int:
         """Status bit flags (the `status` column of `forcefuse observe`): 1, 2, 4 transient
         x, y, z; 8, 16, 32 reduced trust x, y, z; 64 force reading gated; 128 accelerometer
-        channel excluded (reserved); 256 sample gap."""
+        channel excluded; 256 sample gap; 512 force channel excluded (clipped, dead or
+        stuck)."""
     @property
     def trust(self) -> Tuple[float, float, float]:
         """Trust in the robot model per world axis, in [0, 1] (1: the observer's estimate,
@@ -60,6 +61,12 @@ class Output:
     @property
     def sample_gap(self) -> bool:
         """Whether the time since the previous sample shows a gap."""
+    @property
+    def accelerometer_excluded(self) -> bool:
+        """Whether a faulty accelerometer channel is out of the fusion at this sample."""
+    @property
+    def force_channel_excluded(self) -> bool:
+        """Whether a clipped, dead or stuck force channel is not used at this sample."""
 
 @final
 class Observer:

@@ -112,6 +112,19 @@ impl PyOutput {
         self.flags.contains(Status::SAMPLE_GAP)
     }
 
+    /// Whether a faulty accelerometer channel (dead, stuck, saturated, spiking, drifting) is
+    /// out of the fusion at this sample.
+    #[getter]
+    fn accelerometer_excluded(&self) -> bool {
+        self.flags.contains(Status::ACCELEROMETER_EXCLUDED)
+    }
+
+    /// Whether a force-sensor channel (clipped, dead or stuck) is not used at this sample.
+    #[getter]
+    fn force_channel_excluded(&self) -> bool {
+        self.flags.contains(Status::FORCE_CHANNEL_EXCLUDED)
+    }
+
     fn __repr__(&self) -> String {
         let f = self.force_tool;
         let t = self.trust;

@@ -4,6 +4,8 @@
 //!   continuous design for comparison), the Newton constraint (27).
 //! - [`runtime`]: the real-time estimator ([`ForceObserver`]); `step` does no allocation and no
 //!   I/O.
+//! - [`channels`]: the online checks of every accelerometer channel (dead, stuck, saturated,
+//!   spiking, drifting) and the fusion of the channels they keep.
 //! - [`monitor`]: the observer's watch on itself: trust, status flags ([`Status`]) and the
 //!   per-sample [`EstimatorOutput`].
 //! - [`baselines`]: raw, naive, naive-fused and low-pass, behind the same
@@ -14,12 +16,14 @@
 //! The derivation is written down in `docs/observer.md`.
 
 pub mod baselines;
+pub mod channels;
 pub mod design;
 pub mod monitor;
 pub mod offline;
 pub mod runtime;
 
 pub use baselines::{Baseline, BaselineKind};
+pub use channels::{AccelerometerChannels, ChannelFault, ChannelSettings, ForceChannels};
 pub use design::{
     AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, RobotModel,
     SensorChannels, design_axis, design_axis_continuous,

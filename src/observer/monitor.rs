@@ -36,12 +36,17 @@ impl Status {
     /// The force reading failed the innovation gate on some world axis and was not used at this
     /// sample (bit 6, value 64).
     pub const FORCE_GATED: Status = Status(1 << 6);
-    /// An accelerometer channel is excluded from the fusion (bit 7, value 128). Reserved: the
-    /// per-channel accelerometer checks are not implemented yet, so this bit is never set.
+    /// An accelerometer channel is excluded from the fusion: dead, stuck, saturated, spiking or
+    /// drifting (`observer::channels`); the other accelerometers carry on, or the robot model's
+    /// prediction where none is left (bit 7, value 128).
     pub const ACCELEROMETER_EXCLUDED: Status = Status(1 << 7);
     /// The time since the previous sample exceeds the sample period by more than half a period
     /// (a dropped or late sample, bit 8, value 256).
     pub const SAMPLE_GAP: Status = Status(1 << 8);
+    /// A force-sensor channel repeats its reading for longer than its quantisation explains
+    /// (clipped at the sensor's range, dead or stuck) and is not used: the contact force on the
+    /// world axes it feeds comes from the robot's motion alone (bit 9, value 512).
+    pub const FORCE_CHANNEL_EXCLUDED: Status = Status(1 << 9);
 
     /// The transient flag of world axis `axis` (0 = x, 1 = y, 2 = z).
     pub const fn transient(axis: usize) -> Status {

@@ -5,6 +5,10 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
+use super::channels::{
+    AccelerometerChannels, ChannelReferences, ChannelSettings, ForceChannels,
+    SpecificForcePrediction,
+};
 use super::design::{
     ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
     FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
@@ -167,6 +171,14 @@ pub struct AxisObserver {
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
     transient_left: u32,
+    /// The sensor noise covariance the filter runs with: the design's `r`, with the
+    /// accelerometer variance scaled by `accelerometer_noise_scale` while an accelerometer
+    /// channel is excluded (fewer accelerometers fused, more noise).
+    r: Matrix3<f64>,
+    accelerometer_noise_scale: f64,
+    /// Whether the force reading is not used (its channel is clipped, dead or stuck): the
+    /// contact force is then estimated from the motion alone.
+    force_excluded: bool,
     started: bool,
     /// Whether the model has been seated on the reference (at the first propagation).
     seated: bool,
@@ -215,6 +227,9 @@ impl AxisObserver {
             steady_covariance,
             covariance_settled: true,
             transient_left: 0,
+            r: design.r,
+            accelerometer_noise_scale: 1.0,
+            force_excluded: false,
             started: false,
             seated: false,
             difference: Consistency::default(),
@@ -252,6 +267,132 @@ impl AxisObserver {
     /// (`docs/observer.md` §3).
     pub fn transient_model_weight(&self) -> f64 {
         self.transient_model_weight
+    }
+
+    /// The model's prediction of this axis's accelerometer measurement (the kinematic
+    /// acceleration the accelerometers see, m/s²) before the coming update, with its variance
+    /// without the sensor noise ((m/s²)²); `None` before the first sample.
+    #[inline]
+    pub fn predicted_acceleration(&self) -> Option<(f64, f64)> {
+        if !self.started {
+            return None;
+        }
+        let d = &self.design;
+        let value = (d.c.row(1) * self.predicted)[0];
+        let variance = if self.covariance_settled && self.transient_left == 0 {
+            self.steady_prediction.0[(1, 1)] - d.r[(1, 1)]
+        } else {
+            (d.c.row(1) * self.covariance * d.c.row(1).transpose())[0]
+        };
+        Some((value, variance.max(0.0)))
+    }
+
+    /// Runs the filter with the accelerometer noise variance scaled by `scale` (≥ 1; 1: the
+    /// design's): fewer accelerometers are fused while a channel is excluded. Off the design's
+    /// noise the stored steady gains no longer fit: the filter runs the Kalman gain of the
+    /// covariance it propagates under the new noise, until the scale is 1 again and the
+    /// covariance has settled back.
+    #[inline]
+    pub fn set_accelerometer_noise_scale(&mut self, scale: f64) {
+        let scale = if scale.is_finite() {
+            scale.clamp(1.0, 1e6)
+        } else {
+            1e6
+        };
+        if scale != self.accelerometer_noise_scale {
+            self.accelerometer_noise_scale = scale;
+            self.set_noise();
+        }
+    }
+
+    /// Stops (`true`) or resumes using the force reading: while it is excluded the filter runs
+    /// the Kalman gain of a force noise a million times the design's (the force state is then
+    /// estimated from the position and the acceleration through the servo's compliance), the
+    /// force innovation starts no transient and the output is the observer's own estimate.
+    #[inline]
+    pub fn set_force_excluded(&mut self, excluded: bool) {
+        if excluded != self.force_excluded {
+            self.force_excluded = excluded;
+            if excluded {
+                // The offset is held while the force is out (see `update`): known, not estimated.
+                for j in 0..STATES {
+                    self.covariance[(OFFSET_STATE, j)] = 0.0;
+                    self.covariance[(j, OFFSET_STATE)] = 0.0;
+                }
+            }
+            self.set_noise();
+        }
+    }
+
+    /// Whether the force reading is excluded.
+    pub fn force_excluded(&self) -> bool {
+        self.force_excluded
+    }
+
+    /// Puts the predicted contact force back to `force` (N): the estimate from before a fault
+    /// that was found only after it had fed some samples (a clipped channel repeats for a few
+    /// samples before it is known to be clipped).
+    #[inline]
+    pub fn restore_force(&mut self, force: f64) {
+        if self.started && force.is_finite() {
+            self.predicted[FORCE_STATE] = force;
+        }
+    }
+
+    /// The noise the filter runs with from the design's and the current scales; off the design
+    /// the covariance is propagated with the running gain.
+    fn set_noise(&mut self) {
+        self.r = self.design.r;
+        self.r[(1, 1)] *= self.accelerometer_noise_scale;
+        if self.force_excluded {
+            self.r[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)] *= super::channels::IMPUTED_SCALE;
+        }
+        self.covariance_settled = false;
+    }
+
+    /// Whether the filter runs with the design's noise.
+    fn design_noise(&self) -> bool {
+        self.accelerometer_noise_scale == 1.0 && !self.force_excluded
+    }
+
+    /// The accelerometer noise scale the filter runs with (1: the design's).
+    pub fn accelerometer_noise_scale(&self) -> f64 {
+        self.accelerometer_noise_scale
+    }
+
+    /// The acceleration the force sensor implies along this axis before the coming update,
+    /// `(u' − F̂⁻) / m` (m/s², `force` the gravity-compensated reading in N), with its variance
+    /// ((m/s²)²): the tool's acceleration wherever the contact force behaves as predicted.
+    /// `None` before the first sample, in a transient, or where the force innovation would
+    /// start one (an impact, a spike: the force is not the predicted one).
+    #[inline]
+    pub fn force_reference(&self, force: f64) -> Option<(f64, f64)> {
+        if !self.started || self.transient_left > 0 || self.force_excluded {
+            return None;
+        }
+        let d = &self.design;
+        let quiet = self.covariance_settled;
+        let (s_ff, p_ff) = if quiet {
+            (
+                self.steady_prediction.0[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)],
+                self.steady_covariance[(FORCE_STATE, FORCE_STATE)],
+            )
+        } else {
+            let c = d.c.row(FORCE_MEASUREMENT);
+            (
+                (c * self.covariance * c.transpose())[0] + self.r[(2, 2)],
+                self.covariance[(FORCE_STATE, FORCE_STATE)],
+            )
+        };
+        let innovation = force - (d.c.row(FORCE_MEASUREMENT) * self.predicted)[0];
+        let expected = innovation.abs() <= d.transient_threshold_sigma * s_ff.sqrt();
+        if !expected {
+            return None;
+        }
+        let m = d.tool_mass;
+        let value = (force - self.predicted[FORCE_STATE]) / m;
+        let variance = (self.r[(2, 2)] + p_ff) / (m * m);
+        Some((value, variance))
     }
 
     /// Whether the last step ran the transient mode.
@@ -296,6 +437,9 @@ impl AxisObserver {
         self.filtered = StateVector::zeros();
         self.covariance = self.steady_covariance;
         self.covariance_settled = true;
+        self.r = self.design.r;
+        self.accelerometer_noise_scale = 1.0;
+        self.force_excluded = false;
         self.difference.reset();
         self.position.reset();
         self.trust = 1.0;
@@ -320,7 +464,7 @@ impl AxisObserver {
         s[OFFSET_STATE] = p - model_p;
         self.predicted = s;
         self.covariance = self.steady_covariance;
-        self.covariance_settled = true;
+        self.covariance_settled = self.design_noise();
         self.started = true;
         self.seated = false;
     }
@@ -363,14 +507,19 @@ impl AxisObserver {
         let mut s = if quiet {
             self.steady_prediction.0
         } else {
-            d.c * self.covariance * d.c.transpose() + d.r
+            d.c * self.covariance * d.c.transpose() + self.r
         };
         // A reading no physical force change explains (a spike, a glitch) is not used, for at
         // most a few samples in a row: a force that stays is real.
-        let gated = innovation[FORCE_MEASUREMENT].abs()
-            > self.monitor.force_gate_sigma * d.transient.force_innovation_std()
+        let gated = !self.force_excluded
+            && innovation[FORCE_MEASUREMENT].abs()
+                > self.monitor.force_gate_sigma * d.transient.force_innovation_std()
             && self.gated_run < self.monitor.force_gate_max_samples;
-        if gated {
+        if self.force_excluded {
+            // The reading is not used: no innovation, no transient, no gate count.
+            innovation[FORCE_MEASUREMENT] = 0.0;
+            self.gated_run = 0;
+        } else if gated {
             innovation[FORCE_MEASUREMENT] = 0.0;
             self.gated_run += 1;
         } else {
@@ -388,14 +537,14 @@ impl AxisObserver {
         {
             self.transient_left = d.transient_hold_samples.max(1);
             self.covariance += d.transient.q;
-            let s_ff = (d.c * self.covariance * d.c.transpose() + d.r)
+            let s_ff = (d.c * self.covariance * d.c.transpose() + self.r)
                 [(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
             let unexplained = nu_f * nu_f - s_ff;
             if unexplained > 0.0 {
                 self.covariance[(FORCE_STATE, FORCE_STATE)] += unexplained;
             }
             self.covariance_settled = false;
-            s = d.c * self.covariance * d.c.transpose() + d.r;
+            s = d.c * self.covariance * d.c.transpose() + self.r;
         }
         let quiet = self.covariance_settled && self.transient_left == 0;
         let transient = self.transient_left > 0;
@@ -425,9 +574,19 @@ impl AxisObserver {
         } else {
             &d.steady.q
         };
-        if gated {
+        if gated || self.force_excluded {
             // The naive-fused estimate uses the reading that was refused: the observer's own.
-            self.covariance = propagate_covariance(d, &self.covariance, q, &gain);
+            // Without the force reading a steady deflection of the servo is either contact force
+            // or a slow position offset: the offset is held (no process noise) so that the
+            // deflection measures the force.
+            let q = if self.force_excluded {
+                let mut held = *q;
+                held[(OFFSET_STATE, OFFSET_STATE)] = 0.0;
+                held
+            } else {
+                *q
+            };
+            self.covariance = propagate_covariance(d, &self.covariance, &q, &gain, &self.r);
             self.covariance_settled = false;
             return own;
         }
@@ -451,8 +610,11 @@ impl AxisObserver {
         // converges back geometrically; once a step moves it by no more than rounding it is
         // taken as settled and the stored steady gains run again.
         if !quiet {
-            let next = propagate_covariance(d, &self.covariance, q, &gain);
-            self.covariance_settled = !transient && settled(&next, &self.covariance);
+            let next = propagate_covariance(d, &self.covariance, q, &gain, &self.r);
+            // With the accelerometer noise changed the steady gains' fixed point is not the one
+            // to settle on: the running gain goes on.
+            self.covariance_settled =
+                !transient && self.design_noise() && settled(&next, &self.covariance);
             self.covariance = if self.covariance_settled {
                 self.steady_covariance
             } else {
@@ -551,9 +713,10 @@ fn propagate_covariance(
     covariance: &StateMatrix,
     q: &StateMatrix,
     gain: &GainMatrix,
+    r: &Matrix3<f64>,
 ) -> StateMatrix {
     let ikc = StateMatrix::identity() - gain * d.c;
-    let posterior = ikc * covariance * ikc.transpose() + gain * d.r * gain.transpose();
+    let posterior = ikc * covariance * ikc.transpose() + gain * r * gain.transpose();
     let next = d.a * posterior * d.a.transpose() + q;
     // Symmetric to rounding.
     (next + next.transpose()) * 0.5
@@ -591,7 +754,7 @@ fn steady_covariance(d: &AxisObserverDesign) -> StateMatrix {
     .filter(|p: &StateMatrix| p.iter().all(|v| v.is_finite()));
     let mut p = riccati.unwrap_or(d.steady.q);
     for _ in 0..20_000 {
-        let next = propagate_covariance(d, &p, &d.steady.q, &d.steady.gain);
+        let next = propagate_covariance(d, &p, &d.steady.q, &d.steady.gain, &d.r);
         let done = settled(&next, &p);
         p = next;
         if done {
@@ -601,12 +764,24 @@ fn steady_covariance(d: &AxisObserverDesign) -> StateMatrix {
     p
 }
 
+/// Samples of contact force state kept to undo a force fault found late.
+const FORCE_HISTORY: usize = 32;
+
 /// The 3D contact-force observer (SPEC §4): one [`AxisObserver`] per world axis, fed with the
 /// reference, the measured position, the fused accelerometers and the force sensor.
 #[derive(Clone, Debug)]
 pub struct ForceObserver {
     sensors: SensorModel,
     axes: [AxisObserver; 3],
+    /// The online checks of the accelerometer channels and the fusion of those it keeps.
+    channels: AccelerometerChannels,
+    /// The online checks of the force-sensor channels.
+    force_channels: ForceChannels,
+    /// The axes' contact force states of the last `FORCE_HISTORY` samples (world, N), a ring:
+    /// restored when a force fault is found after it began.
+    force_history: [Vector3<f64>; FORCE_HISTORY],
+    /// Samples written into `force_history`.
+    force_history_len: usize,
     /// Time of the previous sample, s (`NaN` before the first).
     last_t: f64,
     /// The output of the last update.
@@ -627,7 +802,14 @@ impl ForceObserver {
         monitor: MonitorSettings,
     ) -> Self {
         let [x, y, z] = axes;
+        let settings = ChannelSettings::default();
+        let channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
+        let force_channels = ForceChannels::new(x.sample_period, settings);
         Self {
+            channels,
+            force_channels,
+            force_history: [Vector3::zeros(); FORCE_HISTORY],
+            force_history_len: 0,
             sensors,
             axes: [
                 AxisObserver::with_monitor(x, monitor),
@@ -647,6 +829,54 @@ impl ForceObserver {
     /// The sensor model.
     pub fn sensors(&self) -> &SensorModel {
         &self.sensors
+    }
+
+    /// The online accelerometer channel checks: which channel is excluded, and why.
+    pub fn accelerometer_channels(&self) -> &AccelerometerChannels {
+        &self.channels
+    }
+
+    /// The online force-sensor channel checks: which channel is excluded.
+    pub fn force_channels(&self) -> &ForceChannels {
+        &self.force_channels
+    }
+
+    /// What the accelerometer channels are checked against before this sample's update: the
+    /// robot model's predicted specific force and the force sensor's (`R_WTᵀ (u'_W − F̂⁻_W) / m −
+    /// R_WTᵀ g_W`, where the force behaves as predicted), tool frame.
+    #[inline]
+    fn channel_references(&self, rot: &Matrix3<f64>, force_w: &Vector3<f64>) -> ChannelReferences {
+        let g = gravity_world();
+        let to_tool = |value_w: Vector3<f64>, variance_w: Vector3<f64>| SpecificForcePrediction {
+            value: rot.transpose() * (value_w - g),
+            variance: Vector3::from_fn(|i, _| {
+                (0..3)
+                    .map(|k| rot[(k, i)] * rot[(k, i)] * variance_w[k])
+                    .sum()
+            }),
+        };
+        let mut model = Some((Vector3::zeros(), Vector3::zeros()));
+        let mut force = Some((Vector3::zeros(), Vector3::zeros()));
+        for (i, axis) in self.axes.iter().enumerate() {
+            match (model.as_mut(), axis.predicted_acceleration()) {
+                (Some((v, var)), Some((a, a_var))) => {
+                    v[i] = a;
+                    var[i] = a_var;
+                }
+                _ => model = None,
+            }
+            match (force.as_mut(), axis.force_reference(force_w[i])) {
+                (Some((v, var)), Some((a, a_var))) => {
+                    v[i] = a;
+                    var[i] = a_var;
+                }
+                _ => force = None,
+            }
+        }
+        ChannelReferences {
+            model: model.map(|(v, var)| to_tool(v, var)),
+            force: force.map(|(v, var)| to_tool(v, var)),
+        }
     }
 
     /// Sample period of the axis designs, s.
@@ -682,8 +912,59 @@ impl ForceObserver {
     ) -> Result<EstimatorOutput, EstimatorError> {
         input.check()?;
         let rot = input.orientation.to_rotation_matrix().into_inner();
-        let (acc_w, force_w) = self.sensors.world_signals_with(input, &rot)?;
+        // The accelerometers the channel checks keep, fused; the force as every estimator
+        // sees it.
+        let g = gravity_world();
+        let force_w = rot * self.sensors.force_unbiased(input) + g * self.sensors.mass;
+        // A clipped, dead or stuck force channel is not used on any world axis it feeds.
+        let force_excluded = self.force_channels.check(input.force);
+        let onset = self.force_channels.onset_run();
+        for (k, axis) in self.axes.iter_mut().enumerate() {
+            let feeds = |i: usize| rot[(k, i)].abs() > 1e-6;
+            axis.set_force_excluded((0..3).any(|i| force_excluded[i] && feeds(i)));
+            // Found only now: its first repeated samples were used. The force state goes back
+            // to its value before them.
+            let back = (0..3)
+                .filter(|&i| feeds(i))
+                .map(|i| onset[i])
+                .max()
+                .unwrap_or(0);
+            if back > 0 {
+                let back = (back as usize + 1)
+                    .min(self.force_history_len)
+                    .min(FORCE_HISTORY);
+                if back > 0 {
+                    let slot = (self.force_history_len - back) % FORCE_HISTORY;
+                    axis.restore_force(self.force_history[slot][k]);
+                }
+            }
+        }
+        let references = self.channel_references(&rot, &force_w);
+        let specific =
+            self.channels
+                .fuse(&self.sensors.fusion, input.accelerometers, &references)?;
+        let acc_w = rot * specific + g;
         let mut status = Status::NONE;
+        if self.channels.any_excluded() {
+            status |= Status::ACCELEROMETER_EXCLUDED;
+        }
+        if force_excluded.iter().any(|&e| e) {
+            status |= Status::FORCE_CHANNEL_EXCLUDED;
+        }
+        // Fewer accelerometers fused: each world axis's filter runs with the noise of those
+        // that are left, `Σ_i R_ki² v_i` against the design's (tool-axis variances `v`).
+        let tool_scale = self.channels.variance_scale();
+        let design_variance = self.sensors.fusion.fused_variance();
+        for (k, axis) in self.axes.iter_mut().enumerate() {
+            let scale = if tool_scale == Vector3::repeat(1.0) {
+                1.0
+            } else {
+                let weights =
+                    Vector3::from_fn(|i, _| rot[(k, i)] * rot[(k, i)] * design_variance[i]);
+                weights.dot(&tool_scale) / weights.sum()
+            };
+            axis.set_accelerometer_noise_scale(scale);
+        }
         let h = self.sample_period();
         let gap = self.axes[0].monitor().gap_periods * h;
         if input.t - self.last_t > gap {
@@ -705,6 +986,11 @@ impl ForceObserver {
                 status |= Status::FORCE_GATED;
             }
         }
+        let slot = self.force_history_len % FORCE_HISTORY;
+        for (k, axis) in self.axes.iter().enumerate() {
+            self.force_history[slot][k] = axis.state()[FORCE_STATE];
+        }
+        self.force_history_len += 1;
         self.output = EstimatorOutput {
             force_tool: rot.transpose() * f_w,
             force_world: f_w,
@@ -759,6 +1045,9 @@ impl ContactForceEstimator for ForceObserver {
         for a in &mut self.axes {
             a.reset();
         }
+        self.channels.reset();
+        self.force_channels.reset();
+        self.force_history_len = 0;
         self.last_t = f64::NAN;
         self.output = EstimatorOutput::default();
     }

@@ -36,6 +36,7 @@ mod metrics_core;
 mod metrics_spectral;
 mod observer_design;
 mod observer_experiments;
+mod observer_faults;
 mod observer_monitor;
 mod plan;
 mod reliability_rows;

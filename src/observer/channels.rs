@@ -1,0 +1,793 @@
+//! The online check of every accelerometer channel (`docs/observer.md` §8, `docs/reliability.md`):
+//! a dead, stuck, saturated, spiking or drifting channel is found and its accelerometer taken out
+//! of the fusion on the tool axes that channel feeds, while the other accelerometers carry on.
+//!
+//! Two tests, each on one channel `(j, a)` (accelerometer `j`, axis `a` of its own frame):
+//!
+//! - **Repeats.** A healthy channel carries noise: two consecutive readings are equal only by
+//!   the chance of its quantisation. That chance `p` is learned while the channel is healthy
+//!   (one repeat in two samples before any is seen); a run of `n` equal readings with
+//!   `pⁿ ≤ 1e-5` is a dead, stuck or saturated channel. This test needs nothing but the channel.
+//! - **Consensus.** With two accelerometers or more, the channel is compared with the fusion of
+//!   the other, fully healthy accelerometers, seen in its own frame: the true specific force
+//!   cancels, and the difference `e` has the variance `σ²` of the two calibrated noises. A
+//!   sample with `|e| > gross_sigma · σ` (a spike, a jump), or a windowed mean square of `e / σ`
+//!   above `window_ratio` (a drift, a slow offset), says that one of them is faulty. With three
+//!   or more the channel that disagrees most is the faulty one; with two the disagreement is
+//!   symmetric and the accelerometer farther from the robot model's predicted acceleration (in
+//!   units of its own uncertainty) is blamed.
+//! - **Reference.** Where no other healthy accelerometer is left to compare with, a channel
+//!   that disagrees grossly with the force sensor's specific force `(u − b − F̂⁻) / m` (the
+//!   reading less the predicted contact force; not where the force itself jumps) is excluded.
+//!
+//! An excluded channel is readmitted once it has passed its tests for `readmit_s`. A tool axis
+//! with no accelerometer left takes the robot model's predicted specific force. The state is
+//! allocated when the observer is made; [`AccelerometerChannels::fuse`] does not allocate.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::monitor::Consistency;
+use crate::accel::{AccelError, AccelerometerFusion};
+
+/// Settings of the accelerometer channel checks (choices, not measurements).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChannelSettings {
+    /// A run of equal readings is a fault once its chance under the learned repeat probability
+    /// falls below this.
+    pub repeat_false_alarm: f64,
+    /// The shortest run of equal readings taken as a fault (samples after the first).
+    pub min_repeat_run: u32,
+    /// One sample disagreeing with the other accelerometers by more than this many standard
+    /// deviations of the difference is a fault (a spike or a jump).
+    pub gross_sigma: f64,
+    /// A sample disagreeing with the force sensor's reference by more than this many standard
+    /// deviations is a fault where no other accelerometer can say which is wrong (wide: the
+    /// reference carries the tool's rotation and the sensors' lags).
+    pub reference_gross_sigma: f64,
+    /// Time constant of the window over the squared normalised disagreement, s.
+    pub window_s: f64,
+    /// A windowed mean square of the normalised disagreement above this is a fault (a noisy
+    /// or erratic channel).
+    pub window_ratio: f64,
+    /// A windowed mean of the normalised disagreement further from zero than this many of its
+    /// own standard deviations is a fault (a drift, an offset).
+    pub mean_sigma: f64,
+    /// An excluded channel comes back after passing its tests for this long, s.
+    pub readmit_s: f64,
+}
+
+impl Default for ChannelSettings {
+    fn default() -> Self {
+        Self {
+            repeat_false_alarm: 1e-5,
+            min_repeat_run: 3,
+            gross_sigma: 12.0,
+            reference_gross_sigma: 100.0,
+            window_s: 0.05,
+            window_ratio: 9.0,
+            mean_sigma: 6.0,
+            readmit_s: 0.1,
+        }
+    }
+}
+
+/// Why a channel is excluded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChannelFault {
+    /// Equal readings for longer than a healthy channel's quantisation explains (dead, stuck or
+    /// saturated).
+    Repeats,
+    /// It disagrees with the other accelerometers (a spike, a jump or a drift).
+    Disagrees,
+}
+
+/// The repeat test of one channel: equal consecutive readings, against the chance of them that
+/// the channel's quantisation gives while it is healthy (learned).
+#[derive(Clone, Copy, Debug)]
+struct Repeats {
+    /// The previous reading (`NaN` before the first).
+    last: f64,
+    /// Consecutive readings equal to their predecessor.
+    run: u32,
+    /// Repeats and samples seen while healthy (the repeat probability is learned from them).
+    repeats: u32,
+    samples: u32,
+    /// The shortest run of repeats taken as a fault, from the learned probability.
+    limit: u32,
+}
+
+impl Repeats {
+    fn new(limit: u32) -> Self {
+        Self {
+            last: f64::NAN,
+            run: 0,
+            repeats: 0,
+            samples: 0,
+            limit,
+        }
+    }
+
+    /// Adds one reading; `healthy`: the channel is in use, so its repeats teach the healthy
+    /// repeat probability. Returns whether the run of repeats is a fault.
+    fn add(&mut self, value: f64, healthy: bool, settings: &ChannelSettings) -> bool {
+        let repeat = value == self.last;
+        self.last = value;
+        self.run = if repeat { self.run + 1 } else { 0 };
+        if healthy {
+            // A memory of about 10⁵ samples.
+            if self.samples >= 100_000 {
+                self.samples /= 2;
+                self.repeats /= 2;
+            }
+            self.samples += 1;
+            self.repeats += u32::from(repeat);
+            let p = (self.repeats as f64 + 1.0) / (self.samples as f64 + 2.0);
+            self.limit = repeat_limit(p, settings);
+        }
+        self.run >= self.limit
+    }
+
+    /// Whether the last reading differs from the one before.
+    fn moving(&self) -> bool {
+        self.run == 0
+    }
+}
+
+/// What is known of one channel.
+#[derive(Clone, Copy, Debug)]
+struct Channel {
+    repeats: Repeats,
+    /// Windowed squared normalised disagreement with the other accelerometers.
+    window: Consistency,
+    /// Windowed mean of the normalised disagreement (`NaN` before the first).
+    mean: f64,
+    /// This sample's normalised disagreement `e / σ` with the others (`NaN`: not tested).
+    z: f64,
+    /// This sample's normalised disagreement with the force sensor's reference (`NaN`: none).
+    reference_z: f64,
+    fault: Option<ChannelFault>,
+    /// Consecutive samples an excluded channel has passed its tests.
+    clean_run: u32,
+}
+
+impl Channel {
+    fn new(min_run: u32) -> Self {
+        Self {
+            repeats: Repeats::new(min_run),
+            window: Consistency::default(),
+            mean: f64::NAN,
+            z: f64::NAN,
+            reference_z: f64::NAN,
+            fault: None,
+            clean_run: 0,
+        }
+    }
+}
+
+/// The online accelerometer channel checks of one observer, and the fusion of the channels it
+/// keeps.
+#[derive(Clone, Debug)]
+pub struct AccelerometerChannels {
+    settings: ChannelSettings,
+    /// Per accelerometer: its three channels.
+    channels: Vec<[Channel; 3]>,
+    /// Per accelerometer: the mounting `R_TA` as a matrix.
+    mounting: Vec<Matrix3<f64>>,
+    /// Per accelerometer: its calibrated variance per tool axis, (m/s²)².
+    variance: Vec<Vector3<f64>>,
+    /// Per accelerometer: whether each tool axis may use it (no excluded channel feeds that axis).
+    usable: Vec<[bool; 3]>,
+    /// This sample's specific force of each accelerometer, tool frame, m/s² (scratch).
+    specific: Vec<Vector3<f64>>,
+    /// Per accelerometer: the windowed mean of its difference from the blame reference, tool
+    /// frame, m/s² (a slow fault is told apart on it, not on one noisy sample).
+    residual_mean: Vec<Vector3<f64>>,
+    /// The fused variance of the accelerometers kept over that of all of them, per tool axis
+    /// (1: all kept; `IMPUTED_SCALE`: none left, the model's prediction stands in).
+    variance_scale: Vector3<f64>,
+    /// Window weight per sample.
+    alpha: f64,
+    /// Standard deviation of the windowed mean of independent unit-variance samples,
+    /// `√(α / (2 − α))`.
+    mean_std: f64,
+    /// Samples an excluded channel must pass before it comes back.
+    readmit_samples: u32,
+    /// The repeat run limits before any repeat statistics exist.
+    initial_repeat_limit: u32,
+}
+
+/// The accelerometer noise scale of a tool axis with no accelerometer left: the model's own
+/// prediction stands in for the measurement, which then carries no information.
+pub const IMPUTED_SCALE: f64 = 1e6;
+
+/// A specific force the accelerometers are compared with, tool frame: value (m/s²) and variance
+/// per tool axis ((m/s²)²).
+#[derive(Clone, Copy, Debug)]
+pub struct SpecificForcePrediction {
+    pub value: Vector3<f64>,
+    pub variance: Vector3<f64>,
+}
+
+/// What the accelerometers are checked against and replaced by, made by the observer before
+/// its update.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ChannelReferences {
+    /// The robot model's predicted specific force: it stands in on a tool axis with no
+    /// accelerometer left (none before the first sample).
+    pub model: Option<SpecificForcePrediction>,
+    /// The force sensor's: `(u − b − F̂⁻) / m`, the reading less the predicted contact force,
+    /// which in free motion and in steady contact is the tool's specific force whatever the
+    /// robot does. None where the force changes unexpectedly (an impact, a spike) or in a
+    /// transient.
+    pub force: Option<SpecificForcePrediction>,
+}
+
+impl AccelerometerChannels {
+    /// The checks for the accelerometers of `fusion` at sample period `h` (s).
+    pub fn new(fusion: &AccelerometerFusion, h: f64, settings: ChannelSettings) -> Self {
+        let n = fusion.accelerometers().len();
+        let fused = fusion.fused_variance();
+        let variance = fusion
+            .weights()
+            .iter()
+            .map(|w| Vector3::from_fn(|i, _| fused[i] / w[i]))
+            .collect();
+        let mounting = fusion
+            .accelerometers()
+            .iter()
+            .map(|a| a.mounting().to_rotation_matrix().into_inner())
+            .collect();
+        let initial_repeat_limit = repeat_limit(0.5, &settings);
+        let alpha = if settings.window_s > 0.0 && h > 0.0 {
+            1.0 - (-h / settings.window_s).exp()
+        } else {
+            1.0
+        };
+        let readmit_samples = readmit_samples(h, &settings);
+        Self {
+            channels: vec![[Channel::new(initial_repeat_limit); 3]; n],
+            mounting,
+            variance,
+            usable: vec![[true; 3]; n],
+            specific: vec![Vector3::zeros(); n],
+            residual_mean: vec![Vector3::zeros(); n],
+            variance_scale: Vector3::repeat(1.0),
+            mean_std: (alpha / (2.0 - alpha)).sqrt(),
+            alpha,
+            readmit_samples,
+            initial_repeat_limit,
+            settings,
+        }
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ChannelSettings {
+        &self.settings
+    }
+
+    /// Why channel `axis` (0 = x, 1 = y, 2 = z of its own frame) of accelerometer `index` (from
+    /// 0, log order) is excluded at the last sample; `None`: it is used.
+    pub fn fault(&self, index: usize, axis: usize) -> Option<ChannelFault> {
+        self.channels.get(index).and_then(|c| c[axis].fault)
+    }
+
+    /// The fused variance of the accelerometers kept at the last sample over that of all of
+    /// them, per tool axis (1 where every accelerometer is used; [`IMPUTED_SCALE`] where none is
+    /// left and the robot model's prediction stands in).
+    pub fn variance_scale(&self) -> Vector3<f64> {
+        self.variance_scale
+    }
+
+    /// The last sample's normalised disagreements of channel `axis` of accelerometer `index`:
+    /// with the other accelerometers and with the force sensor's reference, in standard
+    /// deviations (`NaN` where not tested).
+    pub fn disagreement(&self, index: usize, axis: usize) -> (f64, f64) {
+        self.channels
+            .get(index)
+            .map_or((f64::NAN, f64::NAN), |c| (c[axis].z, c[axis].reference_z))
+    }
+
+    /// Whether any channel is excluded at the last sample.
+    pub fn any_excluded(&self) -> bool {
+        self.channels
+            .iter()
+            .any(|c| c.iter().any(|ch| ch.fault.is_some()))
+    }
+
+    /// Forget everything learned (a fresh start).
+    pub fn reset(&mut self) {
+        let limit = self.initial_repeat_limit;
+        for c in &mut self.channels {
+            *c = [Channel::new(limit); 3];
+        }
+        for u in &mut self.usable {
+            *u = [true; 3];
+        }
+        self.variance_scale = Vector3::repeat(1.0);
+        for m in &mut self.residual_mean {
+            *m = Vector3::zeros();
+        }
+    }
+
+    /// Checks this sample's readings `volts` (V, log order) and fuses the accelerometers it
+    /// keeps: the specific force, tool frame, m/s². Allocation-free.
+    pub fn fuse(
+        &mut self,
+        fusion: &AccelerometerFusion,
+        volts: &[Vector3<f64>],
+        references: &ChannelReferences,
+    ) -> Result<Vector3<f64>, AccelError> {
+        let n = fusion.accelerometers().len();
+        if volts.len() != n {
+            return Err(AccelError::CountMismatch {
+                expected: n,
+                found: volts.len(),
+            });
+        }
+        for (j, (acc, v)) in fusion.accelerometers().iter().zip(volts).enumerate() {
+            self.specific[j] = acc.specific_force_tool(v);
+        }
+        self.check_repeats(volts);
+        self.check_reference(references.force.as_ref());
+        if n >= 2 {
+            // The robot model's prediction decides between two that disagree: it follows the
+            // measured position, so a slow fault does not drag it along (the force sensor's
+            // reference does: the contact force estimate absorbs a slow error of the fused
+            // accelerometers).
+            let blame = references.model.as_ref().or(references.force.as_ref());
+            self.check_consensus(fusion, blame);
+        }
+        self.readmit();
+        self.update_usable();
+        Ok(self.fused(fusion, references.model.as_ref()))
+    }
+
+    /// The repeat test of every channel.
+    fn check_repeats(&mut self, volts: &[Vector3<f64>]) {
+        let settings = self.settings;
+        for (channels, v) in self.channels.iter_mut().zip(volts) {
+            for (a, ch) in channels.iter_mut().enumerate() {
+                let healthy = ch.fault.is_none();
+                if ch.repeats.add(v[a], healthy, &settings) && healthy {
+                    ch.fault = Some(ChannelFault::Repeats);
+                    ch.clean_run = 0;
+                }
+            }
+        }
+    }
+
+    /// The reference test: each channel against the force sensor's specific force. It excludes
+    /// a channel on its own only where no other healthy accelerometer can be compared with
+    /// (with two or more, a gross disagreement must show in the consensus too: the reference
+    /// could be the one that is wrong).
+    fn check_reference(&mut self, reference: Option<&SpecificForcePrediction>) {
+        let healthy = self
+            .channels
+            .iter()
+            .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
+            .count();
+        for (j, channels) in self.channels.iter_mut().enumerate() {
+            let Some(reference) = reference else {
+                for ch in channels.iter_mut() {
+                    ch.reference_z = f64::NAN;
+                }
+                continue;
+            };
+            let r = &self.mounting[j];
+            let e = r.transpose() * (self.specific[j] - reference.value);
+            let own = rotate_variance(r, &self.variance[j]);
+            let seen = rotate_variance(r, &reference.variance);
+            let lone = healthy <= 1;
+            for (a, ch) in channels.iter_mut().enumerate() {
+                let z = e[a] / (own[a] + seen[a]).sqrt();
+                ch.reference_z = z;
+                if lone && ch.fault.is_none() && z.abs() > self.settings.reference_gross_sigma {
+                    ch.fault = Some(ChannelFault::Disagrees);
+                    ch.clean_run = 0;
+                }
+            }
+        }
+    }
+
+    /// The consensus test: each channel against the fusion of the other fully healthy
+    /// accelerometers; at most one new exclusion per sample.
+    fn check_consensus(
+        &mut self,
+        fusion: &AccelerometerFusion,
+        blame: Option<&SpecificForcePrediction>,
+    ) {
+        let n = self.channels.len();
+        if let Some(p) = blame {
+            for (m, f) in self.residual_mean.iter_mut().zip(&self.specific) {
+                *m += (f - p.value - *m) * self.alpha;
+            }
+        }
+        let healthy = |c: &[Channel; 3]| c.iter().all(|ch| ch.fault.is_none());
+        let active = self.channels.iter().filter(|c| healthy(c)).count();
+        // The worst failing channel of a healthy accelerometer: (accelerometer, axis, score,
+        // whether one sample failed grossly).
+        let mut worst: Option<(usize, usize, f64, bool)> = None;
+        for j in 0..n {
+            // The others' fusion, tool frame, and its variance.
+            let mut sum = Vector3::zeros();
+            let mut weight = Vector3::zeros();
+            for k in (0..n).filter(|&k| k != j && healthy(&self.channels[k])) {
+                let w = fusion.weights()[k];
+                sum += self.specific[k].component_mul(&w);
+                weight += w;
+            }
+            if weight.iter().any(|&w| w <= 0.0) {
+                for ch in &mut self.channels[j] {
+                    ch.z = f64::NAN;
+                    ch.mean = f64::NAN;
+                    ch.window.reset();
+                }
+                continue;
+            }
+            let others = sum.component_div(&weight);
+            let others_variance = Vector3::from_fn(|i, _| {
+                let total: f64 = (0..n)
+                    .filter(|&k| k != j && healthy(&self.channels[k]))
+                    .map(|k| 1.0 / self.variance[k][i])
+                    .sum();
+                1.0 / total
+            });
+            let r = &self.mounting[j];
+            let own = r.transpose() * self.specific[j];
+            let seen = r.transpose() * others;
+            let own_var = rotate_variance(r, &self.variance[j]);
+            let seen_var = rotate_variance(r, &others_variance);
+            let is_healthy = healthy(&self.channels[j]);
+            for a in 0..3 {
+                let sigma = (own_var[a] + seen_var[a]).sqrt();
+                let z = (own[a] - seen[a]) / sigma;
+                let ch = &mut self.channels[j][a];
+                ch.z = z;
+                // A gross sample is judged on its own: it does not enter the windows, which
+                // would otherwise keep a channel out long after a one-sample spike.
+                if z.abs() <= self.settings.gross_sigma {
+                    ch.window.add(z, 1.0, self.alpha);
+                    ch.mean = if ch.mean.is_nan() {
+                        0.0
+                    } else {
+                        ch.mean + self.alpha * (z - ch.mean)
+                    };
+                }
+                let drift = ch.mean.abs() / (self.settings.mean_sigma * self.mean_std);
+                let score = if z.abs() > self.settings.gross_sigma {
+                    z.abs() / self.settings.gross_sigma
+                } else if ch.window.ratio() > self.settings.window_ratio {
+                    ch.window.ratio() / self.settings.window_ratio
+                } else if drift > 1.0 {
+                    drift
+                } else {
+                    0.0
+                };
+                let gross = z.abs() > self.settings.gross_sigma;
+                if is_healthy && score > 0.0 && worst.is_none_or(|(_, _, s, _)| score > s) {
+                    worst = Some((j, a, score, gross));
+                }
+            }
+        }
+        let Some((j, a, _, gross)) = worst else {
+            return;
+        };
+        let blamed = if active >= 3 {
+            Some(j)
+        } else {
+            // Two disagree: the one the reference explains less is blamed.
+            blame.and_then(|p| self.farther_from(j, a, p, gross))
+        };
+        if let Some(k) = blamed {
+            // The blamed accelerometer's channel that disagrees most.
+            let ch = self.channels[k]
+                .iter()
+                .enumerate()
+                .map(|(b, ch)| (b, ch.z.abs().max(ch.window.ratio().sqrt())))
+                .fold((a, f64::NEG_INFINITY), |best, (b, s)| {
+                    if s > best.1 { (b, s) } else { best }
+                })
+                .0;
+            let channel = &mut self.channels[k][ch];
+            channel.fault = Some(ChannelFault::Disagrees);
+            channel.clean_run = 0;
+        }
+    }
+
+    /// Of accelerometer `j` and the other healthy one, the one farther from the reference along
+    /// channel `a` of `j`, in units of its own uncertainty: this sample's reading after a gross
+    /// disagreement (a spike, a jump), the windowed mean otherwise (a drift: one sample's noise
+    /// is larger than the drift when it is found).
+    fn farther_from(
+        &self,
+        j: usize,
+        a: usize,
+        reference: &SpecificForcePrediction,
+        gross: bool,
+    ) -> Option<usize> {
+        let direction = self.mounting[j].column(a).into_owned();
+        let score = |k: usize| {
+            let along = |v: &Vector3<f64>| {
+                (0..3)
+                    .map(|i| direction[i] * direction[i] * v[i])
+                    .sum::<f64>()
+            };
+            if gross {
+                let e = direction.dot(&(self.specific[k] - reference.value));
+                e * e / (along(&self.variance[k]) + along(&reference.variance))
+            } else {
+                let e = direction.dot(&self.residual_mean[k]);
+                e * e / along(&self.variance[k])
+            }
+        };
+        let other = (0..self.channels.len())
+            .find(|&k| k != j && self.channels[k].iter().all(|ch| ch.fault.is_none()))?;
+        let (sj, so) = (score(j), score(other));
+        if !(sj.is_finite() && so.is_finite()) {
+            return None;
+        }
+        Some(if sj >= so { j } else { other })
+    }
+
+    /// Excluded channels that have passed their tests for `readmit_s` come back.
+    fn readmit(&mut self) {
+        let gross = self.settings.gross_sigma;
+        let ratio = self.settings.window_ratio;
+        let mean_limit = self.settings.mean_sigma * self.mean_std / 2.0;
+        let reference_limit = self.settings.reference_gross_sigma / 4.0;
+        let needed = self.readmit_samples;
+        for ch in self.channels.iter_mut().flatten() {
+            if ch.fault.is_none() {
+                continue;
+            }
+            let moving = ch.repeats.moving();
+            // Without a consensus (no other healthy accelerometer) only the repeats can be
+            // judged.
+            let consistent = (ch.z.is_nan()
+                || (ch.z.abs() < gross / 4.0
+                    && ch.window.ratio() < ratio / 2.0
+                    && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
+                && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit);
+            let clean = moving && consistent;
+            ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
+            if ch.clean_run >= needed {
+                ch.fault = None;
+                ch.clean_run = 0;
+            }
+        }
+    }
+
+    /// Which tool axes may use which accelerometer: an excluded channel removes its
+    /// accelerometer from every tool axis its mounting feeds it into.
+    fn update_usable(&mut self) {
+        for ((usable, channels), r) in self
+            .usable
+            .iter_mut()
+            .zip(&self.channels)
+            .zip(&self.mounting)
+        {
+            *usable = [true; 3];
+            for (a, ch) in channels.iter().enumerate() {
+                if ch.fault.is_some() {
+                    for (i, u) in usable.iter_mut().enumerate() {
+                        if r[(i, a)].abs() > 1e-12 {
+                            *u = false;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The fusion of the usable accelerometers per tool axis, renormalised; an axis with none
+    /// left takes the model's prediction (or, at the first sample, every accelerometer).
+    fn fused(
+        &mut self,
+        fusion: &AccelerometerFusion,
+        prediction: Option<&SpecificForcePrediction>,
+    ) -> Vector3<f64> {
+        let weights = fusion.weights();
+        let mut f = Vector3::zeros();
+        for i in 0..3 {
+            let mut sum = 0.0;
+            let mut total = 0.0;
+            for (j, s) in self.specific.iter().enumerate() {
+                if self.usable[j][i] {
+                    sum += weights[j][i] * s[i];
+                    total += weights[j][i];
+                }
+            }
+            // The normalised weights are `P_fused / P_j`: the kept ones' fused variance is
+            // `P_fused / total`.
+            self.variance_scale[i] = if total >= 1.0 - 1e-12 {
+                1.0
+            } else if total > 0.0 {
+                1.0 / total
+            } else {
+                IMPUTED_SCALE
+            };
+            f[i] = if total > 0.0 {
+                sum / total
+            } else if let Some(p) = prediction {
+                p.value[i]
+            } else {
+                self.specific
+                    .iter()
+                    .zip(weights)
+                    .map(|(s, w)| s[i] * w[i])
+                    .sum()
+            };
+        }
+        f
+    }
+}
+
+/// The online check of the three force-sensor channels (tool frame): a channel that repeats its
+/// reading for longer than its quantisation explains — clipped at the sensor's range, dead or
+/// stuck — is excluded; the observer then estimates the contact force on the world axes it
+/// feeds from the robot's motion alone (the servo's deflection), until the channel moves again
+/// for `readmit_s`. (A one-sample spike is the innovation gate's, `MonitorSettings`.)
+#[derive(Clone, Debug)]
+pub struct ForceChannels {
+    settings: ChannelSettings,
+    repeats: [Repeats; 3],
+    excluded: [bool; 3],
+    /// Per channel: the length of the run of repeats that excluded it at this sample (0: not
+    /// newly excluded).
+    onset_run: [u32; 3],
+    clean_run: [u32; 3],
+    readmit_samples: u32,
+    initial_limit: u32,
+}
+
+impl ForceChannels {
+    /// The checks at sample period `h` (s).
+    pub fn new(h: f64, settings: ChannelSettings) -> Self {
+        let initial_limit = repeat_limit(0.5, &settings);
+        Self::new_with_limit(settings, readmit_samples(h, &settings), initial_limit)
+    }
+
+    /// Checks this sample's reading (N, tool frame); returns which channels are excluded.
+    #[inline]
+    pub fn check(&mut self, force: &Vector3<f64>) -> [bool; 3] {
+        for i in 0..3 {
+            let healthy = !self.excluded[i];
+            let stuck = self.repeats[i].add(force[i], healthy, &self.settings);
+            self.onset_run[i] = 0;
+            if healthy && stuck {
+                self.excluded[i] = true;
+                self.onset_run[i] = self.repeats[i].run;
+                self.clean_run[i] = 0;
+            } else if !healthy {
+                self.clean_run[i] = if self.repeats[i].moving() {
+                    self.clean_run[i] + 1
+                } else {
+                    0
+                };
+                if self.clean_run[i] >= self.readmit_samples {
+                    self.excluded[i] = false;
+                }
+            }
+        }
+        self.excluded
+    }
+
+    /// Which channels (tool x, y, z) are excluded at the last sample.
+    pub fn excluded(&self) -> [bool; 3] {
+        self.excluded
+    }
+
+    /// Per channel: if it was excluded at the last sample, the number of samples before it
+    /// that already repeated its reading (the fault began that many samples earlier); 0
+    /// otherwise.
+    pub fn onset_run(&self) -> [u32; 3] {
+        self.onset_run
+    }
+
+    /// Forget everything learned.
+    pub fn reset(&mut self) {
+        *self = Self::new_with_limit(self.settings, self.readmit_samples, self.initial_limit);
+    }
+
+    fn new_with_limit(settings: ChannelSettings, readmit_samples: u32, initial_limit: u32) -> Self {
+        Self {
+            repeats: [Repeats::new(initial_limit); 3],
+            excluded: [false; 3],
+            onset_run: [0; 3],
+            clean_run: [0; 3],
+            readmit_samples,
+            initial_limit,
+            settings,
+        }
+    }
+}
+
+/// Samples an excluded channel must pass its tests before it comes back.
+fn readmit_samples(h: f64, settings: &ChannelSettings) -> u32 {
+    if h > 0.0 {
+        ((settings.readmit_s / h).ceil() as u32).max(1)
+    } else {
+        1
+    }
+}
+
+/// The diagonal of `Rᵀ diag(v) R`: per-axis variances `v` of the tool frame seen in the frame
+/// `R` maps from.
+fn rotate_variance(r: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::from_fn(|a, _| (0..3).map(|i| r[(i, a)] * r[(i, a)] * v[i]).sum())
+}
+
+/// The shortest run of repeats whose chance `pⁿ` under repeat probability `p` is at most the
+/// false-alarm probability (at least the settings' minimum).
+fn repeat_limit(p: f64, settings: &ChannelSettings) -> u32 {
+    let p = p.clamp(1e-12, 0.999);
+    let n = (settings.repeat_false_alarm.ln() / p.ln()).ceil();
+    if n.is_finite() {
+        (n as u32).clamp(settings.min_repeat_run, 10_000)
+    } else {
+        10_000
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::Accelerometer;
+
+    fn fusion(n: usize) -> AccelerometerFusion {
+        let accs = (0..n)
+            .map(|j| {
+                Accelerometer::new(j + 1, Vector3::repeat(0.05), Vector3::repeat(2.5)).unwrap()
+            })
+            .collect();
+        AccelerometerFusion::new(accs, &vec![Vector3::repeat(0.0032); n]).unwrap()
+    }
+
+    #[test]
+    fn the_repeat_limit_follows_the_learned_probability() {
+        let s = ChannelSettings::default();
+        assert_eq!(repeat_limit(0.5, &s), 17);
+        assert_eq!(repeat_limit(0.008, &s), 3);
+        assert!(repeat_limit(0.99, &s) > 1000);
+    }
+
+    #[test]
+    fn rotated_variances_follow_the_mounting() {
+        let r = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let v = rotate_variance(&r, &Vector3::new(1.0, 2.0, 3.0));
+        assert_eq!(v, Vector3::new(2.0, 1.0, 3.0));
+    }
+
+    #[test]
+    fn a_lone_accelerometer_that_stops_moving_is_excluded_and_the_prediction_used() {
+        let f = fusion(1);
+        let mut c = AccelerometerChannels::new(&f, 0.004, ChannelSettings::default());
+        let p = SpecificForcePrediction {
+            value: Vector3::new(0.0, 0.0, 9.81),
+            variance: Vector3::repeat(1e-4),
+        };
+        // Noise-like readings: no repeats.
+        let references = ChannelReferences {
+            model: Some(p),
+            force: None,
+        };
+        for k in 0..1000 {
+            let v = Vector3::repeat(2.5 + 1e-3 * ((k * 7919 % 101) as f64 - 50.0) / 50.0);
+            let v = Vector3::new(v[0], v[1] + 1e-6, v[2] + 2e-6);
+            c.fuse(&f, &[v], &references).unwrap();
+            assert!(!c.any_excluded(), "sample {k}");
+        }
+        let stuck = Vector3::new(2.5, 2.5, 2.0);
+        let mut flagged = None;
+        for k in 0..10 {
+            let out = c.fuse(&f, &[stuck], &references).unwrap();
+            if c.any_excluded() {
+                flagged = Some(k);
+                assert_eq!(out, p.value, "every tool axis takes the prediction");
+                break;
+            }
+        }
+        assert_eq!(flagged, Some(3), "three repeats after the first reading");
+        assert_eq!(c.fault(0, 2), Some(ChannelFault::Repeats));
+    }
+}
