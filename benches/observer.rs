@@ -22,13 +22,18 @@ fn rows() -> Vec<Row> {
         .map(|k| {
             let t = k as f64 * 0.004;
             let a = (t * 7.0).sin();
+            // A little sensor noise on every channel: a channel that reads the same value again
+            // and again is a stuck one, which the observer would exclude.
+            let noise = ((k * 7919) % 13) as f64 / 13.0 - 0.5;
+            let n = Vector3::repeat(noise);
             Row {
                 pref: Vector3::new(0.8 + 0.1 * (t * 2.0).sin(), 0.01 * t, 0.6),
                 pos: Vector3::new(0.8 + 0.1 * (t * 2.0).sin() - 1e-3, 0.01 * t, 0.6),
-                force: Vector3::new(5.0 + 13.0 * a, -3.0 + (k % 5) as f64 * 0.05, 8.0 - 127.5),
+                force: Vector3::new(5.0 + 13.0 * a, -3.0 + (k % 5) as f64 * 0.05, 8.0 - 127.5)
+                    + n * 0.05,
                 volts: [
-                    Vector3::new(2.5 + 0.05 * a, 2.47, 2.53 - 0.49),
-                    Vector3::new(2.52 + 0.1 * a, 2.46, 2.49 - 0.98),
+                    Vector3::new(2.5 + 0.05 * a, 2.47, 2.53 - 0.49) + n * 0.002,
+                    Vector3::new(2.52 + 0.1 * a, 2.46, 2.49 - 0.98) + n * 0.002,
                 ],
             }
         })

@@ -35,24 +35,42 @@ def main():
     cal = forcefuse.Calibration.load(path)
     obs = cal.observer()
     d = cal.to_dict()
-    # The tool at rest in pose B (tool z down), touching nothing.
+    # The tool at rest in pose B (tool z down), touching nothing, with the calibrated sensor
+    # noise: 1024 samples cycled (the observer checks every channel for repeated readings, so
+    # one sample fed again and again would be a stuck sensor).
+    rng = np.random.default_rng(0)
     position = np.array([0.8, 0.0, 0.6])
     orientation = np.array([0.0, 1.0, 0.0, 0.0])
     specific_force = np.array([0.0, 0.0, -9.81])
-    force = specific_force * cal.mass_kg + cal.force_bias_n
-    volts = np.array(
-        [
-            np.array(a["offset_v"]) + np.array(a["sensitivity_v_per_mps2"]) * specific_force
-            for a in d["accelerometer"]
-        ]
-    )
-    state = {"t": 0.0}
+    samples = []
+    for k in range(1024):
+        force = (
+            specific_force * cal.mass_kg
+            + cal.force_bias_n
+            + rng.normal(size=3) * np.array(d["force_noise_std_n"])
+        )
+        volts = np.array(
+            [
+                np.array(a["offset_v"])
+                + np.array(a["sensitivity_v_per_mps2"]) * specific_force
+                + rng.normal(size=3) * np.array(a["noise_std_v"])
+                for a in d["accelerometer"]
+            ]
+        )
+        samples.append((k * cal.sample_period_s, force, volts))
+    state = {"k": 0}
+
+    def next_sample():
+        k = state["k"] = (state["k"] + 1) & 1023
+        return samples[k]
 
     def update():
-        obs.update(state["t"], position, orientation, force, volts)
+        t, force, volts = next_sample()
+        obs.update(t, position, orientation, force, volts)
 
     def loop():
-        out = obs.update(state["t"], position, orientation, force, volts)
+        t, force, volts = next_sample()
+        out = obs.update(t, position, orientation, force, volts)
         out.force_tool
         obs.propagate(position)
 
@@ -66,11 +84,17 @@ def main():
     print(f"update (NumPy arrays):                median {median_ns(update):8.0f} ns")
     print(f"propagate:                            median {median_ns(propagate):8.0f} ns")
     print(f"update + force_tool + propagate:      median {median_ns(loop):8.0f} ns")
-    volts_list = volts.tolist()
-    lists = (position.tolist(), orientation.tolist(), force.tolist())
-    print(f"update (lists):                       median "
-          f"{median_ns(lambda: obs.update(0.0, *lists, volts_list)):8.0f} ns")
+    print(f"picking the next sample (included above): median {median_ns(next_sample):8.0f} ns")
+    lists = [(t, f.tolist(), v.tolist()) for t, f, v in samples]
 
+    position_list, orientation_list = position.tolist(), orientation.tolist()
+
+    def update_lists():
+        k = state["k"] = (state["k"] + 1) & 1023
+        t, force, volts = lists[k]
+        obs.update(t, position_list, orientation_list, force, volts)
+
+    print(f"update (lists):                       median {median_ns(update_lists):8.0f} ns")
 
 if __name__ == "__main__":
     main()

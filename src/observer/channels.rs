@@ -121,8 +121,12 @@ impl Repeats {
             }
             self.samples += 1;
             self.repeats += u32::from(repeat);
-            let p = (self.repeats as f64 + 1.0) / (self.samples as f64 + 2.0);
-            self.limit = repeat_limit(p, settings);
+            // The limit moves slowly with the counts: recomputed at a repeat, and every 64
+            // samples (and at every one of the first 64).
+            if repeat || self.samples < 64 || self.samples.is_multiple_of(64) {
+                let p = (self.repeats as f64 + 1.0) / (self.samples as f64 + 2.0);
+                self.limit = repeat_limit(p, settings);
+            }
         }
         self.run >= self.limit
     }
@@ -173,8 +177,17 @@ pub struct AccelerometerChannels {
     channels: Vec<[Channel; 3]>,
     /// Per accelerometer: the mounting `R_TA` as a matrix.
     mounting: Vec<Matrix3<f64>>,
-    /// Per accelerometer: its calibrated variance per tool axis, (m/s²)².
+    /// Per accelerometer: its calibrated variance per tool axis, (m/s²)², and its inverse.
     variance: Vec<Vector3<f64>>,
+    inverse_variance: Vec<Vector3<f64>>,
+    /// Per accelerometer: whether its mounting is the identity (no rotation to apply).
+    aligned: Vec<bool>,
+    /// Per accelerometer: whether no channel of it is excluded (this sample).
+    healthy: Vec<bool>,
+    /// Per accelerometer and own axis: `1 / σ` of its difference from the others' fusion, for
+    /// the healthy set it was made for (`None`: to be made again).
+    inverse_sigma: Vec<[f64; 3]>,
+    sigma_for: Option<u64>,
     /// Per accelerometer: whether each tool axis may use it (no excluded channel feeds that axis).
     usable: Vec<[bool; 3]>,
     /// This sample's specific force of each accelerometer, tool frame, m/s² (scratch).
@@ -227,7 +240,7 @@ impl AccelerometerChannels {
     pub fn new(fusion: &AccelerometerFusion, h: f64, settings: ChannelSettings) -> Self {
         let n = fusion.accelerometers().len();
         let fused = fusion.fused_variance();
-        let variance = fusion
+        let variance: Vec<Vector3<f64>> = fusion
             .weights()
             .iter()
             .map(|w| Vector3::from_fn(|i, _| fused[i] / w[i]))
@@ -244,9 +257,20 @@ impl AccelerometerChannels {
             1.0
         };
         let readmit_samples = readmit_samples(h, &settings);
+        let inverse_variance = variance.iter().map(|v| v.map(|x| 1.0 / x)).collect();
+        let aligned = fusion
+            .accelerometers()
+            .iter()
+            .map(|a| a.mounting().angle() == 0.0)
+            .collect();
         Self {
             channels: vec![[Channel::new(initial_repeat_limit); 3]; n],
             mounting,
+            inverse_variance,
+            aligned,
+            healthy: vec![true; n],
+            inverse_sigma: vec![[0.0; 3]; n],
+            sigma_for: None,
             variance,
             usable: vec![[true; 3]; n],
             specific: vec![Vector3::zeros(); n],
@@ -285,6 +309,13 @@ impl AccelerometerChannels {
         self.channels
             .get(index)
             .map_or((f64::NAN, f64::NAN), |c| (c[axis].z, c[axis].reference_z))
+    }
+
+    /// Whether the next sample's checks use the force sensor's reference: only for the last
+    /// healthy accelerometer, or to readmit an excluded channel (it costs a little, so the
+    /// observer makes it only then).
+    pub fn needs_force_reference(&self) -> bool {
+        self.channels.len() <= 1 || self.any_excluded()
     }
 
     /// Whether any channel is excluded at the last sample.
@@ -366,8 +397,11 @@ impl AccelerometerChannels {
             .iter()
             .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
             .count();
+        let any_excluded = healthy < self.channels.len();
         for (j, channels) in self.channels.iter_mut().enumerate() {
-            let Some(reference) = reference else {
+            // Needed only to decide for the last healthy accelerometer, or to readmit one.
+            let needed = healthy <= 1 || any_excluded;
+            let Some(reference) = reference.filter(|_| needed) else {
                 for ch in channels.iter_mut() {
                     ch.reference_z = f64::NAN;
                 }
@@ -402,21 +436,42 @@ impl AccelerometerChannels {
                 *m += (f - p.value - *m) * self.alpha;
             }
         }
-        let healthy = |c: &[Channel; 3]| c.iter().all(|ch| ch.fault.is_none());
-        let active = self.channels.iter().filter(|c| healthy(c)).count();
+        // Which accelerometers are healthy, as a bit set (the σ below are made once per set).
+        let mut set = 0u64;
+        for (j, c) in self.channels.iter().enumerate() {
+            self.healthy[j] = c.iter().all(|ch| ch.fault.is_none());
+            if self.healthy[j] && j < 64 {
+                set |= 1 << j;
+            }
+        }
+        let active = self.healthy.iter().filter(|&&h| h).count();
+        // The healthy accelerometers' weighted sums; each one's "others" are these without it.
+        let weights = fusion.weights();
+        let mut sum_w = Vector3::zeros();
+        let mut sum_wf = Vector3::zeros();
+        let mut sum_inverse = Vector3::zeros();
+        for k in (0..n).filter(|&k| self.healthy[k]) {
+            sum_w += weights[k];
+            sum_wf += self.specific[k].component_mul(&weights[k]);
+            sum_inverse += self.inverse_variance[k];
+        }
+        let remake = self.sigma_for != Some(set) || n > 64;
         // The worst failing channel of a healthy accelerometer: (accelerometer, axis, score,
         // whether one sample failed grossly).
         let mut worst: Option<(usize, usize, f64, bool)> = None;
-        for j in 0..n {
+        for (j, w_j) in weights.iter().enumerate() {
+            let is_healthy = self.healthy[j];
             // The others' fusion, tool frame, and its variance.
-            let mut sum = Vector3::zeros();
-            let mut weight = Vector3::zeros();
-            for k in (0..n).filter(|&k| k != j && healthy(&self.channels[k])) {
-                let w = fusion.weights()[k];
-                sum += self.specific[k].component_mul(&w);
-                weight += w;
-            }
-            if weight.iter().any(|&w| w <= 0.0) {
+            let (weight, sum, inverse) = if is_healthy {
+                (
+                    sum_w - w_j,
+                    sum_wf - self.specific[j].component_mul(w_j),
+                    sum_inverse - self.inverse_variance[j],
+                )
+            } else {
+                (sum_w, sum_wf, sum_inverse)
+            };
+            if weight.iter().any(|&w| w <= 1e-12) {
                 for ch in &mut self.channels[j] {
                     ch.z = f64::NAN;
                     ch.mean = f64::NAN;
@@ -425,22 +480,22 @@ impl AccelerometerChannels {
                 continue;
             }
             let others = sum.component_div(&weight);
-            let others_variance = Vector3::from_fn(|i, _| {
-                let total: f64 = (0..n)
-                    .filter(|&k| k != j && healthy(&self.channels[k]))
-                    .map(|k| 1.0 / self.variance[k][i])
-                    .sum();
-                1.0 / total
-            });
             let r = &self.mounting[j];
-            let own = r.transpose() * self.specific[j];
-            let seen = r.transpose() * others;
-            let own_var = rotate_variance(r, &self.variance[j]);
-            let seen_var = rotate_variance(r, &others_variance);
-            let is_healthy = healthy(&self.channels[j]);
+            let (own, seen) = if self.aligned[j] {
+                (self.specific[j], others)
+            } else {
+                (r.transpose() * self.specific[j], r.transpose() * others)
+            };
+            if remake {
+                let others_variance = inverse.map(|x| 1.0 / x);
+                let own_var = rotate_variance(r, &self.variance[j]);
+                let seen_var = rotate_variance(r, &others_variance);
+                for a in 0..3 {
+                    self.inverse_sigma[j][a] = 1.0 / (own_var[a] + seen_var[a]).sqrt();
+                }
+            }
             for a in 0..3 {
-                let sigma = (own_var[a] + seen_var[a]).sqrt();
-                let z = (own[a] - seen[a]) / sigma;
+                let z = (own[a] - seen[a]) * self.inverse_sigma[j][a];
                 let ch = &mut self.channels[j][a];
                 ch.z = z;
                 // A gross sample is judged on its own: it does not enter the windows, which
@@ -468,6 +523,9 @@ impl AccelerometerChannels {
                     worst = Some((j, a, score, gross));
                 }
             }
+        }
+        if remake {
+            self.sigma_for = Some(set);
         }
         let Some((j, a, _, gross)) = worst else {
             return;

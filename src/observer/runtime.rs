@@ -856,7 +856,8 @@ impl ForceObserver {
             }),
         };
         let mut model = Some((Vector3::zeros(), Vector3::zeros()));
-        let mut force = Some((Vector3::zeros(), Vector3::zeros()));
+        let want_force = self.channels.needs_force_reference();
+        let mut force = want_force.then(|| (Vector3::zeros(), Vector3::zeros()));
         for (i, axis) in self.axes.iter().enumerate() {
             match (model.as_mut(), axis.predicted_acceleration()) {
                 (Some((v, var)), Some((a, a_var))) => {
@@ -865,7 +866,12 @@ impl ForceObserver {
                 }
                 _ => model = None,
             }
-            match (force.as_mut(), axis.force_reference(force_w[i])) {
+            let reference = if want_force {
+                axis.force_reference(force_w[i])
+            } else {
+                None
+            };
+            match (force.as_mut(), reference) {
                 (Some((v, var)), Some((a, a_var))) => {
                     v[i] = a;
                     var[i] = a_var;
