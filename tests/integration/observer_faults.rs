@@ -15,26 +15,13 @@ use forcefuse::sim::simulate;
 use nalgebra::Vector3;
 
 use crate::support::calibration_common as common;
+use crate::support::sim_common::fault;
 
 /// The shipped calibration of the default cell.
 fn default_calibration() -> Calibration {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml");
     Calibration::load(&path).expect("example calibration")
-}
-
-fn fault(channel: &str, kind: FaultKind, start_s: f64, duration_s: f64) -> Fault {
-    Fault {
-        channel: channel.to_string(),
-        kind,
-        start_s,
-        duration_s,
-        value_n: None,
-        value_v: None,
-        level_n: None,
-        level_v: None,
-        rate_v_per_s: None,
-    }
 }
 
 /// The free-contact run along x on `scenario` with `faults`.

@@ -8,19 +8,7 @@ use forcefuse::program::{Axis, FreeContact, FreeContactOptions};
 use forcefuse::scenario::{DEFAULT_SCENARIO_TOML, Fault, FaultKind, Scenario, ScenarioError};
 use forcefuse::sim::{SimulatedRun, Simulator, simulate};
 
-fn fault(channel: &str, kind: FaultKind, start_s: f64, duration_s: f64) -> Fault {
-    Fault {
-        channel: channel.to_string(),
-        kind,
-        start_s,
-        duration_s,
-        value_n: None,
-        value_v: None,
-        level_n: None,
-        level_v: None,
-        rate_v_per_s: None,
-    }
-}
+use crate::support::sim_common::fault;
 
 /// The free-contact program along x (open loop: the commands do not depend on the readings).
 fn run(faults: Vec<Fault>) -> SimulatedRun {

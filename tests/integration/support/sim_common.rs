@@ -1,7 +1,7 @@
 //! Helpers shared by the simulator tests.
 
 use forcefuse::cell::{Command, RobotCell, Sample};
-use forcefuse::scenario::Scenario;
+use forcefuse::scenario::{Fault, FaultKind, Scenario};
 use forcefuse::sim::Simulator;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -56,4 +56,19 @@ pub fn rpy(r: [f64; 3]) -> Matrix3<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), r[0]))
     .to_rotation_matrix()
     .into_inner()
+}
+
+/// A `[[fault]]` entry on `channel` over `[start_s, start_s + duration_s)`, without parameters.
+pub fn fault(channel: &str, kind: FaultKind, start_s: f64, duration_s: f64) -> Fault {
+    Fault {
+        channel: channel.to_string(),
+        kind,
+        start_s,
+        duration_s,
+        value_n: None,
+        value_v: None,
+        level_n: None,
+        level_v: None,
+        rate_v_per_s: None,
+    }
 }
