@@ -26,7 +26,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::monitor::Consistency;
+use super::monitor::{Consistency, window_weight};
 use crate::accel::{AccelError, AccelerometerFusion};
 
 /// Settings of the accelerometer channel checks (choices, not measurements).
@@ -251,11 +251,7 @@ impl AccelerometerChannels {
             .map(|a| a.mounting().to_rotation_matrix().into_inner())
             .collect();
         let initial_repeat_limit = repeat_limit(0.5, &settings);
-        let alpha = if settings.window_s > 0.0 && h > 0.0 {
-            1.0 - (-h / settings.window_s).exp()
-        } else {
-            1.0
-        };
+        let alpha = window_weight(h, settings.window_s);
         let readmit_samples = readmit_samples(h, &settings);
         let inverse_variance = variance.iter().map(|v| v.map(|x| 1.0 / x)).collect();
         let aligned = fusion
@@ -771,7 +767,7 @@ fn readmit_samples(h: f64, settings: &ChannelSettings) -> u32 {
 
 /// The diagonal of `Rᵀ diag(v) R`: per-axis variances `v` of the tool frame seen in the frame
 /// `R` maps from.
-fn rotate_variance(r: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+pub(crate) fn rotate_variance(r: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
     Vector3::from_fn(|a, _| (0..3).map(|i| r[(i, a)] * r[(i, a)] * v[i]).sum())
 }
 

@@ -194,6 +194,17 @@ impl Consistency {
     }
 }
 
+/// Window weight per sample of an exponential window of time constant `window` (s), sampled
+/// every `h` (s).
+#[inline]
+pub(crate) fn window_weight(h: f64, window: f64) -> f64 {
+    if window > 0.0 && h > 0.0 {
+        1.0 - (-h / window).exp()
+    } else {
+        1.0
+    }
+}
+
 /// Trust from the ratio `χ` of observed to predicted mean square of `d`: `1` up to the
 /// consistency ratio `χ₀`, then `1 / (1 + χ − χ₀)`. With `d = d₀ + b` (`d₀` the design's part,
 /// `b` a model error independent of the noise), the blend `F̂_nf + τ d` has least error variance

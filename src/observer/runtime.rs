@@ -7,14 +7,16 @@ use nalgebra::RowVector3;
 
 use super::channels::{
     AccelerometerChannels, ChannelReferences, ChannelSettings, ForceChannels,
-    SpecificForcePrediction,
+    SpecificForcePrediction, rotate_variance,
 };
 use super::design::{
     ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
     FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
     StateMatrix, StateVector,
 };
-use super::monitor::{Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio};
+use super::monitor::{
+    Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio, window_weight,
+};
 use crate::accel::{AccelError, AccelerometerFusion};
 use crate::frames::gravity_world;
 
@@ -729,15 +731,6 @@ fn settled(next: &StateMatrix, previous: &StateMatrix) -> bool {
     (next - previous).amax() <= 1e-10 * next.amax()
 }
 
-/// Window weight per sample of an exponential window of time constant `window` (s).
-fn window_weight(h: f64, window: f64) -> f64 {
-    if window > 0.0 && h > 0.0 {
-        1.0 - (-h / window).exp()
-    } else {
-        1.0
-    }
-}
-
 /// The steady gains' a-priori covariance: the fixed point of their covariance recursion, reached
 /// from the Riccati solution of the design's `(a, c, q, r)` (the gains are that solution's, to the
 /// rounding of a calibration file) or, if that cannot be recomputed, from `q`.
@@ -849,11 +842,7 @@ impl ForceObserver {
         let g = gravity_world();
         let to_tool = |value_w: Vector3<f64>, variance_w: Vector3<f64>| SpecificForcePrediction {
             value: rot.transpose() * (value_w - g),
-            variance: Vector3::from_fn(|i, _| {
-                (0..3)
-                    .map(|k| rot[(k, i)] * rot[(k, i)] * variance_w[k])
-                    .sum()
-            }),
+            variance: rotate_variance(rot, &variance_w),
         };
         let mut model = Some((Vector3::zeros(), Vector3::zeros()));
         let want_force = self.channels.needs_force_reference();
