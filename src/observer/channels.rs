@@ -5,9 +5,12 @@
 //! Two tests, each on one channel `(j, a)` (accelerometer `j`, axis `a` of its own frame):
 //!
 //! - **Repeats.** A healthy channel carries noise: two consecutive readings are equal only by
-//!   the chance of its quantisation. That chance `p` is learned while the channel is healthy
-//!   (one repeat in two samples before any is seen); a run of `n` equal readings with
-//!   `pⁿ ≤ 1e-5` is a dead, stuck or saturated channel. This test needs nothing but the channel.
+//!   the chance of its quantisation. That chance `p`, and the chance `q` that a repeat follows
+//!   a repeat (readings sampled faster than the sensor's bandwidth are correlated), are learned
+//!   from the runs the healthy channel completes (one repeat in two samples before any is
+//!   seen); a run of `n` equal readings with `p qⁿ⁻¹` below the false-alarm rate's share of one
+//!   sample (`repeat_false_alarms_per_hour · h / 3600 s`) is a dead, stuck or saturated
+//!   channel. This test needs nothing but the channel.
 //! - **Consensus.** With two accelerometers or more, the channel is compared with the fusion of
 //!   the other, fully healthy accelerometers, seen in its own frame: the true specific force
 //!   cancels, and the difference `e` has the variance `σ²` of the two calibrated noises. A
@@ -20,7 +23,8 @@
 //!   that disagrees grossly with the force sensor's specific force `(u − b − F̂⁻) / m` (the
 //!   reading less the predicted contact force; not where the force itself jumps) is excluded.
 //!
-//! An excluded channel is readmitted once it has passed its tests for `readmit_s`. A tool axis
+//! An excluded channel is readmitted once it has passed its tests for `readmit_s` (its runs of
+//! repeats as short as a healthy channel's). A tool axis
 //! with no accelerometer left takes the robot model's predicted specific force. The state is
 //! allocated when the observer is made; [`AccelerometerChannels::fuse`] does not allocate.
 
@@ -32,9 +36,11 @@ use crate::accel::{AccelError, AccelerometerFusion};
 /// Settings of the accelerometer channel checks (choices, not measurements).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChannelSettings {
-    /// A run of equal readings is a fault once its chance under the learned repeat probability
-    /// falls below this.
-    pub repeat_false_alarm: f64,
+    /// False alarms of one healthy channel per hour of operation the repeat test allows: a run
+    /// of equal readings is a fault once its chance under the learned repeat probability falls
+    /// below this rate's share of one sample (`rate · h / 3600 s`), so the alarm rate does not
+    /// grow with the sample rate.
+    pub repeat_false_alarms_per_hour: f64,
     /// The shortest run of equal readings taken as a fault (samples after the first).
     pub min_repeat_run: u32,
     /// One sample disagreeing with the other accelerometers by more than this many standard
@@ -59,7 +65,7 @@ pub struct ChannelSettings {
 impl Default for ChannelSettings {
     fn default() -> Self {
         Self {
-            repeat_false_alarm: 1e-5,
+            repeat_false_alarms_per_hour: 9.0,
             min_repeat_run: 3,
             gross_sigma: 12.0,
             reference_gross_sigma: 100.0,
@@ -82,58 +88,87 @@ pub enum ChannelFault {
 }
 
 /// The repeat test of one channel: equal consecutive readings, against the chance of them that
-/// the channel's quantisation gives while it is healthy (learned).
+/// the channel's quantisation gives while it is healthy (learned). Consecutive readings of a
+/// sensor sampled faster than its bandwidth are correlated, so a repeat makes the next one more
+/// likely: the test learns both the chance of a repeat and the chance that a repeat follows a
+/// repeat, from the runs the healthy channel completes (a run still going on teaches nothing,
+/// so a stuck channel cannot teach the test that it is healthy).
 #[derive(Clone, Copy, Debug)]
 struct Repeats {
     /// The previous reading (`NaN` before the first).
     last: f64,
     /// Consecutive readings equal to their predecessor.
     run: u32,
-    /// Repeats and samples seen while healthy (the repeat probability is learned from them).
-    repeats: u32,
+    /// Samples seen while healthy, the repeats among them (in completed runs), and the
+    /// readings that followed a repeat with the repeats among those.
     samples: u32,
-    /// The shortest run of repeats taken as a fault, from the learned probability.
+    repeats: u32,
+    after_repeat: u32,
+    repeat_after_repeat: u32,
+    /// The shortest run of repeats taken as a fault, from the learned chances.
     limit: u32,
+    /// The chance of a run per sample taken as a fault ([`repeat_chance`]).
+    chance: f64,
 }
 
+/// Weight, in readings, of the prior that a repeat follows a repeat as often as any reading
+/// repeats (no correlation) until runs show otherwise.
+const REPEAT_PRIOR_READINGS: f64 = 8.0;
+
 impl Repeats {
-    fn new(limit: u32) -> Self {
+    fn new(limit: u32, chance: f64) -> Self {
         Self {
             last: f64::NAN,
             run: 0,
-            repeats: 0,
             samples: 0,
+            repeats: 0,
+            after_repeat: 0,
+            repeat_after_repeat: 0,
             limit,
+            chance,
         }
     }
 
-    /// Adds one reading; `healthy`: the channel is in use, so its repeats teach the healthy
-    /// repeat probability. Returns whether the run of repeats is a fault.
+    /// Adds one reading; `healthy`: the channel is in use, so its completed runs teach the
+    /// healthy repeat chances. Returns whether the run of repeats is a fault.
     fn add(&mut self, value: f64, healthy: bool, settings: &ChannelSettings) -> bool {
         let repeat = value == self.last;
         self.last = value;
+        let ended = if repeat { 0 } else { self.run };
         self.run = if repeat { self.run + 1 } else { 0 };
         if healthy {
             // A memory of about 10⁵ samples.
             if self.samples >= 100_000 {
                 self.samples /= 2;
                 self.repeats /= 2;
+                self.after_repeat /= 2;
+                self.repeat_after_repeat /= 2;
             }
             self.samples += 1;
-            self.repeats += u32::from(repeat);
-            // The limit moves slowly with the counts: recomputed at a repeat, and every 64
-            // samples (and at every one of the first 64).
-            if repeat || self.samples < 64 || self.samples.is_multiple_of(64) {
+            // A run of `r` repeats that ended: `r` repeats, `r` readings after a repeat of which
+            // `r − 1` repeated.
+            if ended > 0 {
+                self.repeats += ended;
+                self.after_repeat += ended;
+                self.repeat_after_repeat += ended - 1;
+            }
+            // The limit moves slowly with the counts: recomputed at the end of a run, and every
+            // 64 samples (and at every one of the first 64).
+            if ended > 0 || self.samples < 64 || self.samples.is_multiple_of(64) {
                 let p = (self.repeats as f64 + 1.0) / (self.samples as f64 + 2.0);
-                self.limit = repeat_limit(p, settings);
+                let q = (self.repeat_after_repeat as f64 + REPEAT_PRIOR_READINGS * p)
+                    / (self.after_repeat as f64 + REPEAT_PRIOR_READINGS);
+                self.limit = repeat_limit(p, q, self.chance, settings);
             }
         }
         self.run >= self.limit
     }
 
-    /// Whether the last reading differs from the one before.
-    fn moving(&self) -> bool {
-        self.run == 0
+    /// Whether the current run of repeats is one a healthy channel makes (shorter than the
+    /// fault's): an excluded channel passes this test once it reads new values again, though
+    /// some of them repeat as its quantisation makes them.
+    fn passing(&self) -> bool {
+        self.run < self.limit
     }
 }
 
@@ -155,9 +190,9 @@ struct Channel {
 }
 
 impl Channel {
-    fn new(min_run: u32) -> Self {
+    fn new(min_run: u32, chance: f64) -> Self {
         Self {
-            repeats: Repeats::new(min_run),
+            repeats: Repeats::new(min_run, chance),
             window: Consistency::default(),
             mean: f64::NAN,
             z: f64::NAN,
@@ -207,6 +242,8 @@ pub struct AccelerometerChannels {
     readmit_samples: u32,
     /// The repeat run limits before any repeat statistics exist.
     initial_repeat_limit: u32,
+    /// The chance per sample of a run taken as a fault ([`repeat_chance`]).
+    repeat_chance: f64,
 }
 
 /// The accelerometer noise scale of a tool axis with no accelerometer left: the model's own
@@ -250,7 +287,8 @@ impl AccelerometerChannels {
             .iter()
             .map(|a| a.mounting().to_rotation_matrix().into_inner())
             .collect();
-        let initial_repeat_limit = repeat_limit(0.5, &settings);
+        let chance = repeat_chance(h, &settings);
+        let initial_repeat_limit = repeat_limit(0.5, 0.5, chance, &settings);
         let alpha = window_weight(h, settings.window_s);
         let readmit_samples = readmit_samples(h, &settings);
         let inverse_variance = variance.iter().map(|v| v.map(|x| 1.0 / x)).collect();
@@ -260,7 +298,7 @@ impl AccelerometerChannels {
             .map(|a| a.mounting().angle() == 0.0)
             .collect();
         Self {
-            channels: vec![[Channel::new(initial_repeat_limit); 3]; n],
+            channels: vec![[Channel::new(initial_repeat_limit, chance); 3]; n],
             mounting,
             inverse_variance,
             aligned,
@@ -276,6 +314,7 @@ impl AccelerometerChannels {
             alpha,
             readmit_samples,
             initial_repeat_limit,
+            repeat_chance: chance,
             settings,
         }
     }
@@ -325,7 +364,7 @@ impl AccelerometerChannels {
     pub fn reset(&mut self) {
         let limit = self.initial_repeat_limit;
         for c in &mut self.channels {
-            *c = [Channel::new(limit); 3];
+            *c = [Channel::new(limit, self.repeat_chance); 3];
         }
         for u in &mut self.usable {
             *u = [true; 3];
@@ -594,7 +633,7 @@ impl AccelerometerChannels {
             if ch.fault.is_none() {
                 continue;
             }
-            let moving = ch.repeats.moving();
+            let passing = ch.repeats.passing();
             // Without a consensus (no other healthy accelerometer) only the repeats can be
             // judged.
             let consistent = (ch.z.is_nan()
@@ -602,7 +641,7 @@ impl AccelerometerChannels {
                     && ch.window.ratio() < ratio / 2.0
                     && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
                 && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit);
-            let clean = moving && consistent;
+            let clean = passing && consistent;
             ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
             if ch.clean_run >= needed {
                 ch.fault = None;
@@ -697,8 +736,14 @@ pub struct ForceChannels {
 impl ForceChannels {
     /// The checks at sample period `h` (s).
     pub fn new(h: f64, settings: ChannelSettings) -> Self {
-        let initial_limit = repeat_limit(0.5, &settings);
-        Self::new_with_limit(settings, readmit_samples(h, &settings), initial_limit)
+        let chance = repeat_chance(h, &settings);
+        let initial_limit = repeat_limit(0.5, 0.5, chance, &settings);
+        Self::new_with_limit(
+            settings,
+            readmit_samples(h, &settings),
+            initial_limit,
+            chance,
+        )
     }
 
     /// Checks this sample's reading (N, tool frame); returns which channels are excluded.
@@ -713,7 +758,7 @@ impl ForceChannels {
                 self.onset_run[i] = self.repeats[i].run;
                 self.clean_run[i] = 0;
             } else if !healthy {
-                self.clean_run[i] = if self.repeats[i].moving() {
+                self.clean_run[i] = if self.repeats[i].passing() {
                     self.clean_run[i] + 1
                 } else {
                     0
@@ -740,12 +785,22 @@ impl ForceChannels {
 
     /// Forget everything learned.
     pub fn reset(&mut self) {
-        *self = Self::new_with_limit(self.settings, self.readmit_samples, self.initial_limit);
+        *self = Self::new_with_limit(
+            self.settings,
+            self.readmit_samples,
+            self.initial_limit,
+            self.repeats[0].chance,
+        );
     }
 
-    fn new_with_limit(settings: ChannelSettings, readmit_samples: u32, initial_limit: u32) -> Self {
+    fn new_with_limit(
+        settings: ChannelSettings,
+        readmit_samples: u32,
+        initial_limit: u32,
+        chance: f64,
+    ) -> Self {
         Self {
-            repeats: [Repeats::new(initial_limit); 3],
+            repeats: [Repeats::new(initial_limit, chance); 3],
             excluded: [false; 3],
             onset_run: [0; 3],
             clean_run: [0; 3],
@@ -771,11 +826,24 @@ pub(crate) fn rotate_variance(r: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64
     Vector3::from_fn(|a, _| (0..3).map(|i| r[(i, a)] * r[(i, a)] * v[i]).sum())
 }
 
-/// The shortest run of repeats whose chance `pⁿ` under repeat probability `p` is at most the
-/// false-alarm probability (at least the settings' minimum).
-fn repeat_limit(p: f64, settings: &ChannelSettings) -> u32 {
+/// The chance per sample of a healthy channel's run of repeats that the repeat test may take as
+/// a fault at sample period `h` (s): the settings' false alarms per hour, per sample.
+fn repeat_chance(h: f64, settings: &ChannelSettings) -> f64 {
+    let chance = settings.repeat_false_alarms_per_hour * h / 3600.0;
+    if chance.is_finite() && chance > 0.0 {
+        chance.min(0.5)
+    } else {
+        1e-12
+    }
+}
+
+/// The shortest run of `n` repeats whose chance `p qⁿ⁻¹` (a repeat with chance `p`, each
+/// further one with chance `q`) is at most `chance` ([`repeat_chance`]; at least the settings'
+/// minimum).
+fn repeat_limit(p: f64, q: f64, chance: f64, settings: &ChannelSettings) -> u32 {
     let p = p.clamp(1e-12, 0.999);
-    let n = (settings.repeat_false_alarm.ln() / p.ln()).ceil();
+    let q = q.clamp(1e-12, 0.999);
+    let n = 1.0 + ((chance / p).ln() / q.ln()).ceil().max(0.0);
     if n.is_finite() {
         (n as u32).clamp(settings.min_repeat_run, 10_000)
     } else {
@@ -800,9 +868,18 @@ mod tests {
     #[test]
     fn the_repeat_limit_follows_the_learned_probability() {
         let s = ChannelSettings::default();
-        assert_eq!(repeat_limit(0.5, &s), 17);
-        assert_eq!(repeat_limit(0.008, &s), 3);
-        assert!(repeat_limit(0.99, &s) > 1000);
+        // 9 false alarms an hour at 4 ms: a chance of 1e-5 per sample.
+        let chance = repeat_chance(0.004, &s);
+        assert!((chance - 1e-5).abs() < 1e-12, "{chance}");
+        // Uncorrelated repeats: the run's chance is pⁿ.
+        assert_eq!(repeat_limit(0.5, 0.5, chance, &s), 17);
+        assert_eq!(repeat_limit(0.008, 0.008, chance, &s), 3);
+        assert_eq!(repeat_limit(0.09, 0.09, chance, &s), 5);
+        assert!(repeat_limit(0.99, 0.99, chance, &s) > 1000);
+        // Correlated readings (a repeat makes the next one likelier) ask for a longer run.
+        assert_eq!(repeat_limit(0.1, 0.3, chance, &s), 9);
+        // A faster sample rate asks for a longer run: the alarm rate per hour stays.
+        assert_eq!(repeat_limit(0.1, 0.1, repeat_chance(0.001, &s), &s), 6);
     }
 
     #[test]
