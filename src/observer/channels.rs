@@ -5,8 +5,9 @@
 //! Two tests, each on one channel `(j, a)` (accelerometer `j`, axis `a` of its own frame):
 //!
 //! - **Repeats.** A healthy channel carries noise: two consecutive readings are equal only by
-//!   the chance of its quantisation. That chance `p`, and the chance `q` that a repeat follows
-//!   a repeat (readings sampled faster than the sensor's bandwidth are correlated), are learned
+//!   the chance of its quantisation. That chance `p`, and the chance `q ≥ p` that a repeat
+//!   follows a repeat (readings sampled faster than the sensor's bandwidth are correlated), are
+//!   learned
 //!   from the runs the healthy channel completes (one repeat in two samples before any is
 //!   seen); a run of `n` equal readings with `p qⁿ⁻¹` below the false-alarm rate's share of one
 //!   sample (`repeat_false_alarms_per_hour · h / 3600 s`) is a dead, stuck or saturated
@@ -156,8 +157,12 @@ impl Repeats {
             // 64 samples (and at every one of the first 64).
             if ended > 0 || self.samples < 64 || self.samples.is_multiple_of(64) {
                 let p = (self.repeats as f64 + 1.0) / (self.samples as f64 + 2.0);
-                let q = (self.repeat_after_repeat as f64 + REPEAT_PRIOR_READINGS * p)
-                    / (self.after_repeat as f64 + REPEAT_PRIOR_READINGS);
+                // Quantised noise repeats no less often after a repeat than at any reading
+                // (correlation only makes it likelier): `q ≥ p`, so few runs seen never make
+                // the test shorter than the uncorrelated one.
+                let q = ((self.repeat_after_repeat as f64 + REPEAT_PRIOR_READINGS * p)
+                    / (self.after_repeat as f64 + REPEAT_PRIOR_READINGS))
+                    .max(p);
                 self.limit = repeat_limit(p, q, self.chance, settings);
             }
         }
