@@ -926,4 +926,51 @@ mod tests {
         assert_eq!(flagged, Some(3), "three repeats after the first reading");
         assert_eq!(c.fault(0, 2), Some(ChannelFault::Repeats));
     }
+
+    /// Quantised readings that repeat now and then (about one in 33), from a fixed sequence.
+    fn quantised_noise(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        let level = (*state >> 33) % 33;
+        10.0 + 0.025 * level as f64
+    }
+
+    #[test]
+    fn a_force_channel_comes_back_though_its_healthy_readings_repeat_now_and_then() {
+        // At 1 kHz: readmission asks for runs as short as a healthy channel's for 0.1 s, not for
+        // no repeat at all (which a channel repeating one reading in 33 passes 5 % of the time).
+        let h = 0.001;
+        let mut c = ForceChannels::new(h, ChannelSettings::default());
+        let mut rng = 7u64;
+        for k in 0..5000 {
+            let x = quantised_noise(&mut rng);
+            assert_eq!(
+                c.check(&Vector3::new(x, x + 1.0, x + 2.0)),
+                [false; 3],
+                "{k}"
+            );
+        }
+        for _ in 0..40 {
+            c.check(&Vector3::new(12.5, 11.0, 12.0));
+        }
+        assert_eq!(c.excluded(), [true; 3], "a stuck sensor is excluded");
+        let (mut back, mut repeats, mut last) = (None, 0, f64::NAN);
+        for k in 0..400 {
+            let x = quantised_noise(&mut rng);
+            repeats += usize::from(x == last);
+            last = x;
+            if c.check(&Vector3::new(x, x + 1.0, x + 2.0)) == [false; 3] {
+                back = Some(k);
+                break;
+            }
+        }
+        let readmit = readmit_samples(h, &ChannelSettings::default()) as usize;
+        let back = back.expect("readmitted");
+        assert!(repeats > 0, "the healthy stretch repeats");
+        assert!(
+            back <= readmit + 1,
+            "back after {back} samples (readmit {readmit})"
+        );
+    }
 }
