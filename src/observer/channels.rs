@@ -7,10 +7,9 @@
 //! - **Repeats.** A healthy channel carries noise: two consecutive readings are equal only by
 //!   the chance of its quantisation. That chance `p`, and the chance `q ≥ p` that a repeat
 //!   follows a repeat (readings sampled faster than the sensor's bandwidth are correlated), are
-//!   learned
-//!   from the runs the healthy channel completes (one repeat in two samples before any is
-//!   seen); a run of `n` equal readings with `p qⁿ⁻¹` below the false-alarm rate's share of one
-//!   sample (`repeat_false_alarms_per_hour · h / 3600 s`) is a dead, stuck or saturated
+//!   learned from the runs the healthy channel completes (one repeat in two samples before any
+//!   is seen); a run of `n` equal readings with `p qⁿ⁻¹` below the false-alarm rate's share of
+//!   one sample (`repeat_false_alarms_per_hour · h / 3600 s`) is a dead, stuck or saturated
 //!   channel. This test needs nothing but the channel.
 //! - **Consensus.** With two accelerometers or more, the channel is compared with the fusion of
 //!   the other, fully healthy accelerometers, seen in its own frame: the true specific force
@@ -25,9 +24,9 @@
 //!   reading less the predicted contact force; not where the force itself jumps) is excluded.
 //!
 //! An excluded channel is readmitted once it has passed its tests for `readmit_s` (its runs of
-//! repeats as short as a healthy channel's). A tool axis
-//! with no accelerometer left takes the robot model's predicted specific force. The state is
-//! allocated when the observer is made; [`AccelerometerChannels::fuse`] does not allocate.
+//! repeats as short as a healthy channel's). A tool axis with no accelerometer left takes the
+//! robot model's predicted specific force. The state is allocated when the observer is made;
+//! [`AccelerometerChannels::fuse`] does not allocate.
 
 use nalgebra::{Matrix3, Vector3};
 
