@@ -116,7 +116,10 @@ struct Repeats {
 const REPEAT_PRIOR_READINGS: f64 = 8.0;
 
 impl Repeats {
-    fn new(limit: u32, chance: f64) -> Self {
+    /// The test of a channel sampled every `h` (s) that has learned nothing yet (one repeat in
+    /// two readings assumed).
+    fn unlearned(h: f64, settings: &ChannelSettings) -> Self {
+        let chance = repeat_chance(h, settings);
         Self {
             last: f64::NAN,
             run: 0,
@@ -124,7 +127,7 @@ impl Repeats {
             repeats: 0,
             after_repeat: 0,
             repeat_after_repeat: 0,
-            limit,
+            limit: repeat_limit(0.5, 0.5, chance, settings),
             chance,
         }
     }
@@ -194,9 +197,9 @@ struct Channel {
 }
 
 impl Channel {
-    fn new(min_run: u32, chance: f64) -> Self {
+    fn new(repeats: Repeats) -> Self {
         Self {
-            repeats: Repeats::new(min_run, chance),
+            repeats,
             window: Consistency::default(),
             mean: f64::NAN,
             z: f64::NAN,
@@ -244,10 +247,8 @@ pub struct AccelerometerChannels {
     mean_std: f64,
     /// Samples an excluded channel must pass before it comes back.
     readmit_samples: u32,
-    /// The repeat run limits before any repeat statistics exist.
-    initial_repeat_limit: u32,
-    /// The chance per sample of a run taken as a fault ([`repeat_chance`]).
-    repeat_chance: f64,
+    /// The repeat test before it has learned anything (what a reset starts from).
+    unlearned: Repeats,
 }
 
 /// The accelerometer noise scale of a tool axis with no accelerometer left: the model's own
@@ -291,8 +292,7 @@ impl AccelerometerChannels {
             .iter()
             .map(|a| a.mounting().to_rotation_matrix().into_inner())
             .collect();
-        let chance = repeat_chance(h, &settings);
-        let initial_repeat_limit = repeat_limit(0.5, 0.5, chance, &settings);
+        let unlearned = Repeats::unlearned(h, &settings);
         let alpha = window_weight(h, settings.window_s);
         let readmit_samples = readmit_samples(h, &settings);
         let inverse_variance = variance.iter().map(|v| v.map(|x| 1.0 / x)).collect();
@@ -302,7 +302,7 @@ impl AccelerometerChannels {
             .map(|a| a.mounting().angle() == 0.0)
             .collect();
         Self {
-            channels: vec![[Channel::new(initial_repeat_limit, chance); 3]; n],
+            channels: vec![[Channel::new(unlearned); 3]; n],
             mounting,
             inverse_variance,
             aligned,
@@ -317,8 +317,7 @@ impl AccelerometerChannels {
             mean_std: (alpha / (2.0 - alpha)).sqrt(),
             alpha,
             readmit_samples,
-            initial_repeat_limit,
-            repeat_chance: chance,
+            unlearned,
             settings,
         }
     }
@@ -366,9 +365,8 @@ impl AccelerometerChannels {
 
     /// Forget everything learned (a fresh start).
     pub fn reset(&mut self) {
-        let limit = self.initial_repeat_limit;
         for c in &mut self.channels {
-            *c = [Channel::new(limit, self.repeat_chance); 3];
+            *c = [Channel::new(self.unlearned); 3];
         }
         for u in &mut self.usable {
             *u = [true; 3];
@@ -722,8 +720,8 @@ impl AccelerometerChannels {
 /// The online check of the three force-sensor channels (tool frame): a channel that repeats its
 /// reading for longer than its quantisation explains — clipped at the sensor's range, dead or
 /// stuck — is excluded; the observer then estimates the contact force on the world axes it
-/// feeds from the robot's motion alone (the servo's deflection), until the channel moves again
-/// for `readmit_s`. (A one-sample spike is the innovation gate's, `MonitorSettings`.)
+/// feeds from the robot's motion alone (the servo's deflection), until its runs of repeats are a
+/// healthy channel's again for `readmit_s`. (A one-sample spike is the innovation gate's, `MonitorSettings`.)
 #[derive(Clone, Debug)]
 pub struct ForceChannels {
     settings: ChannelSettings,
@@ -734,19 +732,17 @@ pub struct ForceChannels {
     onset_run: [u32; 3],
     clean_run: [u32; 3],
     readmit_samples: u32,
-    initial_limit: u32,
+    /// The repeat test before it has learned anything (what a reset starts from).
+    unlearned: Repeats,
 }
 
 impl ForceChannels {
     /// The checks at sample period `h` (s).
     pub fn new(h: f64, settings: ChannelSettings) -> Self {
-        let chance = repeat_chance(h, &settings);
-        let initial_limit = repeat_limit(0.5, 0.5, chance, &settings);
-        Self::new_with_limit(
+        Self::from_parts(
             settings,
             readmit_samples(h, &settings),
-            initial_limit,
-            chance,
+            Repeats::unlearned(h, &settings),
         )
     }
 
@@ -789,27 +785,17 @@ impl ForceChannels {
 
     /// Forget everything learned.
     pub fn reset(&mut self) {
-        *self = Self::new_with_limit(
-            self.settings,
-            self.readmit_samples,
-            self.initial_limit,
-            self.repeats[0].chance,
-        );
+        *self = Self::from_parts(self.settings, self.readmit_samples, self.unlearned);
     }
 
-    fn new_with_limit(
-        settings: ChannelSettings,
-        readmit_samples: u32,
-        initial_limit: u32,
-        chance: f64,
-    ) -> Self {
+    fn from_parts(settings: ChannelSettings, readmit_samples: u32, unlearned: Repeats) -> Self {
         Self {
-            repeats: [Repeats::new(initial_limit, chance); 3],
+            repeats: [unlearned; 3],
             excluded: [false; 3],
             onset_run: [0; 3],
             clean_run: [0; 3],
             readmit_samples,
-            initial_limit,
+            unlearned,
             settings,
         }
     }
