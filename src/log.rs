@@ -144,7 +144,7 @@ pub struct DroppedSamples {
 }
 
 /// How a log's timestamps sit on its sample grid (see [`Log::timing`]).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct TimingReport {
     /// Sample period, s: least-squares slope of `t` against the sample index, dropped samples
     /// counted (`None` with fewer than two rows).
@@ -644,6 +644,82 @@ impl Log {
         report.sample_period_s = Some(period);
         report.jitter_std_s = jitter;
         Ok(report)
+    }
+
+    /// This log with the samples `drops` names as missing put back on its grid: each missing
+    /// row interpolated linearly between its two neighbours (orientations by spherical
+    /// interpolation, the phase held from the row before). For procedures that need every
+    /// sample period, such as identification; the rows kept are unchanged. `drops` from
+    /// [`Log::timing`] of this log.
+    ///
+    /// ```
+    /// use forcefuse::log::Log;
+    ///
+    /// let log = Log { t: vec![0.0, 0.004, 0.012], ..Log::default() };
+    /// let filled = log.with_drops_filled(&log.timing()?.drops);
+    /// assert_eq!(filled.t, vec![0.0, 0.004, 0.008, 0.012]);
+    /// # Ok::<(), forcefuse::log::LogError>(())
+    /// ```
+    pub fn with_drops_filled(&self, drops: &[DroppedSamples]) -> Log {
+        // Row `k` (from 0) of the output is preceded by `before[k]` inserted rows.
+        let mut inserts = vec![0usize; self.len()];
+        for d in drops {
+            if let Some(slot) = d.row.checked_sub(1).and_then(|k| inserts.get_mut(k))
+                && d.row >= 2
+            {
+                *slot += d.missing;
+            }
+        }
+        fn fill<T: Clone>(v: &[T], inserts: &[usize], lerp: impl Fn(&T, &T, f64) -> T) -> Vec<T> {
+            if v.len() != inserts.len() {
+                return v.to_vec();
+            }
+            let mut out = Vec::with_capacity(v.len() + inserts.iter().sum::<usize>());
+            for (k, item) in v.iter().enumerate() {
+                let n = inserts[k];
+                for j in 1..=n {
+                    out.push(lerp(&v[k - 1], item, j as f64 / (n + 1) as f64));
+                }
+                out.push(item.clone());
+            }
+            out
+        }
+        let scalar = |a: &f64, b: &f64, s: f64| a + (b - a) * s;
+        let vector = |a: &Vector3<f64>, b: &Vector3<f64>, s: f64| a + (b - a) * s;
+        let rotation = |a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64| {
+            a.try_slerp(b, s, 1e-12).unwrap_or(*a)
+        };
+        let held = |a: &u16, _: &u16, _: f64| *a;
+        Log {
+            t: fill(&self.t, &inserts, scalar),
+            position_ref: fill(&self.position_ref, &inserts, vector),
+            position: fill(&self.position, &inserts, vector),
+            orientation: fill(&self.orientation, &inserts, rotation),
+            orientation_ref: self
+                .orientation_ref
+                .as_ref()
+                .map(|q| fill(q, &inserts, rotation)),
+            force: fill(&self.force, &inserts, vector),
+            torque: self.torque.as_ref().map(|v| fill(v, &inserts, vector)),
+            accelerometers: self
+                .accelerometers
+                .iter()
+                .map(|a| fill(a, &inserts, vector))
+                .collect(),
+            force_time: self.force_time.as_ref().map(|v| fill(v, &inserts, scalar)),
+            accelerometer_time: self
+                .accelerometer_time
+                .iter()
+                .map(|t| t.as_ref().map(|v| fill(v, &inserts, scalar)))
+                .collect(),
+            phase: self.phase.as_ref().map(|p| fill(p, &inserts, held)),
+            phase_names: self.phase_names.clone(),
+            extra: self
+                .extra
+                .iter()
+                .map(|(name, v)| (name.clone(), fill(v, &inserts, scalar)))
+                .collect(),
+        }
     }
 
     /// The column names [`write_log_to`] writes for this log (and `truth`), in order.

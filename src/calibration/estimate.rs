@@ -52,6 +52,9 @@ pub enum StiffnessSource {
 /// How a calibration was obtained: windows and side results for the report.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Provenance {
+    /// How the log's timestamps sit on its grid: sample period, jitter, the dropped samples
+    /// (put back by interpolation for the procedure; the windows' rows count them).
+    pub timing: crate::log::TimingReport,
     /// The windows used.
     pub segmentation: Segmentation,
     /// Pose of each static hold (same order as `segmentation.statics`).
@@ -127,6 +130,26 @@ pub fn calibrate(
     check_time_units(log)?;
     check_force_spikes(log)?;
     check_dead(log)?;
+    // Identification needs every sample period: isolated dropped samples are put back,
+    // interpolated (the rows kept are the log's; the report counts the ones put back).
+    let timing = log.timing()?;
+    if timing.dropped_samples > 0 {
+        let filled = log.with_drops_filled(&timing.drops);
+        let (calibration, mut provenance) = calibrate_uniform(&filled, settings)?;
+        provenance.timing = timing;
+        return Ok((calibration, provenance));
+    }
+    let (calibration, mut provenance) = calibrate_uniform(log, settings)?;
+    provenance.timing = timing;
+    Ok((calibration, provenance))
+}
+
+/// [`calibrate`] on a log with every sample period present, after the checks that name the
+/// log's own rows.
+fn calibrate_uniform(
+    log: &Log,
+    settings: &CalibrationSettings,
+) -> Result<(Calibration, Provenance), CalibrationError> {
     let seg = if log.phase.is_some() {
         segments::from_phases(log)?
     } else {
@@ -324,6 +347,7 @@ impl Steps {
     /// How the calibration was obtained.
     fn provenance(self, segmentation: Segmentation, static_poses: Vec<String>) -> Provenance {
         Provenance {
+            timing: crate::log::TimingReport::default(),
             segmentation,
             static_poses,
             stiffness_source: self.stiffness.axes.map(|k| k.source),

@@ -48,6 +48,22 @@ fn header(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
         "Robot time of the calibration program: **{:.1} s** (the paper reports about {PAPER_ROBOT_TIME_S:.0} s on the ABB robot). Sample period {:.4} s.",
         cal.robot_time_s, cal.sample_period_s
     ));
+    let timing = &prov.timing;
+    let drops: Vec<String> = timing.drops.iter().map(|d| d.row.to_string()).collect();
+    md.line(format!(
+        "Timing: sample period {:.6} s, timestamp jitter {:.2e} s (standard deviation about the grid), {} dropped sample(s){}.",
+        timing.sample_period_s.unwrap_or(cal.sample_period_s),
+        timing.jitter_std_s,
+        timing.dropped_samples,
+        if drops.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " before data rows {}: put back by linear interpolation for the procedure (the rows below count them)",
+                drops.join(", ")
+            )
+        }
+    ));
     md.line(format!(
         "Windows: {}.",
         match prov.segmentation.source {

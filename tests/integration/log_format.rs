@@ -519,3 +519,45 @@ fn documented_example_reads() {
     assert!(log.orientation_ref.is_some());
     assert!(log.orientation[1].angle_to(&log.commanded_orientation()[1]) > 1e-6);
 }
+
+#[test]
+fn calibration_puts_back_samples_dropped_inside_its_identification_steps() {
+    let scenario = Scenario::paper_default();
+    let (log, _) = calibration_log();
+    let at = |phase: &str, fraction: f64| {
+        let s = log
+            .segments()
+            .into_iter()
+            .find(|s| s.name == phase)
+            .unwrap();
+        s.start + ((s.end - s.start) as f64 * fraction) as usize
+    };
+    // Inside each step (just after the reference steps, where the servo responds), each sweep,
+    // and two in a row in the z step.
+    let z = at("step_z", 0.1);
+    let dropped = [
+        at("step_x", 0.1),
+        at("step_y", 0.1),
+        z,
+        z + 1,
+        at("step_x", 0.6),
+        at("sweep_y", 0.5),
+    ];
+    let d = without_rows(log, &dropped);
+    let (d, _) = read(&to_csv(&d, None)).unwrap();
+    let (cal, prov) = calibrate(&d, &CalibrationSettings::default()).expect("calibrates");
+    assert_eq!(prov.timing.dropped_samples, dropped.len());
+    let e = common::errors(&scenario, &cal);
+    let fits = [&cal.axis.x, &cal.axis.y, &cal.axis.z].map(|a| a.oe_fit_percent);
+    eprintln!(
+        "drops in steps: mass error {:.3e}, OE validation fits {fits:?} %",
+        e.mass_rel
+    );
+    assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
+    assert!(e.stiffness_rel_worst.expect("contact phases") <= 0.02);
+    for fit in fits {
+        assert!(fit >= 99.5, "OE validation fit {fit} %");
+    }
+    let report = forcefuse::calibration::render_report(&cal, &prov);
+    assert!(report.contains("6 dropped sample(s)"), "{report}");
+}
