@@ -649,6 +649,28 @@ impl AxisObserver {
         self.predicted = d.a * self.filtered + d.b * r;
     }
 
+    /// A sample without measurements (dropped between two that arrived): the prediction stands
+    /// as the estimate, its covariance grows by the process noise, and the model runs on with
+    /// the reference `r` (m) applied over the period. Keeps the model in step with the robot
+    /// across the gap; a no-op before the first sample.
+    #[inline]
+    pub fn coast(&mut self, r: f64) {
+        if !self.started || !self.seated {
+            return;
+        }
+        let d = &self.design;
+        let q = if self.transient_left > 0 {
+            &d.transient.q
+        } else {
+            &d.steady.q
+        };
+        let next = d.a * self.covariance * d.a.transpose() + q;
+        self.covariance = (next + next.transpose()) * 0.5;
+        self.covariance_settled = false;
+        self.filtered = self.predicted;
+        self.predicted = d.a * self.filtered + d.b * r;
+    }
+
     /// [`update`](Self::update) then [`propagate`](Self::propagate).
     #[inline]
     pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
@@ -657,6 +679,10 @@ impl AxisObserver {
         f
     }
 }
+
+/// Most samples coasted through at one gap (a log allows two missing in a row; a longer
+/// interruption online is coasted this far, then the filter goes on from there).
+const MAX_COASTED_SAMPLES: usize = 8;
 
 /// The row `L` with `d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν`: the force row of the gain, the
 /// Newton correction on the force entry, minus the naive-fused estimate's `e_u − m e_a`.
@@ -777,6 +803,8 @@ pub struct ForceObserver {
     force_history_len: usize,
     /// Time of the previous sample, s (`NaN` before the first).
     last_t: f64,
+    /// The position reference of the last propagation, world, m.
+    last_reference: Vector3<f64>,
     /// The output of the last update.
     output: EstimatorOutput,
 }
@@ -810,6 +838,7 @@ impl ForceObserver {
                 AxisObserver::with_monitor(z, monitor),
             ],
             last_t: f64::NAN,
+            last_reference: Vector3::zeros(),
             output: EstimatorOutput::default(),
         }
     }
@@ -962,8 +991,22 @@ impl ForceObserver {
         }
         let h = self.sample_period();
         let gap = self.axes[0].monitor().gap_periods * h;
-        if input.t - self.last_t > gap {
+        let since = input.t - self.last_t;
+        if since > gap {
             status |= Status::SAMPLE_GAP;
+            // The samples that did not arrive: each a time update without measurements, the
+            // reference interpolated between the last one applied and this sample's.
+            let missing = ((since / h).round() as usize)
+                .saturating_sub(1)
+                .min(MAX_COASTED_SAMPLES);
+            for j in 1..=missing {
+                let s = j as f64 / (missing + 1) as f64;
+                for (i, axis) in self.axes.iter_mut().enumerate() {
+                    let r = self.last_reference[i]
+                        + (input.position_ref[i] - self.last_reference[i]) * s;
+                    axis.coast(r);
+                }
+            }
         }
         self.last_t = input.t;
         let mut f_w = Vector3::zeros();
@@ -1001,6 +1044,7 @@ impl ForceObserver {
         for (i, axis) in self.axes.iter_mut().enumerate() {
             axis.propagate(position_ref[i]);
         }
+        self.last_reference = *position_ref;
     }
 
     /// [`update`](Self::update) then [`propagate`](Self::propagate) with the input's reference.
@@ -1044,6 +1088,7 @@ impl ContactForceEstimator for ForceObserver {
         self.force_channels.reset();
         self.force_history_len = 0;
         self.last_t = f64::NAN;
+        self.last_reference = Vector3::zeros();
         self.output = EstimatorOutput::default();
     }
 }

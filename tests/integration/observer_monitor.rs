@@ -283,3 +283,41 @@ fn update_returns_what_the_output_reports() {
         assert_eq!(out, *a.output());
     }
 }
+
+/// A dropped sample (isolated, SPEC §8) is coasted through: the observer runs a time update
+/// without measurements for it, so its model stays in step with the robot, and the estimate on
+/// the samples after the drop stays close to the one made with the sample present.
+#[test]
+fn dropped_samples_are_coasted_through() {
+    let scenario = Scenario::paper_default();
+    let cal = Calibration::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
+    )
+    .expect("the example calibration loads");
+    let (log, _truth) = free_contact(&scenario, Approach::Axis(Axis::X));
+    let full = run_observer(&log, &mut cal.observer().unwrap()).unwrap();
+    // Speed of the reference per row, m/s: drops where the robot moves fastest, accelerates,
+    // and one double drop.
+    let h = scenario.sample_period_s;
+    let speed = |k: usize| (log.position_ref[k + 1] - log.position_ref[k]).norm() / h;
+    let fastest = (100..log.len() - 100)
+        .max_by(|&a, &b| speed(a).total_cmp(&speed(b)))
+        .unwrap();
+    assert!(speed(fastest) > 0.2, "the robot moves: {}", speed(fastest));
+    let dropped = [fastest, fastest + 150, fastest + 151, 60];
+    let mut observer = cal.observer().unwrap();
+    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
+    let mut worst: f64 = 0.0;
+    for k in (0..log.len()).filter(|k| !dropped.contains(k)) {
+        let input: EstimatorInput = forcefuse::observer::log_row(&log, k, &mut volts);
+        let out = observer.step_output(&input).unwrap();
+        worst = worst.max((out.force_tool - full[k].force_tool).amax());
+        assert!(out.force_tool.iter().all(|v| v.is_finite()));
+    }
+    // Measured: 0.06 N; without the time updates (the model a sample behind the reference after
+    // each drop, 1.2 mm at 0.3 m/s) 1.9 N.
+    assert!(
+        worst < 0.5,
+        "largest difference to the full log's estimate: {worst} N"
+    );
+}
