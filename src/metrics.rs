@@ -13,7 +13,9 @@
 //!   the half-width `w = 0.25 s` by default.
 //! - **RMS and mean of `e`** per phase and per axis (the mean is the bias).
 //! - **high-frequency noise**: RMS of `e` above 25 Hz in the contact phase
-//!   ([`band_rms_above`], record detrended by its mean by default).
+//!   ([`band_rms_above`], record detrended by its mean by default). The record is laid on the
+//!   log's sample grid: timestamp jitter does not move a sample off it, and an isolated dropped
+//!   sample (one or two in a row, SPEC §8) is interpolated linearly between its neighbours.
 //! - **onset delay**: the first instant the same measure of `F̂` exceeds the threshold, minus
 //!   `t_on`. The search for `F̂` starts at the first sample of the transition window
 //!   (`t ≥ t_on − w`), so inertial spikes of a raw baseline during free motion do not count; an
@@ -30,8 +32,14 @@ use serde::{Deserialize, Serialize};
 /// Fewest contact-phase samples for which the high-frequency noise is computed.
 pub const MIN_HF_SAMPLES: usize = 16;
 
-/// Relative tolerance on the sample spacing of the contact phase (the FFT needs uniform samples).
-pub const SAMPLING_TOLERANCE: f64 = 0.05;
+/// Largest step, in median sample intervals, that is one sample period in the spectrum's
+/// record (timestamp jitter); a step up to [`MAX_DROP_PERIODS`] is a period with samples
+/// missing.
+pub const JITTER_PERIODS: f64 = 1.5;
+/// Largest step, in median sample intervals, that the spectrum's record bridges (two dropped
+/// samples, as a log allows); a larger one, or one shorter than half an interval, is
+/// [`MetricsError::NonUniformSampling`].
+pub const MAX_DROP_PERIODS: f64 = 3.5;
 
 /// Why metrics could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -387,21 +395,61 @@ fn accumulate(
     })
 }
 
-/// Mean sample interval of `t`, checked uniform within [`SAMPLING_TOLERANCE`].
-fn uniform_interval(what: &'static str, t: &[f64]) -> Result<f64, MetricsError> {
-    let mean = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+/// The sample grid of `t` for a spectrum: the sample period (the least-squares slope of `t`
+/// against the grid index) and each sample's grid index. A step up to [`JITTER_PERIODS`] median
+/// intervals is one period (timestamp jitter: the samples themselves are taken on the grid), a
+/// step up to [`MAX_DROP_PERIODS`] is `round(step / h̃)` periods (dropped samples).
+fn sample_grid(what: &'static str, t: &[f64]) -> Result<(f64, Vec<usize>), MetricsError> {
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    let mut index = Vec::with_capacity(t.len());
+    index.push(0usize);
     for (k, w) in t.windows(2).enumerate() {
         let dt = w[1] - w[0];
-        if (dt - mean).abs() > SAMPLING_TOLERANCE * mean {
+        let periods = dt / median;
+        if !(0.5..=MAX_DROP_PERIODS).contains(&periods) {
             return Err(MetricsError::NonUniformSampling {
                 what,
                 index: k + 1,
                 interval_s: dt,
-                mean_interval_s: mean,
+                mean_interval_s: median,
             });
         }
+        let n = if periods <= JITTER_PERIODS {
+            1
+        } else {
+            periods.round() as usize
+        };
+        index.push(index[k] + n);
     }
-    Ok(mean)
+    let n = t.len() as f64;
+    let mean_i = index.iter().sum::<usize>() as f64 / n;
+    let mean_t = t.iter().sum::<f64>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (&i, &ti) in index.iter().zip(t) {
+        let di = i as f64 - mean_i;
+        sxy += di * (ti - mean_t);
+        sxx += di * di;
+    }
+    Ok((sxy / sxx, index))
+}
+
+/// The series `values` at grid indices `index` (increasing) on every index from the first to
+/// the last: the missing ones interpolated linearly.
+fn on_grid(values: &[f64], index: &[usize]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(index[index.len() - 1] - index[0] + 1);
+    for k in 0..values.len() {
+        if k > 0 {
+            let gap = index[k] - index[k - 1];
+            for j in 1..gap {
+                let s = j as f64 / gap as f64;
+                out.push(values[k - 1] + (values[k] - values[k - 1]) * s);
+            }
+        }
+        out.push(values[k]);
+    }
+    out
 }
 
 /// Computes the SPEC §9 metrics of `estimate` against `truth` (both N, tool frame, one row per
@@ -441,13 +489,14 @@ pub fn evaluate(
     let contact_len = t.len() - contact_start;
     let hf_noise_n = if contact_len >= MIN_HF_SAMPLES {
         let tc = &t[contact_start..];
-        let h = uniform_interval("contact phase", tc)?;
+        let (h, index) = sample_grid("contact phase", tc)?;
         let mut values = [0.0; 3];
-        let mut record = vec![0.0; contact_len];
+        let mut error = vec![0.0; contact_len];
         for (i, value) in values.iter_mut().enumerate() {
-            for (r, k) in record.iter_mut().zip(contact_start..) {
+            for (r, k) in error.iter_mut().zip(contact_start..) {
                 *r = estimate[k][i] - truth[k][i];
             }
+            let record = on_grid(&error, &index);
             *value = band_rms_above(&record, h, config.hf_cutoff_hz, config.hf_detrend)?;
         }
         Some(PerAxis {

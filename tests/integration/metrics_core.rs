@@ -333,12 +333,37 @@ fn bad_input_gives_typed_errors() {
             Err(MetricsError::InvalidParameter { .. })
         ));
     }
-    // A dropped sample in the contact phase breaks the FFT's uniform grid.
+    // An isolated dropped sample in the contact phase is put back on the grid (interpolated):
+    // the high-frequency noise stays what the full record gives; a gap of more than two samples
+    // breaks the FFT's grid and is refused.
+    let noisy: Vec<_> = t
+        .iter()
+        .zip(&truth)
+        .map(|(&ti, f)| {
+            let w = 2.0 * std::f64::consts::PI * ti;
+            f + Vector3::x() * (0.3 * (60.0 * w).sin() + 0.2 * (97.0 * w).cos())
+        })
+        .collect();
+    let full = evaluate(&t, &noisy, &truth, Axis::X, &cfg).expect("full record");
     let mut gap_t = t.clone();
     gap_t.remove(800);
-    let (mut e2, mut tr2) = (est.clone(), truth.clone());
+    let (mut e2, mut tr2) = (noisy.clone(), truth.clone());
     e2.remove(800);
     tr2.remove(800);
+    let dropped = evaluate(&gap_t, &e2, &tr2, Axis::X, &cfg).expect("one sample dropped");
+    let (hf_full, hf_dropped) = (
+        full.hf_noise_n.expect("hf").x,
+        dropped.hf_noise_n.expect("hf").x,
+    );
+    assert!(
+        (hf_dropped / hf_full - 1.0).abs() < 0.05,
+        "{hf_dropped} vs {hf_full}"
+    );
+    for _ in 0..3 {
+        gap_t.remove(800);
+        e2.remove(800);
+        tr2.remove(800);
+    }
     assert!(matches!(
         evaluate(&gap_t, &e2, &tr2, Axis::X, &cfg),
         Err(MetricsError::NonUniformSampling { index, .. }) if index > 0
