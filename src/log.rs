@@ -647,10 +647,12 @@ impl Log {
     }
 
     /// This log with the samples `drops` names as missing put back on its grid: each missing
-    /// row interpolated linearly between its two neighbours (orientations by spherical
-    /// interpolation, the phase held from the row before). For procedures that need every
-    /// sample period, such as identification; the rows kept are unchanged. `drops` from
-    /// [`Log::timing`] of this log.
+    /// measured value interpolated linearly between its two neighbours (orientations by
+    /// spherical interpolation), the position reference continued from the two rows before the
+    /// gap (a ramp stays a ramp, a reference held before a step stays held: a commanded signal
+    /// is not smooth across a step), the phase held from the row before. For procedures that
+    /// need every sample period, such as identification; the rows kept are unchanged. `drops`
+    /// from [`Log::timing`] of this log.
     ///
     /// ```
     /// use forcefuse::log::Log;
@@ -684,6 +686,21 @@ impl Log {
             }
             out
         }
+        // The reference before each gap continued by its last increment.
+        let mut position_ref: Vec<Vector3<f64>> =
+            Vec::with_capacity(self.len() + inserts.iter().sum::<usize>());
+        for (r, &missing) in self.position_ref.iter().zip(&inserts) {
+            for _ in 0..missing {
+                let n = position_ref.len();
+                let step = if n >= 2 {
+                    position_ref[n - 1] - position_ref[n - 2]
+                } else {
+                    Vector3::zeros()
+                };
+                position_ref.push(position_ref[n - 1] + step);
+            }
+            position_ref.push(*r);
+        }
         let scalar = |a: &f64, b: &f64, s: f64| a + (b - a) * s;
         let vector = |a: &Vector3<f64>, b: &Vector3<f64>, s: f64| a + (b - a) * s;
         let rotation = |a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64| {
@@ -692,7 +709,11 @@ impl Log {
         let held = |a: &u16, _: &u16, _: f64| *a;
         Log {
             t: fill(&self.t, &inserts, scalar),
-            position_ref: fill(&self.position_ref, &inserts, vector),
+            position_ref: if self.position_ref.len() == inserts.len() {
+                position_ref
+            } else {
+                self.position_ref.clone()
+            },
             position: fill(&self.position, &inserts, vector),
             orientation: fill(&self.orientation, &inserts, rotation),
             orientation_ref: self

@@ -345,7 +345,8 @@ pub struct Timing {
     pub jitter_std_s: f64,
     /// Probability that a sample is missing from the log, each sample independently. The
     /// controller still receives it and the cell still steps; only the log row is absent (the
-    /// log then has time gaps, which `Log::validate` and the CSV writer refuse today).
+    /// log then has isolated time gaps: readers report them, the calibration puts the samples
+    /// back by interpolation, the observer coasts through them).
     #[serde(default)]
     pub drop_probability: f64,
 }
