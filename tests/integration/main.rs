@@ -34,6 +34,7 @@ mod log_format;
 mod lti_reference;
 mod metrics_core;
 mod metrics_spectral;
+mod never_worse;
 mod observer_design;
 mod observer_experiments;
 mod observer_faults;

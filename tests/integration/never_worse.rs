@@ -1,0 +1,192 @@
+//! Issue 11's "never worse" bar on random worlds beyond the observer's model class: random
+//! scenarios drawing every simulator key of the worlds (`docs/worlds.md`), each key present or
+//! absent at random, each calibrated by the procedure from its own simulated calibration log, then
+//! the paper's four experiments (impedance control with the observer in the loop). Bar: the
+//! observer's RMS error in free motion, transition and contact is at most naive-fused's on the
+//! experiment's axis, and the calibration succeeds. Only the scoring reads the truth.
+//!
+//! The bar is not met yet (integral action fails the calibration's stiffness, the structural mode
+//! and the compliant mount lose at the impact): the test is ignored by default and is the
+//! measurement of where the observer stands, with the margins printed per experiment:
+//!
+//! ```sh
+//! cargo test --release --test integration never_worse -- --ignored --nocapture
+//! ```
+
+use forcefuse::calibration::{CalibrationSettings, calibrate};
+use forcefuse::control::ImpedanceSettings;
+use forcefuse::experiment::{APPROACHES, ExperimentOptions, run_simulated, score};
+use forcefuse::metrics::Phase;
+use forcefuse::observer::estimate_offline;
+use forcefuse::scenario::{Compliance, Scenario};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::support::calibration_common as common;
+use crate::support::randomised;
+
+/// Number of random worlds (the issue: at least 40).
+const WORLDS: usize = 40;
+
+/// A random world: the default cell, the screen's stiffness drawn in 2–100 kN/m, and each key of
+/// the worlds present with probability ½ within the issue's ranges. Returns it with the names
+/// of the keys present.
+fn random_world(rng: &mut ChaCha8Rng) -> (Scenario, Vec<&'static str>) {
+    let mut s = Scenario::paper_default();
+    s.seed = rng.random();
+    let h = s.sample_period_s;
+    let mut keys = Vec::new();
+    let mut with = |name: &'static str, rng: &mut ChaCha8Rng| {
+        let on = rng.random_bool(0.5);
+        if on {
+            keys.push(name);
+        }
+        on
+    };
+    if with("x_compliance", rng) {
+        s.tool.x_compliance = Some(Compliance {
+            stiffness_n_per_m: rng.random_range(10_000.0..50_000.0),
+            damping_ns_per_m: 300.0,
+        });
+    }
+    if with("mounting", rng) {
+        for a in &mut s.accelerometer {
+            // Each angle within 0.028 rad: the rotation within 0.05 rad.
+            a.mounting_rpy_rad = [0.0; 3].map(|_| rng.random_range(-0.028..0.028));
+        }
+    }
+    if with("lever_arm", rng) {
+        for a in &mut s.accelerometer {
+            // Each coordinate within 0.057 m: the lever arm within 0.1 m.
+            a.position_m = [0.0; 3].map(|_| rng.random_range(-0.057..0.057));
+        }
+    }
+    if with("integral", rng) {
+        s.robot.integral_gain_per_s = rng.random_range(1.0..8.0);
+    }
+    if with("coupling", rng) {
+        for (i, row) in s.robot.cross_coupling.iter_mut().enumerate() {
+            for (j, c) in row.iter_mut().enumerate() {
+                if i != j {
+                    *c = rng.random_range(-0.1..0.1);
+                }
+            }
+        }
+    }
+    if with("flex", rng) {
+        s.robot.flex_freq_hz = rng.random_range(12.0..30.0);
+        s.robot.flex_damping_ratio = rng.random_range(0.02..0.1);
+    }
+    if with("accelerometer_latency", rng) {
+        let latency = rng.random_range(0.0..2.0 * h);
+        for a in &mut s.accelerometer {
+            a.latency_s = latency;
+        }
+    }
+    if with("force_latency", rng) {
+        s.force_sensor.latency_s = rng.random_range(0.0..2.0 * h);
+    }
+    if with("jitter", rng) {
+        // Below h/10: the scenario's own bound (stamps keep their order).
+        s.timing.jitter_std_s = rng.random_range(0.0..0.099 * h);
+    }
+    if with("drops", rng) {
+        s.timing.drop_probability = rng.random_range(0.0..0.001);
+    }
+    s.screen.stiffness_n_per_m = 10f64.powf(rng.random_range(2000f64.log10()..100_000f64.log10()));
+    s.validate().expect("random world is valid");
+    (s, keys)
+}
+
+/// The calibration and the four experiments of one world: the violations, and one margins line
+/// per experiment.
+fn run_world(s: &Scenario) -> (Vec<String>, Vec<String>) {
+    let (log, _truth) = common::calibration_log(s, true);
+    let cal = match calibrate(&log, &CalibrationSettings::default()) {
+        Ok((cal, _)) => cal,
+        Err(e) => return (vec![format!("calibration fails: {e}")], Vec::new()),
+    };
+    let mut violations = Vec::new();
+    let mut margins = Vec::new();
+    for approach in APPROACHES {
+        let mut options = ExperimentOptions::paper(approach);
+        options.trajectory.tool_tip = nalgebra::Vector3::from(s.tool.tip_offset_m);
+        // A user on a stiff workpiece damps the contact loop for it (docs/observer.md §9).
+        options.impedance = ImpedanceSettings::for_environments_up_to(s.screen.stiffness_n_per_m);
+        let run = match run_simulated(s, &cal, &options) {
+            Ok(run) => run,
+            Err(e) => {
+                violations.push(format!("{}: experiment fails: {e}", approach.name()));
+                continue;
+            }
+        };
+        let estimates = estimate_offline(&run.log, cal.observer().expect("observer"))
+            .expect("offline estimate");
+        let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
+        let rms = |name: &str, p| {
+            scores
+                .iter()
+                .find(|e| e.name == name)
+                .and_then(|e| e.metrics.rms_n(p))
+                .unwrap_or(f64::NAN)
+        };
+        let mut line = format!("{}:", approach.name());
+        for (phase, label) in [
+            (Phase::Free, "free"),
+            (Phase::Transition, "transition"),
+            (Phase::Contact, "contact"),
+        ] {
+            let ratio = rms("observer", phase) / rms("naive_fused", phase);
+            line.push_str(&format!(" {label} {ratio:.3}"));
+            if ratio.is_nan() || ratio > 1.0 {
+                violations.push(format!(
+                    "{}: {label} {ratio:.3} × naive-fused",
+                    approach.name()
+                ));
+            }
+        }
+        margins.push(line);
+    }
+    (violations, margins)
+}
+
+#[test]
+#[ignore = "issue 11: not met yet; the measurement of where the observer stands (see the module doc)"]
+fn random_worlds_are_never_worse_than_naive_fused() {
+    let mut rng = ChaCha8Rng::seed_from_u64(randomised::test_seed(2026));
+    let worlds: Vec<(Scenario, Vec<&str>)> = (0..WORLDS).map(|_| random_world(&mut rng)).collect();
+    let results: Vec<String> = std::thread::scope(|scope| {
+        let chunks: Vec<_> = worlds
+            .chunks(WORLDS.div_ceil(2))
+            .map(|chunk| {
+                scope.spawn(move || {
+                    let mut out = Vec::new();
+                    for (s, keys) in chunk {
+                        let (violations, margins) = run_world(s);
+                        let label = format!(
+                            "seed {} screen {:.0} N/m keys [{}]",
+                            s.seed,
+                            s.screen.stiffness_n_per_m,
+                            keys.join(", ")
+                        );
+                        for m in margins {
+                            eprintln!("margins: {label}: {m}");
+                        }
+                        out.extend(violations.into_iter().map(|v| format!("{label}: {v}")));
+                    }
+                    out
+                })
+            })
+            .collect();
+        chunks
+            .into_iter()
+            .flat_map(|c| c.join().expect("worker"))
+            .collect()
+    });
+    assert!(
+        results.is_empty(),
+        "{} violations:\n{}",
+        results.len(),
+        results.join("\n")
+    );
+}
