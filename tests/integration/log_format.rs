@@ -561,3 +561,42 @@ fn calibration_puts_back_samples_dropped_inside_its_identification_steps() {
     let report = forcefuse::calibration::render_report(&cal, &prov);
     assert!(report.contains("6 dropped sample(s)"), "{report}");
 }
+
+#[test]
+fn a_dropped_sample_keeps_a_reference_step_sharp_and_a_ramp_straight() {
+    // Rows at 0..=5 × 4 ms with row 3 missing; the reference holds, then steps at row 3
+    // (x) or ramps throughout (y); the measured position moves linearly.
+    let h = 0.004;
+    let rows = [0usize, 1, 2, 4, 5];
+    let log = Log {
+        t: rows.iter().map(|&k| k as f64 * h).collect(),
+        position_ref: rows
+            .iter()
+            .map(|&k| Vector3::new(if k >= 3 { 0.01 } else { 0.0 }, 0.3 * k as f64 * h, 0.0))
+            .collect(),
+        position: rows
+            .iter()
+            .map(|&k| Vector3::new(k as f64, 0.0, 0.0))
+            .collect(),
+        orientation: vec![UnitQuaternion::identity(); rows.len()],
+        force: vec![Vector3::zeros(); rows.len()],
+        accelerometers: vec![vec![Vector3::zeros(); rows.len()]],
+        ..Log::default()
+    };
+    let timing = log.timing().unwrap();
+    assert_eq!(timing.drops, vec![DroppedSamples { row: 4, missing: 1 }]);
+    let filled = log.with_drops_filled(&timing.drops);
+    assert_eq!(filled.len(), 6);
+    assert!((filled.t[3] - 3.0 * h).abs() < 1e-15);
+    // The step is not smeared over the missing row: held before it (one sample of timing
+    // uncertainty, not a half step).
+    assert_eq!(filled.position_ref[3].x, 0.0);
+    assert!((filled.position_ref[3].y - 0.3 * 3.0 * h).abs() < 1e-15);
+    assert!((filled.position[3].x - 3.0).abs() < 1e-12);
+    // The rows that were logged are unchanged.
+    for (i, &k) in rows.iter().enumerate() {
+        let j = if k >= 3 { i + 1 } else { i };
+        assert_eq!(filled.position_ref[j], log.position_ref[i]);
+        assert_eq!(filled.t[j], log.t[i]);
+    }
+}
