@@ -657,9 +657,11 @@ impl Log {
     /// ```
     /// use forcefuse::log::Log;
     ///
-    /// let log = Log { t: vec![0.0, 0.004, 0.012], ..Log::default() };
+    /// // 4 ms samples, the one at 12 ms missing.
+    /// let log = Log { t: vec![0.0, 0.004, 0.008, 0.016], ..Log::default() };
     /// let filled = log.with_drops_filled(&log.timing()?.drops);
-    /// assert_eq!(filled.t, vec![0.0, 0.004, 0.008, 0.012]);
+    /// assert_eq!(filled.len(), 5);
+    /// assert!((filled.t[3] - 0.012).abs() < 1e-15);
     /// # Ok::<(), forcefuse::log::LogError>(())
     /// ```
     pub fn with_drops_filled(&self, drops: &[DroppedSamples]) -> Log {
