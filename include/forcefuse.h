@@ -73,7 +73,8 @@ typedef struct {
 
 // One sample's readings (the same signals as a row of a SPEC §8 log).
 typedef struct {
-  // Time, s (used in error messages only).
+  // Time, s: a step of more than 1.5 sample periods since the last update is a gap, which
+  // the observer coasts through (status bit 256); also named in error messages.
   double t;
   // Measured tool position `p`, world frame, m.
   double position[3];

@@ -153,7 +153,8 @@ impl fmt::Write for MessageWriter<'_> {
 #[repr(C)]
 #[derive(Clone, Copy)]
 pub struct ff_input {
-    /// Time, s (used in error messages only).
+    /// Time, s: a step of more than 1.5 sample periods since the last update is a gap, which
+    /// the observer coasts through (status bit 256); also named in error messages.
     pub t: f64,
     /// Measured tool position `p`, world frame, m.
     pub position: [f64; 3],

@@ -42,7 +42,8 @@ impl Status {
     pub const ACCELEROMETER_EXCLUDED: Status = Status(1 << 7);
     /// The time since the previous sample exceeds the sample period by more than half a period
     /// (a dropped or late sample, bit 8, value 256). The observer has coasted through the
-    /// missing samples: a time update each, without measurements.
+    /// missing samples: a time update each, without measurements, the reference continued
+    /// from the last two propagated.
     pub const SAMPLE_GAP: Status = Status(1 << 8);
     /// A force-sensor channel repeats its reading for longer than its quantisation explains
     /// (clipped at the sensor's range, dead or stuck) and is not used: the contact force on the

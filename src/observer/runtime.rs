@@ -803,8 +803,11 @@ pub struct ForceObserver {
     force_history_len: usize,
     /// Time of the previous sample, s (`NaN` before the first).
     last_t: f64,
-    /// The position reference of the last propagation, world, m.
+    /// The position references of the last two propagations, world, m.
     last_reference: Vector3<f64>,
+    previous_reference: Vector3<f64>,
+    /// Propagations since the start (saturating).
+    propagated: u32,
     /// The output of the last update.
     output: EstimatorOutput,
 }
@@ -839,6 +842,8 @@ impl ForceObserver {
             ],
             last_t: f64::NAN,
             last_reference: Vector3::zeros(),
+            previous_reference: Vector3::zeros(),
+            propagated: 0,
             output: EstimatorOutput::default(),
         }
     }
@@ -995,16 +1000,17 @@ impl ForceObserver {
         if since > gap {
             status |= Status::SAMPLE_GAP;
             // The samples that did not arrive: each a time update without measurements, the
-            // reference interpolated between the last one applied and this sample's.
+            // reference continued from the last two propagated (a ramp stays a ramp, a held
+            // reference stays held). This sample's reference is not used: `update` does not
+            // take it (a C or Python caller may pass anything there).
             let missing = ((since / h).round() as usize)
                 .saturating_sub(1)
                 .min(MAX_COASTED_SAMPLES);
+            let step = self.last_reference - self.previous_reference;
             for j in 1..=missing {
-                let s = j as f64 / (missing + 1) as f64;
+                let r = self.last_reference + step * j as f64;
                 for (i, axis) in self.axes.iter_mut().enumerate() {
-                    let r = self.last_reference[i]
-                        + (input.position_ref[i] - self.last_reference[i]) * s;
-                    axis.coast(r);
+                    axis.coast(r[i]);
                 }
             }
         }
@@ -1044,7 +1050,14 @@ impl ForceObserver {
         for (i, axis) in self.axes.iter_mut().enumerate() {
             axis.propagate(position_ref[i]);
         }
+        // Before the second propagation both are this one (a held reference).
+        self.previous_reference = if self.propagated == 0 {
+            *position_ref
+        } else {
+            self.last_reference
+        };
         self.last_reference = *position_ref;
+        self.propagated = self.propagated.saturating_add(1);
     }
 
     /// [`update`](Self::update) then [`propagate`](Self::propagate) with the input's reference.
@@ -1089,6 +1102,8 @@ impl ContactForceEstimator for ForceObserver {
         self.force_history_len = 0;
         self.last_t = f64::NAN;
         self.last_reference = Vector3::zeros();
+        self.previous_reference = Vector3::zeros();
+        self.propagated = 0;
         self.output = EstimatorOutput::default();
     }
 }

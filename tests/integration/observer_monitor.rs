@@ -320,4 +320,19 @@ fn dropped_samples_are_coasted_through() {
         worst < 0.5,
         "largest difference to the full log's estimate: {worst} N"
     );
+    // The update never reads the sample's reference (the C ABI passes the measured position
+    // there): the coasting continues the propagated ones, and the estimates are the same.
+    let mut first = cal.observer().unwrap();
+    let mut second = cal.observer().unwrap();
+    for k in (0..log.len()).filter(|k| !dropped.contains(k)) {
+        let input: EstimatorInput = forcefuse::observer::log_row(&log, k, &mut volts);
+        let a = first.step_output(&input).unwrap();
+        let stand_in = EstimatorInput {
+            position_ref: input.position,
+            ..input
+        };
+        let b = second.update_output(&stand_in).unwrap();
+        second.propagate(input.position_ref);
+        assert_eq!(a.force_tool, b.force_tool, "row {k}");
+    }
 }
