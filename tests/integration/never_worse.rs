@@ -155,32 +155,20 @@ fn run_world(s: &Scenario) -> (Vec<String>, Vec<String>) {
 fn random_worlds_are_never_worse_than_naive_fused() {
     let mut rng = ChaCha8Rng::seed_from_u64(randomised::test_seed(2026));
     let worlds: Vec<(Scenario, Vec<&str>)> = (0..WORLDS).map(|_| random_world(&mut rng)).collect();
-    let results: Vec<String> = std::thread::scope(|scope| {
-        let chunks: Vec<_> = worlds
-            .chunks(WORLDS.div_ceil(2))
-            .map(|chunk| {
-                scope.spawn(move || {
-                    let mut out = Vec::new();
-                    for (s, keys) in chunk {
-                        let (violations, margins) = run_world(s);
-                        let label = format!(
-                            "seed {} screen {:.0} N/m keys [{}]",
-                            s.seed,
-                            s.screen.stiffness_n_per_m,
-                            keys.join(", ")
-                        );
-                        for m in margins {
-                            eprintln!("margins: {label}: {m}");
-                        }
-                        out.extend(violations.into_iter().map(|v| format!("{label}: {v}")));
-                    }
-                    out
-                })
-            })
-            .collect();
-        chunks
+    let results = randomised::violations_on_two_threads(&worlds, |(s, keys)| {
+        let (violations, margins) = run_world(s);
+        let label = format!(
+            "seed {} screen {:.0} N/m keys [{}]",
+            s.seed,
+            s.screen.stiffness_n_per_m,
+            keys.join(", ")
+        );
+        for m in margins {
+            eprintln!("margins: {label}: {m}");
+        }
+        violations
             .into_iter()
-            .flat_map(|c| c.join().expect("worker"))
+            .map(|v| format!("{label}: {v}"))
             .collect()
     });
     assert!(

@@ -197,34 +197,21 @@ fn random_scenario(rng: &mut ChaCha8Rng) -> Scenario {
 fn random_scenarios_meet_every_bar_on_every_axis() {
     let mut rng = ChaCha8Rng::seed_from_u64(randomised::test_seed(2026));
     let scenarios: Vec<Scenario> = (0..40).map(|_| random_scenario(&mut rng)).collect();
-    let failures: Vec<String> = std::thread::scope(|scope| {
-        let chunks: Vec<_> = scenarios
-            .chunks(20)
-            .map(|chunk| {
-                scope.spawn(move || {
-                    chunk
-                        .iter()
-                        .flat_map(|s| {
-                            run_all(s).into_iter().map(move |v| {
-                                format!(
-                                    "m {:.1} kg, {} acc, M {:.0} kg, fn {:.1} Hz, ke {:.0}, h {} ms, seed {}: {v}",
-                                    s.tool.mass_kg,
-                                    s.accelerometer.len(),
-                                    s.robot.effective_mass_kg[0],
-                                    s.robot.natural_freq_hz[0],
-                                    s.screen.stiffness_n_per_m,
-                                    s.sample_period_s * 1e3,
-                                    s.seed
-                                )
-                            })
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        chunks
+    let failures = randomised::violations_on_two_threads(&scenarios, |s| {
+        run_all(s)
             .into_iter()
-            .flat_map(|c| c.join().expect("worker"))
+            .map(|v| {
+                format!(
+                    "m {:.1} kg, {} acc, M {:.0} kg, fn {:.1} Hz, ke {:.0}, h {} ms, seed {}: {v}",
+                    s.tool.mass_kg,
+                    s.accelerometer.len(),
+                    s.robot.effective_mass_kg[0],
+                    s.robot.natural_freq_hz[0],
+                    s.screen.stiffness_n_per_m,
+                    s.sample_period_s * 1e3,
+                    s.seed
+                )
+            })
             .collect()
     });
     assert!(

@@ -65,3 +65,22 @@ pub fn test_seed(recorded: u64) -> u64 {
     eprintln!("fresh random cases: FORCEFUSE_TEST_SEED={seed}");
     seed
 }
+
+/// `check` on every case, the cases split over two threads (the machine's cores), in order:
+/// every violation `check` returns, in the order of the cases.
+pub fn violations_on_two_threads<T: Sync>(
+    cases: &[T],
+    check: impl Fn(&T) -> Vec<String> + Sync,
+) -> Vec<String> {
+    let check = &check;
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = cases
+            .chunks(cases.len().div_ceil(2).max(1))
+            .map(|chunk| scope.spawn(move || chunk.iter().flat_map(check).collect::<Vec<_>>()))
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("worker"))
+            .collect()
+    })
+}
