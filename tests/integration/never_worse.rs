@@ -5,9 +5,13 @@
 //! observer's RMS error in free motion, transition and contact is at most naive-fused's on the
 //! experiment's axis, and the calibration succeeds. Only the scoring reads the truth.
 //!
-//! The bar is not met yet (integral action fails the calibration's stiffness, the structural mode
-//! and the compliant mount lose at the impact): the test is ignored by default and is the
-//! measurement of where the observer stands, with the margins printed per experiment:
+//! The bar is not met yet. On the recorded seed (2026-12-16): 18 of the 40 worlds do not calibrate
+//! (13 with integral action: no static deflection, "no positive stiffness"; 5 with integral
+//! action and a flex mode, an accelerometer saturated), and of the other 22 worlds' 88
+//! experiments 35 transitions, 17 contacts and 3 free phases are above naive-fused (worst 2.13,
+//! 2.63, 2.07: a compliant mount with misaligned accelerometers, lever arms with coupling and
+//! latency). The test is ignored by default and is the measurement of where the observer
+//! stands, with the margins printed per experiment:
 //!
 //! ```sh
 //! cargo test --release --test integration never_worse -- --ignored --nocapture
