@@ -240,9 +240,9 @@ pub enum LogError {
 /// Tolerance on quaternion norms, as for the reader.
 const QUATERNION_TOLERANCE: f64 = 1e-6;
 /// A time step up to this many sample periods is one period with jitter.
-const JITTER_FACTOR: f64 = 1.5;
+pub const JITTER_FACTOR: f64 = 1.5;
 /// A time step larger than this many sample periods is a gap (more than two dropped samples).
-const GAP_FACTOR: f64 = 3.5;
+pub const GAP_FACTOR: f64 = 3.5;
 
 const BASE_COLUMNS: [&str; 14] = [
     "t", "pref_x", "pref_y", "pref_z", "p_x", "p_y", "p_z", "qw", "qx", "qy", "qz", "fx", "fy",
@@ -414,7 +414,7 @@ fn check_quaternions(
 
 /// Least-squares fit `t ≈ t₀ + h·i` of times `t` against sample indices `index` (at least two
 /// distinct): `(h, standard deviation of the residuals)`, the latter 0 with fewer than 3 points.
-fn grid_fit(index: &[f64], t: &[f64]) -> (f64, f64) {
+pub(crate) fn grid_fit(index: &[f64], t: &[f64]) -> (f64, f64) {
     let n = t.len() as f64;
     let mean_i = index.iter().sum::<f64>() / n;
     let mean_t = t.iter().sum::<f64>() / n;

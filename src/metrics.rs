@@ -29,17 +29,10 @@ pub use spectral::{Detrend, band_rms_above, psd_welch};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::log::{GAP_FACTOR, JITTER_FACTOR, grid_fit};
+
 /// Fewest contact-phase samples for which the high-frequency noise is computed.
 pub const MIN_HF_SAMPLES: usize = 16;
-
-/// Largest step, in median sample intervals, that is one sample period in the spectrum's
-/// record (timestamp jitter); a step up to [`MAX_DROP_PERIODS`] is a period with samples
-/// missing.
-pub const JITTER_PERIODS: f64 = 1.5;
-/// Largest step, in median sample intervals, that the spectrum's record bridges (two dropped
-/// samples, as a log allows); a larger one, or one shorter than half an interval, is
-/// [`MetricsError::NonUniformSampling`].
-pub const MAX_DROP_PERIODS: f64 = 3.5;
 
 /// Why metrics could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -395,10 +388,14 @@ fn accumulate(
     })
 }
 
-/// The sample grid of `t` for a spectrum: the sample period (the least-squares slope of `t`
-/// against the grid index) and each sample's grid index. A step up to [`JITTER_PERIODS`] median
-/// intervals is one period (timestamp jitter: the samples themselves are taken on the grid), a
-/// step up to [`MAX_DROP_PERIODS`] is `round(step / h̃)` periods (dropped samples).
+/// The sample grid of `t` for a spectrum, by the log's rules ([`Log::timing`]): the sample
+/// period (the least-squares slope of `t` against the grid index) and each sample's grid index.
+/// A step up to [`JITTER_FACTOR`] median intervals is one period (timestamp jitter: the samples
+/// themselves are taken on the grid), a step up to [`GAP_FACTOR`] is `round(step / h̃)` periods
+/// (dropped samples); a larger one, or one shorter than half an interval, is
+/// [`MetricsError::NonUniformSampling`].
+///
+/// [`Log::timing`]: crate::log::Log::timing
 fn sample_grid(what: &'static str, t: &[f64]) -> Result<(f64, Vec<usize>), MetricsError> {
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     steps.sort_by(f64::total_cmp);
@@ -408,7 +405,7 @@ fn sample_grid(what: &'static str, t: &[f64]) -> Result<(f64, Vec<usize>), Metri
     for (k, w) in t.windows(2).enumerate() {
         let dt = w[1] - w[0];
         let periods = dt / median;
-        if !(0.5..=MAX_DROP_PERIODS).contains(&periods) {
+        if !(0.5..=GAP_FACTOR).contains(&periods) {
             return Err(MetricsError::NonUniformSampling {
                 what,
                 index: k + 1,
@@ -416,23 +413,15 @@ fn sample_grid(what: &'static str, t: &[f64]) -> Result<(f64, Vec<usize>), Metri
                 mean_interval_s: median,
             });
         }
-        let n = if periods <= JITTER_PERIODS {
+        let n = if periods <= JITTER_FACTOR {
             1
         } else {
             periods.round() as usize
         };
         index.push(index[k] + n);
     }
-    let n = t.len() as f64;
-    let mean_i = index.iter().sum::<usize>() as f64 / n;
-    let mean_t = t.iter().sum::<f64>() / n;
-    let (mut sxy, mut sxx) = (0.0, 0.0);
-    for (&i, &ti) in index.iter().zip(t) {
-        let di = i as f64 - mean_i;
-        sxy += di * (ti - mean_t);
-        sxx += di * di;
-    }
-    Ok((sxy / sxx, index))
+    let grid: Vec<f64> = index.iter().map(|&i| i as f64).collect();
+    Ok((grid_fit(&grid, t).0, index))
 }
 
 /// The series `values` at grid indices `index` (increasing) on every index from the first to

@@ -34,6 +34,13 @@ fn free_contact(scenario: &Scenario, approach: Approach) -> (Log, Truth) {
     (run.log, run.truth)
 }
 
+/// The example calibration of the default cell (`examples/data/calibration.toml`).
+fn example_calibration() -> Calibration {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml");
+    Calibration::load(&path).expect("the example calibration loads")
+}
+
 fn scenario_file(name: &str) -> Scenario {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name);
     Scenario::load(&path).expect("scenario loads")
@@ -228,10 +235,7 @@ fn status_flags_are_set_as_documented() {
     // A free-contact run on the default cell: the impact is a transient on its axis, and a
     // sample removed from the log is a gap, flagged at the sample after it only.
     let scenario = Scenario::paper_default();
-    let cal = Calibration::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
-    )
-    .expect("the example calibration loads");
+    let cal = example_calibration();
     let (log, _truth) = free_contact(&scenario, Approach::Axis(Axis::X));
     let outputs = run_observer(&log, &mut cal.observer().unwrap()).unwrap();
     assert!(
@@ -267,10 +271,7 @@ fn status_flags_are_set_as_documented() {
 
 #[test]
 fn update_returns_what_the_output_reports() {
-    let cal = Calibration::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
-    )
-    .unwrap();
+    let cal = example_calibration();
     let (log, _truth) = free_contact(&Scenario::paper_default(), Approach::Axis(Axis::Z));
     let mut a: ForceObserver = cal.observer().unwrap();
     let mut b = cal.observer().unwrap();
@@ -290,10 +291,7 @@ fn update_returns_what_the_output_reports() {
 #[test]
 fn dropped_samples_are_coasted_through() {
     let scenario = Scenario::paper_default();
-    let cal = Calibration::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/data/calibration.toml"),
-    )
-    .expect("the example calibration loads");
+    let cal = example_calibration();
     let (log, _truth) = free_contact(&scenario, Approach::Axis(Axis::X));
     let full = run_observer(&log, &mut cal.observer().unwrap()).unwrap();
     // Speed of the reference per row, m/s: drops where the robot moves fastest, accelerates,
