@@ -954,6 +954,12 @@ impl Scenario {
 }
 
 impl Accelerometer {
+    /// The mounting `R_TA` (accelerometer frame → tool frame) of `mounting_rpy_rad`.
+    pub fn mounting(&self) -> UnitQuaternion<f64> {
+        let [roll, pitch, yaw] = self.mounting_rpy_rad;
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw)
+    }
+
     /// Check accelerometer `j`'s values; the error names the key `accelerometer[j].…`.
     fn validate(&self, j: usize) -> Result<(), ScenarioError> {
         let a = self;

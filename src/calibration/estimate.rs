@@ -241,6 +241,11 @@ impl Steps {
                     offset_std_v: self.offsets.std[j].into(),
                     fusion_variance: self.fusion.variances[j].into(),
                     noise_std_v: self.noise.volt_var[j].map(f64::sqrt).into(),
+                    mounting_rpy_rad: {
+                        let (roll, pitch, yaw) = self.sensitivities.mounting[j].euler_angles();
+                        [roll, pitch, yaw]
+                    },
+                    mounting_std_rad: self.sensitivities.mounting_std_rad[j].into(),
                 })
                 .collect(),
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),

@@ -4,7 +4,7 @@
 use std::ops::{Index, IndexMut};
 use std::path::Path;
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
@@ -67,6 +67,21 @@ pub struct AccelerometerCalibration {
     /// Output noise at rest per axis, V.
     #[serde(default)]
     pub noise_std_v: [f64; 3],
+    /// Mounting `R_TA` (accelerometer frame → tool frame) as roll, pitch, yaw, rad:
+    /// `R_TA = R_z(yaw) R_y(pitch) R_x(roll)`, the scenario's convention. Absent: aligned.
+    #[serde(default)]
+    pub mounting_rpy_rad: [f64; 3],
+    /// Standard uncertainty of the mounting's small rotation about the tool axes x, y, z, rad.
+    #[serde(default)]
+    pub mounting_std_rad: [f64; 3],
+}
+
+impl AccelerometerCalibration {
+    /// The mounting `R_TA` (accelerometer frame → tool frame).
+    pub fn mounting(&self) -> UnitQuaternion<f64> {
+        let [roll, pitch, yaw] = self.mounting_rpy_rad;
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw)
+    }
 }
 
 /// The observer design of one axis as stored: the discrete design actually used.
@@ -443,11 +458,20 @@ impl Calibration {
         let mut accs = Vec::with_capacity(self.accelerometer.len());
         let mut variances = Vec::with_capacity(self.accelerometer.len());
         for (j, a) in self.accelerometer.iter().enumerate() {
-            accs.push(Accelerometer::new(
-                j + 1,
-                Vector3::from(a.sensitivity_v_per_mps2),
-                Vector3::from(a.offset_v),
-            )?);
+            if let Some(v) = a.mounting_rpy_rad.iter().find(|v| !v.is_finite()) {
+                return Err(CalibrationFileError::Invalid {
+                    key: format!("accelerometer {} mounting_rpy_rad", j + 1),
+                    reason: format!("{v} is not a finite angle (rad)"),
+                });
+            }
+            accs.push(
+                Accelerometer::new(
+                    j + 1,
+                    Vector3::from(a.sensitivity_v_per_mps2),
+                    Vector3::from(a.offset_v),
+                )?
+                .with_mounting(a.mounting()),
+            );
             variances.push(Vector3::from(a.fusion_variance));
         }
         Ok(SensorModel {

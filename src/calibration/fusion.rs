@@ -78,7 +78,10 @@ pub(super) fn fusion(
     };
     let n_acc = log.accelerometer_count();
     let accelerometers: Vec<Accelerometer> = (0..n_acc)
-        .map(|j| Accelerometer::new(j + 1, sens.value[j], offsets.value[j]))
+        .map(|j| {
+            Accelerometer::new(j + 1, sens.value[j], offsets.value[j])
+                .map(|a| a.with_mounting(sens.mounting[j]))
+        })
         .collect::<Result<_, _>>()
         .map_err(accel_err)?;
     let accel_noise_var: Vec<V3> = (0..n_acc)

@@ -11,11 +11,12 @@
 //! 3. statics (`statics`): mass `m` and force bias `b` by weighted least squares over every
 //!    static hold, `ū_w = m f_w + b` with `f_w = R_wᵀ(−g_W)` from the logged orientation (the
 //!    paper's (24) with two poses is the minimal case);
-//! 4. sensitivities (`sensitivities`, (25)) on the dynamic part of each step (static means
-//!    before the step subtracted), as an errors-in-variables fit with the noise variances of
-//!    the static holds;
-//! 5. offsets (`offsets`, (19), (23)) by weighted least squares over every static hold given
-//!    the sensitivities;
+//! 4. sensitivities and mountings (`sensitivities`, (25)): per accelerometer its sensitivities
+//!    `K_g`, its mounting rotation `R_TA` and its offsets in one weighted least-squares solve of
+//!    the static holds (`V̄ = diag(K_g) R_TAᵀ f + V_0`), the dynamic part of each step (static
+//!    means before the step subtracted: errors-in-variables slopes against the force sensor's
+//!    `u/m`, on and across the axes);
+//! 5. offsets (`offsets`, (19), (23)): the solve's `V_0`, referred to the holds' mean gravity;
 //! 6. fusion (`fusion`): variances `P_ij` (28) in free motion;
 //! 7. robot models (`robot_models`): per world axis OE(3,3,1) from position reference to
 //!    position (26) on the first step, validated on the step back;

@@ -365,14 +365,27 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// `(name, on the bag, on the source, the source's standard error)` of every calibrated
-/// number.
-fn calibration_numbers(bag: &Calibration, src: &Calibration) -> Vec<(String, f64, f64, f64)> {
+/// How far a number fitted over holds may move under the resampling, in the source's standard
+/// errors: the resampling error is a second difference, which a hold's mean or a fit over the
+/// contact holds telescopes away (measured ≤ 0.07).
+const AVERAGED_BAR_SE: f64 = 0.25;
+
+/// How far an accelerometer's number may move, in the source's standard errors. Where its topic
+/// runs at or below the log's rate the interpolation replaces each sample by a weighted mean of
+/// two, so the resampled noise differs from the source's by up to `0.67σ` a sample
+/// (`docs/ros2.md`): a number fitted on those samples (steps, sweeps) then differs by a normal
+/// error of up to 0.67 of its standard error, and 3 of those is 2.0.
+const ACCELEROMETER_BAR_SE: f64 = 2.0;
+
+/// `(name, on the bag, on the source, the source's standard error, the bar in standard errors)`
+/// of every calibrated number.
+fn calibration_numbers(bag: &Calibration, src: &Calibration) -> Vec<(String, f64, f64, f64, f64)> {
     let mut out = vec![(
         "mass_kg".to_string(),
         bag.mass_kg,
         src.mass_kg,
         src.mass_std_kg,
+        AVERAGED_BAR_SE,
     )];
     for i in 0..3 {
         out.push((
@@ -380,6 +393,7 @@ fn calibration_numbers(bag: &Calibration, src: &Calibration) -> Vec<(String, f64
             bag.force_bias_n[i],
             src.force_bias_n[i],
             src.force_bias_std_n[i],
+            AVERAGED_BAR_SE,
         ));
     }
     for (j, (a, b)) in bag.accelerometer.iter().zip(&src.accelerometer).enumerate() {
@@ -389,12 +403,21 @@ fn calibration_numbers(bag: &Calibration, src: &Calibration) -> Vec<(String, f64
                 a.sensitivity_v_per_mps2[i],
                 b.sensitivity_v_per_mps2[i],
                 b.sensitivity_std_v_per_mps2[i],
+                ACCELEROMETER_BAR_SE,
             ));
             out.push((
                 format!("accelerometer[{}].offset[{i}]", j + 1),
                 a.offset_v[i],
                 b.offset_v[i],
                 b.offset_std_v[i],
+                ACCELEROMETER_BAR_SE,
+            ));
+            out.push((
+                format!("accelerometer[{}].mounting_rpy_rad[{i}]", j + 1),
+                a.mounting_rpy_rad[i],
+                b.mounting_rpy_rad[i],
+                b.mounting_std_rad[i],
+                ACCELEROMETER_BAR_SE,
             ));
         }
     }
@@ -404,7 +427,7 @@ fn calibration_numbers(bag: &Calibration, src: &Calibration) -> Vec<(String, f64
             b.servo_stiffness_n_per_m,
             b.servo_stiffness_std_n_per_m,
         ) {
-            out.push((format!("stiffness_{axis}"), ka, kb, sk));
+            out.push((format!("stiffness_{axis}"), ka, kb, sk, AVERAGED_BAR_SE));
         }
     }
     out
@@ -427,18 +450,18 @@ fn calibrating_an_imported_bag_gives_the_source_calibration_within_its_standard_
             a.offset_v[i] = a.offset_v[i] * fx.imu_v_per_mps2 + fx.imu_offset_v;
         }
         let numbers = calibration_numbers(&cal, &from_source);
-        assert!(numbers.len() >= 1 + 3 + 12 + 3, "{numbers:?}");
+        assert!(numbers.len() >= 1 + 3 + 18 + 3, "{numbers:?}");
         let mut worst = (String::new(), 0.0f64);
-        for (name, b, s, se) in &numbers {
+        for (name, b, s, se, bar) in &numbers {
             let ratio = (b - s).abs() / se;
             eprintln!(
                 "{bag} {name}: bag {b}, source {s}, difference {:.3} standard errors",
                 ratio
             );
             assert!(
-                ratio <= 1.0,
+                ratio <= *bar,
                 "{bag}: {name} is {b} from the bag, {s} from the source: {ratio:.2} of the \
-                 source's standard error {se}"
+                 source's standard error {se} (bar {bar})"
             );
             if ratio > worst.1 {
                 worst = (name.clone(), ratio);

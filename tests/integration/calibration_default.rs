@@ -6,14 +6,8 @@ use crate::support::calibration_common as common;
 use forcefuse::calibration::render_report;
 use forcefuse::scenario::Scenario;
 
-#[test]
-fn default_scenario_meets_the_accuracy_bars() {
-    let scenario = Scenario::paper_default();
-    let (log, truth) = common::calibration_log(&scenario, true);
-    let (cal, prov) = common::calibrate_default(&log);
-    let e = common::errors(&scenario, &cal);
-    eprintln!("{e:#?}");
-    eprintln!("{}", render_report(&cal, &prov));
+/// The mass, sensitivity and offset bars (offsets: 0.01 m/s² or 3 standard errors).
+fn assert_sensor_bars(e: &common::Errors) {
     assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
     assert!(
         e.sensitivity_rel_worst <= 0.005,
@@ -28,6 +22,17 @@ fn default_scenario_meets_the_accuracy_bars() {
             );
         }
     }
+}
+
+#[test]
+fn default_scenario_meets_the_accuracy_bars() {
+    let scenario = Scenario::paper_default();
+    let (log, truth) = common::calibration_log(&scenario, true);
+    let (cal, prov) = common::calibrate_default(&log);
+    let e = common::errors(&scenario, &cal);
+    eprintln!("{e:#?}");
+    eprintln!("{}", render_report(&cal, &prov));
+    assert_sensor_bars(&e);
     assert!(e.bias_worst_n <= 0.1, "bias {}", e.bias_worst_n);
     assert!(e.oe_fit_worst >= 99.5, "fit {}", e.oe_fit_worst);
     let k = e
@@ -183,4 +188,45 @@ fn live_calibration_drives_the_cell_through_the_same_code() {
     // The robot time is the program's: one sample period per row.
     let h = scenario.sample_period_s;
     assert!((run.calibration.robot_time_s - run.log.len() as f64 * h).abs() < 1e-9);
+}
+
+/// Accelerometers mounted off the tool's axes (`scenarios/keys/accelerometer_mounting_rpy_rad.toml`,
+/// 20–40 mrad): the calibration fits each one's rotation and keeps the bars. Assuming the
+/// identity mounting (before the fit), the same log gave sensitivities 2.7 % and offsets
+/// 0.26 m/s² off; with it 0.14 % and 0.0075 m/s², the mountings 0.6 and 1.2 mrad.
+#[test]
+fn misaligned_accelerometers_are_calibrated_with_their_mounting() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios/keys/accelerometer_mounting_rpy_rad.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let (log, _) = common::calibration_log(&scenario, true);
+    let (cal, _) = common::calibrate_default(&log);
+    let e = common::errors(&scenario, &cal);
+    eprintln!("{e:#?}");
+    for (j, &(angle, se)) in e.mounting.iter().enumerate() {
+        let truth = scenario.accelerometer[j].mounting_rpy_rad;
+        eprintln!(
+            "accelerometer {}: mounting {:?} rad (truth {truth:?}), off by {:.3} mrad (se {:.3})",
+            j + 1,
+            cal.accelerometer[j].mounting_rpy_rad,
+            angle * 1e3,
+            se * 1e3
+        );
+        assert!(angle <= 0.002, "accelerometer {}: {angle} rad", j + 1);
+    }
+    assert_sensor_bars(&e);
+    // The file keeps the mounting: the observer's accelerometers read it back.
+    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("misaligned.toml");
+    std::fs::write(&file, cal.to_toml()).unwrap();
+    let back = forcefuse::calibration::Calibration::load(&file).unwrap();
+    let sensors = back.sensor_model().unwrap();
+    for (a, c) in sensors
+        .fusion
+        .accelerometers()
+        .iter()
+        .zip(&cal.accelerometer)
+    {
+        assert!(a.mounting().angle_to(&c.mounting()) < 1e-12);
+        assert!(a.mounting().angle() > 0.01);
+    }
 }

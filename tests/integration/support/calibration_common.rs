@@ -46,6 +46,12 @@ pub struct Errors {
     /// error as the calibration reports it (`None`: no contact record on that axis).
     pub stiffness: [Option<(f64, f64)>; 3],
     pub stiffness_rel_worst: Option<f64>,
+    /// Per accelerometer: the angle of the rotation between the calibrated and the true mounting,
+    /// rad, and the calibration's largest standard error of its small rotation about a tool axis.
+    pub mounting: Vec<(f64, f64)>,
+    /// Per accelerometer and tool axis: the mounting's small-rotation error in units of the
+    /// standard error the calibration reports for it.
+    pub mounting_z: Vec<[f64; 3]>,
 }
 
 pub fn errors(scenario: &Scenario, cal: &Calibration) -> Errors {
@@ -62,6 +68,14 @@ pub fn errors(scenario: &Scenario, cal: &Calibration) -> Errors {
             row[i] = (err, a.offset_std_v[i] / k);
         }
         offset.push(row);
+    }
+    let (mut mounting, mut mounting_z) = (Vec::new(), Vec::new());
+    for (a, t) in cal.accelerometer.iter().zip(&scenario.accelerometer) {
+        let (est, truth) = (a.mounting(), t.mounting());
+        let se = a.mounting_std_rad.iter().copied().fold(0.0, f64::max);
+        mounting.push((est.angle_to(&truth), se));
+        let d = (est * truth.inverse()).scaled_axis();
+        mounting_z.push(std::array::from_fn(|i| d[i] / a.mounting_std_rad[i]));
     }
     let bias_worst_n = (0..3)
         .map(|i| (cal.force_bias_n[i] - scenario.force_sensor.bias_n[i]).abs())
@@ -95,6 +109,8 @@ pub fn errors(scenario: &Scenario, cal: &Calibration) -> Errors {
         oe_fit_worst,
         stiffness,
         stiffness_rel_worst,
+        mounting,
+        mounting_z,
     }
 }
 
