@@ -133,7 +133,8 @@ fn tool_and_force_sensor(md: &mut Markdown, cal: &Calibration, prov: &Provenance
     md.line("");
 }
 
-/// Per accelerometer axis: sensitivity, offset, noise, fusion variance and weight.
+/// Per accelerometer axis: sensitivity, offset, noise, fusion variance and weight; per
+/// accelerometer its mounting.
 fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     md.line("## Accelerometers");
     md.line("");
@@ -160,6 +161,20 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     }
     if let Err(e) = &weights {
         md.line(format!("\nNo fusion weights: {e}."));
+    }
+    md.line(
+        "\nMountings `R_TA` (accelerometer frame → tool frame; roll, pitch, yaw of \
+         `R_z(yaw) R_y(pitch) R_x(roll)`), with the standard errors of the small rotation \
+         about the tool axes x, y, z:\n",
+    );
+    for (j, a) in cal.accelerometer.iter().enumerate() {
+        let [r, p, y] = a.mounting_rpy_rad.map(|v| v * 1e3);
+        let [sx, sy, sz] = a.mounting_std_rad.map(|v| v * 1e3);
+        md.line(format!(
+            "- accelerometer {}: roll {r:.2}, pitch {p:.2}, yaw {y:.2} mrad (± {sx:.2}, {sy:.2}, \
+             {sz:.2} mrad)",
+            j + 1
+        ));
     }
     md.line(format!(
         "\nFused specific force noise at rest (tool x, y, z): {:.4}, {:.4}, {:.4} m/s².",

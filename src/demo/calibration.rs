@@ -40,6 +40,9 @@ pub struct CalibrationErrors {
     pub offset_worst_mps2: f64,
     /// Worst `|b̂ − b|` over the tool axes, N.
     pub force_bias_worst_n: f64,
+    /// Worst angle between a calibrated and the true accelerometer mounting, rad.
+    #[serde(default)]
+    pub mounting_worst_rad: f64,
     /// OE validation fit per world axis (calibration's own figure, on the step back), %.
     pub oe_validation_fit_percent: [f64; 3],
     /// Worst of the three, %.
@@ -69,6 +72,12 @@ impl CalibrationErrors {
                     offset_worst_mps2.max(((est.offset_v[i] - truth.offset_v[i]) / k).abs());
             }
         }
+        let mounting_worst_rad = calibration
+            .accelerometer
+            .iter()
+            .zip(&scenario.accelerometer)
+            .map(|(est, truth)| est.mounting().angle_to(&truth.mounting()))
+            .fold(0.0, f64::max);
         let force_bias_worst_n = (0..3)
             .map(|i| (calibration.force_bias_n[i] - scenario.force_sensor.bias_n[i]).abs())
             .fold(0.0, f64::max);
@@ -89,6 +98,7 @@ impl CalibrationErrors {
             sensitivity_relative_worst,
             offset_worst_mps2,
             force_bias_worst_n,
+            mounting_worst_rad,
             oe_validation_fit_percent,
             oe_validation_fit_worst_percent: oe_validation_fit_percent
                 .into_iter()

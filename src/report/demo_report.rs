@@ -209,11 +209,13 @@ fn push_calibration(
         md,
         &format!(
             "Against the scenario's truth: mass error {:+.3} %, worst sensitivity error \
-             {:.3} %, worst offset error {:.4} m/s², worst bias error {:.3} N, OE validation \
-             fit ≥ {:.2} %, worst servo-stiffness error {}.\n",
+             {:.3} %, worst offset error {:.4} m/s², worst accelerometer mounting error \
+             {:.2} mrad, worst bias error {:.3} N, OE validation fit ≥ {:.2} %, worst \
+             servo-stiffness error {}.\n",
             e.mass_relative * 100.0,
             e.sensitivity_relative_worst * 100.0,
             e.offset_worst_mps2,
+            e.mounting_worst_rad * 1e3,
             e.force_bias_worst_n,
             e.oe_validation_fit_worst_percent,
             stiffness_text(e),
@@ -352,13 +354,14 @@ pub fn summary_text(metrics: &DemoMetrics, out_dir: &Path, fresh_subfolder: bool
     s.push_str("forcefuse demo: simulated self-calibration, then the paper's experiments\n\n");
     s.push_str(&format!(
         "calibration ({:.1} s robot time, paper ≈ 40 s; {:.0} ms to compute), vs the scenario:\n  \
-         mass {:+.3} %   sensitivity ≤ {:.3} %   offset ≤ {:.4} m/s²   bias ≤ {:.3} N\n  \
-         OE validation fit ≥ {:.2} %   servo stiffness ≤ {}\n\n",
+         mass {:+.3} %   sensitivity ≤ {:.3} %   offset ≤ {:.4} m/s²   mounting ≤ {:.2} mrad   \
+         bias ≤ {:.3} N\n  OE validation fit ≥ {:.2} %   servo stiffness ≤ {}\n\n",
         metrics.calibration.robot_time_s,
         metrics.calibration.computation_s * 1e3,
         e.mass_relative * 100.0,
         e.sensitivity_relative_worst * 100.0,
         e.offset_worst_mps2,
+        e.mounting_worst_rad * 1e3,
         e.force_bias_worst_n,
         e.oe_validation_fit_worst_percent,
         stiffness_text(e),
