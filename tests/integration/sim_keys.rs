@@ -592,7 +592,7 @@ fn shipped_scenarios_are_the_default_cell_plus_their_key() {
     expected.tool.x_compliance = paper.tool.x_compliance.clone();
     assert_eq!(paper, expected);
 
-    let cases: [(&str, SetKey); 11] = [
+    let cases: [(&str, SetKey); 12] = [
         ("robot_integral_gain_per_s", |s| {
             s.robot.integral_gain_per_s = 5.0
         }),
@@ -621,6 +621,10 @@ fn shipped_scenarios_are_the_default_cell_plus_their_key() {
         ("accelerometer_position_m", |s| {
             s.accelerometer[0].position_m = [0.05, 0.0, 0.15];
             s.accelerometer[1].position_m = [-0.05, 0.0, 0.15];
+        }),
+        ("accelerometer_mounting_rpy_rad", |s| {
+            s.accelerometer[0].mounting_rpy_rad = [0.02, -0.015, 0.01];
+            s.accelerometer[1].mounting_rpy_rad = [-0.03, 0.02, 0.04];
         }),
         ("timing_jitter_std_s", |s| s.timing.jitter_std_s = 2e-4),
         ("timing_drop_probability", |s| {
