@@ -14,11 +14,14 @@
 //!   `Rᵀ δF̂_W`;
 //! - mass and bias come from one least-squares fit: their full covariance is used (the mass–bias
 //!   term, usually negative, is reported on its own so that the parts add up);
-//! - the fused specific force's error per tool axis `t` at the specific force `f_t` is
-//!   `δf̂_t = −Σ_j w_jt (δV0_jt + f_t δK_jt) / K_jt`, with `δV0 = δV̄ − f̄ δK` (the offset is the
-//!   hold mean `V̄` minus `K f̄`, `f̄` the holds' mean specific force, the mean's error uncorrelated
-//!   with the slope's): the offset part `σ_V̄²` and the sensitivity part `(f_t − f̄)² σ_K²` are
-//!   uncorrelated and add.
+//! - accelerometer `j` reads `f̂_j = R_TA diag(K)⁻¹ (V − V0)`; at the specific force `f` (tool
+//!   frame) its parameters' errors move it by `δf̂_j = J_j δx_j`,
+//!   `J_j = [−R_TA diag(f_a/K), −[f]×, −R_TA diag(K)⁻¹]` on `x = [K, θ, V0]` (`f_a = R_TAᵀ f`,
+//!   `θ` the mounting's small rotation), and the fused force by `Σ_j W_j δf̂_j` (`W_j` the
+//!   fusion weights per tool axis); each accelerometer's 9×9 covariance comes from its joint
+//!   solve (`Provenance::accelerometer_covariance`). The parts: sensitivities, mountings and
+//!   offsets (each block alone) and their correlations (the cross-block terms; the offsets and
+//!   sensitivities of one solve are strongly anti-correlated where the holds pin `K f + V0`).
 //!
 //! - at a constant velocity `v_i` along world axis `i` the observer expects the sensor chains'
 //!   ripple `γ_u v_i`, `γ_a v_i` (m/s²): a ripple gain's error acts as a constant measurement
@@ -30,12 +33,12 @@
 //!   constant position-measurement error `F_i ρ / K_i`, through the position DC gain `G_p,i`.
 //!
 //! Neglected (second order or not known to the estimator): the small correlation of the dynamic
-//! sensitivities with the mass, cross-axis correlations of the accelerometer parameters, and
+//! sensitivities with the mass, correlations between different accelerometers, and
 //! the noise of the experiment itself (the budget is the part that a longer experiment does not
 //! average away). In motion, the mass error also adds `δm · |a|` for a kinematic acceleration
 //! `a` ([`ForceBudget::mass_std_kg`] per m/s²), and the sensitivity errors `m σ_K/K · |a|`.
 
-use nalgebra::{Matrix3, Matrix4, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 use super::estimate::Provenance;
@@ -59,10 +62,17 @@ pub struct BudgetAxis {
     pub bias_n2: f64,
     /// Twice the mass–bias covariance term (negative when the fit anti-correlates them), N².
     pub mass_bias_n2: f64,
-    /// From the accelerometers' offsets (the hold means), N².
+    /// From the accelerometers' offsets alone, N².
     pub offsets_n2: f64,
-    /// From the accelerometers' sensitivities, N².
+    /// From the accelerometers' sensitivities alone, N².
     pub sensitivities_n2: f64,
+    /// From the accelerometers' mountings alone, N².
+    #[serde(default)]
+    pub mountings_n2: f64,
+    /// The correlations of each accelerometer's sensitivities, mounting and offsets (the
+    /// cross terms of its joint solve; negative where they compensate), N².
+    #[serde(default)]
+    pub accelerometer_correlations_n2: f64,
     /// From the ripple gains (force sensor's and accelerometers' chains) at the given
     /// velocity, N² (zero at rest).
     pub ripple_n2: f64,
@@ -79,6 +89,8 @@ impl BudgetAxis {
             + self.mass_bias_n2
             + self.offsets_n2
             + self.sensitivities_n2
+            + self.mountings_n2
+            + self.accelerometer_correlations_n2
             + self.ripple_n2
             + self.stiffness_n2
     }
@@ -151,19 +163,32 @@ pub fn force_budget(
     let f = r_wt.inverse_transform_vector(&(-g));
     let cov = Matrix4::from_fn(|r, c| prov.mass_bias_covariance[r][c]);
     let weights = observer.sensors().fusion.weights().to_vec();
-    // Variance of the fused specific force's error per tool axis: offset and sensitivity parts.
-    let mut acc_offset = Vector3::zeros();
-    let mut acc_sens = Vector3::zeros();
+    // Covariance of the fused specific force's error (tool frame) from each block of the
+    // accelerometers' parameters: [sensitivities, mountings, offsets, cross-block terms].
+    let mut acc = [Matrix3::<f64>::zeros(); 4];
     for (j, a) in cal.accelerometer.iter().enumerate() {
-        for t in 0..3 {
-            let k = a.sensitivity_v_per_mps2[t];
-            let (sv0, sk) = (a.offset_std_v[t], a.sensitivity_std_v_per_mps2[t]);
-            let fbar = prov.offset_reference_mps2[j][t];
-            let mean_var = (sv0 * sv0 - (fbar * sk).powi(2)).max(0.0);
-            let w2 = (weights[j][t] / k).powi(2);
-            acc_offset[t] += w2 * mean_var;
-            acc_sens[t] += w2 * ((f[t] - fbar) * sk).powi(2);
+        let Some(c) = prov.accelerometer_covariance.get(j) else {
+            continue;
+        };
+        let sigma = SMatrix::<f64, 9, 9>::from_fn(|r, k| c[r][k]);
+        let r_ta = a.mounting().to_rotation_matrix().into_inner();
+        let k = Vector3::from(a.sensitivity_v_per_mps2);
+        let f_a = r_ta.transpose() * f;
+        let w = Matrix3::from_diagonal(&weights[j]);
+        let blocks = [
+            -(w * r_ta * Matrix3::from_diagonal(&f_a.component_div(&k))),
+            -(w * f.cross_matrix()),
+            -(w * r_ta * Matrix3::from_diagonal(&k.map(|v| 1.0 / v))),
+        ];
+        let mut jac = SMatrix::<f64, 3, 9>::zeros();
+        let mut alone = Matrix3::zeros();
+        for (b, block) in blocks.iter().enumerate() {
+            jac.fixed_view_mut::<3, 3>(0, 3 * b).copy_from(block);
+            let part = block * sigma.fixed_view::<3, 3>(3 * b, 3 * b) * block.transpose();
+            acc[b] += part;
+            alone += part;
         }
+        acc[3] += jac * sigma * jac.transpose() - alone;
     }
     let axes = std::array::from_fn(|k| {
         // δF̂_tool,k = Σ_i R_ik (G_u,i δu'_i + G_a,i δâ_i).
@@ -187,7 +212,7 @@ pub fn force_budget(
                 bias_n2 += c[t] * c[s] * cov[(t, s)];
             }
         }
-        let d2 = d.component_mul(&d);
+        let part = |m: &Matrix3<f64>| d.dot(&(m * d));
         // Ripple: world axis i's chains, independent across axes and chains.
         let mut ripple_n2 = 0.0;
         for i in 0..3 {
@@ -210,8 +235,10 @@ pub fn force_budget(
             mass_n2,
             bias_n2,
             mass_bias_n2,
-            offsets_n2: d2.dot(&acc_offset),
-            sensitivities_n2: d2.dot(&acc_sens),
+            sensitivities_n2: part(&acc[0]),
+            mountings_n2: part(&acc[1]),
+            offsets_n2: part(&acc[2]),
+            accelerometer_correlations_n2: part(&acc[3]),
         }
     });
     Ok(ForceBudget {

@@ -73,12 +73,13 @@ pub struct Provenance {
     pub statics_chi2: f64,
     /// Covariance of `[m, b_x, b_y, b_z]` (kg, N) of the mass/bias fit.
     pub mass_bias_covariance: [[f64; 4]; 4],
-    /// Per accelerometer and tool axis, the static holds' mean specific force `f̄` its offset
-    /// refers to, m/s² (see [`super::budget`]).
-    pub offset_reference_mps2: Vec<[f64; 3]>,
     /// Ripple gains of each world axis with their standard errors, 1/s; `None` for an axis
     /// without a sweep phase (the observer uses zero).
     pub ripple: [Option<AxisRipple>; 3],
+    /// Per accelerometer, the covariance of `[K_x, K_y, K_z, θ_x, θ_y, θ_z, V0_x, V0_y, V0_z]`
+    /// of its joint solve (sensitivities V/(m/s²), mounting's small rotation about the tool axes
+    /// rad, offsets V; see [`super::budget`]).
+    pub accelerometer_covariance: Vec<[[f64; 9]; 9]>,
 }
 
 /// Model disturbance = this factor × the RMS of the OE residual on the validation step. The
@@ -164,7 +165,7 @@ fn calibrate_uniform(
     let statics = statics(&holds, &seg)?;
     let poses = StepPoses::of(log, &seg);
     let sensitivities = sensitivities(log, &seg, &poses, &holds, &noise, &statics)?;
-    let offsets = offsets(&holds, &sensitivities);
+    let offsets = offsets(&sensitivities);
     let fusion = fusion(log, &seg, &noise, &sensitivities, &offsets, &statics)?;
     let models = robot_models(log, &seg)?;
     let mass = statics.mass.value;
@@ -368,13 +369,13 @@ impl Steps {
             mass_bias_covariance: std::array::from_fn(|r| {
                 std::array::from_fn(|c| self.statics.cov[(r, c)])
             }),
-            offset_reference_mps2: self
-                .offsets
-                .reference_mps2
-                .iter()
-                .map(|v| [v.x, v.y, v.z])
-                .collect(),
             ripple: self.ripple.axes,
+            accelerometer_covariance: self
+                .sensitivities
+                .covariance
+                .iter()
+                .map(|c| std::array::from_fn(|r| std::array::from_fn(|k| c[(r, k)])))
+                .collect(),
         }
     }
 }

@@ -281,10 +281,10 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     md.line("");
     md.line("## Predicted force error from the calibration");
     md.line("");
-    md.line("First-order propagation of the standard errors (with the mass–bias covariance) through the observer's DC gains: the standard deviation of the contact-force estimate's error that the calibration causes with the tool still, at constant velocity or in steady contact. Parts are the share of the variance; the mass–bias covariance part is negative when the fit anti-correlates them.");
+    md.line("First-order propagation of the standard errors (with the mass–bias covariance) through the observer's DC gains: the standard deviation of the contact-force estimate's error that the calibration causes with the tool still, at constant velocity or in steady contact. Parts are the share of the variance; the mass–bias covariance and the accelerometer correlations (the cross terms of each accelerometer's joint solve of sensitivities, mounting and offsets) are negative where the fits anti-correlate them.");
     md.line("");
-    md.line("| pose | tool axis | predicted SD at rest, N | mass, % | bias, % | mass–bias, % | offsets, % | sensitivities, % |");
-    md.line("|---|---|---|---|---|---|---|---|");
+    md.line("| pose | tool axis | predicted SD at rest, N | mass, % | bias, % | mass–bias, % | offsets, % | sensitivities, % | mountings, % | accelerometer correlations, % |");
+    md.line("|---|---|---|---|---|---|---|---|---|---|");
     for pose in [Pose::B, Pose::A, Pose::C] {
         let budget = match force_budget(cal, prov, &BudgetState::at_rest(pose.orientation())) {
             Ok(b) => b,
@@ -298,14 +298,16 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
             let total = b.total_var_n2();
             let share = |v: f64| format!("{:.1}", 100.0 * v / total);
             md.line(format!(
-                "| {pose:?} | {} | {:.4} | {} | {} | {} | {} | {} |",
+                "| {pose:?} | {} | {:.4} | {} | {} | {} | {} | {} | {} | {} |",
                 Axis::ALL[t],
                 b.total_std_n(),
                 share(b.mass_n2),
                 share(b.bias_n2),
                 share(b.mass_bias_n2),
                 share(b.offsets_n2),
-                share(b.sensitivities_n2)
+                share(b.sensitivities_n2),
+                share(b.mountings_n2),
+                share(b.accelerometer_correlations_n2)
             ));
         }
     }

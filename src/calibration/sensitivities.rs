@@ -89,6 +89,9 @@ pub(super) struct Sensitivities {
     pub offset: Vec<V3>,
     /// Their standard errors.
     pub offset_std: Vec<V3>,
+    /// Covariance of each accelerometer's `[K_x, K_y, K_z, θ_x, θ_y, θ_z, V0_x, V0_y, V0_z]`
+    /// (V/(m/s²), rad, V; `θ` the small rotation of the mounting about the tool axes).
+    pub covariance: Vec<nalgebra::SMatrix<f64, 9, 9>>,
 }
 
 /// The parameters of one accelerometer, `x = (K_g, θ, V_0)`: sensitivities (V/(m/s²)), the
@@ -215,6 +218,7 @@ pub(super) fn sensitivities(
         mounting_std_rad: Vec::with_capacity(n_acc),
         offset: Vec::with_capacity(n_acc),
         offset_std: Vec::with_capacity(n_acc),
+        covariance: Vec::with_capacity(n_acc),
     };
     for j in 0..n_acc {
         let mut diagonal = [Estimate::new(0.0, 0.0); 3];
@@ -274,6 +278,7 @@ pub(super) fn sensitivities(
             .push(Vector3::new(se(3), se(4), se(5)));
         sens.offset.push(Vector3::new(x[6], x[7], x[8]));
         sens.offset_std.push(Vector3::new(se(6), se(7), se(8)));
+        sens.covariance.push(cov);
     }
     Ok(sens)
 }

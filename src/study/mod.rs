@@ -383,12 +383,13 @@ pub struct ForceResult {
     /// The calibration's budget at the cruise velocity: predicted standard deviation of the
     /// cruise mean error over calibrations, N.
     pub predicted_cruise_std_n: f64,
-    /// Its parts, N² (mass, bias, mass–bias, offsets, sensitivities, ripple, stiffness).
-    pub predicted_cruise_parts_n2: [f64; 7],
+    /// Its parts, N² (mass, bias, mass–bias, offsets, sensitivities, mountings, accelerometer
+    /// correlations, ripple, stiffness).
+    pub predicted_cruise_parts_n2: [f64; BUDGET_PARTS],
     /// The budget at rest: predicted standard deviation of the steady-contact mean error, N.
     pub predicted_contact_std_n: f64,
     /// Its parts, N² (as the cruise's; ripple zero, stiffness at the contact force).
-    pub predicted_contact_parts_n2: [f64; 7],
+    pub predicted_contact_parts_n2: [f64; BUDGET_PARTS],
 }
 
 /// One run: what the calibration got wrong and how the observer did.
@@ -457,6 +458,9 @@ pub type ParameterErrors = (
     Vec<[ParamError; 3]>,
     [Option<ParamError>; 3],
 );
+
+/// Number of parts of a force budget in [`ForceResult`].
+pub const BUDGET_PARTS: usize = 9;
 
 /// The errors of `cal` against the truth of `scenario`.
 pub fn parameter_errors(scenario: &Scenario, cal: &Calibration) -> ParameterErrors {
@@ -547,6 +551,8 @@ pub fn experiment_errors(
             b.mass_bias_n2,
             b.offsets_n2,
             b.sensitivities_n2,
+            b.mountings_n2,
+            b.accelerometer_correlations_n2,
             b.ripple_n2,
             b.stiffness_n2,
         ]

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Factor, ParamError, RunResult, SeCheck, StudyResults, se_checks};
+use super::{BUDGET_PARTS, Factor, ParamError, RunResult, SeCheck, StudyResults, se_checks};
 use crate::report::{
     Figure, LegendPosition, Panel, ReportError, Series, format_value, markdown_table,
 };
@@ -636,8 +636,8 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         return Ok(());
     }
     let n = force.len() as f64;
-    let mean_parts = |f: &dyn Fn(&super::ForceResult) -> [f64; 7]| -> Vec<f64> {
-        (0..7)
+    let mean_parts = |f: &dyn Fn(&super::ForceResult) -> [f64; BUDGET_PARTS]| -> Vec<f64> {
+        (0..BUDGET_PARTS)
             .map(|p| force.iter().map(|x| f(x)[p]).sum::<f64>() / n)
             .collect()
     };
@@ -652,11 +652,13 @@ fn budget_section(md: &mut String, results: &ResultsFile) -> Result<(), ReportEr
         "mass–bias covariance",
         "accelerometer offsets",
         "accelerometer sensitivities",
+        "accelerometer mountings",
+        "accelerometer correlations",
         "ripple gains",
         "servo stiffness",
     ];
     let share = |v: f64, t: f64| format_value(Some(100.0 * v / t), 1);
-    let mut rows: Vec<Vec<String>> = (0..7)
+    let mut rows: Vec<Vec<String>> = (0..BUDGET_PARTS)
         .map(|p| {
             vec![
                 names[p].to_string(),

@@ -57,10 +57,16 @@ fn the_budget_parts_add_up_and_the_mass_part_is_the_mass_error_times_gravity() {
     for (t, b) in budget.axes.iter().enumerate() {
         assert_eq!(b.ripple_n2, 0.0, "no ripple at rest");
         assert_eq!(b.stiffness_n2, 0.0, "no stiffness part out of contact");
-        let parts = [b.mass_n2, b.bias_n2, b.offsets_n2, b.sensitivities_n2];
+        let parts = [
+            b.mass_n2,
+            b.bias_n2,
+            b.offsets_n2,
+            b.sensitivities_n2,
+            b.mountings_n2,
+        ];
         assert!(parts.iter().all(|p| *p >= 0.0), "axis {t}: {b:?}");
         assert!(b.total_var_n2() > 0.0);
-        let sum: f64 = parts.iter().sum::<f64>() + b.mass_bias_n2;
+        let sum: f64 = parts.iter().sum::<f64>() + b.mass_bias_n2 + b.accelerometer_correlations_n2;
         assert!((sum - b.total_var_n2()).abs() <= 1e-15 * sum.abs().max(1.0));
     }
     // In pose B tool z is world −z: a mass error δm shifts the gravity-compensated force of
@@ -71,6 +77,15 @@ fn the_budget_parts_add_up_and_the_mass_part_is_the_mass_error_times_gravity() {
     assert!((got / expected - 1.0).abs() < 1e-9, "{got} vs {expected}");
     // Horizontal tool axes in pose B see no gravity: the mass does not enter them.
     assert!(budget.axes[0].mass_n2 < 1e-12 * expected);
+    // A mounting error rotates the specific force, δθ × f: with f along tool z (pose B at
+    // rest) it moves tool x and y, never z.
+    let rotated = budget.axes[0].mountings_n2.min(budget.axes[1].mountings_n2);
+    assert!(rotated > 0.0, "{:?}", budget.axes);
+    assert!(
+        budget.axes[2].mountings_n2 <= 1e-12 * rotated,
+        "{:?}",
+        budget.axes
+    );
     // Cruising along world z at 0.3 m/s adds the z ripple gains' part to tool z only.
     let state = BudgetState {
         velocity_w: Vector3::new(0.0, 0.0, 0.3),
