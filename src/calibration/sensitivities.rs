@@ -156,6 +156,7 @@ fn solve(evidence: &Evidence, x0: Params) -> Option<(Params, nalgebra::SMatrix<f
     let mut x = x0;
     let mut r0 = nalgebra::DVector::zeros(m);
     let mut r1 = nalgebra::DVector::zeros(m);
+    let mut rm = nalgebra::DVector::zeros(m);
     let mut jac = nalgebra::DMatrix::zeros(m, 9);
     let mut cov = nalgebra::SMatrix::<f64, 9, 9>::zeros();
     for _ in 0..8 {
@@ -172,7 +173,6 @@ fn solve(evidence: &Evidence, x0: Params) -> Option<(Params, nalgebra::SMatrix<f
             evidence.residuals(&xp, &mut r1);
             let mut xm = x;
             xm[c] -= step;
-            let mut rm = nalgebra::DVector::zeros(m);
             evidence.residuals(&xm, &mut rm);
             jac.set_column(c, &((&r1 - &rm) / (2.0 * step)));
         }
