@@ -47,7 +47,9 @@ pub struct Errors {
     pub stiffness: [Option<(f64, f64)>; 3],
     pub stiffness_rel_worst: Option<f64>,
     /// Per accelerometer: the angle of the rotation between the calibrated and the true mounting,
-    /// rad, and the calibration's largest standard error of its small rotation about a tool axis.
+    /// rad, and that angle's standard error, `√(Σ σ_i²)` over the standard errors the calibration
+    /// reports for the small rotation about each tool axis (the RMS of the angle when they are
+    /// honest).
     pub mounting: Vec<(f64, f64)>,
     /// Per accelerometer and tool axis: the mounting's small-rotation error in units of the
     /// standard error the calibration reports for it.
@@ -72,7 +74,7 @@ pub fn errors(scenario: &Scenario, cal: &Calibration) -> Errors {
     let (mut mounting, mut mounting_z) = (Vec::new(), Vec::new());
     for (a, t) in cal.accelerometer.iter().zip(&scenario.accelerometer) {
         let (est, truth) = (a.mounting(), t.mounting());
-        let se = a.mounting_std_rad.iter().copied().fold(0.0, f64::max);
+        let se = a.mounting_std_rad.iter().map(|s| s * s).sum::<f64>().sqrt();
         mounting.push((est.angle_to(&truth), se));
         let d = (est * truth.inverse()).scaled_axis();
         mounting_z.push(std::array::from_fn(|i| d[i] / a.mounting_std_rad[i]));
