@@ -11,8 +11,12 @@ use crate::log::columns;
 
 type V3 = Vector3<f64>;
 
-/// Consecutive samples at a channel's extreme that count as saturation.
+/// Fewest consecutive samples at a channel's extreme that count as saturation.
 const SATURATION_RUN: usize = 3;
+
+/// Chance, per log and channel, that a healthy channel's two extremes repeat long enough to be
+/// called saturated (the at-rail run, [`rail_run`]).
+const RAIL_FALSE_ALARM: f64 = 1e-6;
 
 /// Phase name of data row `row` (0-based), for messages.
 pub(super) fn phase_of(log: &Log, row: usize) -> String {
@@ -104,13 +108,15 @@ pub(super) fn check_saturation(log: &Log, volt_var: &[V3]) -> Result<(), Calibra
             if volt_var[j][i] <= 0.0 {
                 continue;
             }
-            let hi = acc.iter().map(|v| v[i]).fold(f64::NEG_INFINITY, f64::max);
-            let lo = acc.iter().map(|v| v[i]).fold(f64::INFINITY, f64::min);
+            let column: Vec<f64> = acc.iter().map(|v| v[i]).collect();
+            let hi = column.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lo = column.iter().copied().fold(f64::INFINITY, f64::min);
+            let min_run = rail_run(&column);
             for rail in [hi, lo] {
                 let mut run = 0usize;
-                for (k, v) in acc.iter().enumerate() {
-                    run = if v[i] == rail { run + 1 } else { 0 };
-                    if run >= SATURATION_RUN {
+                for (k, &v) in column.iter().enumerate() {
+                    run = if v == rail { run + 1 } else { 0 };
+                    if run >= min_run {
                         return Err(CalibrationError::Saturated {
                             phase: phase_of(log, k),
                             accelerometer: j + 1,
@@ -217,6 +223,7 @@ pub(super) fn check_force_saturation(log: &Log, force_var: &V3) -> Result<(), Ca
         let hi = column.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lo = column.iter().copied().fold(f64::INFINITY, f64::min);
         let plateau = plateau_run(&column);
+        let min_rail_run = rail_run(&column);
         let mut k = 0;
         while k < column.len() {
             let start = k;
@@ -226,7 +233,7 @@ pub(super) fn check_force_saturation(log: &Log, force_var: &V3) -> Result<(), Ca
             }
             let run = k - start;
             let at_rail = value == hi || value == lo;
-            if (at_rail && run >= SATURATION_RUN) || plateau.is_some_and(|p| run >= p) {
+            if (at_rail && run >= min_rail_run) || plateau.is_some_and(|p| run >= p) {
                 return Err(CalibrationError::ForceSaturated {
                     phase: phase_of(log, start),
                     column: columns::force(Axis::ALL[i]).to_string(),
@@ -247,17 +254,8 @@ pub(super) fn check_force_saturation(log: &Log, force_var: &V3) -> Result<(), Ca
 /// not raise it), the least `L` with `n·p^(L−1) < 1e-6`. None when `p ≥ 0.5` (the quantum is
 /// too coarse for the noise: a plateau cannot be told from a quiet signal).
 fn plateau_run(column: &[f64]) -> Option<usize> {
-    const BLOCK: usize = 100;
-    let mut fractions: Vec<f64> = column
-        .chunks(BLOCK)
-        .filter(|c| c.len() == BLOCK)
-        .map(|c| c.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (BLOCK - 1) as f64)
-        .collect();
-    if fractions.is_empty() {
-        return None;
-    }
-    fractions.sort_by(f64::total_cmp);
-    let p = fractions[fractions.len() / 2];
+    let fractions = block_repeat_fractions(column);
+    let p = *fractions.get(fractions.len() / 2)?;
     if p >= 0.5 {
         return None;
     }
@@ -267,6 +265,46 @@ fn plateau_run(column: &[f64]) -> Option<usize> {
         run += 1;
     }
     Some(run)
+}
+
+/// The fraction of equal consecutive pairs of a channel in each block of 100 samples, sorted
+/// (empty for a column shorter than a block).
+fn block_repeat_fractions(column: &[f64]) -> Vec<f64> {
+    const BLOCK: usize = 100;
+    let mut fractions: Vec<f64> = column
+        .chunks(BLOCK)
+        .filter(|c| c.len() == BLOCK)
+        .map(|c| c.windows(2).filter(|w| w[0] == w[1]).count() as f64 / (BLOCK - 1) as f64)
+        .collect();
+    fractions.sort_by(f64::total_cmp);
+    fractions
+}
+
+/// Shortest run at a channel's extreme (its highest or lowest value) that counts as saturation:
+/// at least [`SATURATION_RUN`], and long enough that a healthy channel, repeating a reading with
+/// chance `p`, shows it at either extreme with probability below [`RAIL_FALSE_ALARM`]: the least
+/// `L` with `2 p^(L−1) < RAIL_FALSE_ALARM`. `p` is the mean fraction of equal consecutive pairs
+/// over the channel's blocks of 100 samples, the twentieth with the most repeats left out (a
+/// short clipped or quiet stretch does not raise it; a median would read the 0.3 % of a finely
+/// quantised channel as 0). Three samples alone called a healthy accelerometer saturated at
+/// the flat peak of a step, where its quantised readings repeated by chance (1 in ≈ 100 runs
+/// of the random calibration test; p = 0.35 % there, so 4 samples now).
+fn rail_run(column: &[f64]) -> usize {
+    let fractions = block_repeat_fractions(column);
+    let kept = &fractions[..fractions.len() - fractions.len() / 20];
+    let p = if kept.is_empty() {
+        0.0
+    } else {
+        kept.iter().sum::<f64>() / kept.len() as f64
+    };
+    if p <= 0.0 {
+        return SATURATION_RUN;
+    }
+    let mut run = SATURATION_RUN;
+    while 2.0 * p.powi(run as i32 - 1) >= RAIL_FALSE_ALARM && run < column.len() {
+        run += 1;
+    }
+    run
 }
 
 /// An accelerometer channel whose output never changes over the whole log is dead (checked
