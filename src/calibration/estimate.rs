@@ -47,6 +47,10 @@ pub enum StiffnessSource {
     Contact,
     /// Given by the user (the log has no contact phase for the axis).
     Given,
+    /// None to measure: in the contact phase the servo's deflection under the contact force
+    /// decayed to nothing (integral action), so the observer has no static contact coupling
+    /// (`K = ∞`).
+    NoStaticCompliance,
 }
 
 /// How a calibration was obtained: windows and side results for the report.
@@ -268,6 +272,8 @@ impl Steps {
             oe_fit_estimation_percent: fit.oe.fit_percent,
             servo_stiffness_n_per_m: measured.map(|k| k.value),
             servo_stiffness_std_n_per_m: measured.map(|k| k.std_err),
+            servo_integral_action: self.stiffness.axes[i].source
+                == StiffnessSource::NoStaticCompliance,
             sensors: design.model.sensors,
             noise: design.noise,
             observer: ObserverMatrices::from_design(&design.design),
@@ -302,6 +308,27 @@ impl Steps {
                 warnings.push(format!(
                     "axis {axis}: no contact phase; the observer uses the given servo stiffness {:.4e} N/m",
                     k.design_n_per_m
+                ));
+            }
+            if k.source == StiffnessSource::NoStaticCompliance {
+                warnings.push(format!(
+                    "axis {axis}: the servo's deflection under the contact force decayed over the \
+                     hold (integral action): no static stiffness; the observer has no static \
+                     contact coupling (K = inf)"
+                ));
+            }
+        }
+        let sensors = &self.designs.axes[0].model.sensors;
+        for (name, lag) in [
+            ("force sensor's", sensors.force_sensor_lag),
+            ("accelerometers'", sensors.accelerometer_lag),
+        ] {
+            if lag >= 0.99 * MAX_LAG_S {
+                warnings.push(format!(
+                    "the {name} fitted lag {:.2} ms sits at the search bound: the identified \
+                     robot model does not explain the sensors' signals in the steps, and the lag \
+                     absorbs the model's error",
+                    lag * 1e3
                 ));
             }
         }

@@ -157,6 +157,11 @@ pub struct AxisCalibration {
     /// Its standard uncertainty, N/m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub servo_stiffness_std_n_per_m: Option<f64>,
+    /// The contact phase showed no static deflection under the contact force (the servo has
+    /// integral action): no stiffness to measure, the observer's `servo_stiffness_n_per_m` is
+    /// `inf` (no static contact coupling).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub servo_integral_action: bool,
     /// The sensors' lags and ripple gains (`force_sensor_lag_s`, `accelerometer_lag_s`,
     /// `force_sensor_ripple_per_s`, `accelerometer_ripple_per_s`).
     #[serde(flatten)]
@@ -489,11 +494,18 @@ impl Calibration {
             .zip(self.axis.as_array())
             .filter(|(_, a)| a.servo_stiffness_n_per_m.is_none())
             .map(|(name, a)| {
-                format!(
-                    "axis {name}: servo stiffness not measured (no contact phase); the observer uses \
-                     the given {:.4e} N/m",
-                    a.observer.servo_stiffness_n_per_m
-                )
+                if a.servo_integral_action {
+                    format!(
+                        "axis {name}: no static deflection under the contact force (the servo has \
+                         integral action); the observer has no static contact coupling (K = inf)"
+                    )
+                } else {
+                    format!(
+                        "axis {name}: servo stiffness not measured (no contact phase); the observer \
+                         uses the given {:.4e} N/m",
+                        a.observer.servo_stiffness_n_per_m
+                    )
+                }
             })
             .collect()
     }

@@ -198,6 +198,9 @@ fn robot_model_and_observer(md: &mut Markdown, cal: &Calibration, prov: &Provena
         let source = match prov.stiffness_source[i] {
             StiffnessSource::Contact => "contact phase",
             StiffnessSource::Given => "given by the user",
+            StiffnessSource::NoStaticCompliance => {
+                "none: no static deflection in the contact phase (integral action)"
+            }
         };
         md.line(format!(
             "| {} | {:.4} / {:.4} | {} | {:.4} | {:.4} | {} | {} |",

@@ -2,6 +2,13 @@
 //! axis's contact record, `K = F / (Δr − Δp / G(1))` with `F` the contact force along the axis
 //! (bias removed, gravity compensated, world frame); without a contact record the stiffness the
 //! user gave.
+//!
+//! A servo with integral action has no static deflection: under the held contact force its
+//! deflection `r − p` decays over the hold instead of standing at `F/K`. That is detected (the
+//! deflection at the end of the hold below a quarter of that at its start, the start's well above
+//! the position noise) and reported, and the observer is designed without a static contact
+//! coupling (`K = ∞`) instead of with the absurd or negative `F/d` that the left-over deflection
+//! and the model's DC-gain error would give.
 
 use super::CalibrationError;
 use super::estimate::{CalibrationSettings, StiffnessSource};
@@ -42,6 +49,11 @@ pub(super) fn stiffness(
     let axis = |i: usize| -> Result<AxisStiffness, CalibrationError> {
         let contact = seg.contacts.iter().find(|c| c.axis.index() == i);
         match (contact, settings.servo_stiffness_n_per_m) {
+            (Some(c), _) if deflection_decays(log, c) => Ok(AxisStiffness {
+                measured: None,
+                design_n_per_m: f64::INFINITY,
+                source: StiffnessSource::NoStaticCompliance,
+            }),
             (Some(c), _) => {
                 let k = servo_stiffness(log, c, statics, models.axes[i].dc_gain)?;
                 Ok(AxisStiffness {
@@ -61,6 +73,30 @@ pub(super) fn stiffness(
     Ok(Stiffness {
         axes: [axis(0)?, axis(1)?, axis(2)?],
     })
+}
+
+/// Fraction of the deflection at the start of the contact hold below which the deflection at
+/// its end counts as gone (integral action). A servo without integral action holds its
+/// deflection `F/K` (the default cell: 0.81 of the start's, the approach's tracking lag settling
+/// in the first part); one with integral action at 5 /s keeps 0.006 of it after the 1.2 s hold.
+const DEFLECTION_DECAY: f64 = 0.25;
+
+/// Whether the servo's deflection `r − p` along the record's axis decays over the contact hold
+/// (integral action): the mean over the hold's last fifth is below [`DEFLECTION_DECAY`] of the
+/// mean over its first fifth, which stands at least 5 standard errors of the position noise
+/// clear of zero.
+fn deflection_decays(log: &Log, c: &ContactRecord) -> bool {
+    let i = c.axis.index();
+    let n = c.hold.len() / 5;
+    if n < 2 {
+        return false;
+    }
+    let deflection =
+        |rows: std::ops::Range<usize>| mean_var(rows, |k| log.position_ref[k] - log.position[k]);
+    let (start, _) = deflection(c.hold.start..c.hold.start + n);
+    let (end, var) = deflection(c.hold.end - n..c.hold.end);
+    let se = (var[i] / n as f64).sqrt();
+    start[i].abs() > 5.0 * se && end[i].abs() < DEFLECTION_DECAY * start[i].abs()
 }
 
 /// Servo stiffness from a contact record, with its standard error from the force's noise, the
@@ -96,7 +132,8 @@ fn servo_stiffness(
             phase: c.hold.phase.clone(),
             reason: format!(
                 "contact force {force:.2} N against a servo deflection {d:.3e} m gives no \
-                 positive stiffness"
+                 positive stiffness (a servo with integral action, whose deflection decays over \
+                 the hold, is detected as such when the hold is long enough for it to decay)"
             ),
         });
     }

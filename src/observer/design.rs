@@ -136,7 +136,8 @@ pub struct AxisModel {
     pub sample_period: f64,
     /// The identified robot model (position reference → position).
     pub robot: RobotModel,
-    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`.
+    /// Servo stiffness `K`, N/m: the contact-force → motion coupling `v = r − F/K`; `+∞` for
+    /// none (a servo with integral action holds its position under load).
     pub servo_stiffness: f64,
     /// Tool mass `m`, kg.
     pub tool_mass: f64,
@@ -401,7 +402,10 @@ fn validate(
             check(name, x.abs(), false)?;
         }
     }
-    check("servo_stiffness_n_per_m", model.servo_stiffness, true)?;
+    // K = +∞: no static contact coupling (a servo with integral action).
+    if model.servo_stiffness != f64::INFINITY {
+        check("servo_stiffness_n_per_m", model.servo_stiffness, true)?;
+    }
     check("mass_kg", model.tool_mass, true)?;
     let sensors = &model.sensors;
     check("force_sensor_lag_s", sensors.force_sensor_lag, false)?;

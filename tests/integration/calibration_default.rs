@@ -230,3 +230,45 @@ fn misaligned_accelerometers_are_calibrated_with_their_mounting() {
         assert!(a.mounting().angle() > 0.01);
     }
 }
+
+/// A servo with integral action (`scenarios/keys/robot_integral_gain_per_s.toml`) has no static
+/// deflection under the contact force: the calibration says so per axis and designs the
+/// observer without a static contact coupling (K = ∞), where it used to stop with "no positive
+/// stiffness"; the file loads back (its gains recomputed) and the default cell's servo is not
+/// mistaken for one.
+#[test]
+fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios/keys/robot_integral_gain_per_s.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let (log, _) = common::calibration_log(&scenario, true);
+    let (cal, prov) = common::calibrate_default(&log);
+    for (axis, a) in cal.axis.as_array().iter().enumerate() {
+        assert!(a.servo_integral_action, "axis {axis}");
+        assert_eq!(a.servo_stiffness_n_per_m, None, "axis {axis}");
+        assert_eq!(
+            a.observer.servo_stiffness_n_per_m,
+            f64::INFINITY,
+            "axis {axis}"
+        );
+        assert_eq!(
+            prov.stiffness_source[axis],
+            forcefuse::calibration::StiffnessSource::NoStaticCompliance
+        );
+    }
+    assert!(
+        cal.warnings.iter().any(|w| w.contains("integral action")),
+        "{:?}",
+        cal.warnings
+    );
+    assert_sensor_bars(&common::errors(&scenario, &cal));
+    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("integral.toml");
+    std::fs::write(&file, cal.to_toml()).unwrap();
+    let back = forcefuse::calibration::Calibration::load(&file).unwrap();
+    back.observer()
+        .expect("an observer without a static contact coupling");
+
+    let (log, _) = common::calibration_log(&Scenario::paper_default(), true);
+    let (cal, _) = common::calibrate_default(&log);
+    assert!(cal.axis.as_array().iter().all(|a| !a.servo_integral_action));
+}
