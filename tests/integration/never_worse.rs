@@ -5,12 +5,15 @@
 //! observer's RMS error in free motion, transition and contact is at most naive-fused's on the
 //! experiment's axis, and the calibration succeeds. Only the scoring reads the truth.
 //!
-//! The bar is not met yet. On the recorded seed (2026-12-16): 18 of the 40 worlds do not calibrate
-//! (13 with integral action: no static deflection, "no positive stiffness"; 5 with integral
-//! action and a flex mode, an accelerometer saturated), and of the other 22 worlds' 88
-//! experiments 35 transitions, 17 contacts and 3 free phases are above naive-fused (worst 2.13,
-//! 2.63, 2.07: a compliant mount with misaligned accelerometers, lever arms with coupling and
-//! latency). The test is ignored by default and is the measurement of where the observer
+//! The bar is not met yet. On the recorded seed (2026-12-24, with the accelerometer mountings
+//! fitted and integral action detected): 3 of the 40 worlds do not calibrate (integral action
+//! with a flex mode: the deflection does not decay within the hold, "no positive stiffness";
+//! 18 did before), and of the other 37 worlds' 148 experiments 55 transitions, 19 contacts and 5
+//! free phases are above naive-fused (worst 4.77, 62.8, 1.72). The two worst contacts (62.8 and
+//! 20.3) come while the force channel is excluded (status bit 512; in the 20.3 case a healthy
+//! one, after four equal readings, −40.300 N, in steady contact) on worlds outside the model
+//! class (compliant mount, coupling), where the estimate from the motion alone is far off (up to
+//! 1 300 N); the other large ones are lever arms with coupling and latency. The test is ignored by default and is the measurement of where the observer
 //! stands, with the margins printed per experiment:
 //!
 //! ```sh
