@@ -181,6 +181,11 @@ pub struct AxisObserver {
     /// Whether the force reading is not used (its channel is clipped, dead or stuck): the
     /// contact force is then estimated from the motion alone.
     force_excluded: bool,
+    /// While the force is excluded: the force estimate it was excluded at (N), and the trust
+    /// in the motion's estimate, from how well the position innovations matched their
+    /// predicted variance before the exclusion.
+    held_force: f64,
+    motion_trust: f64,
     started: bool,
     /// Whether the model has been seated on the reference (at the first propagation).
     seated: bool,
@@ -232,6 +237,8 @@ impl AxisObserver {
             r: design.r,
             accelerometer_noise_scale: 1.0,
             force_excluded: false,
+            held_force: 0.0,
+            motion_trust: 1.0,
             started: false,
             seated: false,
             difference: Consistency::default(),
@@ -316,6 +323,9 @@ impl AxisObserver {
         if excluded != self.force_excluded {
             self.force_excluded = excluded;
             if excluded {
+                self.held_force = self.predicted[FORCE_STATE];
+                self.motion_trust =
+                    trust_from_ratio(self.position.ratio(), self.monitor.consistency_ratio);
                 // The offset is held while the force is out (see `update`): known, not estimated.
                 for j in 0..STATES {
                     self.covariance[(OFFSET_STATE, j)] = 0.0;
@@ -338,6 +348,9 @@ impl AxisObserver {
     pub fn restore_force(&mut self, force: f64) {
         if self.started && force.is_finite() {
             self.predicted[FORCE_STATE] = force;
+            if self.force_excluded {
+                self.held_force = force;
+            }
         }
     }
 
@@ -442,6 +455,8 @@ impl AxisObserver {
         self.r = self.design.r;
         self.accelerometer_noise_scale = 1.0;
         self.force_excluded = false;
+        self.held_force = 0.0;
+        self.motion_trust = 1.0;
         self.difference.reset();
         self.position.reset();
         self.trust = 1.0;
@@ -590,6 +605,13 @@ impl AxisObserver {
             };
             self.covariance = propagate_covariance(d, &self.covariance, &q, &gain, &self.r);
             self.covariance_settled = false;
+            if self.force_excluded {
+                // The motion carries the estimate only as far as the position channel was
+                // explained before (its innovations against their predicted variance): where
+                // the coupling model is wrong, the estimate stays near the force it was
+                // excluded at instead of following a deflection the model misreads.
+                return self.held_force + self.motion_trust * (own - self.held_force);
+            }
             return own;
         }
         let l_variance = if quiet {

@@ -334,3 +334,71 @@ fn dropped_samples_are_coasted_through() {
         assert_eq!(a.force_tool, b.force_tool, "row {k}");
     }
 }
+
+/// While a force channel is excluded the motion carries the estimate only as far as the position
+/// channel was explained before. The default cell's free-contact log, force x clipped at 80 % for
+/// 1 s in contact: with its positions as recorded (the model explains them) the motion carries the
+/// estimate (0.57 N RMS over the excluded rows); with 30 µm of extra position noise (thirty times
+/// the calibrated, the model misreads every deflection) it stays near the force it was excluded
+/// at: 1.21 N RMS, 1.3 N at worst, where following the motion gave 3.35 N and 19.6 N.
+#[test]
+fn an_excluded_force_channel_follows_the_motion_only_as_far_as_the_positions_are_explained() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let scenario = Scenario::paper_default();
+    let cal = example_calibration();
+    let (log, truth) = free_contact(&scenario, Approach::Axis(Axis::X));
+    let contact: Vec<usize> = (0..log.len())
+        .filter(|&k| truth.contact_force[k].norm() > 5.0)
+        .collect();
+    let start = contact[contact.len() / 3];
+    let clip = |log: &mut Log| {
+        let level = log.force[start].x.abs() * 0.8;
+        for k in start..start + 250 {
+            log.force[k].x = log.force[k].x.clamp(-level, level);
+        }
+    };
+    let mut explained = log.clone();
+    clip(&mut explained);
+    let mut misread = log.clone();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let noise = Normal::new(0.0, 30e-6).unwrap();
+    for p in &mut misread.position {
+        *p += Vector3::from_fn(|_, _| noise.sample(&mut rng));
+    }
+    clip(&mut misread);
+    // Over the excluded rows: the RMS and the largest error of the estimate along x, N, and the
+    // position channel's consistency ratio (observed over predicted innovation variance).
+    let excluded_error = |log: &Log| {
+        let mut observer = cal.observer().unwrap();
+        let outputs = run_observer(log, &mut observer).unwrap();
+        let rows: Vec<usize> = (0..log.len())
+            .filter(|&k| outputs[k].status.contains(Status::FORCE_CHANNEL_EXCLUDED))
+            .collect();
+        assert!(rows.len() > 100, "the clip is found: {} rows", rows.len());
+        let err = |k: usize| (outputs[k].force_tool.x - truth.contact_force[k].x).abs();
+        let rms = (rows.iter().map(|&k| err(k).powi(2)).sum::<f64>() / rows.len() as f64).sqrt();
+        let worst = rows.iter().map(|&k| err(k)).fold(0.0, f64::max);
+        (rms, worst, observer.axes()[0].consistency().1)
+    };
+    let (rms_explained, _, ratio_explained) = excluded_error(&explained);
+    let (rms_misread, worst_misread, ratio_misread) = excluded_error(&misread);
+    eprintln!(
+        "excluded rows: positions explained (ratio {ratio_explained:.2}) RMS {rms_explained:.3} N; \
+         misread (ratio {ratio_misread:.1}) RMS {rms_misread:.3} N, worst {worst_misread:.2} N"
+    );
+    let threshold = forcefuse::observer::MonitorSettings::default().consistency_ratio;
+    assert!(ratio_explained < threshold && ratio_misread > threshold);
+    assert!(
+        rms_explained < 1.0,
+        "the motion carries it: {rms_explained} N"
+    );
+    assert!(
+        rms_misread < 2.0,
+        "held near the excluded force: {rms_misread} N"
+    );
+    assert!(
+        worst_misread < 3.0,
+        "held near the excluded force: {worst_misread} N"
+    );
+}
