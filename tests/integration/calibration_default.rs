@@ -190,16 +190,22 @@ fn live_calibration_drives_the_cell_through_the_same_code() {
     assert!((run.calibration.robot_time_s - run.log.len() as f64 * h).abs() < 1e-9);
 }
 
+/// The key world `scenarios/keys/<key>.toml` and its calibration program's log.
+fn key_world_calibration_log(key: &str) -> (Scenario, forcefuse::log::Log) {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/keys/{key}.toml"));
+    let scenario = Scenario::load(&path).unwrap();
+    let (log, _) = common::calibration_log(&scenario, true);
+    (scenario, log)
+}
+
 /// Accelerometers mounted off the tool's axes (`scenarios/keys/accelerometer_mounting_rpy_rad.toml`,
 /// 20–40 mrad): the calibration fits each one's rotation and keeps the bars. Assuming the
 /// identity mounting (before the fit), the same log gave sensitivities 2.7 % and offsets
 /// 0.26 m/s² off; with it 0.14 % and 0.0075 m/s², the mountings 0.6 and 1.2 mrad.
 #[test]
 fn misaligned_accelerometers_are_calibrated_with_their_mounting() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenarios/keys/accelerometer_mounting_rpy_rad.toml");
-    let scenario = Scenario::load(&path).unwrap();
-    let (log, _) = common::calibration_log(&scenario, true);
+    let (scenario, log) = key_world_calibration_log("accelerometer_mounting_rpy_rad");
     let (cal, _) = common::calibrate_default(&log);
     let e = common::errors(&scenario, &cal);
     eprintln!("{e:#?}");
@@ -238,10 +244,7 @@ fn misaligned_accelerometers_are_calibrated_with_their_mounting() {
 /// mistaken for one.
 #[test]
 fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenarios/keys/robot_integral_gain_per_s.toml");
-    let scenario = Scenario::load(&path).unwrap();
-    let (log, _) = common::calibration_log(&scenario, true);
+    let (scenario, log) = key_world_calibration_log("robot_integral_gain_per_s");
     let (cal, prov) = common::calibrate_default(&log);
     for (axis, a) in cal.axis.as_array().iter().enumerate() {
         assert!(a.servo_integral_action, "axis {axis}");
