@@ -58,8 +58,13 @@ pub struct ChannelSettings {
     /// A windowed mean of the normalised disagreement further from zero than this many of its
     /// own standard deviations is a fault (a drift, an offset).
     pub mean_sigma: f64,
-    /// An excluded channel comes back after passing its tests for this long, s.
+    /// An excluded accelerometer channel comes back after passing its tests for this long, s.
     pub readmit_s: f64,
+    /// An excluded force channel comes back after passing its repeat test for this long, s:
+    /// shorter than an accelerometer's, because while it is out the estimate rests on the motion
+    /// (or is held) and a false alarm costs most there; a clipped or stuck channel that repeats
+    /// again is excluded again by the same test.
+    pub force_readmit_s: f64,
 }
 
 impl Default for ChannelSettings {
@@ -73,6 +78,7 @@ impl Default for ChannelSettings {
             window_ratio: 9.0,
             mean_sigma: 6.0,
             readmit_s: 0.1,
+            force_readmit_s: 0.02,
         }
     }
 }
@@ -294,7 +300,7 @@ impl AccelerometerChannels {
             .collect();
         let unlearned = Repeats::unlearned(h, &settings);
         let alpha = window_weight(h, settings.window_s);
-        let readmit_samples = readmit_samples(h, &settings);
+        let readmit_samples = readmit_samples(h, settings.readmit_s);
         let inverse_variance = variance.iter().map(|v| v.map(|x| 1.0 / x)).collect();
         let aligned = fusion
             .accelerometers()
@@ -741,7 +747,7 @@ impl ForceChannels {
     pub fn new(h: f64, settings: ChannelSettings) -> Self {
         Self::from_parts(
             settings,
-            readmit_samples(h, &settings),
+            readmit_samples(h, settings.force_readmit_s),
             Repeats::unlearned(h, &settings),
         )
     }
@@ -802,9 +808,9 @@ impl ForceChannels {
 }
 
 /// Samples an excluded channel must pass its tests before it comes back.
-fn readmit_samples(h: f64, settings: &ChannelSettings) -> u32 {
+fn readmit_samples(h: f64, readmit_s: f64) -> u32 {
     if h > 0.0 {
-        ((settings.readmit_s / h).ceil() as u32).max(1)
+        ((readmit_s / h).ceil() as u32).max(1)
     } else {
         1
     }
@@ -950,7 +956,7 @@ mod tests {
                 break;
             }
         }
-        let readmit = readmit_samples(h, &ChannelSettings::default()) as usize;
+        let readmit = readmit_samples(h, ChannelSettings::default().force_readmit_s) as usize;
         let back = back.expect("readmitted");
         assert!(repeats > 0, "the healthy stretch repeats");
         assert!(

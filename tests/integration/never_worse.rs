@@ -6,15 +6,16 @@
 //! experiment's axis, and the calibration succeeds. Only the scoring reads the truth.
 //!
 //! The bar is not met yet. On the recorded seed (2026-12-24, with the accelerometer mountings
-//! fitted, integral action detected, and an excluded force channel's estimate held where the
-//! positions were not explained): 3 of the 40 worlds do not calibrate (integral action with a
-//! flex mode: the deflection does not decay within the hold, "no positive stiffness"; 18 did
-//! before), and of the other 37 worlds' 148 experiments 55 transitions, 19 contacts and 5 free
-//! phases are above naive-fused (worst 1.38, 5.58, 1.72). Before the hold, two contacts reached
-//! 62.8 and 20.3 × naive-fused while the force channel was excluded (in the 20.3 case a healthy
-//! one, after four equal readings, −40.300 N, in steady contact) and the estimate followed a
-//! deflection the model misread on those worlds (compliant mount, coupling, lever arms). The
-//! test is ignored by default and is the measurement of where the observer
+//! fitted, integral action detected, an excluded force channel's estimate held where the
+//! positions were not explained and readmitted after 0.02 s): 3 of the 40 worlds do not
+//! calibrate (integral action with a flex mode: the deflection does not decay within the hold,
+//! "no positive stiffness"; 18 did before), and of the other 37 worlds' 148 experiments 55
+//! transitions, 18 contacts and 5 free phases are above naive-fused (worst 1.38, 2.62, 1.72).
+//! Before the hold and the short readmission, two contacts reached 62.8 and 20.3 × naive-fused
+//! while the force channel was excluded (in the 20.3 case a healthy one, after four equal
+//! readings, −40.300 N, in steady contact) and the estimate followed a deflection the model
+//! misread on those worlds (compliant mount, coupling, lever arms). The test is ignored by
+//! default and is the measurement of where the observer
 //! stands, with the margins printed per experiment:
 //!
 //! ```sh
