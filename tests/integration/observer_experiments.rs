@@ -111,14 +111,6 @@ fn violations(scores: &[EstimatorScore], h: f64, static_se: f64) -> Vec<String> 
 }
 
 fn run_all(scenario: &Scenario) -> Vec<String> {
-    if std::env::var("FF_DUMP_SCEN").is_ok() {
-        std::fs::create_dir_all("/tmp/scen").unwrap();
-        std::fs::write(
-            format!("/tmp/scen/{}.toml", scenario.seed),
-            toml::to_string(scenario).unwrap(),
-        )
-        .unwrap();
-    }
     let cal = calibrated(scenario);
     let mut out = Vec::new();
     for approach in APPROACHES {
