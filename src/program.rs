@@ -52,6 +52,27 @@ pub enum ProgramError {
          target; is the robot blocked?"
     )]
     TargetNotReached { phase: Phase, lead_m: f64 },
+    /// The planned reference would carry the tool through one of the cell's surfaces.
+    #[error(
+        "phase {phase}: at t = {t:.3} s the planned {point} would be {depth_m:.4} m through the \
+         screen across {axis} (its point [{:.4}, {:.4}, {:.4}] m): place the screen farther from \
+         the tool, or start the program from a pose whose reorientations keep the tool clear of it",
+        screen_point[0], screen_point[1], screen_point[2]
+    )]
+    SweptThroughScreen {
+        /// Phase of the offending plan row.
+        phase: Phase,
+        /// Its time, s.
+        t: f64,
+        /// Which point of the tool: `tool tip` or `tool-frame origin`.
+        point: &'static str,
+        /// How far behind the surface, m.
+        depth_m: f64,
+        /// The world axis the screen stands across.
+        axis: &'static str,
+        /// A point of the screen, world, m.
+        screen_point: [f64; 3],
+    },
     /// The cell returned a non-finite reading.
     #[error("non-finite reading at t = {t:.4} s")]
     NonFiniteReading { t: f64 },
@@ -471,6 +492,37 @@ pub(crate) fn calibration_plan(
     options: &CalibrationOptions,
 ) -> Result<(Plan, Vec<Plane>), ProgramError> {
     options.validate()?;
+    let tip_b = p0 + pose_b() * options.tool_tip;
+    let contacts = if options.contact {
+        let planes = match &options.screens {
+            Some(list) => list.clone(),
+            None => default_screens(p0, q0, h, tip_b, options)?,
+        };
+        contact_screens(tip_b, &planes, options)?
+    } else {
+        Vec::new()
+    };
+    let away: Vec<(Axis, Vector3<f64>)> = contacts.iter().map(|c| (c.0, -c.1)).collect();
+    let mut seq = free_motion(p0, h, options, &away)?;
+    let mut screens = Vec::new();
+    for &(axis, dir, distance, plane) in &contacts {
+        push_contact(&mut seq, axis, dir, distance, p0, options);
+        screens.push(plane);
+    }
+    let plan = seq.plan(p0, q0);
+    check_swept_path(&plan, &options.tool_tip, &contacts)?;
+    Ok((plan, screens))
+}
+
+/// The program up to the contact phases: the reorientations to poses A, C and B with their
+/// holds, then per world axis the identification step and the sweep, away from the screen
+/// across that axis where `away` names one (else toward `−x`, `−y`, `+z`).
+fn free_motion(
+    p0: Vector3<f64>,
+    h: f64,
+    options: &CalibrationOptions,
+    away: &[(Axis, Vector3<f64>)],
+) -> Result<Sequencer, ProgramError> {
     let mut seq = Sequencer::new(h)?;
     let reorient = seq.secs(2.5);
     let settle = seq.secs(0.7);
@@ -486,32 +538,103 @@ pub(crate) fn calibration_plan(
         seq.push(Phase::Settle(pose), Seg::Hold { samples: settle });
         seq.push(Phase::Hold(pose), Seg::Hold { samples: hold });
     }
-    let tip_b = p0 + pose_b() * options.tool_tip;
-    let contacts = if options.contact {
-        contact_screens(tip_b, options)?
-    } else {
-        Vec::new()
-    };
     for axis in Axis::ALL {
         push_step(&mut seq, axis, p0, options.step_m);
-        // Away from the screen across this axis.
-        let away = contacts
+        let dir = away
             .iter()
-            .find(|c| c.0 == axis)
-            .map(|c| -c.1)
+            .find(|a| a.0 == axis)
+            .map(|a| a.1)
             .unwrap_or(if axis == Axis::Z {
                 axis.unit()
             } else {
                 -axis.unit()
             });
-        push_sweep(&mut seq, away, p0, options);
+        push_sweep(&mut seq, dir, p0, options);
     }
-    let mut screens = Vec::new();
-    for &(axis, dir, distance, plane) in &contacts {
-        push_contact(&mut seq, axis, dir, distance, options);
-        screens.push(plane);
+    Ok(seq)
+}
+
+/// The default screens, planned for the tool's geometry: one per world axis (walls on `+x` and
+/// `+y`, a floor), each `screen_distance_m` from the tool tip in pose B, or farther where the
+/// free-motion part of the program would carry the tip closer: a tip away from the tool-frame
+/// origin sweeps an arc around it in the reorientations, and the screen then stands beyond that
+/// arc's reach toward it by the clearance the default keeps over the identification step
+/// (`screen_distance_m − step_m`).
+fn default_screens(
+    p0: Vector3<f64>,
+    q0: UnitQuaternion<f64>,
+    h: f64,
+    tip_b: Vector3<f64>,
+    options: &CalibrationOptions,
+) -> Result<Vec<Plane>, ProgramError> {
+    let dirs = Axis::ALL.map(|axis| {
+        (
+            axis,
+            if axis == Axis::Z {
+                -axis.unit()
+            } else {
+                axis.unit()
+            },
+        )
+    });
+    let away: Vec<(Axis, Vector3<f64>)> = dirs.iter().map(|&(a, d)| (a, -d)).collect();
+    let free = free_motion(p0, h, options, &away)?.plan(p0, q0);
+    let clearance = options.screen_distance_m - options.step_m;
+    Ok(dirs
+        .iter()
+        .map(|&(_, dir)| {
+            let reach = free
+                .rows
+                .iter()
+                .map(|row| {
+                    (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir)
+                })
+                .fold(0.0, f64::max);
+            let distance = options.screen_distance_m.max(reach + clearance);
+            Plane {
+                point: tip_b + dir * distance,
+                normal: -dir,
+            }
+        })
+        .collect())
+}
+
+/// Checks the plan's reference path against the screens: neither the tool tip nor the
+/// tool-frame origin may pass behind a screen's surface at any row, except in the contact phase
+/// made for that screen (whose guarded move goes toward it on purpose and stops at the contact).
+/// The reorientations matter most: a tip `tool_tip` (tool frame, m) away from the origin sweeps
+/// an arc of that radius around it. The error names the deepest point.
+fn check_swept_path(
+    plan: &Plan,
+    tool_tip: &Vector3<f64>,
+    contacts: &[ContactScreen],
+) -> Result<(), ProgramError> {
+    let mut deepest: Option<ProgramError> = None;
+    let mut worst = 0.0;
+    for row in &plan.rows {
+        let tip = row.position_ref + row.orientation_ref * tool_tip;
+        for &(axis, _, _, plane) in contacts {
+            if row.phase == Phase::Contact(axis) {
+                continue;
+            }
+            let n = plane.normal.normalize();
+            for (point, name) in [(tip, "tool tip"), (row.position_ref, "tool-frame origin")] {
+                let depth = -(point - plane.point).dot(&n);
+                if depth > worst {
+                    worst = depth;
+                    deepest = Some(ProgramError::SweptThroughScreen {
+                        phase: row.phase,
+                        t: row.t,
+                        point: name,
+                        depth_m: depth,
+                        axis: axis.name(),
+                        screen_point: plane.point.into(),
+                    });
+                }
+            }
+        }
     }
-    Ok((seq.plan(p0, q0), screens))
+    deepest.map_or(Ok(()), Err)
 }
 
 /// A contact phase's screen: `(axis, unit direction toward it, distance from the tool tip in
@@ -521,25 +644,9 @@ type ContactScreen = (Axis, Vector3<f64>, f64, Plane);
 /// The contact phases' screens, in axis order.
 fn contact_screens(
     tip_b: Vector3<f64>,
+    planes: &[Plane],
     options: &CalibrationOptions,
 ) -> Result<Vec<ContactScreen>, ProgramError> {
-    let planes: Vec<Plane> = match &options.screens {
-        Some(list) => list.clone(),
-        None => Axis::ALL
-            .iter()
-            .map(|&axis| {
-                let dir = if axis == Axis::Z {
-                    -axis.unit()
-                } else {
-                    axis.unit()
-                };
-                Plane {
-                    point: tip_b + dir * options.screen_distance_m,
-                    normal: -dir,
-                }
-            })
-            .collect(),
-    };
     let mut out: Vec<ContactScreen> = Vec::new();
     for (index, plane) in planes.iter().enumerate() {
         let (axis, dir) = screen_axis(index, plane)?;
@@ -669,12 +776,34 @@ fn push_contact(
     axis: Axis,
     dir: Vector3<f64>,
     distance: f64,
+    p0: Vector3<f64>,
     options: &CalibrationOptions,
 ) {
     let phase = Phase::Contact(axis);
     let v = options.approach_speed_mps;
     let samples = seq.secs(0.2);
     seq.push(phase, Seg::Anchor { samples });
+    // A screen farther than `screen_distance_m` (placed beyond a long tip's swept reach, or
+    // given so by the cell): the reference first moves, unguarded and no faster than the
+    // sweeps, to `screen_distance_m` before it, and settles there; the guarded approach at
+    // `approach_speed_mps` covers only the last part.
+    let pre = distance - options.screen_distance_m;
+    let distance = if pre > 0.0 {
+        let move_s = (2.0 * pre / options.sweep_speed_mps).max(0.5);
+        let samples = seq.secs(move_s);
+        seq.push(
+            phase,
+            Seg::MoveTo {
+                to: Target::Absolute(p0 + dir * pre),
+                samples,
+            },
+        );
+        let samples = seq.secs(0.3);
+        seq.push(phase, Seg::Hold { samples });
+        options.screen_distance_m
+    } else {
+        distance
+    };
     seq.push_guarded(
         phase,
         Seg::ramp(dir, 0.0, v, samples),

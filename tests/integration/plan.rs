@@ -446,3 +446,143 @@ fn plan_reader_round_trips_and_rejects_bad_files() {
         Err(PlanError::UnblendedGuard { .. })
     ));
 }
+
+/// The start pose of the simulator's default cell, at rest.
+fn default_start() -> Sample {
+    let scenario = Scenario::paper_default();
+    Sample {
+        t: 0.0,
+        position: Vector3::from(scenario.robot.initial_position_m),
+        orientation: {
+            let [w, x, y, z] = scenario.robot.initial_orientation_wxyz;
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+        },
+        ..sample(0.0)
+    }
+}
+
+#[test]
+fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() {
+    let start = default_start();
+    let tip = Vector3::new(0.0, 0.0, 0.15);
+    let options = CalibrationOptions {
+        tool_tip: tip,
+        ..CalibrationOptions::default()
+    };
+    // The default screens 25 mm from the tip in pose B, given as the cell's: the tip's arc to
+    // pose A or C passes behind the wall on +y.
+    let tip_b = start.position + forcefuse::frames::pose_b() * tip;
+    let given = CalibrationOptions {
+        screens: Some(vec![
+            forcefuse::cell::Plane {
+                point: tip_b + Vector3::x() * 0.025,
+                normal: -Vector3::x(),
+            },
+            forcefuse::cell::Plane {
+                point: tip_b + Vector3::y() * 0.025,
+                normal: -Vector3::y(),
+            },
+            forcefuse::cell::Plane {
+                point: tip_b - Vector3::z() * 0.025,
+                normal: Vector3::z(),
+            },
+        ]),
+        ..options.clone()
+    };
+    let err = CalibrationProgram::new(&start, 0.004, &given).unwrap_err();
+    let ProgramError::SweptThroughScreen {
+        phase,
+        point,
+        depth_m,
+        ..
+    } = &err
+    else {
+        panic!("expected the swept-path error, got {err}");
+    };
+    assert!(
+        matches!(phase, Phase::MoveTo(_)),
+        "the reorientations sweep the tip: {err}"
+    );
+    assert_eq!(*point, "tool tip");
+    // The arc of a 0.15 m tip reaches far past a screen 25 mm away.
+    assert!(*depth_m > 0.05, "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("move_to_") && text.contains("farther"),
+        "{text}"
+    );
+
+    // The same tool with the default screens: they are planned beyond the tip's reach, and
+    // no row of the plan puts the tip or the tool-frame origin behind one outside its own
+    // contact phase.
+    let program = CalibrationProgram::new(&start, 0.004, &options).expect("planned for the tip");
+    let screens = program.screens().to_vec();
+    assert_eq!(screens.len(), 3);
+    for row in &program.plan().rows {
+        let tip_w = row.position_ref + row.orientation_ref * tip;
+        for (screen, axis) in screens.iter().zip(Axis::ALL) {
+            if row.phase == Phase::Contact(axis) {
+                continue;
+            }
+            for p in [tip_w, row.position_ref] {
+                assert!(
+                    (p - screen.point).dot(&screen.normal) >= 0.0,
+                    "{} at t = {:.3} s behind the screen across {}",
+                    row.phase,
+                    row.t,
+                    axis.name()
+                );
+            }
+        }
+    }
+    // A zero tip keeps the default screens 25 mm from it (the program unchanged).
+    let bare = CalibrationProgram::new(&start, 0.004, &CalibrationOptions::default()).unwrap();
+    let tip_b0 = start.position;
+    for (screen, axis) in bare.screens().iter().zip(Axis::ALL) {
+        let distance = (tip_b0 - screen.point).dot(&screen.normal);
+        assert!(
+            (distance - 0.025).abs() < 1e-12,
+            "{}: {distance}",
+            axis.name()
+        );
+    }
+}
+
+#[test]
+fn a_long_tool_tip_calibrates_without_touching_a_screen_outside_the_contact_phases() {
+    let mut scenario = Scenario::paper_default();
+    scenario.tool.tip_offset_m = [0.0, 0.0, 0.15];
+    let options = CalibrationOptions {
+        tool_tip: Vector3::from(scenario.tool.tip_offset_m),
+        ..CalibrationOptions::default()
+    };
+    let run = simulate(&scenario, |start, h| {
+        CalibrationProgram::new(start, h, &options)
+    })
+    .unwrap();
+    let log = &run.log;
+    let phases = log.phase.as_ref().unwrap();
+    for (k, &phase) in phases.iter().enumerate() {
+        let name = &log.phase_names[phase as usize];
+        if !name.starts_with("contact_") {
+            assert_eq!(
+                run.truth.contact_force[k].norm(),
+                0.0,
+                "contact in {name} at t = {:.3} s",
+                log.t[k]
+            );
+        }
+    }
+    let (cal, _) = crate::support::calibration_common::calibrate_default(log);
+    let mass_error = (cal.mass_kg / scenario.tool.mass_kg - 1.0).abs();
+    assert!(mass_error < 0.002, "mass {} kg", cal.mass_kg);
+    for (a, axis) in [&cal.axis.x, &cal.axis.y, &cal.axis.z]
+        .into_iter()
+        .zip(Axis::ALL)
+    {
+        let k = a
+            .servo_stiffness_n_per_m
+            .expect("a stiffness from the contact phase");
+        assert!(k.is_finite() && k > 0.0, "{}: stiffness {k}", axis.name());
+    }
+}
