@@ -590,7 +590,13 @@ fn default_screens(
                     (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir)
                 })
                 .fold(0.0, f64::max);
-            let distance = options.screen_distance_m.max(reach + clearance);
+            // Within rounding of the default (a bare tip's reach is the step itself).
+            let needed = reach + clearance;
+            let distance = if needed > options.screen_distance_m + PRE_APPROACH_MIN_M {
+                needed
+            } else {
+                options.screen_distance_m
+            };
             Plane {
                 point: tip_b + dir * distance,
                 normal: -dir,
@@ -771,6 +777,10 @@ fn push_sweep(
 /// The guarded contact along the unit `dir` toward a screen `distance` m from the tool tip:
 /// baseline hold, guarded approach (ramp and constant speed, guard: the contact threshold), a
 /// guarded press (guard: the press force), hold, retreat to the anchor.
+/// A screen less than this farther than `screen_distance_m` is approached guarded all the way
+/// (no pre-approach for a rounding difference), m.
+const PRE_APPROACH_MIN_M: f64 = 1e-6;
+
 fn push_contact(
     seq: &mut Sequencer,
     axis: Axis,
@@ -788,7 +798,7 @@ fn push_contact(
     // sweeps, to `screen_distance_m` before it, and settles there; the guarded approach at
     // `approach_speed_mps` covers only the last part.
     let pre = distance - options.screen_distance_m;
-    let distance = if pre > 0.0 {
+    let distance = if pre > PRE_APPROACH_MIN_M {
         let move_s = (2.0 * pre / options.sweep_speed_mps).max(0.5);
         let samples = seq.secs(move_s);
         seq.push(

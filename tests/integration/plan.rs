@@ -535,7 +535,8 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
             }
         }
     }
-    // A zero tip keeps the default screens 25 mm from it (the program unchanged).
+    // A zero tip keeps the default screens 25 mm from it and the contact phases as they were:
+    // the first move after the baseline hold is the guarded approach (no pre-approach).
     let bare = CalibrationProgram::new(&start, 0.004, &CalibrationOptions::default()).unwrap();
     let tip_b0 = start.position;
     for (screen, axis) in bare.screens().iter().zip(Axis::ALL) {
@@ -545,7 +546,25 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
             "{}: {distance}",
             axis.name()
         );
+        assert_eq!(
+            rows_before_guard(bare.plan(), axis),
+            50,
+            "{}: more than the 0.2 s baseline hold before the guarded approach",
+            axis.name()
+        );
     }
+    // The long tip's walls are approached first by the unguarded move and its settle, then
+    // guarded.
+    assert!(rows_before_guard(program.plan(), Axis::Y) > 50 + 125);
+}
+
+/// Rows of the contact phase across `axis` before its first guarded row.
+fn rows_before_guard(plan: &Plan, axis: Axis) -> usize {
+    plan.rows
+        .iter()
+        .filter(|r| r.phase == Phase::Contact(axis))
+        .take_while(|r| r.guard_force_n.is_none())
+        .count()
 }
 
 #[test]
