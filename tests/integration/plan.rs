@@ -75,18 +75,23 @@ fn plan_cli_writes_the_header_and_refuses_to_overwrite() {
 }
 
 /// The reference of a simulated run equals the plan row for row until the first guard fires.
-#[test]
-fn default_calibration_plan_is_the_simulated_reference_until_a_guard_fires() {
-    let plan = cli_plan("default", &["--program", "calibration"]);
-    let scenario = Scenario::paper_default();
+/// The calibration program simulated on `scenario`, planned for its tool tip.
+fn simulated_calibration(scenario: &Scenario) -> forcefuse::sim::SimulatedRun {
     let options = CalibrationOptions {
         tool_tip: Vector3::from(scenario.tool.tip_offset_m),
         ..CalibrationOptions::default()
     };
-    let run = simulate(&scenario, |start, h| {
+    simulate(scenario, |start, h| {
         CalibrationProgram::new(start, h, &options)
     })
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn default_calibration_plan_is_the_simulated_reference_until_a_guard_fires() {
+    let plan = cli_plan("default", &["--program", "calibration"]);
+    let scenario = Scenario::paper_default();
+    let run = simulated_calibration(&scenario);
     let log = &run.log;
     let first_diff = (0..log.len())
         .find(|&k| log.position_ref[k] != plan.rows[k].position_ref)
@@ -571,14 +576,7 @@ fn rows_before_guard(plan: &Plan, axis: Axis) -> usize {
 fn a_long_tool_tip_calibrates_without_touching_a_screen_outside_the_contact_phases() {
     let mut scenario = Scenario::paper_default();
     scenario.tool.tip_offset_m = [0.0, 0.0, 0.15];
-    let options = CalibrationOptions {
-        tool_tip: Vector3::from(scenario.tool.tip_offset_m),
-        ..CalibrationOptions::default()
-    };
-    let run = simulate(&scenario, |start, h| {
-        CalibrationProgram::new(start, h, &options)
-    })
-    .unwrap();
+    let run = simulated_calibration(&scenario);
     let log = &run.log;
     let phases = log.phase.as_ref().unwrap();
     for (k, &phase) in phases.iter().enumerate() {
