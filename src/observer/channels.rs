@@ -65,6 +65,11 @@ pub struct ChannelSettings {
     /// (or is held) and a false alarm costs most there; a clipped or stuck channel that repeats
     /// again is excluded again by the same test.
     pub force_readmit_s: f64,
+    /// An excluded force channel whose reading moves this many of the force sensor's noise
+    /// standard deviations from the value it repeated comes back at once: no stuck or clipped
+    /// channel makes such a change (an impact right after a false alarm does), while a clipped
+    /// one that only dips off its rail by its noise waits `force_readmit_s`.
+    pub force_readmit_jump_sigma: f64,
 }
 
 impl Default for ChannelSettings {
@@ -79,6 +84,7 @@ impl Default for ChannelSettings {
             mean_sigma: 6.0,
             readmit_s: 0.1,
             force_readmit_s: 0.02,
+            force_readmit_jump_sigma: 10.0,
         }
     }
 }
@@ -738,16 +744,33 @@ pub struct ForceChannels {
     onset_run: [u32; 3],
     clean_run: [u32; 3],
     readmit_samples: u32,
+    /// Per channel: the reading it repeated when it was excluded (N).
+    stuck_at: [f64; 3],
+    /// A move from `stuck_at` beyond this readmits at once (N; infinite: never).
+    readmit_jump_n: f64,
     /// The repeat test before it has learned anything (what a reset starts from).
     unlearned: Repeats,
 }
 
 impl ForceChannels {
-    /// The checks at sample period `h` (s).
+    /// The checks at sample period `h` (s), with no readmission on a jump.
     pub fn new(h: f64, settings: ChannelSettings) -> Self {
+        Self::with_noise(h, settings, f64::INFINITY)
+    }
+
+    /// The checks at sample period `h` (s) of a force sensor whose noise standard deviation is
+    /// `noise_std_n` (N): an excluded channel whose reading moves `force_readmit_jump_sigma` of
+    /// it from the value it repeated comes back at once.
+    pub fn with_noise(h: f64, settings: ChannelSettings, noise_std_n: f64) -> Self {
+        let jump = settings.force_readmit_jump_sigma * noise_std_n;
         Self::from_parts(
             settings,
             readmit_samples(h, settings.force_readmit_s),
+            if jump.is_finite() && jump > 0.0 {
+                jump
+            } else {
+                f64::INFINITY
+            },
             Repeats::unlearned(h, &settings),
         )
     }
@@ -762,6 +785,10 @@ impl ForceChannels {
             if healthy && stuck {
                 self.excluded[i] = true;
                 self.onset_run[i] = self.repeats[i].run;
+                self.clean_run[i] = 0;
+                self.stuck_at[i] = force[i];
+            } else if !healthy && (force[i] - self.stuck_at[i]).abs() > self.readmit_jump_n {
+                self.excluded[i] = false;
                 self.clean_run[i] = 0;
             } else if !healthy {
                 self.clean_run[i] = if self.repeats[i].passing() {
@@ -791,16 +818,28 @@ impl ForceChannels {
 
     /// Forget everything learned.
     pub fn reset(&mut self) {
-        *self = Self::from_parts(self.settings, self.readmit_samples, self.unlearned);
+        *self = Self::from_parts(
+            self.settings,
+            self.readmit_samples,
+            self.readmit_jump_n,
+            self.unlearned,
+        );
     }
 
-    fn from_parts(settings: ChannelSettings, readmit_samples: u32, unlearned: Repeats) -> Self {
+    fn from_parts(
+        settings: ChannelSettings,
+        readmit_samples: u32,
+        readmit_jump_n: f64,
+        unlearned: Repeats,
+    ) -> Self {
         Self {
             repeats: [unlearned; 3],
             excluded: [false; 3],
             onset_run: [0; 3],
             clean_run: [0; 3],
             readmit_samples,
+            stuck_at: [f64::NAN; 3],
+            readmit_jump_n,
             unlearned,
             settings,
         }
@@ -925,6 +964,42 @@ mod tests {
             .wrapping_add(1_442_695_040_888_963_407);
         let level = (*state >> 33) % 33;
         10.0 + 0.025 * level as f64
+    }
+
+    #[test]
+    fn an_excluded_force_channel_that_jumps_is_readmitted_at_once_and_one_off_its_rail_waits() {
+        let h = 0.001;
+        let noise = 0.2;
+        let mut c = ForceChannels::with_noise(h, ChannelSettings::default(), noise);
+        let mut rng = 7u64;
+        for _ in 0..5000 {
+            let x = quantised_noise(&mut rng);
+            c.check(&Vector3::new(x, x, x));
+        }
+        let excluded_after = |c: &mut ForceChannels, value: f64| {
+            for _ in 0..40 {
+                c.check(&Vector3::new(value, 10.0, 10.0 + value));
+            }
+            c.excluded()[0]
+        };
+        // A false alarm just before an impact: the reading then jumps by 17 N (85 σ).
+        assert!(excluded_after(&mut c, 10.3), "the repeats exclude it");
+        assert!(
+            !c.check(&Vector3::new(27.3, 10.1, 11.0))[0],
+            "back at the jump"
+        );
+        // Clipped at a rail: dipping off it by its noise (2.5 σ) does not readmit it at once.
+        let mut c = ForceChannels::with_noise(h, ChannelSettings::default(), noise);
+        for _ in 0..5000 {
+            let x = quantised_noise(&mut rng);
+            c.check(&Vector3::new(x, x, x));
+        }
+        assert!(excluded_after(&mut c, 100.0));
+        assert!(c.check(&Vector3::new(99.5, 10.1, 11.0))[0], "still out");
+        // Without a noise level there is no readmission on a jump.
+        let mut c = ForceChannels::new(h, ChannelSettings::default());
+        assert!(excluded_after(&mut c, 10.3));
+        assert!(c.check(&Vector3::new(27.3, 10.1, 11.0))[0]);
     }
 
     #[test]

@@ -850,7 +850,14 @@ impl ForceObserver {
         let [x, y, z] = axes;
         let settings = ChannelSettings::default();
         let channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
-        let force_channels = ForceChannels::new(x.sample_period, settings);
+        // The force sensor's noise, from the designs' force-measurement variance (the same
+        // sensor on every world axis; the largest, so that noise never readmits).
+        let force_noise = [&x, &y, &z]
+            .iter()
+            .map(|d| d.r[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)])
+            .fold(0.0, f64::max)
+            .sqrt();
+        let force_channels = ForceChannels::with_noise(x.sample_period, settings, force_noise);
         Self {
             channels,
             force_channels,
