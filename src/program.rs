@@ -493,17 +493,21 @@ pub(crate) fn calibration_plan(
 ) -> Result<(Plan, Vec<Plane>), ProgramError> {
     options.validate()?;
     let tip_b = p0 + pose_b() * options.tool_tip;
+    // The free-motion part sweeps away from the default screens unless the cell gives others.
+    let mut seq = free_motion(p0, h, options, &[])?;
     let contacts = if options.contact {
         let planes = match &options.screens {
             Some(list) => list.clone(),
-            None => default_screens(p0, q0, h, tip_b, options)?,
+            None => default_screens(&seq.plan(p0, q0), tip_b, options),
         };
         contact_screens(tip_b, &planes, options)?
     } else {
         Vec::new()
     };
-    let away: Vec<(Axis, Vector3<f64>)> = contacts.iter().map(|c| (c.0, -c.1)).collect();
-    let mut seq = free_motion(p0, h, options, &away)?;
+    if options.screens.is_some() {
+        let away: Vec<(Axis, Vector3<f64>)> = contacts.iter().map(|c| (c.0, -c.1)).collect();
+        seq = free_motion(p0, h, options, &away)?;
+    }
     let mut screens = Vec::new();
     for &(axis, dir, distance, plane) in &contacts {
         push_contact(&mut seq, axis, dir, distance, p0, options);
@@ -514,9 +518,19 @@ pub(crate) fn calibration_plan(
     Ok((plan, screens))
 }
 
+/// The direction from the tool tip in pose B toward the default screen across `axis`: walls on
+/// `+x` and `+y`, a floor below.
+fn default_screen_direction(axis: Axis) -> Vector3<f64> {
+    if axis == Axis::Z {
+        -axis.unit()
+    } else {
+        axis.unit()
+    }
+}
+
 /// The program up to the contact phases: the reorientations to poses A, C and B with their
 /// holds, then per world axis the identification step and the sweep, away from the screen
-/// across that axis where `away` names one (else toward `−x`, `−y`, `+z`).
+/// across that axis where `away` names one (else away from the default screen).
 fn free_motion(
     p0: Vector3<f64>,
     h: f64,
@@ -543,12 +557,7 @@ fn free_motion(
         let dir = away
             .iter()
             .find(|a| a.0 == axis)
-            .map(|a| a.1)
-            .unwrap_or(if axis == Axis::Z {
-                axis.unit()
-            } else {
-                -axis.unit()
-            });
+            .map_or(-default_screen_direction(axis), |a| a.1);
         push_sweep(&mut seq, dir, p0, options);
     }
     Ok(seq)
@@ -556,33 +565,16 @@ fn free_motion(
 
 /// The default screens, planned for the tool's geometry: one per world axis (walls on `+x` and
 /// `+y`, a floor), each `screen_distance_m` from the tool tip in pose B, or farther where the
-/// free-motion part of the program would carry the tip closer: a tip away from the tool-frame
-/// origin sweeps an arc around it in the reorientations, and the screen then stands beyond that
-/// arc's reach toward it by the clearance the default keeps over the identification step
-/// (`screen_distance_m − step_m`).
-fn default_screens(
-    p0: Vector3<f64>,
-    q0: UnitQuaternion<f64>,
-    h: f64,
-    tip_b: Vector3<f64>,
-    options: &CalibrationOptions,
-) -> Result<Vec<Plane>, ProgramError> {
-    let dirs = Axis::ALL.map(|axis| {
-        (
-            axis,
-            if axis == Axis::Z {
-                -axis.unit()
-            } else {
-                axis.unit()
-            },
-        )
-    });
-    let away: Vec<(Axis, Vector3<f64>)> = dirs.iter().map(|&(a, d)| (a, -d)).collect();
-    let free = free_motion(p0, h, options, &away)?.plan(p0, q0);
+/// free-motion part of the program (`free`, its plan) would carry the tip closer: a tip away
+/// from the tool-frame origin sweeps an arc around it in the reorientations, and the screen then
+/// stands beyond that arc's reach toward it by the clearance the default keeps over the
+/// identification step (`screen_distance_m − step_m`).
+fn default_screens(free: &Plan, tip_b: Vector3<f64>, options: &CalibrationOptions) -> Vec<Plane> {
     let clearance = options.screen_distance_m - options.step_m;
-    Ok(dirs
+    Axis::ALL
         .iter()
-        .map(|&(_, dir)| {
+        .map(|&axis| {
+            let dir = default_screen_direction(axis);
             let reach = free
                 .rows
                 .iter()
@@ -602,7 +594,7 @@ fn default_screens(
                 normal: -dir,
             }
         })
-        .collect())
+        .collect()
 }
 
 /// Checks the plan's reference path against the screens: neither the tool tip nor the
@@ -615,17 +607,17 @@ fn check_swept_path(
     tool_tip: &Vector3<f64>,
     contacts: &[ContactScreen],
 ) -> Result<(), ProgramError> {
+    let normals: Vec<Vector3<f64>> = contacts.iter().map(|c| c.3.normal.normalize()).collect();
     let mut deepest: Option<ProgramError> = None;
     let mut worst = 0.0;
     for row in &plan.rows {
         let tip = row.position_ref + row.orientation_ref * tool_tip;
-        for &(axis, _, _, plane) in contacts {
+        for (&(axis, _, _, plane), n) in contacts.iter().zip(&normals) {
             if row.phase == Phase::Contact(axis) {
                 continue;
             }
-            let n = plane.normal.normalize();
             for (point, name) in [(tip, "tool tip"), (row.position_ref, "tool-frame origin")] {
-                let depth = -(point - plane.point).dot(&n);
+                let depth = -(point - plane.point).dot(n);
                 if depth > worst {
                     worst = depth;
                     deepest = Some(ProgramError::SweptThroughScreen {
