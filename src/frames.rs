@@ -113,6 +113,12 @@ pub fn pose_c() -> UnitQuaternion<f64> {
     rot_x(std::f64::consts::FRAC_PI_2)
 }
 
+/// Pose A of the compact calibration program: `Rot(X, π/2)·Rot(Z, π/2)`, the tool x axis
+/// vertical (up), 90° from pose C and 120° from pose B (the paper's pose A is 180° from pose C).
+pub fn pose_a_beside_c() -> UnitQuaternion<f64> {
+    pose_c() * rot_z(std::f64::consts::FRAC_PI_2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

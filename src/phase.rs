@@ -44,6 +44,9 @@ pub enum Phase {
     Step(Axis),
     /// Constant-velocity sweep along a world axis and back (`sweep_x`).
     Sweep(Axis),
+    /// Constant-velocity sweep along a diagonal, the three world axes at once, and back
+    /// (`sweep_xyz`, the compact calibration program).
+    SweepAll,
     /// Guarded contact across a world axis: baseline, approach, press, hold, retreat
     /// (`contact_x`).
     Contact(Axis),
@@ -68,8 +71,8 @@ pub enum Phase {
 const POSES: [Pose; 3] = [Pose::A, Pose::C, Pose::B];
 
 /// `a` followed by `b`.
-const fn concat(a: [Phase; 18], b: [Phase; 8]) -> [Phase; 26] {
-    let mut out = [Phase::Cruise; 26];
+const fn concat(a: [Phase; 18], b: [Phase; 9]) -> [Phase; 27] {
+    let mut out = [Phase::Cruise; 27];
     let mut i = 0;
     while i < a.len() {
         out[i] = a[i];
@@ -119,7 +122,41 @@ impl Phase {
     ];
 
     /// Every phase, in the order the programs use them.
-    pub const ALL: [Phase; 26] = concat(Phase::CALIBRATION, Phase::FREE_CONTACT_OWN);
+    pub const ALL: [Phase; 27] = concat(Phase::CALIBRATION, Phase::OTHERS);
+
+    /// The phases of the compact calibration program, in order (it starts with
+    /// `MoveTo(Pose::B)` and `Settle(Pose::B)` when it does not start in pose B; the contact
+    /// phases only with contact).
+    pub const CALIBRATION_COMPACT: [Phase; 14] = [
+        Phase::Hold(Pose::B),
+        Phase::Step(Axis::X),
+        Phase::Step(Axis::Y),
+        Phase::Step(Axis::Z),
+        Phase::SweepAll,
+        Phase::Contact(Axis::X),
+        Phase::Contact(Axis::Y),
+        Phase::Contact(Axis::Z),
+        Phase::MoveTo(Pose::C),
+        Phase::Settle(Pose::C),
+        Phase::Hold(Pose::C),
+        Phase::MoveTo(Pose::A),
+        Phase::Settle(Pose::A),
+        Phase::Hold(Pose::A),
+    ];
+
+    /// The phases neither in [`Phase::CALIBRATION`]: the compact calibration's sweep and the
+    /// free-contact program's own.
+    const OTHERS: [Phase; 9] = [
+        Phase::SweepAll,
+        Phase::Accelerate,
+        Phase::Cruise,
+        Phase::Press,
+        Phase::InContact,
+        Phase::Slide,
+        Phase::SlideBack,
+        Phase::ContactHold,
+        Phase::Retreat,
+    ];
 
     /// The phase's name in a log's `phase` column.
     pub const fn name(self) -> &'static str {
@@ -140,6 +177,7 @@ impl Phase {
             Phase::Sweep(X) => "sweep_x",
             Phase::Sweep(Y) => "sweep_y",
             Phase::Sweep(Z) => "sweep_z",
+            Phase::SweepAll => "sweep_xyz",
             Phase::Contact(X) => "contact_x",
             Phase::Contact(Y) => "contact_y",
             Phase::Contact(Z) => "contact_z",

@@ -74,10 +74,14 @@ pub(super) fn ripple(
     let segments = log.segments();
     let mut axes = [None; 3];
     for (i, fit) in models.axes.iter().enumerate() {
-        let name = sweep_phase(i);
-        let Some(sweep) = segments.iter().find(|s| s.name == name) else {
+        // The axis's own sweep, else the compact program's diagonal one.
+        let Some(sweep) = [Phase::Sweep(Axis::ALL[i]), Phase::SweepAll]
+            .iter()
+            .find_map(|p| segments.iter().find(|s| s.name == p.name()))
+        else {
             continue;
         };
+        let name = sweep.name.clone();
         let pre = Window {
             phase: name,
             start: sweep.start.saturating_sub((0.3 / h).round() as usize),
@@ -141,7 +145,8 @@ impl SweepRecord<'_> {
         let acc = self.simulate(model, &reference)?;
         let model = lagged_velocity_model(b, f, h, lag).map_err(|e| self.design_err(e))?;
         let vel = self.simulate(model, &reference)?;
-        let rows_used = cruise_rows(&reference, h);
+        let cruises = cruise_rows(&reference, h);
+        let rows_used: Vec<usize> = cruises.rows.clone();
         let degenerate = |reason: &str| CalibrationError::Degenerate {
             phase: sweep_phase(axis),
             reason: reason.into(),
@@ -151,39 +156,87 @@ impl SweepRecord<'_> {
                 "the sweep has no constant-velocity cruise to measure the ripple on",
             ));
         }
-        let (mut sxy, mut sxx) = (0.0, 0.0);
+        // Residual `r = measured − model acceleration` against the model's velocity `v`. With
+        // cruises both ways (the compact program's out-and-back sweep) `r = c + γ·v`: the
+        // intercept `c` takes up an error of the static baseline (the hold before the sweep,
+        // still settling after a short step), which a one-way cruise, at one velocity, cannot
+        // tell from the ripple. One way only: `r = γ·v`.
+        let with_intercept = cruises.both_ways;
+        let (mut n, mut sv, mut svv, mut sr, mut srv) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for &i in &rows_used {
-            let res = measured[i] - acc[i];
-            sxy += res * vel[i];
-            sxx += vel[i] * vel[i];
+            let r = measured[i] - acc[i];
+            n += 1.0;
+            sv += vel[i];
+            svv += vel[i] * vel[i];
+            sr += r;
+            srv += r * vel[i];
         }
-        if sxx <= 0.0 {
-            return Err(degenerate("the model predicts no velocity on the sweep"));
-        }
-        let gamma = sxy / sxx;
+        let (c, gamma, sxx) = if with_intercept {
+            let det = n * svv - sv * sv;
+            if det.is_nan() || det <= 0.0 {
+                return Err(degenerate(
+                    "the model predicts no velocity change on the sweep",
+                ));
+            }
+            let gamma = (n * srv - sv * sr) / det;
+            ((sr - gamma * sv) / n, gamma, det / n)
+        } else {
+            if svv <= 0.0 {
+                return Err(degenerate("the model predicts no velocity on the sweep"));
+            }
+            (0.0, srv / svv, svv)
+        };
+        let dof = n - if with_intercept { 2.0 } else { 1.0 };
         let sse: f64 = rows_used
             .iter()
-            .map(|&i| (measured[i] - acc[i] - gamma * vel[i]).powi(2))
+            .map(|&i| (measured[i] - acc[i] - c - gamma * vel[i]).powi(2))
             .sum();
-        let se = (sse / (rows_used.len() as f64 - 1.0) / sxx).sqrt();
+        let se = (sse / dof.max(1.0) / sxx).sqrt();
         Ok(Estimate::new(gamma, se))
     }
 }
 
-/// The cruise of a sweep's reference (m, sample period `h` s): the longest run of rows over
-/// which the reference advances by the same non-zero step, from 0.1 s after it starts.
-fn cruise_rows(reference: &[f64], h: f64) -> Vec<usize> {
+/// The cruises of a sweep's reference.
+struct Cruises {
+    /// Rows used, from 0.1 s after each cruise starts.
+    rows: Vec<usize>,
+    /// Whether the cruises go both ways (an out-and-back sweep).
+    both_ways: bool,
+}
+
+/// The cruises of a sweep's reference (m, sample period `h` s): the longest run of rows over
+/// which the reference advances by the same non-zero step and, if the sweep comes back at
+/// constant speed too, the longest run the other way when it is at least half as long; each
+/// from 0.1 s after it starts.
+fn cruise_rows(reference: &[f64], h: f64) -> Cruises {
     let incr: Vec<f64> = reference.windows(2).map(|w| w[1] - w[0]).collect();
     let same = |a: f64, b: f64| a != 0.0 && (a - b).abs() <= 1e-9 * a.abs();
-    let (mut best, mut run_start) = ((0, 0), 0);
+    // Longest run per direction: (start, end) of increments.
+    let mut best = [(0usize, 0usize); 2];
+    let mut run_start = 0;
     for i in 1..=incr.len() {
         if i == incr.len() || !same(incr[i], incr[i - 1]) {
-            if i - run_start > best.1 - best.0 {
-                best = (run_start, i);
+            if incr[run_start] != 0.0 {
+                let d = usize::from(incr[run_start] < 0.0);
+                if i - run_start > best[d].1 - best[d].0 {
+                    best[d] = (run_start, i);
+                }
             }
             run_start = i;
         }
     }
+    let len = |r: (usize, usize)| r.1 - r.0;
+    let (long, short) = if len(best[0]) >= len(best[1]) {
+        (best[0], best[1])
+    } else {
+        (best[1], best[0])
+    };
     let settle = (0.1 / h).round() as usize;
-    (best.0 + 1 + settle..best.1).collect()
+    let usable = |r: (usize, usize)| r.0 + 1 + settle..r.1;
+    let both_ways = 2 * len(short) >= len(long) && usable(short).len() >= 10;
+    let mut rows: Vec<usize> = usable(long).collect();
+    if both_ways {
+        rows.extend(usable(short));
+    }
+    Cruises { rows, both_ways }
 }

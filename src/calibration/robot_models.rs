@@ -10,6 +10,13 @@ use crate::ident::{self, OeModel, OeOptions, OeOrders};
 use crate::log::Log;
 use crate::stats::{Estimate, mean_var};
 
+/// The duration over which the validation step's residual energy is expressed as an RMS, s:
+/// the long program's validation window (half the first plateau and the hold after the step
+/// back, 0.6 + 1.2 s), for which [`super::estimate::MODEL_DISTURBANCE_FACTOR`] was chosen.
+/// A shorter window (the compact program's 0.6 s) is spread over this duration; a longer one
+/// over its own.
+pub(super) const VALIDATION_REFERENCE_S: f64 = 1.8;
+
 /// OE polynomials `([b1, b2, b3], [f1, f2, f3])`.
 pub(super) type OePolynomials = ([f64; 3], [f64; 3]);
 
@@ -20,7 +27,8 @@ pub(super) struct AxisModelFit {
     pub oe: OeModel,
     /// Fit on the step back (validation), %.
     pub fit_validation: f64,
-    /// RMS of the output error on the step back, m.
+    /// RMS of the output error on the step back, m, over at least
+    /// [`VALIDATION_REFERENCE_S`].
     pub residual_rms: f64,
     /// DC gain `G(1)` of `oe`.
     pub dc_gain: Estimate,
@@ -105,12 +113,17 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let yv: Vec<f64> = (v0..end).map(|k| log.position[k][i] - pv).collect();
     let yv_hat = oe.simulate(&uv).map_err(ident_err)?;
     let fit_validation = ident::fit_percent(&yv, &yv_hat).map_err(ident_err)?;
+    // The residual is the step's transient: its energy does not depend on how long the hold
+    // after it lasts, but a per-row mean over the window does. It is spread over at least the
+    // reference duration, so a short hold does not inflate the model disturbance.
+    let h = (log.t[end - 1] - log.t[s0]) / (end - s0 - 1).max(1) as f64;
+    let rows = (yv.len() as f64).max((VALIDATION_REFERENCE_S / h).round());
     let residual_rms = (yv
         .iter()
         .zip(&yv_hat)
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
-        / yv.len() as f64)
+        / rows)
         .sqrt();
     // The whole record, the model driven by the reference from the record's start.
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();

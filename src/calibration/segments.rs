@@ -87,6 +87,10 @@ pub struct Segmentation {
 
 /// Largest reference change per sample still counted as "constant", m.
 const CONSTANT_REF_M: f64 = 1e-9;
+/// Largest distance of the measured orientation from where a detected static hold ends, for
+/// the hold's rows to count as settled, rad (a tilt of 1 mrad changes gravity along an axis by
+/// 0.01 m/s², the offsets' accuracy bar).
+const SETTLED_ORIENTATION_RAD: f64 = 1e-3;
 /// Largest commanded-orientation change per sample still counted as "constant", rad.
 const CONSTANT_ORIENTATION_RAD: f64 = 1e-9;
 
@@ -428,7 +432,8 @@ fn detect_contacts(
 /// Windows detected without a `phase` column.
 ///
 /// - Static holds: runs of constant reference of at least 0.5 s, the first 0.3 s dropped for
-///   settling, whose force and accelerometer variances are at noise level (at most 4× the
+///   settling (and more until the measured orientation is within 1 mrad of where the run
+///   ends), whose force and accelerometer variances are at noise level (at most 4× the
 ///   quietest such run's), outside the step records and the contact holds.
 /// - Steps: a reference jump along one axis (more than half the largest jump in the log, and
 ///   more than 1 mm) followed by a jump back; the hold before the first is the record's start.
@@ -450,20 +455,32 @@ pub fn detect(log: &Log) -> Result<Segmentation, CalibrationError> {
         .copied()
         .filter(|(a, b)| b - a >= min_len)
         .collect();
-    let acts: Vec<(f64, f64)> = long
-        .iter()
-        .map(|&(a, b)| activity(log, a + settle, b))
+    // Each run from where the measured orientation has settled (after the first 0.3 s): within
+    // `SETTLED_ORIENTATION_RAD` of where it ends. A fast reorientation leaves a slow orientation
+    // servo still moving well into the hold.
+    // `(run start, settled start, end)`.
+    let long: Vec<(usize, usize, usize)> = long
+        .into_iter()
+        .map(|(a, b)| {
+            let end_q = log.orientation[b - 1];
+            let start = (a + settle..b)
+                .find(|&k| log.orientation[k].angle_to(&end_q) <= SETTLED_ORIENTATION_RAD)
+                .unwrap_or(b);
+            (a, start, b)
+        })
+        .filter(|(_, s, b)| b - s >= min_len - settle)
         .collect();
+    let acts: Vec<(f64, f64)> = long.iter().map(|&(_, s, b)| activity(log, s, b)).collect();
     let quiet_f = acts.iter().map(|a| a.0).fold(f64::INFINITY, f64::min);
     let quiet_a = acts.iter().map(|a| a.1).fold(f64::INFINITY, f64::min);
     let is_static =
         |(f, a): (f64, f64)| f <= 4.0 * quiet_f.max(1e-12) && a <= 4.0 * quiet_a.max(1e-12);
     let mut statics = Vec::new();
-    for (&(a, b), &act) in long.iter().zip(&acts) {
+    for (&(a, start, b), &act) in long.iter().zip(&acts) {
         if is_static(act) && !in_step(&steps, a, b) && !contact_runs.contains(&a) {
             statics.push(Window {
                 phase: format!("static_{}", statics.len() + 1),
-                start: a + settle,
+                start,
                 end: b,
             });
         }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use forcefuse::experiment::ExperimentOptions;
 use forcefuse::plan::{CellDescription, Plan, PlanProgram};
-use forcefuse::program::{Approach, CalibrationOptions, FreeContactOptions};
+use forcefuse::program::{Approach, CalibrationOptions, FreeContactOptions, Schedule};
 
 use super::simulate::ProgramKind;
 
@@ -37,7 +37,7 @@ pub struct PlanArgs {
 /// The program and its approach from the arguments.
 fn program(args: &PlanArgs, kind: ProgramKind) -> anyhow::Result<PlanProgram> {
     Ok(match kind {
-        ProgramKind::Calibration => {
+        ProgramKind::Calibration | ProgramKind::CalibrationCompact => {
             if args.axis.is_some() {
                 bail!("--axis applies to --program free-contact and experiment only");
             }
@@ -67,7 +67,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let Some(kind) = args.program else {
         bail!(
-            "nothing to do: pass --program calibration|free-contact|experiment, or --print-default-cell"
+            "nothing to do: pass --program calibration|calibration-compact|free-contact|experiment, or --print-default-cell"
         );
     };
     let kind = program(args, kind)?;
@@ -83,7 +83,15 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
         None => CellDescription::default_for(kind)?,
     };
     let plan = match kind {
-        PlanProgram::Calibration => Plan::calibration(&cell, &CalibrationOptions::default())?,
+        PlanProgram::Calibration => {
+            let options = CalibrationOptions {
+                schedule: args
+                    .program
+                    .map_or(Schedule::Compact, ProgramKind::schedule),
+                ..CalibrationOptions::default()
+            };
+            Plan::calibration(&cell, &options)?
+        }
         PlanProgram::FreeContact(approach) => {
             Plan::free_contact(&cell, &FreeContactOptions::approach(approach))?
         }

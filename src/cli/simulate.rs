@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use forcefuse::experiment::{ExperimentOptions, run_simulated};
 use forcefuse::log::{Log, Truth, write_log};
 use forcefuse::program::{
-    Approach, CalibrationOptions, CalibrationProgram, FreeContact, FreeContactOptions,
+    Approach, CalibrationOptions, CalibrationProgram, FreeContact, FreeContactOptions, Schedule,
 };
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
@@ -16,13 +16,27 @@ use nalgebra::Vector3;
 /// Which motion program to run.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ProgramKind {
-    /// The self-calibration program (SPEC §5).
+    /// The self-calibration program (SPEC §5): 45.1 s of robot time on the default cell.
     Calibration,
+    /// The compact calibration program: pose B first, 20.9 s on the default cell
+    /// (docs/plans.md).
+    CalibrationCompact,
     /// Free motion at 300 mm/s, impact on a screen, motion in contact (position controlled).
     FreeContact,
     /// The paper's experiment: free-contact under impedance control with the observer in the
     /// loop (needs --calibration); the log carries the online estimate `fx_hat fy_hat fz_hat`.
     Experiment,
+}
+
+impl ProgramKind {
+    /// The calibration schedule of a calibration program (the long one otherwise).
+    pub fn schedule(self) -> Schedule {
+        if self == ProgramKind::CalibrationCompact {
+            Schedule::Compact
+        } else {
+            Schedule::Long
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -84,13 +98,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         bail!("--environment-stiffness applies to --program experiment only");
     }
     let (log, truth, duration_s) = match args.program {
-        ProgramKind::Calibration => {
+        ProgramKind::Calibration | ProgramKind::CalibrationCompact => {
             if args.axis.is_some() {
                 bail!("--axis applies to --program free-contact and experiment only");
             }
             let options = CalibrationOptions {
                 contact: !args.no_contact,
                 tool_tip,
+                schedule: args.program.schedule(),
                 ..CalibrationOptions::default()
             };
             let run = simulate(&scenario, |start, h| {

@@ -32,7 +32,7 @@ pub struct StudyArgs {
     /// Numbers of accelerometers (1–4), e.g. 1,2,3,4.
     #[arg(long, value_delimiter = ',', value_name = "N,...")]
     accelerometers: Option<Vec<usize>>,
-    /// Calibration programs: calibration, calibration-no-contact.
+    /// Calibration programs: calibration, calibration-no-contact, calibration-compact.
     #[arg(long, value_delimiter = ',', value_name = "P,...")]
     programs: Option<Vec<String>>,
     /// Tool masses, kg.
@@ -77,8 +77,8 @@ impl StudyArgs {
                 .map(|p| {
                     StudyProgram::parse(p).with_context(|| {
                         format!(
-                            "--programs: unknown program `{p}` (give calibration or \
-                             calibration-no-contact)"
+                            "--programs: unknown program `{p}` (give calibration, \
+                             calibration-no-contact or calibration-compact)"
                         )
                     })
                 })

@@ -35,7 +35,7 @@ use crate::calibration::{BudgetState, Calibration, CalibrationSettings, calibrat
 use crate::experiment::{ExperimentOptions, axis_of_interest, run_simulated, score_estimate};
 use crate::metrics::Phase as MetricsPhase;
 use crate::observer::ESTIMATE_COLUMNS;
-use crate::program::{Approach, CalibrationOptions, CalibrationProgram};
+use crate::program::{Approach, CalibrationOptions, CalibrationProgram, Schedule};
 use crate::scenario::Scenario;
 use crate::sim::simulate;
 
@@ -86,6 +86,8 @@ pub enum StudyProgram {
     Calibration,
     /// The calibration program without its contact phases (servo stiffness given).
     CalibrationNoContact,
+    /// The compact calibration program (20.9 s on the default cell) with its contact phases.
+    CalibrationCompact,
 }
 
 impl StudyProgram {
@@ -94,14 +96,19 @@ impl StudyProgram {
         match self {
             StudyProgram::Calibration => "calibration",
             StudyProgram::CalibrationNoContact => "calibration-no-contact",
+            StudyProgram::CalibrationCompact => "calibration-compact",
         }
     }
 
     /// Parses a name of [`name`](Self::name).
     pub fn parse(s: &str) -> Option<Self> {
-        [Self::Calibration, Self::CalibrationNoContact]
-            .into_iter()
-            .find(|p| p.name() == s)
+        [
+            Self::Calibration,
+            Self::CalibrationNoContact,
+            Self::CalibrationCompact,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s)
     }
 }
 
@@ -433,9 +440,15 @@ pub fn calibrate_run(
     scenario: &Scenario,
     program: StudyProgram,
 ) -> Result<(Calibration, crate::calibration::Provenance), String> {
-    let contact = program == StudyProgram::Calibration;
+    let contact = program != StudyProgram::CalibrationNoContact;
+    let schedule = if program == StudyProgram::CalibrationCompact {
+        Schedule::Compact
+    } else {
+        Schedule::Long
+    };
     let options = CalibrationOptions {
         contact,
+        schedule,
         tool_tip: Vector3::from(scenario.tool.tip_offset_m),
         ..CalibrationOptions::default()
     };

@@ -86,7 +86,7 @@ fn pose_without_gravity_change() {
     // direction.
     let b = rows_of(&log, "pose_b");
     for pose in ["pose_a", "pose_c"] {
-        for (ka, kb) in rows_of(&log, pose).zip(b.clone()) {
+        for (ka, kb) in rows_of(&log, pose).zip(b.clone().cycle()) {
             log.orientation[ka] = log.orientation[kb];
             log.force[ka] = log.force[kb];
             for acc in &mut log.accelerometers {
@@ -148,7 +148,7 @@ fn saturated_accelerometer_channel() {
 fn nan_inside_a_window() {
     let mut log = base().clone();
     let r = rows_of(&log, "pose_b");
-    let k = r.start + 100;
+    let k = r.start + r.len() / 2;
     log.force[k].z = f64::NAN;
     let e = run(&log);
     assert!(
@@ -191,18 +191,7 @@ fn accelerometer_count_that_does_not_match() {
 
 #[test]
 fn no_contact_phase_and_no_stiffness() {
-    let mut log = base().clone();
-    let keep = rows_of(&log, "contact_x").start;
-    log.t.truncate(keep);
-    log.position_ref.truncate(keep);
-    log.position.truncate(keep);
-    log.orientation.truncate(keep);
-    log.orientation_ref.as_mut().expect("qref").truncate(keep);
-    log.force.truncate(keep);
-    for a in &mut log.accelerometers {
-        a.truncate(keep);
-    }
-    log.phase.as_mut().expect("phase").truncate(keep);
+    let log = common::calibration_log(&Scenario::paper_default(), false).0;
     let e = run(&log);
     assert!(
         matches!(e, CalibrationError::StiffnessMissing { axis: Axis::X }),

@@ -438,8 +438,10 @@ fn simulator_logs_the_commanded_orientation() {
         .fold(0.0, f64::max);
     eprintln!("largest measured − commanded orientation {lag:.3e} rad");
     assert!(lag > 1e-3, "{lag}");
+    // Settled at the end of the last hold: the orientation servo's residual 1.3 s after the
+    // last reorientation is 2.5e-6 rad on the default cell.
     let last = log.len() - 1;
-    assert!(log.orientation[last].angle_to(&q_ref[last]) < 1e-9);
+    assert!(log.orientation[last].angle_to(&q_ref[last]) < 1e-5);
 
     // And they survive the CSV.
     let text = to_csv(log, None);
@@ -497,7 +499,8 @@ fn calibration_reads_a_log_with_isolated_drops_in_its_holds() {
     let (d, _) = read(&to_csv(&d, None)).unwrap();
     let timing = d.timing().unwrap();
     assert_eq!(timing.dropped_samples, 3);
-    assert_eq!(timing.drops[0].row, dropped[0] + 1);
+    let first = *dropped.iter().min().expect("drops");
+    assert_eq!(timing.drops[0].row, first + 1);
     let (cal, _) = calibrate(&d, &CalibrationSettings::default()).expect("calibrates");
     let e = common::errors(&scenario, &cal);
     eprintln!("drops in holds: mass error {:.3e}", e.mass_rel);
@@ -532,7 +535,7 @@ fn calibration_puts_back_samples_dropped_inside_its_identification_steps() {
             .unwrap();
         s.start + ((s.end - s.start) as f64 * fraction) as usize
     };
-    // Inside each step (just after the reference steps, where the servo responds), each sweep,
+    // Inside each step (just after the reference steps, where the servo responds), a sweep,
     // and two in a row in the z step.
     let z = at("step_z", 0.1);
     let dropped = [

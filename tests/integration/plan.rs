@@ -10,7 +10,7 @@ use forcefuse::plan::{
 };
 use forcefuse::program::{
     Approach, Axis, CalibrationOptions, CalibrationProgram, FreeContact, FreeContactOptions,
-    MotionProgram, Phase, ProgramError,
+    MotionProgram, Phase, ProgramError, Schedule,
 };
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::simulate;
@@ -109,7 +109,16 @@ fn default_calibration_plan_is_the_simulated_reference_until_a_guard_fires() {
         assert_eq!(log.t[k], row.t);
         assert_eq!(log.phase_names[phases[k] as usize], row.phase.name());
     }
-    assert!(first_diff > 8000, "the guard fires at row {first_diff}");
+    // After every phase before the first contact.
+    let contact_start = plan
+        .rows
+        .iter()
+        .position(|r| r.phase == Phase::Contact(Axis::X))
+        .unwrap();
+    assert!(
+        first_diff > contact_start,
+        "the guard fires at row {first_diff}"
+    );
     // The skipped rows make the run shorter than the plan.
     assert!(log.len() < plan.rows.len());
     // Every phase ends on the plan's reference again.
@@ -157,6 +166,17 @@ fn limits_are_refused_with_the_limit_named() {
             assert_eq!(limit, "max_speed_m_per_s");
             assert!(value > 0.2);
             assert_eq!(phase, Phase::Sweep(Axis::X));
+        }
+        other => panic!("expected a speed limit error, got {other:?}"),
+    }
+    let compact = CalibrationOptions {
+        schedule: Schedule::Compact,
+        ..CalibrationOptions::default()
+    };
+    match Plan::calibration(&slow, &compact) {
+        Err(PlanError::LimitExceeded { limit, phase, .. }) => {
+            assert_eq!(limit, "max_speed_m_per_s");
+            assert_eq!(phase, Phase::SweepAll);
         }
         other => panic!("expected a speed limit error, got {other:?}"),
     }
@@ -472,10 +492,11 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
     let tip = Vector3::new(0.0, 0.0, 0.15);
     let options = CalibrationOptions {
         tool_tip: tip,
+        schedule: Schedule::Long,
         ..CalibrationOptions::default()
     };
-    // The default screens 25 mm from the tip in pose B, given as the cell's: the tip's arc to
-    // pose A or C passes behind the wall on +y.
+    // The long program. The default screens 25 mm from the tip in pose B, given as the cell's:
+    // the tip's arc to pose A or C passes behind the wall on +y.
     let tip_b = start.position + forcefuse::frames::pose_b() * tip;
     let given = CalibrationOptions {
         screens: Some(vec![
@@ -521,6 +542,50 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
     // no row of the plan puts the tip or the tool-frame origin behind one outside its own
     // contact phase.
     let program = CalibrationProgram::new(&start, 0.004, &options).expect("planned for the tip");
+    assert_clear_of_screens(&program, tip);
+    // A zero tip keeps the default screens 25 mm from it and the contact phases as they were:
+    // the first move after the baseline hold is the guarded approach (no pre-approach).
+    let long = CalibrationOptions {
+        schedule: Schedule::Long,
+        ..CalibrationOptions::default()
+    };
+    let bare = CalibrationProgram::new(&start, 0.004, &long).unwrap();
+    assert_bare_tip_screens(&bare, start.position, 50);
+    // The long tip's walls are approached first by the unguarded move and its settle, then
+    // guarded.
+    assert!(rows_before_guard(program.plan(), Axis::Y) > 50 + 125);
+
+    // The compact program reorients only after the contacts, from pose B to C (the tip swings
+    // away from the walls and up from the floor) and from C to A about the tool z axis (the tip
+    // stays put): the same screens given 25 mm from the tip are accepted, and no row puts the
+    // tip behind one outside its contact phase.
+    let compact_given = CalibrationOptions {
+        schedule: Schedule::Compact,
+        ..given
+    };
+    let program = CalibrationProgram::new(&start, 0.004, &compact_given).expect("compact");
+    assert_clear_of_screens(&program, tip);
+    let compact = CalibrationOptions {
+        tool_tip: tip,
+        schedule: Schedule::Compact,
+        ..CalibrationOptions::default()
+    };
+    assert_clear_of_screens(
+        &CalibrationProgram::new(&start, 0.004, &compact).unwrap(),
+        tip,
+    );
+    // Each compact contact phase starts with its 0.25 s baseline hold, 8 mm before the screen.
+    let bare = CalibrationOptions {
+        schedule: Schedule::Compact,
+        ..CalibrationOptions::default()
+    };
+    let bare = CalibrationProgram::new(&start, 0.004, &bare).unwrap();
+    assert_bare_tip_screens(&bare, start.position, 63);
+}
+
+/// No row of `program`'s plan puts the tool tip (`tip`, tool frame) or the tool-frame origin
+/// behind one of its screens outside that screen's contact phase.
+fn assert_clear_of_screens(program: &CalibrationProgram, tip: Vector3<f64>) {
     let screens = program.screens().to_vec();
     assert_eq!(screens.len(), 3);
     for row in &program.plan().rows {
@@ -540,10 +605,11 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
             }
         }
     }
-    // A zero tip keeps the default screens 25 mm from it and the contact phases as they were:
-    // the first move after the baseline hold is the guarded approach (no pre-approach).
-    let bare = CalibrationProgram::new(&start, 0.004, &CalibrationOptions::default()).unwrap();
-    let tip_b0 = start.position;
+}
+
+/// The default screens of a bare tool stand 25 mm from the tip at `tip_b0` (pose B), and each
+/// contact phase has `baseline_rows` rows before its guarded approach.
+fn assert_bare_tip_screens(bare: &CalibrationProgram, tip_b0: Vector3<f64>, baseline_rows: usize) {
     for (screen, axis) in bare.screens().iter().zip(Axis::ALL) {
         let distance = (tip_b0 - screen.point).dot(&screen.normal);
         assert!(
@@ -553,14 +619,11 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
         );
         assert_eq!(
             rows_before_guard(bare.plan(), axis),
-            50,
-            "{}: more than the 0.2 s baseline hold before the guarded approach",
+            baseline_rows,
+            "{}: more than the baseline hold before the guarded approach",
             axis.name()
         );
     }
-    // The long tip's walls are approached first by the unguarded move and its settle, then
-    // guarded.
-    assert!(rows_before_guard(program.plan(), Axis::Y) > 50 + 125);
 }
 
 /// Rows of the contact phase across `axis` before its first guarded row.

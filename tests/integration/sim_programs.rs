@@ -5,14 +5,19 @@ use forcefuse::cell::{RobotCell, Sample};
 use forcefuse::log::write_log_to;
 use forcefuse::program::{
     self, Axis, CALIBRATION_PHASES, CalibrationOptions, CalibrationProgram, FreeContact,
-    FreeContactOptions, Phase, ProgramError,
+    FreeContactOptions, Phase, ProgramError, Schedule,
 };
 use forcefuse::scenario::Scenario;
 use forcefuse::sim::{SimulateError, SimulatedRun, Simulator, simulate};
 
 fn calibration(scenario: &Scenario, contact: bool) -> SimulatedRun {
+    calibration_with(scenario, contact, Schedule::Compact)
+}
+
+fn calibration_with(scenario: &Scenario, contact: bool, schedule: Schedule) -> SimulatedRun {
     let options = CalibrationOptions {
         contact,
+        schedule,
         ..CalibrationOptions::default()
     };
     simulate(scenario, |start, h| {
@@ -36,16 +41,40 @@ fn peak_accel(run: &SimulatedRun) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The phases a calibration run wrote, in order.
+fn phase_names(run: &SimulatedRun) -> Vec<String> {
+    run.log.segments().into_iter().map(|g| g.name).collect()
+}
+
 #[test]
 fn calibration_program_phases_timing_and_contact() {
     let s = Scenario::paper_default();
     let run = calibration(&s, true);
-    let names: Vec<_> = run.log.segments().into_iter().map(|g| g.name).collect();
-    assert_eq!(names, CALIBRATION_PHASES.map(Phase::name).to_vec());
+    assert_eq!(
+        phase_names(&run),
+        Phase::CALIBRATION_COMPACT.map(Phase::name).to_vec()
+    );
+    // The compact program: 20.9 s of robot time on the default cell.
     let duration = run.summary.duration_s;
-    // Near the paper's ~40 s: poses A, B (and C, beyond the paper), steps, sweeps, contacts.
+    assert!((20.0..22.0).contains(&duration), "duration {duration} s");
+    check_calibration_run(&s, &run, forcefuse::frames::pose_a_beside_c());
+    // The long program: near the paper's ~40 s (poses A, C, B, a step and a sweep per axis,
+    // contacts from 25 mm).
+    let long = calibration_with(&s, true, Schedule::Long);
+    assert_eq!(
+        phase_names(&long),
+        CALIBRATION_PHASES.map(Phase::name).to_vec()
+    );
+    let duration = long.summary.duration_s;
     assert!((38.0..48.0).contains(&duration), "duration {duration} s");
-    let peak = peak_accel(&run);
+    check_calibration_run(&s, &long, forcefuse::frames::pose_a());
+}
+
+/// What both calibration programs must do: accelerate the tool to 5–15 m/s² without
+/// saturating an accelerometer, touch a screen only in a contact phase (a gentle press, and off
+/// the screen at the phase's end), and hold still in each pose (`pose_a` the program's pose A).
+fn check_calibration_run(s: &Scenario, run: &SimulatedRun, pose_a: nalgebra::UnitQuaternion<f64>) {
+    let peak = peak_accel(run);
     assert!(peak > 5.0 && peak < 15.0, "peak acceleration {peak}");
     // No accelerometer saturates.
     for (j, a) in s.accelerometer.iter().enumerate() {
@@ -84,7 +113,7 @@ fn calibration_program_phases_timing_and_contact() {
     // Pose holds are still: the reference does not move and the orientation has settled.
     for seg in run.log.segments() {
         if let Some(target) = match seg.name.as_str() {
-            "pose_a" => Some(forcefuse::frames::pose_a()),
+            "pose_a" => Some(pose_a),
             "pose_b" => Some(forcefuse::frames::pose_b()),
             "pose_c" => Some(forcefuse::frames::pose_c()),
             _ => None,
@@ -100,15 +129,24 @@ fn calibration_program_phases_timing_and_contact() {
 #[test]
 fn calibration_without_contact_has_no_contact_phases() {
     let run = calibration(&Scenario::paper_default(), false);
+    let expected: Vec<&str> = Phase::CALIBRATION_COMPACT
+        .iter()
+        .filter(|p| !matches!(p, Phase::Contact(_)))
+        .map(|p| p.name())
+        .collect();
+    assert_eq!(run.log.phase_names, expected);
+    assert!(run.truth.contact_force.iter().all(|f| f.norm() == 0.0));
+    // 12.2 s of robot time on the default cell.
+    assert!(run.summary.duration_s > 11.5 && run.summary.duration_s < 13.0);
+    let long = calibration_with(&Scenario::paper_default(), false, Schedule::Long);
     assert_eq!(
-        run.log.phase_names,
+        long.log.phase_names,
         CALIBRATION_PHASES[..CALIBRATION_PHASES.len() - 3]
             .iter()
             .map(|p| p.name())
             .collect::<Vec<_>>()
     );
-    assert!(run.truth.contact_force.iter().all(|f| f.norm() == 0.0));
-    assert!(run.summary.duration_s > 25.0 && run.summary.duration_s < 35.0);
+    assert!(long.summary.duration_s > 25.0 && long.summary.duration_s < 35.0);
 }
 
 #[test]

@@ -10,8 +10,9 @@
 //! (the servo lag, [`LEAD_TIME_S`]) instead of watching the measured position.
 //!
 //! Programs here:
-//! - [`CalibrationProgram`]: SPEC §5, poses A, C and B, one reference step and one constant-velocity
-//!   sweep per axis, and (optionally) one guarded contact per axis against a screen;
+//! - [`CalibrationProgram`]: SPEC §5, three poses, one reference step per axis, constant-
+//!   velocity sweeps, and (optionally) one guarded contact per axis against a screen; long
+//!   (the default, [`Schedule::Long`]) or compact ([`Schedule::Compact`]);
 //! - [`FreeContact`]: in pose B, free motion at 300 mm/s toward a screen across one axis, the
 //!   impact, and motion in contact (position controlled).
 //!
@@ -26,6 +27,8 @@ use crate::frames::pose_b;
 use crate::observer::EstimatorError;
 pub use crate::phase::{Phase, Pose};
 use crate::plan::{Plan, PlanExecutor, PlanRow};
+
+mod compact;
 
 pub use crate::frames::Axis;
 
@@ -372,6 +375,29 @@ pub struct CalibrationOptions {
     /// Servo lag, s: the sweep's reference cruises `sweep_m + sweep_speed_mps · lead_time_s`, so
     /// the robot, lagging, still cruises over `sweep_m` (open loop).
     pub lead_time_s: f64,
+    /// Which layout of the phases: the compact program (default) or the long one.
+    pub schedule: Schedule,
+    /// [`Schedule::Compact`]: speed of the diagonal sweep (norm of the velocity), m/s.
+    pub diagonal_sweep_speed_mps: f64,
+    /// [`Schedule::Compact`]: each contact phase starts this far in front of its screen (the
+    /// unguarded move there trusts the cell's description of the surface to this margin), m.
+    pub approach_margin_m: f64,
+}
+
+/// The layout of the calibration program's phases.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Schedule {
+    /// Pose B first (hold, steps, one diagonal sweep, the contacts), then poses C and A: 20.9 s
+    /// of robot time with the contact phases on the default cell (`--program
+    /// calibration-compact`). Not yet the default: the PyBullet arm's x model identified from
+    /// its shorter steps has a discrete pole on the negative real axis, which the observer
+    /// design refuses (docs/plans.md).
+    Compact,
+    /// The first version's program: poses A, C, B with 2 s holds, then per axis a step and a
+    /// sweep, then the contacts, each approached from 25 mm: 45.1 s on the default cell
+    /// (`--program calibration`, the default).
+    #[default]
+    Long,
 }
 
 impl Default for CalibrationOptions {
@@ -388,6 +414,9 @@ impl Default for CalibrationOptions {
             sweep_speed_mps: 0.3,
             sweep_m: 0.15,
             lead_time_s: LEAD_TIME_S,
+            schedule: Schedule::Long,
+            diagonal_sweep_speed_mps: 0.42,
+            approach_margin_m: 0.008,
         }
     }
 }
@@ -423,16 +452,29 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
 
 /// The self-calibration motion program (SPEC §5), executed from its [`Plan`].
 ///
-/// From the start pose: reorient to pose A (`move_to_a`, 2.5 s), settle (`settle_a`, 0.7 s), hold
-/// (`pose_a`, 2 s); the same to pose C (tool y vertical, beyond the paper: it gives tool y a
-/// gravity change) and to pose B; per world axis a reference step (`step_x`…: 0.5 s hold,
-/// `+step_m`, 1.2 s hold, back, 1.2 s hold —
-/// first step to fit, second to validate) and a constant-velocity sweep (`sweep_x`…: away from
-/// the screens at `sweep_speed_mps`, the reference cruising `sweep_m` plus the servo lag
-/// `lead_time_s`, stop, hold 0.2 s, return in 0.8 s, hold 0.5 s); then, with contact, per
-/// screen (`contact_x`…): 0.2 s baseline hold, a guarded move toward the screen (guard:
-/// the force changes by the threshold), a slow guarded press (guard: `press_force_n`), a 1.5 s
-/// hold, a 1 s retreat to the start. By default, in pose B the tool points down: the z screen
+/// Two layouts ([`CalibrationOptions::schedule`]):
+///
+/// - [`Schedule::Compact`] (`--program calibration-compact`; `src/program/compact.rs` gives the
+///   reasons): in pose B a 0.3 s hold (`pose_b`), per world axis a reference step (`step_x`…:
+///   0.3 s rest, `+step_m`, 0.5 s hold, back, 0.5 s hold), one diagonal sweep out and back
+///   (`sweep_xyz`), with contact the contact phases (`contact_x`…: each from 8 mm in front of
+///   its screen, 0.25 s baseline, guarded approach and press, 0.6 s hold, a retreat straight to
+///   the next), then pose C and pose A (`move_to_c`, `settle_c`, `pose_c`, …: 1.3 s
+///   reorientation of 90°, 0.8 s settle, 1 s hold). 20.9 s of robot time on the default cell,
+///   12.2 s without contact.
+/// - [`Schedule::Long`] (the default, `--program calibration`, the first version's): reorient to pose
+///   A (`move_to_a`, 2.5 s), settle (`settle_a`, 0.7 s), hold
+///   (`pose_a`, 2 s); the same to pose C (tool y vertical, beyond the paper: it gives tool y a
+///   gravity change) and to pose B; per world axis a reference step (`step_x`…: 0.5 s hold,
+///   `+step_m`, 1.2 s hold, back, 1.2 s hold —
+///   first step to fit, second to validate) and a constant-velocity sweep (`sweep_x`…: away from
+///   the screens at `sweep_speed_mps`, the reference cruising `sweep_m` plus the servo lag
+///   `lead_time_s`, stop, hold 0.2 s, return in 0.8 s, hold 0.5 s); then, with contact, per
+///   screen (`contact_x`…): 0.2 s baseline hold, a guarded move toward the screen (guard:
+///   the force changes by the threshold), a slow guarded press (guard: `press_force_n`), a 1.2 s
+///   hold, a 1 s retreat to the start. 45.1 s on the default cell, 31.3 s without contact.
+///
+/// By default, in pose B the tool points down: the z screen
 /// is a floor, the x and y screens are walls on the `+x` and `+y` sides.
 ///
 /// The program is open loop: [`CalibrationProgram::plan`] is the plan `forcefuse plan` exports,
@@ -492,6 +534,9 @@ pub(crate) fn calibration_plan(
     options: &CalibrationOptions,
 ) -> Result<(Plan, Vec<Plane>), ProgramError> {
     options.validate()?;
+    if options.schedule == Schedule::Compact {
+        return compact::compact_plan(p0, q0, h, options);
+    }
     let tip_b = p0 + pose_b() * options.tool_tip;
     // The free-motion part sweeps away from the default screens unless the cell gives others.
     let mut seq = free_motion(p0, h, options, &[])?;
@@ -680,6 +725,8 @@ impl CalibrationOptions {
         positive_param("sweep_speed_mps", self.sweep_speed_mps)?;
         positive_param("sweep_m", self.sweep_m)?;
         non_negative_param("lead_time_s", self.lead_time_s)?;
+        positive_param("diagonal_sweep_speed_mps", self.diagonal_sweep_speed_mps)?;
+        positive_param("approach_margin_m", self.approach_margin_m)?;
         if self.press_force_n <= self.contact_threshold_n {
             return Err(ProgramError::InvalidParameter {
                 name: "press_force_n",
@@ -712,11 +759,24 @@ const STEP_HOLD_S: f64 = 1.2;
 
 /// The identification step along `axis` from `p0`: 0.5 s hold, `+step_m`, hold, back, hold.
 fn push_step(seq: &mut Sequencer, axis: Axis, p0: Vector3<f64>, step_m: f64) {
+    push_step_timed(seq, axis, p0, step_m, 0.5, STEP_HOLD_S);
+}
+
+/// The identification step along `axis` from `p0`: `pre_s` hold, `+step_m`, `hold_s` hold,
+/// back, `hold_s` hold.
+fn push_step_timed(
+    seq: &mut Sequencer,
+    axis: Axis,
+    p0: Vector3<f64>,
+    step_m: f64,
+    pre_s: f64,
+    hold_s: f64,
+) {
     let phase = Phase::Step(axis);
-    let samples = seq.secs(0.5);
+    let samples = seq.secs(pre_s);
     seq.push(phase, Seg::Hold { samples });
     let to = p0 + axis.unit() * step_m;
-    let hold_samples = seq.secs(STEP_HOLD_S);
+    let hold_samples = seq.secs(hold_s);
     seq.push(phase, Seg::StepTo { to, hold_samples });
     seq.push(
         phase,
