@@ -70,6 +70,17 @@ pub enum Phase {
 
 const POSES: [Pose; 3] = [Pose::A, Pose::C, Pose::B];
 
+/// `first` followed by `rest`.
+const fn prepend(first: Phase, rest: [Phase; 8]) -> [Phase; 9] {
+    let mut out = [first; 9];
+    let mut i = 0;
+    while i < rest.len() {
+        out[i + 1] = rest[i];
+        i += 1;
+    }
+    out
+}
+
 /// `a` followed by `b`.
 const fn concat(a: [Phase; 18], b: [Phase; 9]) -> [Phase; 27] {
     let mut out = [Phase::Cruise; 27];
@@ -144,19 +155,9 @@ impl Phase {
         Phase::Hold(Pose::A),
     ];
 
-    /// The phases neither in [`Phase::CALIBRATION`]: the compact calibration's sweep and the
+    /// The phases not in [`Phase::CALIBRATION`]: the compact calibration's sweep and the
     /// free-contact program's own.
-    const OTHERS: [Phase; 9] = [
-        Phase::SweepAll,
-        Phase::Accelerate,
-        Phase::Cruise,
-        Phase::Press,
-        Phase::InContact,
-        Phase::Slide,
-        Phase::SlideBack,
-        Phase::ContactHold,
-        Phase::Retreat,
-    ];
+    const OTHERS: [Phase; 9] = prepend(Phase::SweepAll, Phase::FREE_CONTACT_OWN);
 
     /// The phase's name in a log's `phase` column.
     pub const fn name(self) -> &'static str {

@@ -226,20 +226,7 @@ fn push_contact(
     );
     // As far as the long program's guarded moves reach (twice the screen's distance from the
     // start point): a soft screen needs that travel to reach the press force.
-    let max_travel = 2.0 * contact.2;
-    for threshold in [options.contact_threshold_n, options.press_force_n] {
-        seq.push(
-            phase,
-            Seg::Constant {
-                dir,
-                speed: v,
-                until: Until::ForceChange {
-                    threshold,
-                    max_travel,
-                },
-            },
-        );
-    }
+    super::push_approach_and_press(seq, phase, dir, 2.0 * contact.2, options);
     let samples = seq.secs(CONTACT_HOLD_S);
     seq.push(phase, Seg::Hold { samples });
     let samples = seq.secs(CONTACT_RETREAT_S);

@@ -871,20 +871,7 @@ fn push_contact(
         Seg::ramp(dir, 0.0, v, samples),
         options.contact_threshold_n,
     );
-    let max_travel = 2.0 * distance;
-    for threshold in [options.contact_threshold_n, options.press_force_n] {
-        seq.push(
-            phase,
-            Seg::Constant {
-                dir,
-                speed: v,
-                until: Until::ForceChange {
-                    threshold,
-                    max_travel,
-                },
-            },
-        );
-    }
+    push_approach_and_press(seq, phase, dir, 2.0 * distance, options);
     let samples = seq.secs(STEP_HOLD_S);
     seq.push(phase, Seg::Hold { samples });
     let samples = seq.secs(1.0);
@@ -895,6 +882,31 @@ fn push_contact(
             samples,
         },
     );
+}
+
+/// The constant-speed guarded moves of a contact phase along the unit `dir`: the approach until
+/// the force changes by the contact threshold, then the press until it changes by the press
+/// force, each over at most `max_travel` m.
+fn push_approach_and_press(
+    seq: &mut Sequencer,
+    phase: Phase,
+    dir: Vector3<f64>,
+    max_travel: f64,
+    options: &CalibrationOptions,
+) {
+    for threshold in [options.contact_threshold_n, options.press_force_n] {
+        seq.push(
+            phase,
+            Seg::Constant {
+                dir,
+                speed: options.approach_speed_mps,
+                until: Until::ForceChange {
+                    threshold,
+                    max_travel,
+                },
+            },
+        );
+    }
 }
 
 impl MotionProgram for CalibrationProgram {
