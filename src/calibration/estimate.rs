@@ -298,6 +298,14 @@ impl Steps {
             .zip(&self.models.axes)
             .zip(&self.stiffness.axes);
         for ((axis, fit), k) in axes {
+            if !fit.mirrored_poles.is_empty() {
+                warnings.push(format!(
+                    "axis {axis}: the identified robot model had a discrete pole on the negative \
+                     real axis ({:?}), which no continuous-time system has; mirrored to the \
+                     positive axis and the numerator refitted (validation fit {:.3} %)",
+                    fit.mirrored_poles, fit.fit_validation
+                ));
+            }
             if fit.fit_validation < FIT_WARNING_PERCENT {
                 warnings.push(format!(
                     "axis {axis}: OE validation fit {:.3} % is below 99.5 %",

@@ -34,6 +34,10 @@ pub(super) struct AxisModelFit {
     pub dc_gain: Estimate,
     /// The model identified on the whole record.
     pub whole_record: OePolynomials,
+    /// Real poles of the identified models (first step, whole record) that lay on the negative
+    /// real axis and were mirrored to the positive one, numerator refitted (see
+    /// [`admissible`]); empty when none did.
+    pub mirrored_poles: Vec<f64>,
 }
 
 impl AxisModelFit {
@@ -104,7 +108,8 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let r0 = log.position_ref[s0][i];
     let u: Vec<f64> = (s0..j1).map(|k| log.position_ref[k][i] - r0).collect();
     let y: Vec<f64> = (s0..j1).map(|k| log.position[k][i] - p_pre).collect();
-    let oe = identify(&u, &y)?;
+    let mut mirrored_poles = Vec::new();
+    let oe = admissible(identify(&u, &y)?, &u, &y, &mut mirrored_poles).map_err(ident_err)?;
     // Validation: the step back, from rest on the first step's plateau.
     let v0 = j1 - (j1 - j0) / 2;
     let rv = log.position_ref[v0][i];
@@ -128,7 +133,10 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     // The whole record, the model driven by the reference from the record's start.
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
-    let whole_record = polynomials(&identify(&reference, &position)?);
+    let whole = identify(&reference, &position)?;
+    let whole_record = polynomials(
+        &admissible(whole, &reference, &position, &mut mirrored_poles).map_err(ident_err)?,
+    );
     // The output is referred to the pre-step rest position, itself a mean of noisy samples:
     // its error `e₀` is common to the whole record, outside the OE covariance, and moves the
     // plateau, so the DC gain by `e₀ / A` (`A` the step's amplitude).
@@ -146,5 +154,166 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
         fit_validation,
         residual_rms,
         whole_record,
+        mirrored_poles,
     })
+}
+
+/// Largest magnitude of a negative real pole that [`admissible`] mirrors: a mode that decays
+/// to 10 % within a sample. A larger one is a real alternating mode, not a fitting artefact.
+const MIRROR_MAX: f64 = 0.1;
+
+/// `model`, or, when one of its real poles lies on the negative real axis within
+/// [`MIRROR_MAX`] of the origin, the model with that pole mirrored to the positive axis and its
+/// numerator refitted by least squares on `(u, y)` (with the poles fixed the output is linear
+/// in `B`). A discrete real pole `p ≤ 0` is no zero-order-hold discretisation of a
+/// continuous-time system (no real matrix logarithm), and the observer's design works in
+/// continuous time; a pole of magnitude below 0.1 is a mode faster than the sample period,
+/// whose sign the data hardly determine. Mirrored poles are appended to `mirrored`.
+fn admissible(
+    model: OeModel,
+    u: &[f64],
+    y: &[f64],
+    mirrored: &mut Vec<f64>,
+) -> Result<OeModel, ident::IdentError> {
+    let Ok(roots) = crate::lti::poly_roots(&model.f) else {
+        return Ok(model);
+    };
+    let bad: Vec<f64> = roots
+        .iter()
+        .filter(|r| r.im.abs() <= 1e-12 && r.re <= 0.0 && r.re >= -MIRROR_MAX)
+        .map(|r| r.re)
+        .collect();
+    if bad.is_empty() {
+        return Ok(model);
+    }
+    // F from the roots, the bad ones mirrored (a pole at 0 moves to a mode of h/10).
+    let moved: Vec<nalgebra::Complex<f64>> = roots
+        .iter()
+        .map(|r| {
+            if r.im.abs() <= 1e-12 && bad.contains(&r.re) {
+                nalgebra::Complex::new((-r.re).max((-10.0f64).exp()), 0.0)
+            } else {
+                *r
+            }
+        })
+        .collect();
+    let f = crate::lti::poly_from_roots(&moved);
+    if f.len() != model.f.len() {
+        return Ok(model);
+    }
+    // u filtered by 1/F, then y ≈ Σ b_j u_f[k − nk − j + 1].
+    let mut uf = vec![0.0; u.len()];
+    for k in 0..u.len() {
+        let mut v = u[k];
+        for (j, &fj) in f.iter().enumerate().skip(1) {
+            if k >= j {
+                v -= fj * uf[k - j];
+            }
+        }
+        uf[k] = v;
+    }
+    let nb = model.orders().nb;
+    let nk = model.nk;
+    let mut ata = nalgebra::DMatrix::<f64>::zeros(nb, nb);
+    let mut aty = nalgebra::DVector::<f64>::zeros(nb);
+    for k in 0..u.len() {
+        let row: Vec<f64> = (0..nb)
+            .map(|j| if k >= nk + j { uf[k - nk - j] } else { 0.0 })
+            .collect();
+        for i in 0..nb {
+            aty[i] += row[i] * y[k];
+            for j in 0..nb {
+                ata[(i, j)] += row[i] * row[j];
+            }
+        }
+    }
+    let Some(b) = ata.lu().solve(&aty) else {
+        return Ok(model);
+    };
+    let mut refit = model.clone();
+    refit.f = f;
+    refit.b = std::iter::repeat_n(0.0, nk)
+        .chain(b.iter().copied())
+        .collect();
+    let y_hat = refit.simulate(u)?;
+    refit.loss = y
+        .iter()
+        .zip(&y_hat)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / y.len() as f64;
+    refit.fit_percent = ident::fit_percent(y, &y_hat)?;
+    mirrored.extend(bad);
+    Ok(refit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lti::{poly_from_roots, poly_roots};
+    use nalgebra::Complex;
+
+    /// A step and back, and the response of `B/F` to it, noise-free.
+    fn record(b: &[f64], f: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let u: Vec<f64> = (0..300)
+            .map(|k| if (50..175).contains(&k) { 0.01 } else { 0.0 })
+            .collect();
+        let mut y = vec![0.0; u.len()];
+        ident::simulate_tf(b, f, &u, &mut y).unwrap();
+        (u, y)
+    }
+
+    fn model(b: &[f64], f: &[f64]) -> OeModel {
+        OeModel {
+            b: b.to_vec(),
+            f: f.to_vec(),
+            nk: 1,
+            covariance: nalgebra::DMatrix::zeros(6, 6),
+            std_dev: vec![0.0; 6],
+            loss: 0.0,
+            noise_variance: 0.0,
+            fit_percent: 100.0,
+            iterations: 0,
+            stop_reason: ident::StopReason::LossTolerance,
+        }
+    }
+
+    #[test]
+    fn a_small_negative_real_pole_is_mirrored_and_the_numerator_refitted() {
+        let c = |re: f64, im: f64| Complex::new(re, im);
+        // The data: poles 0.86 ± 0.075i and +0.015 (a mode faster than the sample period).
+        let f_true = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(0.015, 0.0)]);
+        let b_true = [0.0, 0.0028, 0.0091, 0.0019];
+        let (u, y) = record(&b_true, &f_true);
+        // A fit that put the fast pole at −0.015, with the numerator that goes with it.
+        let f_bad = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(-0.015, 0.0)]);
+        let mut mirrored = Vec::new();
+        let fixed = admissible(model(&b_true, &f_bad), &u, &y, &mut mirrored).unwrap();
+        assert_eq!(mirrored.len(), 1);
+        assert!((mirrored[0] + 0.015).abs() < 1e-9, "{mirrored:?}");
+        let roots = poly_roots(&fixed.f).unwrap();
+        assert!(
+            roots.iter().all(|r| r.im.abs() > 1e-12 || r.re > 0.0),
+            "{roots:?}"
+        );
+        // The refitted numerator reproduces the data: it is the true system.
+        assert!(fixed.fit_percent > 99.999, "fit {}", fixed.fit_percent);
+        for (b, t) in fixed.b.iter().zip(b_true) {
+            assert!((b - t).abs() < 1e-9, "{:?}", fixed.b);
+        }
+    }
+
+    #[test]
+    fn a_real_alternating_pole_and_an_admissible_model_are_left_alone() {
+        let c = |re: f64, im: f64| Complex::new(re, im);
+        let b = [0.0, 0.0028, 0.0091, 0.0019];
+        for pole in [-0.3, 0.3] {
+            let f = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(pole, 0.0)]);
+            let (u, y) = record(&b, &f);
+            let mut mirrored = Vec::new();
+            let same = admissible(model(&b, &f), &u, &y, &mut mirrored).unwrap();
+            assert!(mirrored.is_empty());
+            assert_eq!(same.f, f);
+        }
+    }
 }

@@ -9,10 +9,15 @@ from helpers import phases_upto, rows_of, run_plan, vec
 from plan_source import make_plan
 
 
+POSE_HOLDS = ("pose_a", "pose_b", "pose_c")
+
+
 @pytest.fixture(scope="module")
 def rest_run():
     plan, surfaces, _ = make_plan("calibration")
-    return run_plan(phases_upto(plan, "pose_b"), surfaces)
+    # Up to the program's last pose hold (the compact program ends with pose A).
+    last = max(POSE_HOLDS, key=lambda p: max(i for i, q in enumerate(plan.phase) if q == p))
+    return run_plan(phases_upto(plan, last), surfaces)
 
 
 @pytest.mark.parametrize("phase", ["pose_a", "pose_c", "pose_b"])

@@ -61,3 +61,31 @@ def test_each_accelerometer_is_calibrated_with_its_mounting(misaligned, j):
     assert angle <= 0.002
     assert sens.max() <= 0.005
     assert offset.max() <= 0.01
+
+
+def test_the_compact_program_calibrates_the_arm(tmp_path):
+    """`forcefuse plan --program calibration-compact` on the arm's cell: the arm's x model from
+    its shorter steps has a small negative real discrete pole, which the calibration mirrors
+    (and says so) instead of refusing the observer design; the mass stays within 0.2 %."""
+    import subprocess
+
+    from forcefuse_arm.plan import read_plan
+    from plan_source import forcefuse_binary
+
+    _, surfaces, cell = make_plan("calibration")
+    plan_path = tmp_path / "plan_compact.csv"
+    subprocess.run([forcefuse_binary(), "plan", "--program", "calibration-compact", "--cell", cell,
+                    "-o", str(plan_path)], check=True, capture_output=True)
+    plan = read_plan(str(plan_path))
+    assert plan.phase[0] == "pose_b" and plan.phase[-1] == "pose_a"
+    _, cols, _ = run_plan(plan, surfaces, seed=1)
+    log = tmp_path / "cal_log.csv"
+    write_log(cols, str(log))
+    path = tmp_path / "cal.toml"
+    forcefuse.calibrate(str(log)).save(str(path))
+    with open(path, "rb") as f:
+        cal = tomllib.load(f)
+    mass = DEFAULT_CONFIG["tool"]["mass_kg"]
+    assert abs(cal["mass_kg"] / mass - 1.0) <= 0.002, cal["mass_kg"]
+    assert cal["robot_time_s"] < 22.0, cal["robot_time_s"]
+    assert any("mirrored" in w for w in cal["warnings"]), cal["warnings"]
