@@ -50,6 +50,9 @@ pub enum Phase {
     /// Guarded contact across a world axis: baseline, approach, press, hold, retreat
     /// (`contact_x`).
     Contact(Axis),
+    /// Guarded contact with a screen oblique to the three world axes, which loads them all
+    /// (`contact_xyz`, the compact calibration program's default).
+    ContactAll,
     /// Free-contact program: smooth acceleration to cruise speed (`accelerate`).
     Accelerate,
     /// Free-contact program: constant velocity toward the screen (`cruise`).
@@ -71,19 +74,20 @@ pub enum Phase {
 const POSES: [Pose; 3] = [Pose::A, Pose::C, Pose::B];
 
 /// `first` followed by `rest`.
-const fn prepend(first: Phase, rest: [Phase; 8]) -> [Phase; 9] {
-    let mut out = [first; 9];
+const fn prepend(first: [Phase; 2], rest: [Phase; 8]) -> [Phase; 10] {
+    let mut out = [first[0]; 10];
+    out[1] = first[1];
     let mut i = 0;
     while i < rest.len() {
-        out[i + 1] = rest[i];
+        out[i + 2] = rest[i];
         i += 1;
     }
     out
 }
 
 /// `a` followed by `b`.
-const fn concat(a: [Phase; 18], b: [Phase; 9]) -> [Phase; 27] {
-    let mut out = [Phase::Cruise; 27];
+const fn concat(a: [Phase; 18], b: [Phase; 10]) -> [Phase; 28] {
+    let mut out = [Phase::Cruise; 28];
     let mut i = 0;
     while i < a.len() {
         out[i] = a[i];
@@ -133,20 +137,19 @@ impl Phase {
     ];
 
     /// Every phase, in the order the programs use them.
-    pub const ALL: [Phase; 27] = concat(Phase::CALIBRATION, Phase::OTHERS);
+    pub const ALL: [Phase; 28] = concat(Phase::CALIBRATION, Phase::OTHERS);
 
-    /// The phases of the compact calibration program, in order (it starts with
-    /// `MoveTo(Pose::B)` and `Settle(Pose::B)` when it does not start in pose B; the contact
-    /// phases only with contact).
-    pub const CALIBRATION_COMPACT: [Phase; 14] = [
+    /// The phases of the compact calibration program with its default screen, in order (it
+    /// starts with `MoveTo(Pose::B)` and `Settle(Pose::B)` when it does not start in pose B;
+    /// the contact phase only with contact; given screens across the axes make `contact_x`…
+    /// instead of `contact_xyz`).
+    pub const CALIBRATION_COMPACT: [Phase; 12] = [
         Phase::Hold(Pose::B),
         Phase::Step(Axis::X),
         Phase::Step(Axis::Y),
         Phase::Step(Axis::Z),
         Phase::SweepAll,
-        Phase::Contact(Axis::X),
-        Phase::Contact(Axis::Y),
-        Phase::Contact(Axis::Z),
+        Phase::ContactAll,
         Phase::MoveTo(Pose::C),
         Phase::Settle(Pose::C),
         Phase::Hold(Pose::C),
@@ -155,9 +158,12 @@ impl Phase {
         Phase::Hold(Pose::A),
     ];
 
-    /// The phases not in [`Phase::CALIBRATION`]: the compact calibration's sweep and the
-    /// free-contact program's own.
-    const OTHERS: [Phase; 9] = prepend(Phase::SweepAll, Phase::FREE_CONTACT_OWN);
+    /// The phases not in [`Phase::CALIBRATION`]: the compact calibration's sweep and all-axes
+    /// contact, and the free-contact program's own.
+    const OTHERS: [Phase; 10] = prepend(
+        [Phase::SweepAll, Phase::ContactAll],
+        Phase::FREE_CONTACT_OWN,
+    );
 
     /// The phase's name in a log's `phase` column.
     pub const fn name(self) -> &'static str {
@@ -182,6 +188,7 @@ impl Phase {
             Phase::Contact(X) => "contact_x",
             Phase::Contact(Y) => "contact_y",
             Phase::Contact(Z) => "contact_z",
+            Phase::ContactAll => "contact_xyz",
             Phase::Accelerate => "accelerate",
             Phase::Cruise => "cruise",
             Phase::Press => "press",

@@ -326,6 +326,15 @@ impl Steps {
                 ));
             }
         }
+        if let Some((stepped, moved, fraction)) = self.stiffness.cross_coupling {
+            warnings.push(format!(
+                "the servo is cross-coupled (the step along {stepped} moved {moved} by {:.1} % of \
+                 it), and the stiffnesses come from one press loading every axis: each carries \
+                 the others' deflection under their share of the force; give screens across \
+                 each axis for the axes' own stiffnesses",
+                100.0 * fraction
+            ));
+        }
         let sensors = &self.designs.axes[0].model.sensors;
         for (name, lag) in [
             ("force sensor's", sensors.force_sensor_lag),

@@ -289,6 +289,19 @@ pub fn from_phases(log: &Log) -> Result<Segmentation, CalibrationError> {
             contacts.push(contact_record(log, phase.name(), axis, s.start, s.end, h)?);
         }
     }
+    // A contact loading every axis gives each of them a record on the same windows.
+    if let Some(s) = find(Phase::ContactAll) {
+        if !contacts.is_empty() {
+            return Err(CalibrationError::Degenerate {
+                phase: Phase::ContactAll.to_string(),
+                reason: "the log has per-axis contact phases too: give one or the other".into(),
+            });
+        }
+        for axis in Axis::ALL {
+            let name = Phase::ContactAll.name();
+            contacts.push(contact_record(log, name, axis, s.start, s.end, h)?);
+        }
+    }
     Ok(Segmentation {
         source: SegmentSource::PhaseColumn,
         statics,
@@ -406,8 +419,14 @@ fn detect_contacts(
         let change = mean(c0 + (c1 - c0) / 3, c1) - mean(a0 + (a1 - a0) / 2, a1);
         if slow && same_pose && moved.norm() > 1e-4 && change.norm() > 5.0 {
             contact_runs.push(c0);
-            let axis = Axis::ALL[moved.iamax()];
-            if contacts.iter().all(|c| c.axis != axis) {
+            // Every axis the move went along (a move toward an oblique screen loads them all).
+            let largest = moved.amax();
+            for axis in Axis::ALL {
+                if moved[axis.index()].abs() < 0.5 * largest
+                    || contacts.iter().any(|c| c.axis == axis)
+                {
+                    continue;
+                }
                 let phase = format!("{} (detected)", Phase::Contact(axis));
                 contacts.push(ContactRecord {
                     axis,

@@ -18,6 +18,7 @@ use super::statics::Statics;
 use crate::frames::Axis;
 use crate::frames::gravity_world;
 use crate::log::Log;
+use crate::phase::Phase;
 use crate::stats::{Estimate, mean_var};
 
 /// The servo stiffness of one world axis.
@@ -36,6 +37,35 @@ pub(super) struct AxisStiffness {
 pub(super) struct Stiffness {
     /// World x, y, z.
     pub axes: [AxisStiffness; 3],
+    /// With one contact loading every axis: the largest cross-axis motion the identification
+    /// steps show, as a fraction of the step (axis stepped, axis moved, fraction), when it
+    /// exceeds [`CROSS_COUPLING_WARNING`]; the stiffnesses then carry that coupling.
+    pub cross_coupling: Option<(Axis, Axis, f64)>,
+}
+
+/// Cross-axis motion in a step, as a fraction of the step, above which one press loading every
+/// axis is reported as not separating the axes' stiffnesses.
+pub(super) const CROSS_COUPLING_WARNING: f64 = 0.01;
+
+/// The largest cross-axis motion of the step records: `(axis stepped, axis moved, peak motion /
+/// step)`.
+fn cross_coupling(log: &Log, seg: &Segmentation) -> (Axis, Axis, f64) {
+    let mut worst = (Axis::X, Axis::Y, 0.0);
+    for step in &seg.steps {
+        let i = step.axis.index();
+        let (pre, _) = mean_var(step.pre.start..step.pre.end, |k| log.position[k]);
+        let [j0, _] = step.jumps;
+        let amplitude = (log.position_ref[j0][i] - log.position_ref[j0 - 1][i]).abs();
+        for j in (0..3).filter(|&j| j != i) {
+            let peak = (step.record.start..step.record.end)
+                .map(|k| (log.position[k][j] - pre[j]).abs())
+                .fold(0.0, f64::max);
+            if amplitude > 0.0 && peak / amplitude > worst.2 {
+                worst = (step.axis, Axis::ALL[j], peak / amplitude);
+            }
+        }
+    }
+    worst
 }
 
 /// The servo stiffness of every axis, from its contact record or the settings.
@@ -70,8 +100,14 @@ pub(super) fn stiffness(
             (None, None) => Err(CalibrationError::StiffnessMissing { axis: Axis::ALL[i] }),
         }
     };
+    let all_axes = seg
+        .contacts
+        .iter()
+        .any(|c| c.hold.phase == Phase::ContactAll.name());
+    let coupling = cross_coupling(log, seg);
     Ok(Stiffness {
         axes: [axis(0)?, axis(1)?, axis(2)?],
+        cross_coupling: (all_axes && coupling.2 > CROSS_COUPLING_WARNING).then_some(coupling),
     })
 }
 
@@ -128,13 +164,26 @@ fn servo_stiffness(
     let d = (r_hold[i] - r_base[i]) - dp / g;
     let k = force / d;
     if !(k.is_finite() && k > 0.0) {
+        let all_axes = c.hold.phase == Phase::ContactAll.name();
         return Err(CalibrationError::Degenerate {
             phase: c.hold.phase.clone(),
-            reason: format!(
-                "contact force {force:.2} N against a servo deflection {d:.3e} m gives no \
-                 positive stiffness (a servo with integral action, whose deflection decays over \
-                 the hold, is detected as such when the hold is long enough for it to decay)"
-            ),
+            reason: if all_axes {
+                format!(
+                    "axis {}: contact force {force:.2} N against a servo deflection {d:.3e} m \
+                     gives no positive stiffness: one press loading every axis gives each \
+                     axis's stiffness only for a servo without cross-coupling (a coupled \
+                     servo deflects each axis under the others' forces too); give screens \
+                     across each axis (one contact phase per axis)",
+                    c.axis
+                )
+            } else {
+                format!(
+                    "contact force {force:.2} N against a servo deflection {d:.3e} m gives no \
+                     positive stiffness (a servo with integral action, whose deflection decays \
+                     over the hold, is detected as such when the hold is long enough for it to \
+                     decay)"
+                )
+            },
         });
     }
     // Force: hold mean, and the bias and mass errors (tool axes mapped to world by |R|).

@@ -18,7 +18,7 @@ use nalgebra::Vector3;
 pub enum ProgramKind {
     /// The self-calibration program (SPEC §5): 45.1 s of robot time on the default cell.
     Calibration,
-    /// The compact calibration program: pose B first, 20.9 s on the default cell
+    /// The compact calibration program: pose B first, 14.9 s on the default cell
     /// (docs/plans.md).
     CalibrationCompact,
     /// Free motion at 300 mm/s, impact on a screen, motion in contact (position controlled).

@@ -11,6 +11,10 @@
 //! - **One diagonal sweep** (`sweep_xyz`) moves the three axes at once, away from the screens,
 //!   out and back at constant speed: each axis's ripple gain comes from its share of the one
 //!   cruise.
+//! - **One contact for the three stiffnesses.** The default screen stands across the diagonal
+//!   toward the long program's three (`contact_xyz`); its press loads every axis with
+//!   `press_force_n`, and each axis's deflection under its share gives its stiffness (a servo
+//!   without cross-coupling; the calibration refuses or warns otherwise).
 //! - **Contacts approached from close by.** Each contact phase starts `approach_margin_m` in
 //!   front of its screen (the cell's description of where the surface is, trusted for the
 //!   unguarded move there), and the retreat of one contact goes straight to the start of the
@@ -23,8 +27,8 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{
-    CalibrationOptions, ContactScreen, ProgramError, Seg, Sequencer, Target, Until,
-    check_swept_path, contact_screens, default_screen_direction, default_screens,
+    CalibrationOptions, ContactScreen, PRE_APPROACH_MIN_M, ProgramError, Seg, Sequencer, Target,
+    Until, check_swept_path, contact_screens, default_screen_direction,
 };
 use crate::cell::Plane;
 use crate::frames::{Axis, pose_a_beside_c, pose_b, pose_c};
@@ -53,7 +57,7 @@ const CONTACT_BASELINE_S: f64 = 0.25;
 /// Hold in contact, s.
 const CONTACT_HOLD_S: f64 = 0.6;
 /// Retreat from a contact to the start of the next (or back to the start point), s.
-const CONTACT_RETREAT_S: f64 = 0.6;
+const CONTACT_RETREAT_S: f64 = 0.4;
 /// Rest at the end of the retreat, s.
 const CONTACT_REST_S: f64 = 0.15;
 
@@ -70,7 +74,7 @@ pub(super) fn compact_plan(
     let contacts = if options.contact {
         let planes = match &options.screens {
             Some(list) => list.clone(),
-            None => default_screens(&free, tip_b, options),
+            None => vec![default_screen(&free, tip_b, options)],
         };
         contact_screens(tip_b, &planes, options)?
     } else {
@@ -78,14 +82,41 @@ pub(super) fn compact_plan(
     };
     let plan = sequence(p0, q0, h, options, &contacts)?.plan(p0, q0);
     check_swept_path(&plan, &options.tool_tip, &contacts)?;
-    Ok((plan, contacts.iter().map(|c| c.3).collect()))
+    Ok((plan, contacts.iter().map(|c| c.plane).collect()))
+}
+
+/// The compact program's default screen: one surface across the diagonal toward the long
+/// program's three default screens (`+x`, `+y`, down), `screen_distance_m` from the tool tip in
+/// pose B, or farther where the free motion (`free`, its plan) carries the tip closer, by the
+/// clearance the default keeps over the identification step. Its press loads the three axes
+/// equally: one contact gives the three servo stiffnesses.
+fn default_screen(free: &Plan, tip_b: Vector3<f64>, options: &CalibrationOptions) -> Plane {
+    let dir: Vector3<f64> = Axis::ALL
+        .iter()
+        .map(|&a| default_screen_direction(a))
+        .sum::<Vector3<f64>>()
+        .normalize();
+    let reach = free
+        .rows
+        .iter()
+        .map(|row| (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir))
+        .fold(0.0, f64::max);
+    let needed = reach + options.screen_distance_m - options.step_m;
+    let distance = if needed > options.screen_distance_m + PRE_APPROACH_MIN_M {
+        needed
+    } else {
+        options.screen_distance_m
+    };
+    Plane {
+        point: tip_b + dir * distance,
+        normal: -dir,
+    }
 }
 
 /// Where a contact phase starts: `approach_margin_m` in front of its screen along the approach
 /// (or at the start point when the screen is closer than that).
 fn contact_start(p0: Vector3<f64>, contact: &ContactScreen, margin: f64) -> Vector3<f64> {
-    let &(_, dir, distance, _) = contact;
-    p0 + dir * (distance - margin).max(0.0)
+    p0 + contact.dir * (contact.distance - margin).max(0.0)
 }
 
 /// The compact program's segments; `contacts` (in axis order) gives the contact phases and the
@@ -123,8 +154,8 @@ fn sequence(
         .map(|&axis| {
             contacts
                 .iter()
-                .find(|c| c.0 == axis)
-                .map_or(-default_screen_direction(axis), |c| -c.1)
+                .find_map(|c| c.away_along(axis))
+                .unwrap_or(-default_screen_direction(axis))
         })
         .sum();
     let first = contacts
@@ -135,7 +166,9 @@ fn sequence(
         let next = contacts
             .get(i + 1)
             .map_or(p0, |c| contact_start(p0, c, options.approach_margin_m));
-        push_contact(&mut seq, contact, next, options);
+        let start = contact_start(p0, contact, options.approach_margin_m);
+        let rest = i + 1 < contacts.len();
+        push_contact(&mut seq, contact, start, next, rest, options);
     }
     for (pose, to) in [(Pose::C, pose_c()), (Pose::A, pose_a_beside_c())] {
         seq.push(
@@ -168,30 +201,39 @@ fn push_diagonal_sweep(
     let ramp = seq.secs(SWEEP_RAMP_S);
     let ramp_dist = 0.5 * v * ramp as f64 * seq.h;
     let distance = (options.sweep_m + v * options.lead_time_s - ramp_dist).max(0.0);
-    for d in [dir, -dir] {
+    // Where `end` lies on the way back (the default screen faces the sweep's return), the
+    // return cruise runs on to it instead of stopping at `p0` and moving there.
+    let beyond = (end - p0).dot(&-dir);
+    let on_the_way = beyond > 0.0 && (end - p0 + dir * beyond).norm() <= 1e-9;
+    let extra = if on_the_way { beyond } else { 0.0 };
+    for (d, extra) in [(dir, 0.0), (-dir, extra)] {
         seq.push(phase, Seg::ramp(d, 0.0, v, ramp));
         seq.push(
             phase,
             Seg::Constant {
                 dir: d,
                 speed: v,
-                until: Until::Travel { distance },
+                until: Until::Travel {
+                    distance: distance + extra,
+                },
             },
         );
         seq.push(phase, Seg::ramp(d, v, 0.0, ramp));
         let samples = seq.secs(0.1);
         seq.push(phase, Seg::Hold { samples });
     }
-    // Back exactly on `p0` (the cruise rounds to whole samples), then on to `end`.
+    // Exactly on `p0`, or on `end` when the return ran on to it (the cruise rounds to whole
+    // samples); else on to `end`.
+    let back = if on_the_way { end } else { p0 };
     let samples = seq.secs(0.1);
     seq.push(
         phase,
         Seg::MoveTo {
-            to: Target::Absolute(p0),
+            to: Target::Absolute(back),
             samples,
         },
     );
-    if (end - p0).norm() > 0.0 {
+    if (end - back).norm() > 0.0 {
         let samples = seq.secs(CONTACT_RETREAT_S);
         seq.push(
             phase,
@@ -206,15 +248,17 @@ fn push_diagonal_sweep(
 }
 
 /// One compact contact phase from its start point (in front of the screen): baseline hold,
-/// guarded approach, guarded press, hold, retreat straight to `next` and a rest.
+/// guarded approach, guarded press, hold, retreat straight to `next` and, where another
+/// contact follows (`rest`), a rest before its baseline.
 fn push_contact(
     seq: &mut Sequencer,
     contact: &ContactScreen,
+    start: Vector3<f64>,
     next: Vector3<f64>,
+    rest: bool,
     options: &CalibrationOptions,
 ) {
-    let &(axis, dir, _, _) = contact;
-    let phase = Phase::Contact(axis);
+    let (phase, dir) = (contact.phase, contact.dir);
     let v = options.approach_speed_mps;
     let samples = seq.secs(CONTACT_BASELINE_S);
     seq.push(phase, Seg::Anchor { samples });
@@ -224,12 +268,22 @@ fn push_contact(
         Seg::ramp(dir, 0.0, v, samples),
         options.contact_threshold_n,
     );
-    // As far as the long program's guarded moves reach (twice the screen's distance from the
-    // start point): a soft screen needs that travel to reach the press force.
-    super::push_approach_and_press(seq, phase, dir, 2.0 * contact.2, options);
+    // The approach over twice the distance left from the start point; the press as far as the
+    // long program's (twice the screen's distance from the tool tip): a soft screen needs that
+    // travel to reach the press force.
+    // (the start point is `approach_margin_m` before the screen, or the screen is closer).
+    let approach_travel = 2.0 * contact.distance.min(options.approach_margin_m);
+    let press_travel = 2.0 * contact.distance;
+    super::push_approach_and_press(seq, contact, approach_travel, press_travel, options);
     let samples = seq.secs(CONTACT_HOLD_S);
     seq.push(phase, Seg::Hold { samples });
-    let samples = seq.secs(CONTACT_RETREAT_S);
+    // The planned retreat starts where the guarded rows end (the ramp and both guarded moves
+    // run out): at its peak no faster than the diagonal sweep's cruise (the quintic's peak
+    // speed is 1.875× its mean).
+    let planned_end = start + dir * (0.5 * v * 0.2 + approach_travel + press_travel);
+    let retreat_s = CONTACT_RETREAT_S
+        .max(1.875 * (next - planned_end).norm() / options.diagonal_sweep_speed_mps);
+    let samples = seq.secs(retreat_s);
     seq.push(
         phase,
         Seg::MoveTo {
@@ -237,6 +291,8 @@ fn push_contact(
             samples,
         },
     );
-    let samples = seq.secs(CONTACT_REST_S);
-    seq.push(phase, Seg::Hold { samples });
+    if rest {
+        let samples = seq.secs(CONTACT_REST_S);
+        seq.push(phase, Seg::Hold { samples });
+    }
 }

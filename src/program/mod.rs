@@ -387,8 +387,8 @@ pub struct CalibrationOptions {
 /// The layout of the calibration program's phases.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Schedule {
-    /// Pose B first (hold, steps, one diagonal sweep, the contacts), then poses C and A: 20.9 s
-    /// of robot time with the contact phases on the default cell (`--program
+    /// Pose B first (hold, steps, one diagonal sweep, the contact with one oblique screen), then
+    /// poses C and A: 14.9 s of robot time on the default cell (`--program
     /// calibration-compact`). Not yet the default: the PyBullet arm's x model identified from
     /// its shorter steps has a discrete pole on the negative real axis, which the observer
     /// design refuses (docs/plans.md).
@@ -457,11 +457,12 @@ fn check_start(start: &Sample, tool_tip: &Vector3<f64>) -> Result<(), ProgramErr
 /// - [`Schedule::Compact`] (`--program calibration-compact`; `src/program/compact.rs` gives the
 ///   reasons): in pose B a 0.3 s hold (`pose_b`), per world axis a reference step (`step_x`…:
 ///   0.3 s rest, `+step_m`, 0.5 s hold, back, 0.5 s hold), one diagonal sweep out and back
-///   (`sweep_xyz`), with contact the contact phases (`contact_x`…: each from 8 mm in front of
-///   its screen, 0.25 s baseline, guarded approach and press, 0.6 s hold, a retreat straight to
-///   the next), then pose C and pose A (`move_to_c`, `settle_c`, `pose_c`, …: 1.3 s
-///   reorientation of 90°, 0.8 s settle, 1 s hold). 20.9 s of robot time on the default cell,
-///   12.2 s without contact.
+///   (`sweep_xyz`), with contact the contact phase with the default screen across the diagonal
+///   (`contact_xyz`: from 8 mm in front of it, 0.25 s baseline, guarded approach and a press
+///   that loads every axis with `press_force_n`, 0.6 s hold, a retreat; given screens across
+///   the axes make `contact_x`… instead), then pose C and pose A (`move_to_c`, `settle_c`,
+///   `pose_c`, …: 1.3 s reorientation of 90°, 0.8 s settle, 1 s hold). 14.9 s of robot time on
+///   the default cell, 12.2 s without contact.
 /// - [`Schedule::Long`] (the default, `--program calibration`, the first version's): reorient to pose
 ///   A (`move_to_a`, 2.5 s), settle (`settle_a`, 0.7 s), hold
 ///   (`pose_a`, 2 s); the same to pose C (tool y vertical, beyond the paper: it gives tool y a
@@ -501,9 +502,17 @@ impl CalibrationProgram {
     }
 }
 
-/// The world axis a screen with unit normal `normal` stands across, and the unit direction of
-/// a move toward it; an error unless the normal is within 5° of a world axis.
-fn screen_axis(index: usize, plane: &Plane) -> Result<(Axis, Vector3<f64>), ProgramError> {
+/// Smallest component of an all-axes screen's unit normal along each world axis: the press
+/// then loads every axis with at least 0.3 of its force.
+const ALL_AXES_MIN_COMPONENT: f64 = 0.3;
+
+/// The contact phase a screen gives and the unit direction of the move toward it: a screen whose
+/// normal is within 5° of a world axis stands across that axis (`contact_x`…, the move along
+/// the axis); one whose normal has a component of at least [`ALL_AXES_MIN_COMPONENT`] along
+/// every world axis loads all three at once (`contact_xyz`, the move along the normal: the
+/// servo's deflection on each axis under its share of the force gives the three stiffnesses).
+/// Any other screen is an error.
+fn screen_kind(index: usize, plane: &Plane) -> Result<(Phase, Vector3<f64>), ProgramError> {
     let n = plane.normal;
     let norm = n.norm();
     let bad = |reason: String| ProgramError::InvalidParameter {
@@ -516,13 +525,18 @@ fn screen_axis(index: usize, plane: &Plane) -> Result<(Axis, Vector3<f64>), Prog
     let n = n / norm;
     let i = n.iamax();
     let axis = Axis::ALL[i];
-    if n[i].abs() < 5f64.to_radians().cos() {
-        return Err(bad(format!(
-            "normal {:?} is not within 5° of a world axis (a calibration contact is per axis)",
-            [n.x, n.y, n.z]
-        )));
+    if n[i].abs() >= 5f64.to_radians().cos() {
+        return Ok((Phase::Contact(axis), -axis.unit() * n[i].signum()));
     }
-    Ok((axis, -axis.unit() * n[i].signum()))
+    if n.iter().all(|c| c.abs() >= ALL_AXES_MIN_COMPONENT) {
+        return Ok((Phase::ContactAll, -n));
+    }
+    Err(bad(format!(
+        "normal {:?} is neither within 5° of a world axis (a contact across that axis) nor \
+         loads every world axis (each component of the unit normal at least \
+         {ALL_AXES_MIN_COMPONENT}: one contact for the three stiffnesses)",
+        [n.x, n.y, n.z]
+    )))
 }
 
 /// The calibration program's plan from the start pose `p0`, `q0` at period `h`, and the
@@ -550,13 +564,21 @@ pub(crate) fn calibration_plan(
         Vec::new()
     };
     if options.screens.is_some() {
-        let away: Vec<(Axis, Vector3<f64>)> = contacts.iter().map(|c| (c.0, -c.1)).collect();
+        let away: Vec<(Axis, Vector3<f64>)> = Axis::ALL
+            .iter()
+            .filter_map(|&a| {
+                contacts
+                    .iter()
+                    .find_map(|c| c.away_along(a))
+                    .map(|d| (a, d))
+            })
+            .collect();
         seq = free_motion(p0, h, options, &away)?;
     }
     let mut screens = Vec::new();
-    for &(axis, dir, distance, plane) in &contacts {
-        push_contact(&mut seq, axis, dir, distance, p0, options);
-        screens.push(plane);
+    for contact in &contacts {
+        push_contact(&mut seq, contact, p0, options);
+        screens.push(contact.plane);
     }
     let plan = seq.plan(p0, q0);
     check_swept_path(&plan, &options.tool_tip, &contacts)?;
@@ -652,15 +674,19 @@ fn check_swept_path(
     tool_tip: &Vector3<f64>,
     contacts: &[ContactScreen],
 ) -> Result<(), ProgramError> {
-    let normals: Vec<Vector3<f64>> = contacts.iter().map(|c| c.3.normal.normalize()).collect();
+    let normals: Vec<Vector3<f64>> = contacts
+        .iter()
+        .map(|c| c.plane.normal.normalize())
+        .collect();
     let mut deepest: Option<ProgramError> = None;
     let mut worst = 0.0;
     for row in &plan.rows {
         let tip = row.position_ref + row.orientation_ref * tool_tip;
-        for (&(axis, _, _, plane), n) in contacts.iter().zip(&normals) {
-            if row.phase == Phase::Contact(axis) {
+        for (contact, n) in contacts.iter().zip(&normals) {
+            if row.phase == contact.phase {
                 continue;
             }
+            let plane = contact.plane;
             for (point, name) in [(tip, "tool tip"), (row.position_ref, "tool-frame origin")] {
                 let depth = -(point - plane.point).dot(n);
                 if depth > worst {
@@ -670,7 +696,7 @@ fn check_swept_path(
                         t: row.t,
                         point: name,
                         depth_m: depth,
-                        axis: axis.name(),
+                        axis: contact.name(),
                         screen_point: plane.point.into(),
                     });
                 }
@@ -680,11 +706,53 @@ fn check_swept_path(
     deepest.map_or(Ok(()), Err)
 }
 
-/// A contact phase's screen: `(axis, unit direction toward it, distance from the tool tip in
-/// pose B, m, the plane)`.
-type ContactScreen = (Axis, Vector3<f64>, f64, Plane);
+/// A contact phase's screen.
+#[derive(Clone, Copy, Debug)]
+struct ContactScreen {
+    /// Its contact phase: across one world axis (`contact_x`…) or loading all three
+    /// (`contact_xyz`).
+    phase: Phase,
+    /// Unit direction of the move toward it.
+    dir: Vector3<f64>,
+    /// Distance from the tool tip in pose B along `dir`, m.
+    distance: f64,
+    /// The screen.
+    plane: Plane,
+}
 
-/// The contact phases' screens, in axis order.
+impl ContactScreen {
+    /// Its name in messages: the world axis it stands across, or `xyz`.
+    fn name(&self) -> &'static str {
+        self.phase.axis().map_or("xyz", Axis::name)
+    }
+
+    /// Sort key: the per-axis screens in axis order, an all-axes screen after them.
+    fn order(&self) -> usize {
+        self.phase.axis().map_or(3, Axis::index)
+    }
+
+    /// Force change at which its press stops, N: `press_force_n` along a world axis, or, for an
+    /// all-axes screen, along the normal so that every axis gets at least `press_force_n`.
+    fn press_force(&self, options: &CalibrationOptions) -> f64 {
+        if self.phase.axis().is_some() {
+            return options.press_force_n;
+        }
+        let least = self.dir.iter().fold(1.0f64, |m, c| m.min(c.abs()));
+        options.press_force_n / least
+    }
+
+    /// The direction of the free-motion sweep along `axis` that moves away from it, if it
+    /// faces that axis.
+    fn away_along(&self, axis: Axis) -> Option<Vector3<f64>> {
+        match self.phase.axis() {
+            Some(a) if a == axis => Some(-self.dir),
+            Some(_) => None,
+            None => Some(-axis.unit() * self.dir[axis.index()].signum()),
+        }
+    }
+}
+
+/// The contact phases' screens, in axis order (an all-axes screen last).
 fn contact_screens(
     tip_b: Vector3<f64>,
     planes: &[Plane],
@@ -692,15 +760,30 @@ fn contact_screens(
 ) -> Result<Vec<ContactScreen>, ProgramError> {
     let mut out: Vec<ContactScreen> = Vec::new();
     for (index, plane) in planes.iter().enumerate() {
-        let (axis, dir) = screen_axis(index, plane)?;
+        let (phase, dir) = screen_kind(index, plane)?;
         let n = plane.normal.normalize();
         let distance = (tip_b - plane.point).dot(&n) / -dir.dot(&n);
+        let screen = ContactScreen {
+            phase,
+            dir,
+            distance,
+            plane: *plane,
+        };
         let bad = |reason: String| ProgramError::InvalidParameter {
             name: "screens",
-            reason: format!("screen {index} (across {}): {reason}", axis.name()),
+            reason: format!("screen {index} (across {}): {reason}", screen.name()),
         };
-        if out.iter().any(|c| c.0 == axis) {
+        if out.iter().any(|c| c.phase == phase) {
             return Err(bad("a second screen across the same axis".to_string()));
+        }
+        if out
+            .iter()
+            .any(|c| (c.phase == Phase::ContactAll) != (phase == Phase::ContactAll))
+        {
+            return Err(bad(
+                "a screen loading every axis replaces the per-axis ones: give one or the other"
+                    .to_string(),
+            ));
         }
         if distance.is_nan() || distance <= options.step_m {
             return Err(bad(format!(
@@ -709,9 +792,9 @@ fn contact_screens(
                 options.step_m
             )));
         }
-        out.push((axis, dir, distance, *plane));
+        out.push(screen);
     }
-    out.sort_by_key(|c| c.0.index());
+    out.sort_by_key(ContactScreen::order);
     Ok(out)
 }
 
@@ -835,13 +918,11 @@ const PRE_APPROACH_MIN_M: f64 = 1e-6;
 
 fn push_contact(
     seq: &mut Sequencer,
-    axis: Axis,
-    dir: Vector3<f64>,
-    distance: f64,
+    contact: &ContactScreen,
     p0: Vector3<f64>,
     options: &CalibrationOptions,
 ) {
-    let phase = Phase::Contact(axis);
+    let (phase, dir, distance) = (contact.phase, contact.dir, contact.distance);
     let v = options.approach_speed_mps;
     let samples = seq.secs(0.2);
     seq.push(phase, Seg::Anchor { samples });
@@ -871,7 +952,7 @@ fn push_contact(
         Seg::ramp(dir, 0.0, v, samples),
         options.contact_threshold_n,
     );
-    push_approach_and_press(seq, phase, dir, 2.0 * distance, options);
+    push_approach_and_press(seq, contact, 2.0 * distance, 2.0 * distance, options);
     let samples = seq.secs(STEP_HOLD_S);
     seq.push(phase, Seg::Hold { samples });
     let samples = seq.secs(1.0);
@@ -884,21 +965,25 @@ fn push_contact(
     );
 }
 
-/// The constant-speed guarded moves of a contact phase along the unit `dir`: the approach until
-/// the force changes by the contact threshold, then the press until it changes by the press
-/// force, each over at most `max_travel` m.
+/// The constant-speed guarded moves of a contact phase toward its screen: the approach until
+/// the force changes by the contact threshold, then the press until it changes by the screen's
+/// press force ([`ContactScreen::press_force`]), over at most `approach_travel` and
+/// `press_travel` m.
 fn push_approach_and_press(
     seq: &mut Sequencer,
-    phase: Phase,
-    dir: Vector3<f64>,
-    max_travel: f64,
+    contact: &ContactScreen,
+    approach_travel: f64,
+    press_travel: f64,
     options: &CalibrationOptions,
 ) {
-    for threshold in [options.contact_threshold_n, options.press_force_n] {
+    for (threshold, max_travel) in [
+        (options.contact_threshold_n, approach_travel),
+        (contact.press_force(options), press_travel),
+    ] {
         seq.push(
-            phase,
+            contact.phase,
             Seg::Constant {
-                dir,
+                dir: contact.dir,
                 speed: options.approach_speed_mps,
                 until: Until::ForceChange {
                     threshold,

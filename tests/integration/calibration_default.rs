@@ -275,3 +275,79 @@ fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
     let (cal, _) = common::calibrate_default(&log);
     assert!(cal.axis.as_array().iter().all(|a| !a.servo_integral_action));
 }
+
+/// The compact program (`Schedule::Compact`) on the default scenario: one contact with the
+/// oblique default screen gives the three stiffnesses, within 15 s of robot time, and the
+/// accuracy bars of the long program hold (offsets at 3 standard errors, 5 here: one fixed
+/// noise draw of 18 offsets, docs/plans.md); on a cross-coupled servo that one press is refused
+/// with the remedy named.
+#[test]
+fn the_compact_program_meets_the_bars_with_one_oblique_contact() {
+    use forcefuse::calibration::{CalibrationError, CalibrationSettings, calibrate};
+    use forcefuse::program::{CalibrationOptions, CalibrationProgram, Schedule};
+    use forcefuse::sim::simulate;
+
+    let compact = |scenario: &Scenario| {
+        let options = CalibrationOptions {
+            schedule: Schedule::Compact,
+            ..CalibrationOptions::default()
+        };
+        simulate(scenario, |start, h| {
+            CalibrationProgram::new(start, h, &options)
+        })
+        .unwrap()
+    };
+    let scenario = Scenario::paper_default();
+    let run = compact(&scenario);
+    assert!(
+        run.summary.duration_s <= 15.0,
+        "{} s",
+        run.summary.duration_s
+    );
+    let names = run.log.phase_names.clone();
+    assert!(names.iter().any(|n| n == "contact_xyz"), "{names:?}");
+    assert!(!names.iter().any(|n| n == "contact_x"), "{names:?}");
+    let (cal, _) = common::calibrate_default(&run.log);
+    let e = common::errors(&scenario, &cal);
+    assert!(e.mass_rel <= 0.002, "mass error {}", e.mass_rel);
+    assert!(
+        e.sensitivity_rel_worst <= 0.005,
+        "sens {}",
+        e.sensitivity_rel_worst
+    );
+    assert!(e.bias_worst_n <= 0.1, "bias {}", e.bias_worst_n);
+    assert!(e.oe_fit_worst >= 99.5, "fit {}", e.oe_fit_worst);
+    for row in &e.offset {
+        for &(err, se) in row {
+            assert!(
+                err.abs() <= 0.01f64.max(5.0 * se),
+                "offset {err} m/s² (se {se})"
+            );
+        }
+    }
+    for (i, k) in e.stiffness.iter().enumerate() {
+        let (err, se) = k.expect("every axis's stiffness from the one contact");
+        assert!(
+            err.abs() <= 0.02f64.max(5.0 * se),
+            "axis {i}: stiffness {err} (se {se})"
+        );
+    }
+    assert!(
+        cal.warnings.iter().all(|w| !w.contains("cross-coupled")),
+        "{:?}",
+        cal.warnings
+    );
+
+    let coupled = Scenario::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/keys/robot_cross_coupling.toml"
+    )))
+    .unwrap();
+    let run = compact(&coupled);
+    let err = calibrate(&run.log, &CalibrationSettings::default()).unwrap_err();
+    assert!(
+        matches!(&err, CalibrationError::Degenerate { phase, reason }
+            if phase == "contact_xyz" && reason.contains("screens across each axis")),
+        "{err}"
+    );
+}

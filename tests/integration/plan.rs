@@ -553,7 +553,7 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
     assert_bare_tip_screens(&bare, start.position, 50);
     // The long tip's walls are approached first by the unguarded move and its settle, then
     // guarded.
-    assert!(rows_before_guard(program.plan(), Axis::Y) > 50 + 125);
+    assert!(rows_before_guard(program.plan(), Phase::Contact(Axis::Y)) > 50 + 125);
 
     // The compact program reorients only after the contacts, from pose B to C (the tip swings
     // away from the walls and up from the floor) and from C to A about the tool z axis (the tip
@@ -574,7 +574,9 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
         &CalibrationProgram::new(&start, 0.004, &compact).unwrap(),
         tip,
     );
-    // Each compact contact phase starts with its 0.25 s baseline hold, 8 mm before the screen.
+    // The compact program's default screen is one across the diagonal toward +x, +y and down,
+    // 25 mm from the tip; its contact phase starts with the 0.25 s baseline hold, 8 mm before
+    // it.
     let bare = CalibrationOptions {
         schedule: Schedule::Compact,
         ..CalibrationOptions::default()
@@ -586,51 +588,55 @@ fn a_reorientation_that_would_sweep_the_tip_through_a_given_screen_is_refused() 
 /// No row of `program`'s plan puts the tool tip (`tip`, tool frame) or the tool-frame origin
 /// behind one of its screens outside that screen's contact phase.
 fn assert_clear_of_screens(program: &CalibrationProgram, tip: Vector3<f64>) {
-    let screens = program.screens().to_vec();
-    assert_eq!(screens.len(), 3);
-    for row in &program.plan().rows {
-        let tip_w = row.position_ref + row.orientation_ref * tip;
-        for (screen, axis) in screens.iter().zip(Axis::ALL) {
-            if row.phase == Phase::Contact(axis) {
+    for (screen, phase) in program.screens().iter().zip(contact_phases(program)) {
+        for row in &program.plan().rows {
+            if row.phase == phase {
                 continue;
             }
+            let tip_w = row.position_ref + row.orientation_ref * tip;
             for p in [tip_w, row.position_ref] {
                 assert!(
                     (p - screen.point).dot(&screen.normal) >= 0.0,
-                    "{} at t = {:.3} s behind the screen across {}",
+                    "{} at t = {:.3} s behind the screen of {phase}",
                     row.phase,
                     row.t,
-                    axis.name()
                 );
             }
         }
     }
 }
 
+/// The contact phases of `program`'s plan, in order (one per screen).
+fn contact_phases(program: &CalibrationProgram) -> Vec<Phase> {
+    let mut out: Vec<Phase> = Vec::new();
+    for row in &program.plan().rows {
+        if matches!(row.phase, Phase::Contact(_) | Phase::ContactAll) && !out.contains(&row.phase) {
+            out.push(row.phase);
+        }
+    }
+    assert_eq!(out.len(), program.screens().len());
+    out
+}
+
 /// The default screens of a bare tool stand 25 mm from the tip at `tip_b0` (pose B), and each
 /// contact phase has `baseline_rows` rows before its guarded approach.
 fn assert_bare_tip_screens(bare: &CalibrationProgram, tip_b0: Vector3<f64>, baseline_rows: usize) {
-    for (screen, axis) in bare.screens().iter().zip(Axis::ALL) {
+    for (screen, phase) in bare.screens().iter().zip(contact_phases(bare)) {
         let distance = (tip_b0 - screen.point).dot(&screen.normal);
-        assert!(
-            (distance - 0.025).abs() < 1e-12,
-            "{}: {distance}",
-            axis.name()
-        );
+        assert!((distance - 0.025).abs() < 1e-12, "{phase}: {distance}");
         assert_eq!(
-            rows_before_guard(bare.plan(), axis),
+            rows_before_guard(bare.plan(), phase),
             baseline_rows,
-            "{}: more than the baseline hold before the guarded approach",
-            axis.name()
+            "{phase}: more than the baseline hold before the guarded approach",
         );
     }
 }
 
-/// Rows of the contact phase across `axis` before its first guarded row.
-fn rows_before_guard(plan: &Plan, axis: Axis) -> usize {
+/// Rows of the contact phase `phase` before its first guarded row.
+fn rows_before_guard(plan: &Plan, phase: Phase) -> usize {
     plan.rows
         .iter()
-        .filter(|r| r.phase == Phase::Contact(axis))
+        .filter(|r| r.phase == phase)
         .take_while(|r| r.guard_force_n.is_none())
         .count()
 }
@@ -665,4 +671,51 @@ fn a_long_tool_tip_calibrates_without_touching_a_screen_outside_the_contact_phas
             .expect("a stiffness from the contact phase");
         assert!(k.is_finite() && k > 0.0, "{}: stiffness {k}", axis.name());
     }
+}
+
+#[test]
+fn a_screen_must_stand_across_an_axis_or_load_all_three() {
+    let start = default_start();
+    let with = |normal: Vector3<f64>| CalibrationOptions {
+        schedule: Schedule::Compact,
+        screens: Some(vec![forcefuse::cell::Plane {
+            point: start.position - normal.normalize() * 0.025,
+            normal,
+        }]),
+        ..CalibrationOptions::default()
+    };
+    // Oblique to x and y only: neither one axis nor all three.
+    let err =
+        CalibrationProgram::new(&start, 0.004, &with(Vector3::new(-1.0, -1.0, 0.0))).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("neither within 5°") && text.contains("every world axis"),
+        "{text}"
+    );
+    // Across the diagonal: one contact phase loading all three axes.
+    let program =
+        CalibrationProgram::new(&start, 0.004, &with(Vector3::new(-1.0, -1.0, 1.0))).unwrap();
+    assert!(
+        program
+            .plan()
+            .rows
+            .iter()
+            .any(|r| r.phase == Phase::ContactAll)
+    );
+    assert!(
+        !program
+            .plan()
+            .rows
+            .iter()
+            .any(|r| matches!(r.phase, Phase::Contact(_)))
+    );
+    // Its press stops at the force that loads each axis with the press force (30 N · √3).
+    let guards: Vec<f64> = program
+        .plan()
+        .rows
+        .iter()
+        .filter_map(|r| r.guard_force_n)
+        .collect();
+    let press = guards.iter().copied().fold(0.0, f64::max);
+    assert!((press - 30.0 * 3f64.sqrt()).abs() < 1e-9, "{press}");
 }

@@ -54,9 +54,10 @@ fn calibration_program_phases_timing_and_contact() {
         phase_names(&run),
         Phase::CALIBRATION_COMPACT.map(Phase::name).to_vec()
     );
-    // The compact program: 20.9 s of robot time on the default cell.
+    // The compact program: 14.9 s of robot time on the default cell (one contact with the
+    // oblique default screen).
     let duration = run.summary.duration_s;
-    assert!((20.0..22.0).contains(&duration), "duration {duration} s");
+    assert!((14.0..15.0).contains(&duration), "duration {duration} s");
     check_calibration_run(&s, &run, forcefuse::frames::pose_a_beside_c());
     // The long program: near the paper's ~40 s (poses A, C, B, a step and a sweep per axis,
     // contacts from 25 mm).
@@ -89,16 +90,19 @@ fn check_calibration_run(s: &Scenario, run: &SimulatedRun, pose_a: nalgebra::Uni
         }
     }
     for seg in run.log.segments() {
-        let peak_f = (seg.start..seg.end)
-            .map(|k| run.truth.contact_force[k].norm())
-            .fold(0.0, f64::max);
+        let peak = (seg.start..seg.end)
+            .map(|k| run.truth.contact_force[k])
+            .max_by(|a, b| a.norm().total_cmp(&b.norm()))
+            .unwrap_or_default();
+        let peak_f = peak.norm();
         if seg.name.starts_with("contact_") {
-            // A gentle press to ~30 N, judged from the force reading.
-            assert!(
-                (25.0..40.0).contains(&peak_f),
-                "{}: peak {peak_f} N",
-                seg.name
-            );
+            // A gentle press to ~30 N along each axis it loads, judged from the force reading
+            // (the oblique screen: ~30 N on each of the three).
+            let loaded: Vec<f64> = peak.iter().map(|f| f.abs()).filter(|&f| f > 5.0).collect();
+            assert!(!loaded.is_empty(), "{}: no force", seg.name);
+            for f in loaded {
+                assert!((25.0..40.0).contains(&f), "{}: peak {peak} N", seg.name);
+            }
             // It ends back off the screen.
             assert_eq!(
                 run.truth.contact_force[seg.end - 1].norm(),
@@ -131,7 +135,7 @@ fn calibration_without_contact_has_no_contact_phases() {
     let run = calibration(&Scenario::paper_default(), false);
     let expected: Vec<&str> = Phase::CALIBRATION_COMPACT
         .iter()
-        .filter(|p| !matches!(p, Phase::Contact(_)))
+        .filter(|p| !matches!(p, Phase::Contact(_) | Phase::ContactAll))
         .map(|p| p.name())
         .collect();
     assert_eq!(run.log.phase_names, expected);
