@@ -27,8 +27,8 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{
-    CalibrationOptions, ContactScreen, PRE_APPROACH_MIN_M, ProgramError, Seg, Sequencer, Target,
-    Until, check_swept_path, contact_screens, default_screen_direction,
+    CalibrationOptions, ContactScreen, ProgramError, Seg, Sequencer, Target, Until,
+    check_swept_path, contact_screens, default_screen_direction, default_screen_toward,
 };
 use crate::cell::Plane;
 use crate::frames::{Axis, pose_a_beside_c, pose_b, pose_c};
@@ -96,21 +96,7 @@ fn default_screen(free: &Plan, tip_b: Vector3<f64>, options: &CalibrationOptions
         .map(|&a| default_screen_direction(a))
         .sum::<Vector3<f64>>()
         .normalize();
-    let reach = free
-        .rows
-        .iter()
-        .map(|row| (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir))
-        .fold(0.0, f64::max);
-    let needed = reach + options.screen_distance_m - options.step_m;
-    let distance = if needed > options.screen_distance_m + PRE_APPROACH_MIN_M {
-        needed
-    } else {
-        options.screen_distance_m
-    };
-    Plane {
-        point: tip_b + dir * distance,
-        normal: -dir,
-    }
+    default_screen_toward(free, tip_b, dir, options)
 }
 
 /// Where a contact phase starts: `approach_margin_m` in front of its screen along the approach

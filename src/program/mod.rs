@@ -637,31 +637,39 @@ fn free_motion(
 /// stands beyond that arc's reach toward it by the clearance the default keeps over the
 /// identification step (`screen_distance_m − step_m`).
 fn default_screens(free: &Plan, tip_b: Vector3<f64>, options: &CalibrationOptions) -> Vec<Plane> {
-    let clearance = options.screen_distance_m - options.step_m;
     Axis::ALL
         .iter()
-        .map(|&axis| {
-            let dir = default_screen_direction(axis);
-            let reach = free
-                .rows
-                .iter()
-                .map(|row| {
-                    (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir)
-                })
-                .fold(0.0, f64::max);
-            // Within rounding of the default (a bare tip's reach is the step itself).
-            let needed = reach + clearance;
-            let distance = if needed > options.screen_distance_m + PRE_APPROACH_MIN_M {
-                needed
-            } else {
-                options.screen_distance_m
-            };
-            Plane {
-                point: tip_b + dir * distance,
-                normal: -dir,
-            }
-        })
+        .map(|&axis| default_screen_toward(free, tip_b, default_screen_direction(axis), options))
         .collect()
+}
+
+/// A default screen in the unit direction `dir` from the tool tip in pose B (`tip_b`), facing
+/// it: `screen_distance_m` away, or farther where the free motion (`free`, its plan) carries the
+/// tip closer, by the clearance the default keeps over the identification step
+/// (`screen_distance_m − step_m`).
+fn default_screen_toward(
+    free: &Plan,
+    tip_b: Vector3<f64>,
+    dir: Vector3<f64>,
+    options: &CalibrationOptions,
+) -> Plane {
+    let clearance = options.screen_distance_m - options.step_m;
+    let reach = free
+        .rows
+        .iter()
+        .map(|row| (row.position_ref + row.orientation_ref * options.tool_tip - tip_b).dot(&dir))
+        .fold(0.0, f64::max);
+    // Within rounding of the default (a bare tip's reach is the step itself).
+    let needed = reach + clearance;
+    let distance = if needed > options.screen_distance_m + PRE_APPROACH_MIN_M {
+        needed
+    } else {
+        options.screen_distance_m
+    };
+    Plane {
+        point: tip_b + dir * distance,
+        normal: -dir,
+    }
 }
 
 /// Checks the plan's reference path against the screens: neither the tool tip nor the
