@@ -14,7 +14,9 @@ use crate::stats::{Estimate, mean_var};
 /// the long program's validation window (half the first plateau and the hold after the step
 /// back, 0.6 + 1.2 s), for which [`super::estimate::MODEL_DISTURBANCE_FACTOR`] was chosen.
 /// A shorter window (the compact program's 0.6 s) is spread over this duration; a longer one
-/// over its own.
+/// over its own. Right for a residual that is the step's transient (our model class); a
+/// residual that is noise over the whole window comes out smaller by `√(window / 1.8 s)` (the
+/// paper cell's y and z with the compact program: 6.4 and 7.0 µm against 10.2 and 9.9).
 pub(super) const VALIDATION_REFERENCE_S: f64 = 1.8;
 
 /// OE polynomials `([b1, b2, b3], [f1, f2, f3])`.
