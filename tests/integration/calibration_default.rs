@@ -337,6 +337,20 @@ fn the_compact_program_meets_the_bars_with_one_oblique_contact() {
         "{:?}",
         cal.warnings
     );
+    // Without the phase column the contact is detected, and its move along the diagonal gives
+    // the three axes their records.
+    let mut bare = run.log.clone();
+    bare.phase = None;
+    bare.phase_names.clear();
+    let (cal, _) = common::calibrate_default(&bare);
+    let e = common::errors(&scenario, &cal);
+    for (i, k) in e.stiffness.iter().enumerate() {
+        let (err, se) = k.expect("every axis's stiffness from the detected contact");
+        assert!(
+            err.abs() <= 0.02f64.max(5.0 * se),
+            "axis {i}: stiffness {err} (se {se})"
+        );
+    }
 
     let coupled = Scenario::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
