@@ -198,8 +198,9 @@ fn step_record(
 }
 
 /// The rest before a contact and the rest in contact, from the constant-reference runs of a
-/// contact phase: the first run is the baseline, the longest later one the hold. The settling
-/// part of each is dropped (first half of the baseline, first third of the hold).
+/// contact phase: the first run is the baseline; the hold is the later run (of at least
+/// 0.15 s) whose force differs most from the baseline's. The settling part of each is dropped
+/// (first half of the baseline, first third of the hold).
 fn contact_record(
     log: &Log,
     phase: &str,
@@ -216,10 +217,24 @@ fn contact_record(
     let Some(&(b0, b1)) = runs.first() else {
         return Err(degenerate("empty contact phase"));
     };
-    let Some(&(c0, c1)) = runs.iter().skip(1).max_by_key(|(a, b)| b - a) else {
+    let min = (0.05 / h).ceil() as usize;
+    // The hold in contact: of the later runs long enough to hold, the one whose force moved
+    // farthest from the baseline's (a rest after the retreat, or a settle before the guarded
+    // approach, is in free space: its force is the baseline's, however long it lasts).
+    let mean_force = |a: usize, b: usize| {
+        (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a).max(1) as f64
+    };
+    let base_force = mean_force(b0 + (b1 - b0) / 2, b1);
+    let pressed = |&&(a, b): &&(usize, usize)| (mean_force(a + (b - a) / 3, b) - base_force).norm();
+    let Some(&(c0, c1)) = runs
+        .iter()
+        .skip(1)
+        .filter(|(a, b)| b - a >= 3 * min)
+        .max_by(|x, y| pressed(x).total_cmp(&pressed(y)))
+        .or_else(|| runs.iter().skip(1).max_by_key(|(a, b)| b - a))
+    else {
         return Err(degenerate("no hold in contact after the approach"));
     };
-    let min = (0.05 / h).ceil() as usize;
     if b1 - b0 < 2 * min || c1 - c0 < 3 * min {
         return Err(degenerate(
             "the rest before the approach or the hold in contact is too short",

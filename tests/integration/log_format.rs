@@ -603,3 +603,56 @@ fn a_dropped_sample_keeps_a_reference_step_sharp_and_a_ramp_straight() {
         assert_eq!(filled.t[j], log.t[i]);
     }
 }
+
+/// `log` with copies of its rows `copies` inserted before row `at`, the timestamps re-spaced on
+/// the sample grid.
+fn with_rows_inserted(log: &Log, at: usize, copies: &[usize]) -> Log {
+    let keep: Vec<usize> = (0..at)
+        .chain(copies.iter().copied())
+        .chain(at..log.len())
+        .collect();
+    let mut d = without_rows(log, &[]);
+    keep_rows(&keep, &mut d.t);
+    keep_rows(&keep, &mut d.position_ref);
+    keep_rows(&keep, &mut d.position);
+    keep_rows(&keep, &mut d.orientation);
+    keep_rows(&keep, &mut d.force);
+    if let Some(q) = d.orientation_ref.as_mut() {
+        keep_rows(&keep, q);
+    }
+    if let Some(p) = d.phase.as_mut() {
+        keep_rows(&keep, p);
+    }
+    for a in d.accelerometers.iter_mut() {
+        keep_rows(&keep, a);
+    }
+    let h = log.t[1] - log.t[0];
+    for (k, t) in d.t.iter_mut().enumerate() {
+        *t = log.t[0] + k as f64 * h;
+    }
+    d
+}
+
+#[test]
+fn a_long_rest_after_the_retreat_is_not_taken_for_the_hold_in_contact() {
+    // A program of another tool that rests 2 s after each retreat, inside the contact phase:
+    // the rest is the phase's longest constant run, but in free space. (The long program
+    // retreats to where its baseline was: copies of the baseline's rows, with their noise,
+    // make the rest.)
+    let scenario = Scenario::paper_default();
+    let (log, _) = calibration_log();
+    let mut d = log.clone();
+    for phase in ["contact_x", "contact_y", "contact_z"] {
+        let s = d.segments().into_iter().find(|s| s.name == phase).unwrap();
+        let baseline: Vec<usize> = (s.start..s.start + 50).collect();
+        let copies: Vec<usize> = (0..10).flat_map(|_| baseline.iter().copied()).collect();
+        d = with_rows_inserted(&d, s.end, &copies);
+    }
+    let (cal, _) = calibrate(&d, &CalibrationSettings::default()).expect("calibrates");
+    let e = common::errors(&scenario, &cal);
+    assert!(
+        e.stiffness_rel_worst.expect("contact phases") <= 0.02,
+        "{:?}",
+        e.stiffness
+    );
+}
