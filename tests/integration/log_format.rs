@@ -463,20 +463,25 @@ fn keep_rows<T: Copy>(keep: &[usize], v: &mut Vec<T>) {
 /// `log` with the rows `dropped` left out (as a cell that lost those samples would log it).
 fn without_rows(log: &Log, dropped: &[usize]) -> Log {
     let keep: Vec<usize> = (0..log.len()).filter(|i| !dropped.contains(i)).collect();
+    select_rows(log, &keep)
+}
+
+/// The rows `keep` of `log`, in that order (a row may repeat).
+fn select_rows(log: &Log, keep: &[usize]) -> Log {
     let mut d = log.clone();
-    keep_rows(&keep, &mut d.t);
-    keep_rows(&keep, &mut d.position_ref);
-    keep_rows(&keep, &mut d.position);
-    keep_rows(&keep, &mut d.orientation);
-    keep_rows(&keep, &mut d.force);
+    keep_rows(keep, &mut d.t);
+    keep_rows(keep, &mut d.position_ref);
+    keep_rows(keep, &mut d.position);
+    keep_rows(keep, &mut d.orientation);
+    keep_rows(keep, &mut d.force);
     if let Some(q) = d.orientation_ref.as_mut() {
-        keep_rows(&keep, q);
+        keep_rows(keep, q);
     }
     if let Some(p) = d.phase.as_mut() {
-        keep_rows(&keep, p);
+        keep_rows(keep, p);
     }
     for a in d.accelerometers.iter_mut() {
-        keep_rows(&keep, a);
+        keep_rows(keep, a);
     }
     d
 }
@@ -611,21 +616,7 @@ fn with_rows_inserted(log: &Log, at: usize, copies: &[usize]) -> Log {
         .chain(copies.iter().copied())
         .chain(at..log.len())
         .collect();
-    let mut d = without_rows(log, &[]);
-    keep_rows(&keep, &mut d.t);
-    keep_rows(&keep, &mut d.position_ref);
-    keep_rows(&keep, &mut d.position);
-    keep_rows(&keep, &mut d.orientation);
-    keep_rows(&keep, &mut d.force);
-    if let Some(q) = d.orientation_ref.as_mut() {
-        keep_rows(&keep, q);
-    }
-    if let Some(p) = d.phase.as_mut() {
-        keep_rows(&keep, p);
-    }
-    for a in d.accelerometers.iter_mut() {
-        keep_rows(&keep, a);
-    }
+    let mut d = select_rows(log, &keep);
     let h = log.t[1] - log.t[0];
     for (k, t) in d.t.iter_mut().enumerate() {
         *t = log.t[0] + k as f64 * h;
