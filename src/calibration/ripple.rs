@@ -146,7 +146,7 @@ impl SweepRecord<'_> {
         let model = lagged_velocity_model(b, f, h, lag).map_err(|e| self.design_err(e))?;
         let vel = self.simulate(model, &reference)?;
         let cruises = cruise_rows(&reference, h);
-        let rows_used: Vec<usize> = cruises.rows.clone();
+        let rows_used = &cruises.rows;
         let degenerate = |reason: &str| CalibrationError::Degenerate {
             phase: sweep_phase(axis),
             reason: reason.into(),
@@ -163,7 +163,7 @@ impl SweepRecord<'_> {
         // tell from the ripple. One way only: `r = γ·v`.
         let with_intercept = cruises.both_ways;
         let (mut n, mut sv, mut svv, mut sr, mut srv) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for &i in &rows_used {
+        for &i in rows_used {
             let r = measured[i] - acc[i];
             n += 1.0;
             sv += vel[i];

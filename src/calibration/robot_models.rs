@@ -123,7 +123,7 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     // The residual is the step's transient: its energy does not depend on how long the hold
     // after it lasts, but a per-row mean over the window does. It is spread over at least the
     // reference duration, so a short hold does not inflate the model disturbance.
-    let h = (log.t[end - 1] - log.t[s0]) / (end - s0 - 1).max(1) as f64;
+    let h = super::segments::sample_period(log);
     let rows = (yv.len() as f64).max((VALIDATION_REFERENCE_S / h).round());
     let residual_rms = (yv
         .iter()
@@ -203,29 +203,19 @@ fn admissible(
     if f.len() != model.f.len() {
         return Ok(model);
     }
-    // u filtered by 1/F, then y ≈ Σ b_j u_f[k − nk − j + 1].
+    // u filtered by 1/F, then y ≈ Σ_j b_j u_f[k − nk − j] (linear in B).
     let mut uf = vec![0.0; u.len()];
-    for k in 0..u.len() {
-        let mut v = u[k];
-        for (j, &fj) in f.iter().enumerate().skip(1) {
-            if k >= j {
-                v -= fj * uf[k - j];
-            }
-        }
-        uf[k] = v;
-    }
+    ident::simulate_tf(&[1.0], &f, u, &mut uf)?;
     let nb = model.orders().nb;
     let nk = model.nk;
+    let regressor = |k: usize, j: usize| if k >= nk + j { uf[k - nk - j] } else { 0.0 };
     let mut ata = nalgebra::DMatrix::<f64>::zeros(nb, nb);
     let mut aty = nalgebra::DVector::<f64>::zeros(nb);
-    for k in 0..u.len() {
-        let row: Vec<f64> = (0..nb)
-            .map(|j| if k >= nk + j { uf[k - nk - j] } else { 0.0 })
-            .collect();
+    for (k, &yk) in y.iter().enumerate().take(u.len()) {
         for i in 0..nb {
-            aty[i] += row[i] * y[k];
+            aty[i] += regressor(k, i) * yk;
             for j in 0..nb {
-                ata[(i, j)] += row[i] * row[j];
+                ata[(i, j)] += regressor(k, i) * regressor(k, j);
             }
         }
     }

@@ -13,7 +13,7 @@ use super::CalibrationError;
 use crate::frames::Axis;
 use crate::log::Log;
 use crate::phase::{Phase, Pose};
-use crate::stats::variance_of;
+use crate::stats::{mean, variance_of};
 
 /// A run of rows `[start, end)` of one log.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -221,11 +221,10 @@ fn contact_record(
     // The hold in contact: of the later runs long enough to hold, the one whose force moved
     // farthest from the baseline's (a rest after the retreat, or a settle before the guarded
     // approach, is in free space: its force is the baseline's, however long it lasts).
-    let mean_force = |a: usize, b: usize| {
-        (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a).max(1) as f64
-    };
-    let base_force = mean_force(b0 + (b1 - b0) / 2, b1);
-    let pressed = |&&(a, b): &&(usize, usize)| (mean_force(a + (b - a) / 3, b) - base_force).norm();
+    let force = |k: usize| log.force[k];
+    let base_force = mean(b0 + (b1 - b0) / 2..b1, force);
+    let pressed =
+        |&&(a, b): &&(usize, usize)| (mean(a + (b - a) / 3..b, force) - base_force).norm();
     let Some(&(c0, c1)) = runs
         .iter()
         .skip(1)
@@ -415,8 +414,6 @@ fn detect_contacts(
     min_len: usize,
     h: f64,
 ) -> (Vec<ContactRecord>, Vec<usize>) {
-    let mean =
-        |a: usize, b: usize| (a..b).map(|k| log.force[k]).sum::<Vector3<f64>>() / (b - a) as f64;
     let q_ref = log.commanded_orientation();
     let min_rest = (0.15 / h).round() as usize;
     let mut contacts: Vec<ContactRecord> = Vec::new();
@@ -431,7 +428,8 @@ fn detect_contacts(
         let slow = jumps.iter().all(|&j| j < a1 || j >= c0);
         let same_pose = q_ref[a1 - 1].angle_to(&q_ref[c0]) < 1e-3;
         let moved = log.position_ref[c0] - log.position_ref[a1 - 1];
-        let change = mean(c0 + (c1 - c0) / 3, c1) - mean(a0 + (a1 - a0) / 2, a1);
+        let force = |k: usize| log.force[k];
+        let change = mean(c0 + (c1 - c0) / 3..c1, force) - mean(a0 + (a1 - a0) / 2..a1, force);
         if slow && same_pose && moved.norm() > 1e-4 && change.norm() > 5.0 {
             contact_runs.push(c0);
             // Every axis the move went along (a move toward an oblique screen loads them all).

@@ -104,10 +104,12 @@ pub(super) fn stiffness(
         .contacts
         .iter()
         .any(|c| c.hold.phase == Phase::ContactAll.name());
-    let coupling = cross_coupling(log, seg);
+    let cross_coupling = all_axes
+        .then(|| cross_coupling(log, seg))
+        .filter(|c| c.2 > CROSS_COUPLING_WARNING);
     Ok(Stiffness {
         axes: [axis(0)?, axis(1)?, axis(2)?],
-        cross_coupling: (all_axes && coupling.2 > CROSS_COUPLING_WARNING).then_some(coupling),
+        cross_coupling,
     })
 }
 
