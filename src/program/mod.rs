@@ -375,7 +375,7 @@ pub struct CalibrationOptions {
     /// Servo lag, s: the sweep's reference cruises `sweep_m + sweep_speed_mps · lead_time_s`, so
     /// the robot, lagging, still cruises over `sweep_m` (open loop).
     pub lead_time_s: f64,
-    /// Which layout of the phases: the compact program (default) or the long one.
+    /// Which layout of the phases: the long program (default) or the compact one.
     pub schedule: Schedule,
     /// [`Schedule::Compact`]: speed of the diagonal sweep (norm of the velocity), m/s.
     pub diagonal_sweep_speed_mps: f64,
@@ -389,9 +389,9 @@ pub struct CalibrationOptions {
 pub enum Schedule {
     /// Pose B first (hold, steps, one diagonal sweep, the contact with one oblique screen), then
     /// poses C and A: 14.9 s of robot time on the default cell (`--program
-    /// calibration-compact`). Not yet the default: the PyBullet arm's x model identified from
-    /// its shorter steps has a discrete pole on the negative real axis, which the observer
-    /// design refuses (docs/plans.md).
+    /// calibration-compact`). Not yet the default: outside our model class (the PyBullet arm,
+    /// the paper's compliant mount, an integral servo) its shorter records make the observer
+    /// worse (docs/plans.md).
     Compact,
     /// The first version's program: poses A, C, B with 2 s holds, then per axis a step and a
     /// sweep, then the contacts, each approached from 25 mm: 45.1 s on the default cell
