@@ -32,6 +32,9 @@ fn step_does_not_allocate() {
             force_sensor_ripple: -0.05,
             accelerometer_ripple: 0.02,
         },
+        // Decoupled: the force acts on the mechanics and a transient in contact is a
+        // force change (the paths that allocate nothing either).
+        cross_axis_motion: 0.0,
     };
     let noise = AxisNoise {
         position_std_m: 1e-6,
@@ -65,7 +68,10 @@ fn step_does_not_allocate() {
             let t = k as f64 * h;
             let pref = Vector3::new(0.8 + 0.3 * t, 0.0, 0.5);
             let pos = pref - Vector3::new(0.001, 0.0, 0.0);
-            let force = Vector3::new(5.0 + (k % 7) as f64 * 0.1, -3.0, 8.0 - 127.5);
+            // An impact at 8 s and a change of the contact force at 10 s: both kinds of
+            // transient run.
+            let contact = if k >= 2000 { 30.0 } else { 0.0 } + if k >= 2500 { 20.0 } else { 0.0 };
+            let force = Vector3::new(5.0 + contact + (k % 7) as f64 * 0.1, -3.0, 8.0 - 127.5);
             let input = EstimatorInput {
                 t,
                 position_ref: &pref,

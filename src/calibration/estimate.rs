@@ -275,6 +275,7 @@ impl Steps {
             servo_integral_action: self.stiffness.axes[i].source
                 == StiffnessSource::NoStaticCompliance,
             sensors: design.model.sensors,
+            cross_axis_motion: Some(design.model.cross_axis_motion),
             noise: design.noise,
             observer: ObserverMatrices::from_design(&design.design),
         }

@@ -12,7 +12,7 @@ use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
     AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES,
-    STATES, verify_stored_design,
+    STATES, model_holds_in_contact, verify_stored_design,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
@@ -124,6 +124,10 @@ pub struct ObserverMatrices {
     pub transient_threshold_sigma: f64,
     /// Samples a transient lasts.
     pub transient_hold_samples: u32,
+    /// Whether the robot model is trusted through a change of an established contact force
+    /// (`cross_axis_motion` within the tuning's `decoupled_cross_motion_max`); absent: no.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub model_holds_in_contact: bool,
     /// Servo stiffness the design used, N/m.
     pub servo_stiffness_n_per_m: f64,
     /// Model rest state per unit of equivalent reference (first five states).
@@ -166,6 +170,11 @@ pub struct AxisCalibration {
     /// `force_sensor_ripple_per_s`, `accelerometer_ripple_per_s`).
     #[serde(flatten)]
     pub sensors: SensorChannels,
+    /// Largest motion of this axis during another axis's identification step, as a fraction of
+    /// that step (0 for a decoupled servo); absent in files from before it was measured (the
+    /// model is then not trusted through contact-force changes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cross_axis_motion: Option<f64>,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -325,6 +334,7 @@ impl ObserverMatrices {
             transient_innovation_covariance: to_rows(&d.transient.innovation_covariance),
             transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
+            model_holds_in_contact: d.model_holds_in_contact,
             servo_stiffness_n_per_m: d.servo_stiffness,
             rest_state_per_input: d.rest_state_per_input.iter().copied().collect(),
             riccati_residual: d.steady.riccati_residual,
@@ -375,6 +385,7 @@ impl ObserverMatrices {
             },
             transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
+            model_holds_in_contact: self.model_holds_in_contact,
             rest_state_per_input: vector::<MODEL_STATES>(
                 "rest_state_per_input",
                 &self.rest_state_per_input,
@@ -444,6 +455,29 @@ impl Calibration {
         for (axis, a) in self.axis.iter() {
             let design = a.observer.to_design(self.sample_period_s, self.mass_kg)?;
             let model = self.axis_model(axis, a.observer.servo_stiffness_n_per_m);
+            // The flag against what the file's cross-axis motion and tuning give. A flag that
+            // claims a decoupled servo on an edited robot model is left to the design check,
+            // which names the model's key.
+            let decoupled = model.cross_axis_motion <= self.tuning.decoupled_cross_motion_max;
+            let edited = if design.model_holds_in_contact {
+                !decoupled
+            } else {
+                model_holds_in_contact(&model, &self.tuning)
+            };
+            if edited {
+                return Err(CalibrationFileError::Invalid {
+                    key: format!("axis.{axis}.observer.model_holds_in_contact"),
+                    reason: format!(
+                        "is {} but the axis's cross_axis_motion ({}) against the tuning's \
+                         decoupled_cross_motion_max ({}) gives {}: the file was edited; \
+                         calibrate again",
+                        design.model_holds_in_contact,
+                        model.cross_axis_motion,
+                        self.tuning.decoupled_cross_motion_max,
+                        !design.model_holds_in_contact
+                    ),
+                });
+            }
             match verify_stored_design(&model, &design) {
                 Ok(()) => {}
                 Err(DesignError::Inconsistent { key, reason }) => {
@@ -521,6 +555,7 @@ impl Calibration {
             servo_stiffness,
             tool_mass: self.mass_kg,
             sensors: a.sensors,
+            cross_axis_motion: a.cross_axis_motion.unwrap_or(f64::INFINITY),
         }
     }
 

@@ -100,6 +100,7 @@ fn design(
             force_sensor_ripple,
             accelerometer_ripple,
         },
+        cross_axis_motion: inputs.models.cross_motion.of_axis(Axis::ALL[i]),
     };
     let design =
         design_axis(&model, &noise, tuning).map_err(|source| CalibrationError::Design {

@@ -54,6 +54,58 @@ impl AxisModelFit {
 pub(super) struct RobotModels {
     /// World x, y, z.
     pub axes: [AxisModelFit; 3],
+    /// How far the per-axis models are from decoupled.
+    pub cross_motion: CrossMotion,
+}
+
+/// Cross-axis motion in the identification steps: `fraction[i][j]` is the largest motion of
+/// world axis `j` (from where it rested before the step) during axis `i`'s step record, as a
+/// fraction of that step's amplitude. Zero (to the noise) for a decoupled servo; on a
+/// cross-coupled one, the error of the per-axis model on axis `j` per unit motion of axis `i`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct CrossMotion {
+    pub fraction: [[f64; 3]; 3],
+}
+
+impl CrossMotion {
+    /// Measures it on the step records of `seg`.
+    fn measure(log: &Log, seg: &Segmentation) -> Self {
+        let mut fraction = [[0.0f64; 3]; 3];
+        for step in &seg.steps {
+            let i = step.axis.index();
+            let (pre, _) = mean_var(step.pre.start..step.pre.end, |k| log.position[k]);
+            let [j0, _] = step.jumps;
+            let amplitude = (log.position_ref[j0][i] - log.position_ref[j0 - 1][i]).abs();
+            for j in (0..3).filter(|&j| j != i) {
+                let peak = (step.record.start..step.record.end)
+                    .map(|k| (log.position[k][j] - pre[j]).abs())
+                    .fold(0.0, f64::max);
+                if amplitude > 0.0 {
+                    fraction[i][j] = fraction[i][j].max(peak / amplitude);
+                }
+            }
+        }
+        Self { fraction }
+    }
+
+    /// The largest motion of axis `moved` in another axis's step, a fraction of that step.
+    pub fn of_axis(&self, moved: Axis) -> f64 {
+        let j = moved.index();
+        (0..3).map(|i| self.fraction[i][j]).fold(0.0, f64::max)
+    }
+
+    /// The largest entry: `(axis stepped, axis moved, fraction)`.
+    pub fn worst(&self) -> (Axis, Axis, f64) {
+        let mut worst = (Axis::X, Axis::Y, 0.0);
+        for (i, row) in self.fraction.iter().enumerate() {
+            for (j, &f) in row.iter().enumerate() {
+                if i != j && f > worst.2 {
+                    worst = (Axis::ALL[i], Axis::ALL[j], f);
+                }
+            }
+        }
+        worst
+    }
 }
 
 /// Identifies the robot model of each step record of `seg`.
@@ -65,6 +117,7 @@ pub(super) fn robot_models(log: &Log, seg: &Segmentation) -> Result<RobotModels,
             identify_axis(log, y)?,
             identify_axis(log, z)?,
         ],
+        cross_motion: CrossMotion::measure(log, seg),
     })
 }
 

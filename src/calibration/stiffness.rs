@@ -47,27 +47,6 @@ pub(super) struct Stiffness {
 /// axis is reported as not separating the axes' stiffnesses.
 pub(super) const CROSS_COUPLING_WARNING: f64 = 0.01;
 
-/// The largest cross-axis motion of the step records: `(axis stepped, axis moved, peak motion /
-/// step)`.
-fn cross_coupling(log: &Log, seg: &Segmentation) -> (Axis, Axis, f64) {
-    let mut worst = (Axis::X, Axis::Y, 0.0);
-    for step in &seg.steps {
-        let i = step.axis.index();
-        let (pre, _) = mean_var(step.pre.start..step.pre.end, |k| log.position[k]);
-        let [j0, _] = step.jumps;
-        let amplitude = (log.position_ref[j0][i] - log.position_ref[j0 - 1][i]).abs();
-        for j in (0..3).filter(|&j| j != i) {
-            let peak = (step.record.start..step.record.end)
-                .map(|k| (log.position[k][j] - pre[j]).abs())
-                .fold(0.0, f64::max);
-            if amplitude > 0.0 && peak / amplitude > worst.2 {
-                worst = (step.axis, Axis::ALL[j], peak / amplitude);
-            }
-        }
-    }
-    worst
-}
-
 /// The servo stiffness of every axis, from its contact record or the settings.
 pub(super) fn stiffness(
     log: &Log,
@@ -105,7 +84,7 @@ pub(super) fn stiffness(
         .iter()
         .any(|c| c.hold.phase == Phase::ContactAll.name());
     let cross_coupling = all_axes
-        .then(|| cross_coupling(log, seg))
+        .then(|| models.cross_motion.worst())
         .filter(|c| c.2 > CROSS_COUPLING_WARNING);
     Ok(Stiffness {
         axes: [axis(0)?, axis(1)?, axis(2)?],

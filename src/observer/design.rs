@@ -143,6 +143,10 @@ pub struct AxisModel {
     pub tool_mass: f64,
     /// The force sensor's and the accelerometers' signal chains.
     pub sensors: SensorChannels,
+    /// Largest motion of this axis during another axis's identification step, as a fraction of
+    /// that step: 0 for a decoupled servo, the per-axis model's error where the servo is
+    /// cross-coupled; `+∞` when not measured.
+    pub cross_axis_motion: f64,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -178,6 +182,11 @@ pub struct ObserverTuning {
     pub transient_threshold_sigma: f64,
     /// How long a transient lasts after the last innovation above threshold, s.
     pub transient_hold_s: f64,
+    /// Largest cross-axis motion (a fraction of the step, [`AxisModel::cross_axis_motion`]) at
+    /// which the per-axis robot model is trusted through a change of an established contact
+    /// force: a transient triggered in contact then raises only the force's random walk
+    /// (`docs/observer.md` §3).
+    pub decoupled_cross_motion_max: f64,
 }
 
 impl Default for ObserverTuning {
@@ -189,6 +198,7 @@ impl Default for ObserverTuning {
             position_offset_rate_m2_per_s: 2.5e-12,
             transient_threshold_sigma: 5.0,
             transient_hold_s: 0.1,
+            decoupled_cross_motion_max: 0.01,
         }
     }
 }
@@ -243,6 +253,11 @@ pub struct AxisObserverDesign {
     pub transient_threshold_sigma: f64,
     /// Samples a transient lasts after the last trigger.
     pub transient_hold_samples: u32,
+    /// Whether the robot model is trusted through a change of an established contact force
+    /// (the servo measured decoupled, [`ObserverTuning::decoupled_cross_motion_max`]): a
+    /// transient triggered in contact then keeps the calibrated model disturbance and raises
+    /// only the force's random walk.
+    pub model_holds_in_contact: bool,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
     pub rest_state_per_input: SVector<f64, MODEL_STATES>,
@@ -306,6 +321,77 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
 }
 
+/// The contact force's input column of the continuous augmented model where the force acts on
+/// the servo's mechanics rather than through its whole reference response. The identified
+/// `G(s) = n(s) / ((s + a)(s² + b s + c))` with one real pole `a` (the reference's prefilter:
+/// `τ ṙ_f = r − r_f`) and a stable complex pair (the servo's mass–spring–damper `M p̈ = K (r_f −
+/// p) − D ṗ − F`); the force then reaches the position as `−(G(0)/K) c / (s² + b s + c)`, with no
+/// prefilter lag, and the same static deflection `G(0) F / K` as the equivalent reference offset
+/// `v = r − F/K`. The column `β` of the robot states is the one whose transfer function from the
+/// force is that: its numerator `−(G(0) c / K)(s + a)` gives the Markov parameters `C β = 0`,
+/// `C A β = n₁`, `C A² β = n₂ − d₁ n₁`, solved through the observability matrix. The sensors'
+/// lag states see the force's part `C A β F` of the model acceleration. `None` when the model has
+/// no such pole structure (three real poles, an unstable pole) or is not observable.
+fn contact_force_column(model: &AxisModel, cont: &StateSpace) -> Option<DMatrix<f64>> {
+    let k = model.servo_stiffness;
+    if !k.is_finite() {
+        return Some(DMatrix::zeros(MODEL_STATES, 1));
+    }
+    let n = MODEL_ORDER;
+    let ac = cont.a().view((0, 0), (n, n)).into_owned();
+    let bc = cont.b().view((0, 0), (n, 1)).into_owned();
+    let cc = cont.c().view((0, 0), (1, n)).into_owned();
+    if !ac.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    // Iterations capped: a corrupt model gives `None`, never a hang.
+    let eig =
+        nalgebra::linalg::Schur::try_new(ac.clone(), f64::EPSILON, 100 * n)?.complex_eigenvalues();
+    let real: Vec<f64> = eig
+        .iter()
+        .filter(|z| z.im.abs() <= 1e-9 * z.norm())
+        .map(|z| z.re)
+        .collect();
+    let pair = eig.iter().find(|z| z.im.abs() > 1e-9 * z.norm())?;
+    if real.len() != 1 || real[0] >= 0.0 || pair.re >= 0.0 {
+        return None;
+    }
+    let a_pole = -real[0];
+    let (bq, cq) = (-2.0 * pair.re, pair.norm_sqr());
+    let g0 = -(cc.clone() * ac.clone().try_inverse()? * bc)[(0, 0)];
+    let n1 = -g0 * cq / k;
+    let n2 = -g0 * cq * a_pole / k;
+    let d1 = a_pole + bq;
+    let h = nalgebra::DVector::from_vec(vec![0.0, n1, n2 - d1 * n1]);
+    let mut o = DMatrix::zeros(n, n);
+    o.row_mut(0).copy_from(&cc.row(0));
+    o.row_mut(1).copy_from(&(cc.clone() * &ac).row(0));
+    o.row_mut(2).copy_from(&(cc.clone() * &ac * &ac).row(0));
+    let beta = o.lu().solve(&h)?;
+    let mut col = DMatrix::zeros(MODEL_STATES, 1);
+    for i in 0..n {
+        col[(i, 0)] = beta[i];
+    }
+    let caf = (cc.clone() * &ac * &beta)[(0, 0)];
+    let cf = (cc * &beta)[(0, 0)];
+    for (row, lag, ripple) in [
+        (
+            FORCE_SENSOR_ACC_STATE,
+            model.sensors.force_sensor_lag,
+            model.sensors.force_sensor_ripple,
+        ),
+        (
+            ACCELEROMETER_ACC_STATE,
+            model.sensors.accelerometer_lag,
+            model.sensors.accelerometer_ripple,
+        ),
+    ] {
+        let tau = lag.max(MIN_LAG_S);
+        col[(row, 0)] = (caf + ripple * cf) / tau;
+    }
+    Some(col)
+}
+
 /// The identified model's acceleration as a sensor with first-order lag `lag` (s) sees it: a
 /// discrete model (period `h`) from the position reference (m) to that acceleration (m/s²).
 /// Calibration fits the force sensor's and the accelerometers' lags with it.
@@ -362,6 +448,7 @@ fn lagged_sensor_model(
             force_sensor_ripple: ripple,
             accelerometer_ripple: ripple,
         },
+        cross_axis_motion: f64::INFINITY,
     };
     let cont = continuous_augmented(&model)?;
     let mut c = DMatrix::zeros(1, MODEL_STATES);
@@ -454,12 +541,26 @@ fn validate(
         true,
     )?;
     check("transient_hold_s", tuning.transient_hold_s, false)?;
+    check(
+        "decoupled_cross_motion_max",
+        tuning.decoupled_cross_motion_max,
+        false,
+    )?;
+    // +∞: not measured.
+    if model.cross_axis_motion.is_nan() || model.cross_axis_motion < 0.0 {
+        return Err(DesignError::BadParameter {
+            name: "cross_axis_motion",
+            value: model.cross_axis_motion,
+            reason: "must be ≥ 0 (+inf when not measured)",
+        });
+    }
     Ok(())
 }
 
 /// The discrete augmented model `(A, B, C)` of one axis.
 pub fn augmented_model(
     model: &AxisModel,
+    force_on_mechanics: bool,
 ) -> Result<
     (
         StateMatrix,
@@ -471,7 +572,26 @@ pub fn augmented_model(
 > {
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
-    let disc = cont.c2d_zoh(h)?;
+    let force_column = if force_on_mechanics {
+        Some(contact_force_column(model, &cont).ok_or(DesignError::BadParameter {
+            name: "model_holds_in_contact",
+            value: f64::NAN,
+            reason: "the robot model has no complex pole pair and one real pole for the contact \
+                     force to act on",
+        })?)
+    } else {
+        None
+    };
+    let cont2 = match &force_column {
+        Some(bf) => {
+            let mut b2 = DMatrix::zeros(MODEL_STATES, 2);
+            b2.view_mut((0, 0), (MODEL_STATES, 1)).copy_from(cont.b());
+            b2.view_mut((0, 1), (MODEL_STATES, 1)).copy_from(bf);
+            StateSpace::continuous(cont.a().clone(), b2, cont.c().clone(), DMatrix::zeros(1, 2))?
+        }
+        None => cont.clone(),
+    };
+    let disc = cont2.c2d_zoh(h)?;
     let (phi, gamma) = (disc.a(), disc.b());
     let k = model.servo_stiffness;
     let mut a = StateMatrix::zeros();
@@ -480,7 +600,11 @@ pub fn augmented_model(
         for j in 0..MODEL_STATES {
             a[(i, j)] = phi[(i, j)];
         }
-        a[(i, FORCE_STATE)] = -gamma[(i, 0)] / k;
+        a[(i, FORCE_STATE)] = if force_column.is_some() {
+            gamma[(i, 1)]
+        } else {
+            -gamma[(i, 0)] / k
+        };
         b[i] = gamma[(i, 0)];
     }
     a[(FORCE_STATE, FORCE_STATE)] = 1.0;
@@ -615,6 +739,17 @@ pub fn apply_newton_constraint(
     Ok(())
 }
 
+/// Whether the per-axis robot model is trusted through a change of an established contact
+/// force: its axis moved by no more than `tuning.decoupled_cross_motion_max` of another axis's
+/// identification step.
+pub fn model_holds_in_contact(model: &AxisModel, tuning: &ObserverTuning) -> bool {
+    model.cross_axis_motion <= tuning.decoupled_cross_motion_max
+        && continuous_augmented(model)
+            .ok()
+            .and_then(|cont| contact_force_column(model, &cont))
+            .is_some()
+}
+
 /// Designs the discrete observer of one axis (the design that runs).
 pub fn design_axis(
     model: &AxisModel,
@@ -623,7 +758,8 @@ pub fn design_axis(
 ) -> Result<AxisObserverDesign, DesignError> {
     validate(model, noise, tuning)?;
     let h = model.sample_period;
-    let (a, b, c, rest) = augmented_model(model)?;
+    let holds_in_contact = model_holds_in_contact(model, tuning);
+    let (a, b, c, rest) = augmented_model(model, holds_in_contact)?;
     let r = Matrix3::from_diagonal(&nalgebra::Vector3::new(
         noise.position_std_m.powi(2),
         noise.acceleration_std_mps2.powi(2),
@@ -665,6 +801,7 @@ pub fn design_axis(
         transient,
         transient_threshold_sigma: tuning.transient_threshold_sigma,
         transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
+        model_holds_in_contact: holds_in_contact,
         rest_state_per_input: rest,
     })
 }
@@ -719,7 +856,7 @@ pub fn verify_stored_design(
             format!("the robot model is unstable (pole {root} outside the unit circle)"),
         ));
     }
-    let (a, b, c, rest) = augmented_model(model)?;
+    let (a, b, c, rest) = augmented_model(model, stored.model_holds_in_contact)?;
     close("a", stored.a.as_slice(), a.as_slice())?;
     close("b", stored.b.as_slice(), b.as_slice())?;
     close("c", stored.c.as_slice(), c.as_slice())?;
@@ -814,15 +951,22 @@ pub fn design_axis_continuous(
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
     let k_servo = model.servo_stiffness;
+    let holds_in_contact = model_holds_in_contact(model, tuning);
+    let force_column = holds_in_contact
+        .then(|| contact_force_column(model, &cont))
+        .flatten();
     let mut a = DMatrix::zeros(STATES, STATES);
     let mut b = DMatrix::zeros(STATES, 1);
     a.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))
         .copy_from(cont.a());
     for i in 0..MODEL_STATES {
-        a[(i, FORCE_STATE)] = -cont.b()[(i, 0)] / k_servo;
+        a[(i, FORCE_STATE)] = match &force_column {
+            Some(column) => column[(i, 0)],
+            None => -cont.b()[(i, 0)] / k_servo,
+        };
         b[(i, 0)] = cont.b()[(i, 0)];
     }
-    let (_, _, c, _) = augmented_model(model)?;
+    let (_, _, c, _) = augmented_model(model, holds_in_contact)?;
     let c = to_dynamic(&c);
     // Continuous intensities equivalent to the per-sample covariances of the discrete design.
     let bv: StateVector = to_static(&b);
@@ -891,6 +1035,7 @@ pub mod paper_cell {
                 force_sensor_ripple: 0.0,
                 accelerometer_ripple: 0.0,
             },
+            cross_axis_motion: 0.0,
         }
     }
 

@@ -1,7 +1,7 @@
 //! The real-time observer: per-axis steady-state Kalman filters with a contact-transient mode,
 //! and the 3D estimator that feeds them from the sensors. `step` does no allocation and no I/O.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
@@ -173,6 +173,17 @@ pub struct AxisObserver {
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
     transient_left: u32,
+    /// Whether the running transient is a change of an established contact force under a model
+    /// that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]): it raises only
+    /// the force's random walk (`force_change_q`) and the output stays the observer's own.
+    force_change: bool,
+    /// The process noise of such a transient: the steady one with the transient's force
+    /// random walk.
+    force_change_q: StateMatrix,
+    /// Model rest state per newton of contact force where the force acts on the mechanics
+    /// ([`AxisObserverDesign::model_holds_in_contact`]); otherwise the force is an equivalent
+    /// reference offset `−F/K` and the rest state per input serves.
+    rest_state_per_force: Option<SVector<f64, MODEL_STATES>>,
     /// The sensor noise covariance the filter runs with: the design's `r`, with the
     /// accelerometer variance scaled by `accelerometer_noise_scale` while an accelerometer
     /// channel is excluded (fewer accelerometers fused, more noise).
@@ -223,7 +234,16 @@ impl AxisObserver {
             (steady_l * steady_innovation * steady_l.transpose())[0],
         );
         let transient_model_weight = transient_model_weight(&design);
+        let mut force_change_q = design.steady.q;
+        force_change_q[(FORCE_STATE, FORCE_STATE)] = design.transient.q[(FORCE_STATE, FORCE_STATE)];
+        let rest_state_per_force = design
+            .model_holds_in_contact
+            .then(|| rest_state_per_force(&design))
+            .flatten();
         Self {
+            rest_state_per_force,
+            force_change: false,
+            force_change_q,
             transient_model_weight,
             steady_prediction,
             alpha: window_weight(design.sample_period, monitor.window_s),
@@ -415,6 +435,13 @@ impl AxisObserver {
         self.transient_left > 0
     }
 
+    /// Whether that transient is a change of an established contact force on a model that holds
+    /// in contact (`docs/observer.md` §3): the calibrated model kept, only the force's random
+    /// walk raised, the output the observer's own.
+    pub fn in_force_change(&self) -> bool {
+        self.transient_left > 0 && self.force_change
+    }
+
     /// Trust in the robot model at the last step, `[0, 1]` (1: the observer's estimate, 0: the
     /// naive-fused one).
     pub fn trust(&self) -> f64 {
@@ -448,6 +475,7 @@ impl AxisObserver {
         self.started = false;
         self.seated = false;
         self.transient_left = 0;
+        self.force_change = false;
         self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
         self.covariance = self.steady_covariance;
@@ -472,10 +500,7 @@ impl AxisObserver {
         let d = &self.design;
         let mut s = StateVector::zeros();
         let contact = force - d.tool_mass * acc;
-        let v = p - contact / d.servo_stiffness;
-        for i in 0..MODEL_STATES {
-            s[i] = d.rest_state_per_input[i] * v;
-        }
+        put_at_rest(d, self.rest_state_per_force.as_ref(), &mut s, p, contact);
         s[FORCE_STATE] = contact;
         let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
@@ -496,10 +521,8 @@ impl AxisObserver {
         let s = &mut self.filtered;
         let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
         let p = model_p + s[OFFSET_STATE];
-        let v = r - s[FORCE_STATE] / d.servo_stiffness;
-        for i in 0..MODEL_STATES {
-            s[i] = d.rest_state_per_input[i] * v;
-        }
+        let force = s[FORCE_STATE];
+        put_at_rest(d, self.rest_state_per_force.as_ref(), s, r, force);
         let model_p: f64 = ROBOT_STATES.map(|j| d.c[(0, j)] * s[j]).sum();
         s[OFFSET_STATE] = p - model_p;
         self.seated = true;
@@ -552,8 +575,22 @@ impl AxisObserver {
         if nu_f.abs()
             > d.transient_threshold_sigma * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt()
         {
+            // In established contact, with a model that holds there and a monitor that finds it
+            // consistent, the trigger is a change of the contact force (the impedance loop's
+            // swing after an impact), not a failure of the robot model: only the force's random
+            // walk is raised. A trigger inside another transient keeps that one's kind.
+            let force_change = d.model_holds_in_contact
+                && self.trust >= 1.0
+                && self.filtered[FORCE_STATE].abs() > IN_CONTACT_N
+                && (self.transient_left == 0 || self.force_change);
+            self.force_change = force_change;
             self.transient_left = d.transient_hold_samples.max(1);
-            self.covariance += d.transient.q;
+            if force_change {
+                self.covariance[(FORCE_STATE, FORCE_STATE)] +=
+                    d.transient.q[(FORCE_STATE, FORCE_STATE)];
+            } else {
+                self.covariance += d.transient.q;
+            }
             let s_ff = (d.c * self.covariance * d.c.transpose() + self.r)
                 [(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
             let unexplained = nu_f * nu_f - s_ff;
@@ -586,7 +623,9 @@ impl AxisObserver {
         let newton = if gated { 0.0 } else { newton };
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         self.model_estimate = own;
-        let q = if transient {
+        let q = if transient && self.force_change {
+            &self.force_change_q
+        } else if transient {
             &d.transient.q
         } else {
             &d.steady.q
@@ -650,7 +689,7 @@ impl AxisObserver {
         // add to it (the lag difference of the two sensors), plus the model's own contribution
         // weighed by the share of the sensors' noise the transient design says it removes;
         // otherwise the observer's own estimate. Both are blended by the trust.
-        let model_part = if transient {
+        let model_part = if transient && !self.force_change {
             let lag = m
                 * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
             lag + self.transient_model_weight * (own - naive - lag)
@@ -681,7 +720,9 @@ impl AxisObserver {
             return;
         }
         let d = &self.design;
-        let q = if self.transient_left > 0 {
+        let q = if self.transient_left > 0 && self.force_change {
+            &self.force_change_q
+        } else if self.transient_left > 0 {
             &d.transient.q
         } else {
             &d.steady.q
@@ -701,6 +742,49 @@ impl AxisObserver {
         f
     }
 }
+
+/// Puts the model states of `s` at rest on the reference `r` (m) under the contact force `force`
+/// (N): through the force's own rest state where it acts on the mechanics, otherwise on the
+/// equivalent reference `v = r − F/K`.
+#[inline]
+fn put_at_rest(
+    d: &AxisObserverDesign,
+    per_force: Option<&SVector<f64, MODEL_STATES>>,
+    s: &mut StateVector,
+    r: f64,
+    force: f64,
+) {
+    match per_force {
+        Some(per_force) => {
+            for i in 0..MODEL_STATES {
+                s[i] = d.rest_state_per_input[i] * r + per_force[i] * force;
+            }
+        }
+        None => {
+            let v = r - force / d.servo_stiffness;
+            for i in 0..MODEL_STATES {
+                s[i] = d.rest_state_per_input[i] * v;
+            }
+        }
+    }
+}
+
+/// The model's rest state per newton of contact force, `(I − Φ)⁻¹ a_F` over the model states
+/// (`a_F` the force's column of the transition); `None` if `I − Φ` is singular.
+fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STATES>> {
+    let phi =
+        d.a.fixed_view::<MODEL_STATES, MODEL_STATES>(0, 0)
+            .into_owned();
+    let column =
+        d.a.fixed_view::<MODEL_STATES, 1>(0, FORCE_STATE)
+            .into_owned();
+    (nalgebra::SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi)
+        .lu()
+        .solve(&column)
+}
+
+/// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
+const IN_CONTACT_N: f64 = 5.0;
 
 /// Most samples coasted through at one gap (a log allows two missing in a row; a longer
 /// interruption online is coasted this far, then the filter goes on from there).

@@ -1,7 +1,8 @@
 //! A calibration file is checked on load against what its own parameters give (issue 13 item 2):
 //! an edited observer matrix, gains that no longer match `a c q r`, a negative innovation
-//! covariance, an unstable robot model are refused with the key named; a file written by
-//! `calibrate` loads.
+//! covariance, an unstable robot model, a contact model that disagrees with the measured
+//! cross-axis motion are refused with the key named; a file written by `calibrate` loads, and so
+//! does one written before the cross-axis motion was measured.
 
 use forcefuse::calibration::{Calibration, CalibrationFileError};
 
@@ -114,4 +115,40 @@ fn a_process_noise_that_is_not_positive_semi_definite_is_refused() {
     let mut t = stored();
     scale(entry(&mut t, "z", "q", 5, 5), -1.0);
     assert_eq!(refused_key(load(&t, "q.toml")), "axis.z.q");
+}
+
+#[test]
+fn a_contact_model_that_disagrees_with_the_measured_cross_axis_motion_is_refused() {
+    // The default cell is decoupled: its observers let the force act on the mechanics.
+    assert_eq!(
+        observer_of(&mut stored(), "x")["model_holds_in_contact"].as_bool(),
+        Some(true)
+    );
+    let mut t = stored();
+    observer_of(&mut t, "x").remove("model_holds_in_contact");
+    assert_eq!(
+        refused_key(load(&t, "flag.toml")),
+        "axis.x.observer.model_holds_in_contact"
+    );
+    let mut t = stored();
+    t["axis"]["y"]["cross_axis_motion"] = toml::Value::Float(0.05);
+    assert_eq!(
+        refused_key(load(&t, "coupled.toml")),
+        "axis.y.observer.model_holds_in_contact"
+    );
+}
+
+#[test]
+fn a_file_from_before_the_cross_axis_motion_was_measured_loads_with_the_force_as_a_reference_offset()
+ {
+    let old = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/calibration-before-cross-axis-motion.toml"
+    );
+    let cal = Calibration::load(std::path::Path::new(old)).expect("the older file loads");
+    for axis in forcefuse::frames::Axis::ALL {
+        assert_eq!(cal.axis[axis].cross_axis_motion, None);
+        assert!(!cal.axis[axis].observer.model_holds_in_contact);
+    }
+    cal.observer().expect("its observer builds");
 }

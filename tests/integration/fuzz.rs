@@ -278,11 +278,11 @@ fn the_calibrations_that_hung_the_loader_are_refused_at_once() {
     for (entry, key) in [
         // A diagonal entry of transient_q (the Riccati diagnosis's SVD on a NaN matrix).
         (
-            "0.00000000000000000000000006249921750746339",
+            "0.0000000000000000000000000624306584469683",
             "transient_gain",
         ),
         // oe_f[1] of axis y (balancing the companion matrix of the OE polynomial).
-        ("1.7962231802182302", "axis.y.oe_f"),
+        ("1.7962231797160937", "axis.y.oe_f"),
     ] {
         let text = example_calibration_text().replacen(entry, "1e300", 1);
         assert_ne!(text, example_calibration_text());

@@ -146,3 +146,122 @@ fn paper_continuous_design_is_stable_and_honours_newton_at_rest() {
         "r, p → F̂ {g}"
     );
 }
+
+/// Position response (m) of the design's model to a contact force of 1 N held from t = 0, the
+/// robot at rest on a zero reference: `p_k = C s_k`, `s⁺ = A s`, the force state at 1 N.
+fn position_under_unit_force(d: &forcefuse::observer::design::AxisObserverDesign) -> Vec<f64> {
+    let mut s = nalgebra::SVector::<f64, { forcefuse::observer::design::STATES }>::zeros();
+    s[FORCE_STATE] = 1.0;
+    (0..100)
+        .map(|_| {
+            let p = (d.c.row(0) * s)[0];
+            s = d.a * s;
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn on_a_decoupled_servo_the_contact_force_acts_on_the_mechanics_not_through_the_prefilter() {
+    // The SPEC §7 servo `M p̈ = K (r_f − p) − D ṗ − F` behind the prefilter `τ ṙ_f = r − r_f`:
+    // the force reaches the position as `−(1/K) ωn² / (s² + 2ζωn s + ωn²)`, with no prefilter lag.
+    let h = 0.004;
+    let (wn, zeta): (f64, f64) = (2.0 * std::f64::consts::PI * 8.0, 0.7);
+    let model = model(h, 13.0);
+    let k = model.servo_stiffness;
+    let d = design_axis(&model, &noise(), &ObserverTuning::default()).unwrap();
+    assert!(d.model_holds_in_contact);
+    let wd = wn * (1.0 - zeta * zeta).sqrt();
+    let exact = |t: f64| {
+        -(1.0 - (-zeta * wn * t).exp() * ((wd * t).cos() + zeta * wn / wd * (wd * t).sin())) / k
+    };
+    let p = position_under_unit_force(&d);
+    for (i, p) in p.iter().enumerate() {
+        let want = exact(i as f64 * h);
+        assert!(
+            (p - want).abs() <= 1e-6 / k,
+            "sample {i}: {p:.6e} m against {want:.6e} m"
+        );
+    }
+
+    // A cross-coupled servo keeps the force as an equivalent reference offset `−F/K` through
+    // the whole identified response: the same static deflection, the prefilter's lag on the way.
+    let coupled = AxisModel {
+        cross_axis_motion: 0.05,
+        ..model
+    };
+    let d = design_axis(&coupled, &noise(), &ObserverTuning::default()).unwrap();
+    assert!(!d.model_holds_in_contact);
+    let q = position_under_unit_force(&d);
+    assert!(
+        (q[99] - exact(99.0 * h)).abs() <= 1e-3 / k,
+        "static {:.4e}",
+        q[99]
+    );
+    assert!(
+        q[3].abs() < 0.8 * exact(3.0 * h).abs(),
+        "12 ms: {:.4e} against the mechanics' {:.4e}",
+        q[3],
+        exact(3.0 * h)
+    );
+}
+
+/// Runs the observer of `d` on noise-free measurements of its own model, at rest on a zero
+/// reference, under a contact force of 0 N, then 30 N from sample 100 (an impact), then 50 N from
+/// sample 200 (a change in contact): per sample whether it ran a transient and whether that was
+/// a force change, and the estimate.
+fn run_on_force_steps(
+    d: &forcefuse::observer::design::AxisObserverDesign,
+) -> Vec<(bool, bool, f64)> {
+    let mut observer = AxisObserver::new(d.clone());
+    let mut truth = nalgebra::SVector::<f64, { forcefuse::observer::design::STATES }>::zeros();
+    (0..300)
+        .map(|k| {
+            truth[FORCE_STATE] = match k {
+                0..100 => 0.0,
+                100..200 => 30.0,
+                _ => 50.0,
+            };
+            let z = d.c * truth;
+            let f = observer.update(z[0], z[1], z[2]);
+            let out = (observer.in_transient(), observer.in_force_change(), f);
+            observer.propagate(0.0);
+            truth = d.a * truth;
+            out
+        })
+        .collect()
+}
+
+#[test]
+fn a_change_of_the_contact_force_keeps_the_model_where_the_servo_is_decoupled() {
+    let h = 0.004;
+    let decoupled = model(h, 13.0);
+    let d = design_axis(&decoupled, &noise(), &ObserverTuning::default()).unwrap();
+    let run = run_on_force_steps(&d);
+    assert!(
+        run[..100].iter().all(|&(t, _, _)| !t),
+        "no transient at rest"
+    );
+    assert!(
+        run[100].0 && !run[100].1,
+        "the impact is a transient of the model"
+    );
+    assert!(
+        run[200].0 && run[200].1,
+        "the change in contact is a force change"
+    );
+    assert!((run[299].2 - 50.0).abs() < 0.01, "estimate {}", run[299].2);
+
+    let coupled = AxisModel {
+        cross_axis_motion: 0.05,
+        ..decoupled
+    };
+    let d = design_axis(&coupled, &noise(), &ObserverTuning::default()).unwrap();
+    let run = run_on_force_steps(&d);
+    assert!(run[100].0 && !run[100].1);
+    assert!(
+        run[200].0 && !run[200].1,
+        "a coupled servo's model is not trusted through the change"
+    );
+    assert!((run[299].2 - 50.0).abs() < 0.01, "estimate {}", run[299].2);
+}
