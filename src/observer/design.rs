@@ -297,19 +297,7 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     a.view_mut((0, 0), (n, n)).copy_from(ac);
     b.view_mut((0, 0), (n, 1)).copy_from(bc);
     // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
-    for (row, lag, ripple) in [
-        (
-            FORCE_SENSOR_ACC_STATE,
-            model.sensors.force_sensor_lag,
-            model.sensors.force_sensor_ripple,
-        ),
-        (
-            ACCELEROMETER_ACC_STATE,
-            model.sensors.accelerometer_lag,
-            model.sensors.accelerometer_ripple,
-        ),
-    ] {
-        let tau = lag.max(MIN_LAG_S);
+    for (row, tau, ripple) in sensor_lag_states(model) {
         for j in ROBOT_STATES {
             a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
         }
@@ -319,6 +307,25 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let mut c = DMatrix::zeros(1, MODEL_STATES);
     c.view_mut((0, 0), (1, n)).copy_from(cc);
     Ok(StateSpace::continuous(a, b, c, DMatrix::zeros(1, 1))?)
+}
+
+/// The sensors' lag states of the augmented model: `(state, lag τ (s, at least
+/// [`MIN_LAG_S`]), ripple gain γ (1/s))` of the force sensor and of the accelerometers, each
+/// seeing `ÿ + γ ẏ` through its first-order lag.
+fn sensor_lag_states(model: &AxisModel) -> [(usize, f64, f64); 2] {
+    let s = &model.sensors;
+    [
+        (
+            FORCE_SENSOR_ACC_STATE,
+            s.force_sensor_lag.max(MIN_LAG_S),
+            s.force_sensor_ripple,
+        ),
+        (
+            ACCELEROMETER_ACC_STATE,
+            s.accelerometer_lag.max(MIN_LAG_S),
+            s.accelerometer_ripple,
+        ),
+    ]
 }
 
 /// The contact force's input column of the continuous augmented model where the force acts on
@@ -374,19 +381,7 @@ fn contact_force_column(model: &AxisModel, cont: &StateSpace) -> Option<DMatrix<
     }
     let caf = (cc.clone() * &ac * &beta)[(0, 0)];
     let cf = (cc * &beta)[(0, 0)];
-    for (row, lag, ripple) in [
-        (
-            FORCE_SENSOR_ACC_STATE,
-            model.sensors.force_sensor_lag,
-            model.sensors.force_sensor_ripple,
-        ),
-        (
-            ACCELEROMETER_ACC_STATE,
-            model.sensors.accelerometer_lag,
-            model.sensors.accelerometer_ripple,
-        ),
-    ] {
-        let tau = lag.max(MIN_LAG_S);
+    for (row, tau, ripple) in sensor_lag_states(model) {
         col[(row, 0)] = (caf + ripple * cf) / tau;
     }
     Some(col)
