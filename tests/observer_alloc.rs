@@ -35,6 +35,7 @@ fn step_does_not_allocate() {
         // Decoupled: the force acts on the mechanics and a transient in contact is a
         // force change (the paths that allocate nothing either).
         cross_axis_motion: 0.0,
+        validation_residual_m: 1e-6,
     };
     let noise = AxisNoise {
         position_std_m: 1e-6,

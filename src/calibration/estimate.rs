@@ -276,6 +276,7 @@ impl Steps {
                 == StiffnessSource::NoStaticCompliance,
             sensors: design.model.sensors,
             cross_axis_motion: Some(design.model.cross_axis_motion),
+            validation_residual_m: Some(design.model.validation_residual_m),
             noise: design.noise,
             observer: ObserverMatrices::from_design(&design.design),
         }

@@ -175,6 +175,10 @@ pub struct AxisCalibration {
     /// model is then not trusted through contact-force changes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cross_axis_motion: Option<f64>,
+    /// RMS output error of the robot model on the validation step, m; absent in files from
+    /// before it was stored (the model is then not trusted through contact-force changes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_residual_m: Option<f64>,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -455,25 +459,32 @@ impl Calibration {
         for (axis, a) in self.axis.iter() {
             let design = a.observer.to_design(self.sample_period_s, self.mass_kg)?;
             let model = self.axis_model(axis, a.observer.servo_stiffness_n_per_m);
-            // The flag against what the file's cross-axis motion and tuning give. A flag that
-            // claims a decoupled servo on an edited robot model is left to the design check,
-            // which names the model's key.
-            let decoupled = model.cross_axis_motion <= self.tuning.decoupled_cross_motion_max;
+            // The flag against what the file's cross-axis motion, validation residual, noise and
+            // tuning give. A flag that claims a decoupled, exact servo on an edited robot model
+            // is left to the design check, which names the model's key.
+            let t = &self.tuning;
+            let decoupled_and_exact = model.cross_axis_motion <= t.decoupled_cross_motion_max
+                && model.validation_residual_m
+                    <= t.exact_model_residual_max * a.noise.position_std_m;
             let edited = if design.model_holds_in_contact {
-                !decoupled
+                !decoupled_and_exact
             } else {
-                model_holds_in_contact(&model, &self.tuning)
+                model_holds_in_contact(&model, &a.noise, t)
             };
             if edited {
                 return Err(CalibrationFileError::Invalid {
                     key: format!("axis.{axis}.observer.model_holds_in_contact"),
                     reason: format!(
-                        "is {} but the axis's cross_axis_motion ({}) against the tuning's \
-                         decoupled_cross_motion_max ({}) gives {}: the file was edited; \
-                         calibrate again",
+                        "is {} but the axis's cross_axis_motion ({}) and validation_residual_m \
+                         ({} m, position noise {} m) against the tuning's \
+                         decoupled_cross_motion_max ({}) and exact_model_residual_max ({}) \
+                         give {}: the file was edited; calibrate again",
                         design.model_holds_in_contact,
                         model.cross_axis_motion,
-                        self.tuning.decoupled_cross_motion_max,
+                        model.validation_residual_m,
+                        a.noise.position_std_m,
+                        t.decoupled_cross_motion_max,
+                        t.exact_model_residual_max,
                         !design.model_holds_in_contact
                     ),
                 });
@@ -556,6 +567,7 @@ impl Calibration {
             tool_mass: self.mass_kg,
             sensors: a.sensors,
             cross_axis_motion: a.cross_axis_motion.unwrap_or(f64::INFINITY),
+            validation_residual_m: a.validation_residual_m.unwrap_or(f64::INFINITY),
         }
     }
 

@@ -101,6 +101,7 @@ fn design(
             accelerometer_ripple,
         },
         cross_axis_motion: inputs.models.cross_motion.of_axis(Axis::ALL[i]),
+        validation_residual_m: fit.residual_rms,
     };
     let design =
         design_axis(&model, &noise, tuning).map_err(|source| CalibrationError::Design {

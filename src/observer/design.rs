@@ -147,6 +147,9 @@ pub struct AxisModel {
     /// that step: 0 for a decoupled servo, the per-axis model's error where the servo is
     /// cross-coupled; `+∞` when not measured.
     pub cross_axis_motion: f64,
+    /// RMS output error of the identified robot model on the validation step, m (the step not
+    /// used for fitting); `+∞` when not measured.
+    pub validation_residual_m: f64,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -187,6 +190,10 @@ pub struct ObserverTuning {
     /// force: a transient triggered in contact then raises only the force's random walk
     /// (`docs/observer.md` §3).
     pub decoupled_cross_motion_max: f64,
+    /// Largest validation residual of the robot model ([`AxisModel::validation_residual_m`]), in
+    /// standard deviations of the position noise, at which the model is taken as exact: only an
+    /// exact, decoupled model is trusted through a change of the contact force.
+    pub exact_model_residual_max: f64,
 }
 
 impl Default for ObserverTuning {
@@ -199,6 +206,7 @@ impl Default for ObserverTuning {
             transient_threshold_sigma: 5.0,
             transient_hold_s: 0.1,
             decoupled_cross_motion_max: 0.01,
+            exact_model_residual_max: 3.0,
         }
     }
 }
@@ -444,6 +452,7 @@ fn lagged_sensor_model(
             accelerometer_ripple: ripple,
         },
         cross_axis_motion: f64::INFINITY,
+        validation_residual_m: f64::INFINITY,
     };
     let cont = continuous_augmented(&model)?;
     let mut c = DMatrix::zeros(1, MODEL_STATES);
@@ -541,13 +550,23 @@ fn validate(
         tuning.decoupled_cross_motion_max,
         false,
     )?;
+    check(
+        "exact_model_residual_max",
+        tuning.exact_model_residual_max,
+        false,
+    )?;
     // +∞: not measured.
-    if model.cross_axis_motion.is_nan() || model.cross_axis_motion < 0.0 {
-        return Err(DesignError::BadParameter {
-            name: "cross_axis_motion",
-            value: model.cross_axis_motion,
-            reason: "must be ≥ 0 (+inf when not measured)",
-        });
+    for (name, value) in [
+        ("cross_axis_motion", model.cross_axis_motion),
+        ("validation_residual_m", model.validation_residual_m),
+    ] {
+        if value.is_nan() || value < 0.0 {
+            return Err(DesignError::BadParameter {
+                name,
+                value,
+                reason: "must be ≥ 0 (+inf when not measured)",
+            });
+        }
     }
     Ok(())
 }
@@ -735,10 +754,17 @@ pub fn apply_newton_constraint(
 }
 
 /// Whether the per-axis robot model is trusted through a change of an established contact
-/// force: its axis moved by no more than `tuning.decoupled_cross_motion_max` of another axis's
-/// identification step.
-pub fn model_holds_in_contact(model: &AxisModel, tuning: &ObserverTuning) -> bool {
+/// force: decoupled (its axis moved by no more than `tuning.decoupled_cross_motion_max` of
+/// another axis's identification step), exact (its validation residual within
+/// `tuning.exact_model_residual_max` standard deviations of the position noise), and with the
+/// real pole and complex pair the force acts between (`docs/observer.md` §2).
+pub fn model_holds_in_contact(
+    model: &AxisModel,
+    noise: &AxisNoise,
+    tuning: &ObserverTuning,
+) -> bool {
     model.cross_axis_motion <= tuning.decoupled_cross_motion_max
+        && model.validation_residual_m <= tuning.exact_model_residual_max * noise.position_std_m
         && continuous_augmented(model)
             .ok()
             .and_then(|cont| contact_force_column(model, &cont))
@@ -753,7 +779,7 @@ pub fn design_axis(
 ) -> Result<AxisObserverDesign, DesignError> {
     validate(model, noise, tuning)?;
     let h = model.sample_period;
-    let holds_in_contact = model_holds_in_contact(model, tuning);
+    let holds_in_contact = model_holds_in_contact(model, noise, tuning);
     let (a, b, c, rest) = augmented_model(model, holds_in_contact)?;
     let r = Matrix3::from_diagonal(&nalgebra::Vector3::new(
         noise.position_std_m.powi(2),
@@ -946,7 +972,7 @@ pub fn design_axis_continuous(
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
     let k_servo = model.servo_stiffness;
-    let holds_in_contact = model_holds_in_contact(model, tuning);
+    let holds_in_contact = model_holds_in_contact(model, noise, tuning);
     let force_column = holds_in_contact
         .then(|| contact_force_column(model, &cont))
         .flatten();
@@ -1031,6 +1057,7 @@ pub mod paper_cell {
                 accelerometer_ripple: 0.0,
             },
             cross_axis_motion: 0.0,
+            validation_residual_m: 1e-6,
         }
     }
 

@@ -133,6 +133,7 @@ fn the_file_reads_back_to_the_same_calibration_and_text() {
             "force_sensor_ripple_per_s",
             "accelerometer_ripple_per_s",
             "cross_axis_motion",
+            "validation_residual_m",
         ]
     );
 }

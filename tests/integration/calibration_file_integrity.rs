@@ -136,6 +136,13 @@ fn a_contact_model_that_disagrees_with_the_measured_cross_axis_motion_is_refused
         refused_key(load(&t, "coupled.toml")),
         "axis.y.observer.model_holds_in_contact"
     );
+    // A model that missed its validation step by 100 µm is not exact.
+    let mut t = stored();
+    t["axis"]["z"]["validation_residual_m"] = toml::Value::Float(1e-4);
+    assert_eq!(
+        refused_key(load(&t, "inexact.toml")),
+        "axis.z.observer.model_holds_in_contact"
+    );
 }
 
 #[test]
@@ -148,6 +155,7 @@ fn a_file_from_before_the_cross_axis_motion_was_measured_loads_with_the_force_as
     let cal = Calibration::load(std::path::Path::new(old)).expect("the older file loads");
     for axis in forcefuse::frames::Axis::ALL {
         assert_eq!(cal.axis[axis].cross_axis_motion, None);
+        assert_eq!(cal.axis[axis].validation_residual_m, None);
         assert!(!cal.axis[axis].observer.model_holds_in_contact);
     }
     cal.observer().expect("its observer builds");

@@ -192,6 +192,15 @@ fn on_a_decoupled_servo_the_contact_force_acts_on_the_mechanics_not_through_the_
     };
     let d = design_axis(&coupled, &noise(), &ObserverTuning::default()).unwrap();
     assert!(!d.model_holds_in_contact);
+    // So does a model that misses its validation step by far more than the position noise (an
+    // unmodelled mode, a compliant mount): it is not exact.
+    let inexact = AxisModel {
+        validation_residual_m: 20.0 * noise().position_std_m,
+        ..model
+    };
+    let d_inexact = design_axis(&inexact, &noise(), &ObserverTuning::default()).unwrap();
+    assert!(!d_inexact.model_holds_in_contact);
+    assert_eq!(d_inexact.a, d.a);
     let q = position_under_unit_force(&d);
     assert!(
         (q[99] - exact(99.0 * h)).abs() <= 1e-3 / k,
