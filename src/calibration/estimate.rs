@@ -84,6 +84,9 @@ pub struct Provenance {
     /// of its joint solve (sensitivities V/(m/s²), mounting's small rotation about the tool axes
     /// rad, offsets V; see [`super::budget`]).
     pub accelerometer_covariance: Vec<[[f64; 9]; 9]>,
+    /// Per world axis, the covariance of the identified robot model's parameters
+    /// `[b1, b2, b3, f1, f2, f3]` (the OE fit on the identification step).
+    pub robot_model_covariance: [[[f64; 6]; 6]; 3],
 }
 
 /// Model disturbance = this factor × the RMS of the OE residual on the validation step. The
@@ -422,6 +425,12 @@ impl Steps {
                 .iter()
                 .map(|c| std::array::from_fn(|r| std::array::from_fn(|k| c[(r, k)])))
                 .collect(),
+            robot_model_covariance: self.models.axes.each_ref().map(|m| {
+                let c = &m.oe.covariance;
+                std::array::from_fn(|r| {
+                    std::array::from_fn(|k| c.get((r, k)).copied().unwrap_or(f64::NAN))
+                })
+            }),
         }
     }
 }

@@ -34,6 +34,7 @@ pub mod budget;
 pub mod estimate;
 pub mod file;
 mod fusion;
+pub mod information;
 mod lags;
 pub mod live;
 mod noise;

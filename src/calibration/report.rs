@@ -3,6 +3,7 @@
 use super::budget::{BudgetState, force_budget};
 use super::estimate::{MODEL_DISTURBANCE_FACTOR, Provenance, StiffnessSource};
 use super::file::Calibration;
+use super::information::ProgramInformation;
 use super::segments::SegmentSource;
 use crate::frames::Axis;
 use crate::phase::Pose;
@@ -24,6 +25,7 @@ pub fn render_report(cal: &Calibration, prov: &Provenance) -> String {
     accelerometers(&mut md, cal, prov);
     robot_model_and_observer(&mut md, cal, prov);
     force_error_budget(&mut md, cal, prov);
+    information(&mut md, cal, prov);
     md.text
 }
 
@@ -364,5 +366,34 @@ fn force_error_budget(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
     md.line(format!(
         "In accelerated motion the mass's error adds {:.2e} N per m/s² of the tool's acceleration (its standard error), the sensitivities' about `m σ_K/K` per m/s².",
         cal.mass_std_kg
+    ));
+}
+
+fn information(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
+    let info = ProgramInformation::of(cal, prov);
+    let show = |v: Option<f64>| v.map_or("not determined".to_string(), |v| format!("{v:.4e}"));
+    md.line("");
+    md.line("## Information per second of robot time (D-optimality)");
+    md.line("");
+    md.line(format!(
+        "Per block of calibrated parameters with covariance `Σ` (`p` parameters): the geometric-mean standard error `det(Σ)^(1/2p)` (correlations included) and the information per parameter and second of robot time `det(Σ)^(−1/p) / T`, `T` = {:.1} s. Compare two programs on one cell by the ratio of the last column (the units cancel): a program that repeats its motion gains information in proportion to its time, so a higher figure is better excitation, not a longer run.",
+        info.robot_time_s
+    ));
+    md.line("");
+    md.line("| block | parameters | geometric-mean SE | information per parameter and second |");
+    md.line("|---|---:|---:|---:|");
+    for b in &info.blocks {
+        md.line(format!(
+            "| {} | {} | {} | {} |",
+            b.name,
+            b.parameters,
+            show(b.mean_std()),
+            show(b.per_second(info.robot_time_s))
+        ));
+    }
+    md.line(format!(
+        "| **all (blocks independent)** | {} | | **{}** |",
+        info.blocks.iter().map(|b| b.parameters).sum::<usize>(),
+        show(info.per_second())
     ));
 }

@@ -367,3 +367,46 @@ fn the_compact_program_meets_the_bars_with_one_oblique_contact() {
         "{err}"
     );
 }
+
+#[test]
+fn the_compact_program_gathers_more_information_per_second_than_the_long_one() {
+    // The D-optimality criterion (src/calibration/information.rs) per second of robot time:
+    // the compact program is shorter by better excitation, not by harsher motion, so every
+    // block of parameters must come out more informed per second (measured on this cell: 1.3×
+    // for mass and bias, 1.4× for the accelerometers, 2.3× for the robot models, 4.6× for the
+    // stiffnesses, 1.8× in all).
+    use forcefuse::calibration::information::ProgramInformation;
+    use forcefuse::program::{CalibrationOptions, CalibrationProgram, Schedule};
+    use forcefuse::sim::simulate;
+
+    let scenario = Scenario::paper_default();
+    let information = |schedule| {
+        let options = CalibrationOptions {
+            schedule,
+            ..CalibrationOptions::default()
+        };
+        let run = simulate(&scenario, |start, h| {
+            CalibrationProgram::new(start, h, &options)
+        })
+        .unwrap();
+        let (cal, prov) = common::calibrate_default(&run.log);
+        let report = forcefuse::calibration::render_report(&cal, &prov);
+        assert!(report.contains("## Information per second of robot time (D-optimality)"));
+        ProgramInformation::of(&cal, &prov)
+    };
+    let long = information(Schedule::Long);
+    let compact = information(Schedule::Compact);
+    assert_eq!(long.blocks.len(), compact.blocks.len());
+    for (l, c) in long.blocks.iter().zip(&compact.blocks) {
+        let (l_s, c_s) = (
+            l.per_second(long.robot_time_s).expect("determined"),
+            c.per_second(compact.robot_time_s).expect("determined"),
+        );
+        assert!(
+            c_s > l_s,
+            "{}: compact {c_s:.4e} against long {l_s:.4e}",
+            l.name
+        );
+    }
+    assert!(compact.per_second().unwrap() > 1.5 * long.per_second().unwrap());
+}
