@@ -262,9 +262,9 @@ pub struct AxisObserverDesign {
     /// Samples a transient lasts after the last trigger.
     pub transient_hold_samples: u32,
     /// Whether the robot model is trusted through a change of an established contact force
-    /// (the servo measured decoupled, [`ObserverTuning::decoupled_cross_motion_max`]): a
-    /// transient triggered in contact then keeps the calibrated model disturbance and raises
-    /// only the force's random walk.
+    /// ([`model_holds_in_contact`]: the servo measured decoupled and its model exact): the
+    /// contact force acts on the servo's mechanics, and a transient triggered in contact keeps
+    /// the calibrated model disturbance and raises only the force's random walk.
     pub model_holds_in_contact: bool,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
@@ -350,6 +350,7 @@ fn sensor_lag_states(model: &AxisModel) -> [(usize, f64, f64); 2] {
 fn contact_force_column(model: &AxisModel, cont: &StateSpace) -> Option<DMatrix<f64>> {
     let k = model.servo_stiffness;
     if !k.is_finite() {
+        // No static coupling (a servo with integral action): the force does not move the model.
         return Some(DMatrix::zeros(MODEL_STATES, 1));
     }
     let n = MODEL_ORDER;
@@ -571,7 +572,9 @@ fn validate(
     Ok(())
 }
 
-/// The discrete augmented model `(A, B, C)` of one axis.
+/// The discrete augmented model `(A, B, C)` of one axis and its rest state per unit input; the
+/// contact force acts on the servo's mechanics when `force_on_mechanics`
+/// ([`contact_force_column`]), otherwise as the equivalent reference offset `−F/K`.
 pub fn augmented_model(
     model: &AxisModel,
     force_on_mechanics: bool,
@@ -596,7 +599,7 @@ pub fn augmented_model(
     } else {
         None
     };
-    let cont2 = match &force_column {
+    let with_force = match &force_column {
         Some(bf) => {
             let mut b2 = DMatrix::zeros(MODEL_STATES, 2);
             b2.view_mut((0, 0), (MODEL_STATES, 1)).copy_from(cont.b());
@@ -605,7 +608,7 @@ pub fn augmented_model(
         }
         None => cont.clone(),
     };
-    let disc = cont2.c2d_zoh(h)?;
+    let disc = with_force.c2d_zoh(h)?;
     let (phi, gamma) = (disc.a(), disc.b());
     let k = model.servo_stiffness;
     let mut a = StateMatrix::zeros();
