@@ -283,22 +283,28 @@ fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
 /// accuracy bars of the long program hold (offsets at 3 standard errors, 5 here: one fixed
 /// noise draw of 18 offsets, docs/plans.md); on a cross-coupled servo that one press is refused
 /// with the remedy named.
+/// The calibration program of `schedule` (default options otherwise) run on `scenario`.
+fn run_schedule(
+    scenario: &Scenario,
+    schedule: forcefuse::program::Schedule,
+) -> forcefuse::sim::SimulatedRun {
+    use forcefuse::program::{CalibrationOptions, CalibrationProgram};
+    let options = CalibrationOptions {
+        schedule,
+        ..CalibrationOptions::default()
+    };
+    forcefuse::sim::simulate(scenario, |start, h| {
+        CalibrationProgram::new(start, h, &options)
+    })
+    .unwrap()
+}
+
 #[test]
 fn the_compact_program_meets_the_bars_with_one_oblique_contact() {
     use forcefuse::calibration::{CalibrationError, CalibrationSettings, calibrate};
-    use forcefuse::program::{CalibrationOptions, CalibrationProgram, Schedule};
-    use forcefuse::sim::simulate;
+    use forcefuse::program::Schedule;
 
-    let compact = |scenario: &Scenario| {
-        let options = CalibrationOptions {
-            schedule: Schedule::Compact,
-            ..CalibrationOptions::default()
-        };
-        simulate(scenario, |start, h| {
-            CalibrationProgram::new(start, h, &options)
-        })
-        .unwrap()
-    };
+    let compact = |scenario: &Scenario| run_schedule(scenario, Schedule::Compact);
     let scenario = Scenario::paper_default();
     let run = compact(&scenario);
     assert!(
@@ -376,19 +382,11 @@ fn the_compact_program_gathers_more_information_per_second_than_the_long_one() {
     // for mass and bias, 1.4× for the accelerometers, 2.3× for the robot models, 4.6× for the
     // stiffnesses, 1.8× in all).
     use forcefuse::calibration::information::ProgramInformation;
-    use forcefuse::program::{CalibrationOptions, CalibrationProgram, Schedule};
-    use forcefuse::sim::simulate;
+    use forcefuse::program::Schedule;
 
     let scenario = Scenario::paper_default();
     let information = |schedule| {
-        let options = CalibrationOptions {
-            schedule,
-            ..CalibrationOptions::default()
-        };
-        let run = simulate(&scenario, |start, h| {
-            CalibrationProgram::new(start, h, &options)
-        })
-        .unwrap();
+        let run = run_schedule(&scenario, schedule);
         let (cal, prov) = common::calibrate_default(&run.log);
         let report = forcefuse::calibration::render_report(&cal, &prov);
         assert!(report.contains("## Information per second of robot time (D-optimality)"));
