@@ -160,3 +160,58 @@ fn a_file_from_before_the_cross_axis_motion_was_measured_loads_with_the_force_as
     }
     cal.observer().expect("its observer builds");
 }
+
+#[test]
+fn a_file_from_before_the_force_passed_the_sensor_lag_loads_with_its_own_contact_model() {
+    use forcefuse::observer::design::{
+        ContactForcePath, FORCE_MEASUREMENT, FORCE_STATE, force_loading,
+    };
+    // Written by the tree before `force_through_sensor_lag` (the default calibration of then):
+    // its decoupled, exact axes kept the contact force outside the sensor's lag.
+    let old = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/calibration-before-force-through-sensor-lag.toml"
+    );
+    let cal = Calibration::load(std::path::Path::new(old)).expect("the older file loads");
+    cal.observer().expect("its observer builds");
+    for axis in forcefuse::frames::Axis::ALL {
+        let stored = &cal.axis[axis].observer;
+        assert!(stored.model_holds_in_contact && !stored.force_through_sensor_lag);
+        let design = stored
+            .to_design(cal.sample_period_s, cal.mass_kg)
+            .expect("design");
+        assert_eq!(design.contact_force_path(), ContactForcePath::OnMechanics);
+        assert_eq!(design.c[(FORCE_MEASUREMENT, FORCE_STATE)], 1.0);
+        let g = force_loading(&design.a, &design.c);
+        assert_eq!(g.iter().filter(|v| **v != 0.0).count(), 1, "{g}");
+    }
+    // The same cell calibrated now: the contact force passes the sensor's lag on every axis,
+    // and a step of it within a period loads the sensor's state too.
+    let now = Calibration::load(std::path::Path::new(FILE)).expect("the default file loads");
+    for axis in forcefuse::frames::Axis::ALL {
+        let stored = &now.axis[axis].observer;
+        assert!(stored.force_through_sensor_lag);
+        let design = stored
+            .to_design(now.sample_period_s, now.mass_kg)
+            .expect("design");
+        assert_eq!(
+            design.contact_force_path(),
+            ContactForcePath::OnMechanicsThroughSensorLag
+        );
+        assert_eq!(design.c[(FORCE_MEASUREMENT, FORCE_STATE)], 0.0);
+        // The reading sees most of a step within the period: the sensor's lag passes
+        // `1 − e^(−h/τ)` of it, less the tool's inertia as the servo starts to yield.
+        let g = force_loading(&design.a, &design.c);
+        let seen = (design.c.row(FORCE_MEASUREMENT) * g)[0];
+        assert!((0.5..1.0).contains(&seen), "{seen}: {g}");
+    }
+    // The flag where the model does not hold in contact is an edit.
+    let mut t = stored();
+    observer_of(&mut t, "x").remove("model_holds_in_contact");
+    let key = refused_key(load(&t, "lag-flag-alone.toml"));
+    assert!(
+        key == "axis.x.observer.force_through_sensor_lag"
+            || key == "axis.x.observer.model_holds_in_contact",
+        "{key}"
+    );
+}
