@@ -94,7 +94,8 @@ pub struct Provenance {
 /// (other amplitudes, speeds, loads); 10× keeps the position channel from being trusted to the
 /// encoder-noise level. An engineering choice, recorded here and in the report.
 pub const MODEL_DISTURBANCE_FACTOR: f64 = 10.0;
-pub use crate::observer::design::MAX_LAG_S;
+/// Upper end of the sensor-lag search, s.
+pub const MAX_LAG_S: f64 = 5e-3;
 /// OE validation fit below which the calibration warns, %.
 const FIT_WARNING_PERCENT: f64 = 99.5;
 /// Reduced χ² of the static fit above which the calibration warns.
@@ -344,7 +345,7 @@ impl Steps {
             ("force sensor's", sensors.force_sensor_lag),
             ("accelerometers'", sensors.accelerometer_lag),
         ] {
-            if !crate::observer::design::lag_identified(lag) {
+            if lag >= 0.99 * MAX_LAG_S {
                 warnings.push(format!(
                     "the {name} fitted lag {:.2} ms sits at the search bound: the identified \
                      robot model does not explain the sensors' signals in the steps, and the lag \

@@ -12,7 +12,7 @@ use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
     AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES,
-    STATES, lag_identified, model_holds_in_contact, verify_stored_design,
+    STATES, model_holds_in_contact, verify_stored_design,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
@@ -128,11 +128,6 @@ pub struct ObserverMatrices {
     /// (`cross_axis_motion` within the tuning's `decoupled_cross_motion_max`); absent: no.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub model_holds_in_contact: bool,
-    /// With `model_holds_in_contact`: whether the force sensor's lag carries the contact force
-    /// (`u' = m·lag(a + F/m)`) and an impact is a force change; absent (files from before it):
-    /// no.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub force_through_sensor_lag: bool,
     /// Servo stiffness the design used, N/m.
     pub servo_stiffness_n_per_m: f64,
     /// Model rest state per unit of equivalent reference (first five states).
@@ -344,7 +339,6 @@ impl ObserverMatrices {
             transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
             model_holds_in_contact: d.model_holds_in_contact,
-            force_through_sensor_lag: d.force_through_sensor_lag,
             servo_stiffness_n_per_m: d.servo_stiffness,
             rest_state_per_input: d.rest_state_per_input.iter().copied().collect(),
             riccati_residual: d.steady.riccati_residual,
@@ -396,7 +390,6 @@ impl ObserverMatrices {
             transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
             model_holds_in_contact: self.model_holds_in_contact,
-            force_through_sensor_lag: self.force_through_sensor_lag,
             rest_state_per_input: vector::<MODEL_STATES>(
                 "rest_state_per_input",
                 &self.rest_state_per_input,
@@ -493,24 +486,6 @@ impl Calibration {
                         t.decoupled_cross_motion_max,
                         t.exact_model_residual_max,
                         !design.model_holds_in_contact
-                    ),
-                });
-            }
-            // Set only where the model holds in contact and the force sensor's lag is
-            // identified; absent in files from before it (then the force stays outside the lag).
-            if design.force_through_sensor_lag
-                && !(design.model_holds_in_contact
-                    && lag_identified(model.sensors.force_sensor_lag))
-            {
-                return Err(CalibrationFileError::Invalid {
-                    key: format!("axis.{axis}.observer.force_through_sensor_lag"),
-                    reason: format!(
-                        "is true but the axis's model does not hold in contact \
-                         (model_holds_in_contact {}) or its force_sensor_lag_s ({} s) sits at \
-                         the lag search's bound ({} s): the file was edited; calibrate again",
-                        design.model_holds_in_contact,
-                        model.sensors.force_sensor_lag,
-                        crate::observer::design::MAX_LAG_S
                     ),
                 });
             }

@@ -266,23 +266,12 @@ pub struct AxisObserverDesign {
     /// contact force acts on the servo's mechanics, and a transient triggered in contact keeps
     /// the calibrated model disturbance and raises only the force's random walk.
     pub model_holds_in_contact: bool,
-    /// Whether, with [`Self::model_holds_in_contact`], the force sensor's lag carries the contact
-    /// force as it carries the tool's inertia (`u' = m·lag(a + F/m)`, [`ContactForcePath`]) and
-    /// every trigger on a consistent model is a force change, an impact included. Calibration
-    /// files from before this key keep the contact force outside the lag and the impact a
-    /// transient.
-    pub force_through_sensor_lag: bool,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
     pub rest_state_per_input: SVector<f64, MODEL_STATES>,
 }
 
 impl AxisObserverDesign {
-    /// How the contact force enters this design's model.
-    pub fn contact_force_path(&self) -> ContactForcePath {
-        ContactForcePath::of(self.model_holds_in_contact, self.force_through_sensor_lag)
-    }
-
     /// The identified robot model in the observer's coordinates, `(Φ, Γ, C)` of
     /// `x⁺ = Φ x + Γ r`, `y = C x` (m) over the [`ROBOT_STATES`].
     pub fn robot_model(&self) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
@@ -293,43 +282,6 @@ impl AxisObserverDesign {
             self.b.fixed_rows::<MODEL_ORDER>(0).into_owned(),
             self.c.fixed_view::<1, MODEL_ORDER>(0, 0).into_owned(),
         )
-    }
-}
-
-/// How the contact force `F` enters the per-axis model (`docs/observer.md` §2).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ContactForcePath {
-    /// As the equivalent reference offset `v = r − F/K` through the whole identified response,
-    /// and directly into the force reading (`u' = m a_u + F`): a servo found coupled or a
-    /// model found inexact.
-    ReferenceOffset,
-    /// On the servo's mechanics, after the reference prefilter ([`contact_force_column`]), and
-    /// directly into the force reading (calibration files of the tree before
-    /// [`Self::OnMechanicsThroughSensorLag`]).
-    OnMechanics,
-    /// On the servo's mechanics, and through the force sensor's lag with the tool's inertia,
-    /// `u' = m·lag(a + F/m)`: what a force sensor that low-passes the whole wrench reads.
-    OnMechanicsThroughSensorLag,
-}
-
-impl ContactForcePath {
-    /// The path of a design's two stored flags.
-    pub fn of(model_holds_in_contact: bool, force_through_sensor_lag: bool) -> Self {
-        match (model_holds_in_contact, force_through_sensor_lag) {
-            (false, _) => Self::ReferenceOffset,
-            (true, false) => Self::OnMechanics,
-            (true, true) => Self::OnMechanicsThroughSensorLag,
-        }
-    }
-
-    /// Whether the force acts on the servo's mechanics.
-    pub fn on_mechanics(self) -> bool {
-        self != Self::ReferenceOffset
-    }
-
-    /// Whether the force reading sees the contact force through the sensor's lag.
-    pub fn through_sensor_lag(self) -> bool {
-        self == Self::OnMechanicsThroughSensorLag
     }
 }
 
@@ -444,22 +396,6 @@ fn contact_force_column(model: &AxisModel, cont: &StateSpace) -> Option<DMatrix<
     Some(col)
 }
 
-/// The contact force's input column of the continuous augmented model on a path where it acts on
-/// the mechanics ([`contact_force_column`]); through the sensor's lag the force sensor's state
-/// sees `F/m` besides the model acceleration, `τ ȧ_u = ÿ + γ ẏ + F/m − a_u`.
-fn contact_force_input(
-    model: &AxisModel,
-    cont: &StateSpace,
-    path: ContactForcePath,
-) -> Option<DMatrix<f64>> {
-    let mut column = contact_force_column(model, cont)?;
-    if path.through_sensor_lag() {
-        let tau = model.sensors.force_sensor_lag.max(MIN_LAG_S);
-        column[(FORCE_SENSOR_ACC_STATE, 0)] += 1.0 / (model.tool_mass * tau);
-    }
-    Some(column)
-}
-
 /// The identified model's acceleration as a sensor with first-order lag `lag` (s) sees it: a
 /// discrete model (period `h`) from the position reference (m) to that acceleration (m/s²).
 /// Calibration fits the force sensor's and the accelerometers' lags with it.
@@ -525,28 +461,6 @@ fn lagged_sensor_model(
     let lagged =
         StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
     Ok(lagged.c2d_zoh(h)?)
-}
-
-/// Upper end of the sensor-lag search of the calibration, s.
-pub const MAX_LAG_S: f64 = 5e-3;
-
-/// Whether a fitted sensor lag (s) is identified: inside its search interval. One at the bound
-/// (within 1 %) says the data wanted more than a first-order lag of at most [`MAX_LAG_S`]: the
-/// identified robot model does not explain the sensor's signal and the lag absorbs its error (a
-/// compliant tool mount, an arm's coupled dynamics).
-pub fn lag_identified(lag: f64) -> bool {
-    lag < 0.99 * MAX_LAG_S
-}
-
-/// Whether the contact force passes the force sensor's lag in the design of `model`
-/// ([`ContactForcePath::OnMechanicsThroughSensorLag`]): where the model holds in contact
-/// ([`model_holds_in_contact`]) and the force sensor's lag is identified ([`lag_identified`]).
-pub fn force_through_sensor_lag(
-    model: &AxisModel,
-    noise: &AxisNoise,
-    tuning: &ObserverTuning,
-) -> bool {
-    model_holds_in_contact(model, noise, tuning) && lag_identified(model.sensors.force_sensor_lag)
 }
 
 /// Smallest sensor lag modelled, s (a lag of zero is a lag too short to matter).
@@ -658,11 +572,12 @@ fn validate(
     Ok(())
 }
 
-/// The discrete augmented model `(A, B, C)` of one axis and its rest state per unit input, with
-/// the contact force on `path`.
+/// The discrete augmented model `(A, B, C)` of one axis and its rest state per unit input; the
+/// contact force acts on the servo's mechanics when `force_on_mechanics`
+/// ([`contact_force_column`]), otherwise as the equivalent reference offset `−F/K`.
 pub fn augmented_model(
     model: &AxisModel,
-    path: ContactForcePath,
+    force_on_mechanics: bool,
 ) -> Result<
     (
         StateMatrix,
@@ -674,15 +589,13 @@ pub fn augmented_model(
 > {
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
-    let force_column = if path.on_mechanics() {
-        Some(
-            contact_force_input(model, &cont, path).ok_or(DesignError::BadParameter {
-                name: "model_holds_in_contact",
-                value: f64::NAN,
-                reason: "the robot model has no complex pole pair and one real pole for the \
-                         contact force to act on",
-            })?,
-        )
+    let force_column = if force_on_mechanics {
+        Some(contact_force_column(model, &cont).ok_or(DesignError::BadParameter {
+            name: "model_holds_in_contact",
+            value: f64::NAN,
+            reason: "the robot model has no complex pole pair and one real pole for the contact \
+                     force to act on",
+        })?)
     } else {
         None
     };
@@ -720,8 +633,7 @@ pub fn augmented_model(
     c[(0, OFFSET_STATE)] = 1.0;
     c[(1, ACCELEROMETER_ACC_STATE)] = 1.0;
     c[(FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE)] = model.tool_mass;
-    // Through the sensor's lag the force reaches the reading by its lag state only.
-    c[(FORCE_MEASUREMENT, FORCE_STATE)] = if path.through_sensor_lag() { 0.0 } else { 1.0 };
+    c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
     // Rest state of the model for a unit equivalent reference.
     let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - phi;
     let rest = i_minus_phi
@@ -731,26 +643,9 @@ pub fn augmented_model(
     Ok((a, b, c, to_static(&rest)))
 }
 
-/// How a step of the contact force taken at the start of a period loads the state at the period's
-/// end: the force itself and, where the force reading sees it through the sensor's lag, the
-/// model states it drives within the period (its column of `a`). So a force that changed within
-/// the last period shows in this sample's reading, as it does on the sensor.
-pub fn force_loading(a: &StateMatrix, c: &OutputMatrix) -> StateVector {
-    let mut g = StateVector::zeros();
-    if c[(FORCE_MEASUREMENT, FORCE_STATE)] == 0.0 {
-        for i in 0..MODEL_STATES {
-            g[i] = a[(i, FORCE_STATE)];
-        }
-    }
-    g[FORCE_STATE] = 1.0;
-    g
-}
-
 /// Process noise covariance per sample for model disturbance `sigma_w` (m) and the random-walk
-/// intensities of force (N²/s, loading the state by `g`, [`force_loading`]) and position offset
-/// (m²/s).
+/// intensities of force (N²/s) and position offset (m²/s).
 fn process_noise(
-    g: &StateVector,
     b: &StateVector,
     h: f64,
     sigma_w: f64,
@@ -763,7 +658,7 @@ fn process_noise(
             q[(i, j)] = sigma_w * sigma_w * b[i] * b[j];
         }
     }
-    q += g * g.transpose() * (force_rate * h);
+    q[(FORCE_STATE, FORCE_STATE)] = force_rate * h;
     q[(OFFSET_STATE, OFFSET_STATE)] = offset_rate * h;
     q
 }
@@ -888,17 +783,13 @@ pub fn design_axis(
     validate(model, noise, tuning)?;
     let h = model.sample_period;
     let holds_in_contact = model_holds_in_contact(model, noise, tuning);
-    let through_lag = force_through_sensor_lag(model, noise, tuning);
-    let path = ContactForcePath::of(holds_in_contact, through_lag);
-    let (a, b, c, rest) = augmented_model(model, path)?;
-    let g = force_loading(&a, &c);
+    let (a, b, c, rest) = augmented_model(model, holds_in_contact)?;
     let r = Matrix3::from_diagonal(&nalgebra::Vector3::new(
         noise.position_std_m.powi(2),
         noise.acceleration_std_mps2.powi(2),
         noise.force_std_n.powi(2),
     ));
     let q_steady = process_noise(
-        &g,
         &b,
         h,
         noise.model_disturbance_std_m,
@@ -906,7 +797,6 @@ pub fn design_axis(
         tuning.position_offset_rate_m2_per_s,
     );
     let q_transient = process_noise(
-        &g,
         &b,
         h,
         noise.model_disturbance_std_m * tuning.transient_disturbance_factor,
@@ -936,7 +826,6 @@ pub fn design_axis(
         transient_threshold_sigma: tuning.transient_threshold_sigma,
         transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
         model_holds_in_contact: holds_in_contact,
-        force_through_sensor_lag: through_lag,
         rest_state_per_input: rest,
     })
 }
@@ -991,7 +880,7 @@ pub fn verify_stored_design(
             format!("the robot model is unstable (pole {root} outside the unit circle)"),
         ));
     }
-    let (a, b, c, rest) = augmented_model(model, stored.contact_force_path())?;
+    let (a, b, c, rest) = augmented_model(model, stored.model_holds_in_contact)?;
     close("a", stored.a.as_slice(), a.as_slice())?;
     close("b", stored.b.as_slice(), b.as_slice())?;
     close("c", stored.c.as_slice(), c.as_slice())?;
@@ -1086,13 +975,9 @@ pub fn design_axis_continuous(
     let h = model.sample_period;
     let cont = continuous_augmented(model)?;
     let k_servo = model.servo_stiffness;
-    let path = ContactForcePath::of(
-        model_holds_in_contact(model, noise, tuning),
-        force_through_sensor_lag(model, noise, tuning),
-    );
-    let force_column = path
-        .on_mechanics()
-        .then(|| contact_force_input(model, &cont, path))
+    let holds_in_contact = model_holds_in_contact(model, noise, tuning);
+    let force_column = holds_in_contact
+        .then(|| contact_force_column(model, &cont))
         .flatten();
     let mut a = DMatrix::zeros(STATES, STATES);
     let mut b = DMatrix::zeros(STATES, 1);
@@ -1105,15 +990,11 @@ pub fn design_axis_continuous(
         };
         b[(i, 0)] = cont.b()[(i, 0)];
     }
-    let (_, _, c, _) = augmented_model(model, path)?;
+    let (_, _, c, _) = augmented_model(model, holds_in_contact)?;
     let c = to_dynamic(&c);
     // Continuous intensities equivalent to the per-sample covariances of the discrete design.
     let bv: StateVector = to_static(&b);
-    // In continuous time the force's random walk loads the force alone (its column of `a`
-    // carries it on).
-    let force_only = StateVector::from_fn(|i, _| if i == FORCE_STATE { 1.0 } else { 0.0 });
     let mut q = to_dynamic(&process_noise(
-        &force_only,
         &bv,
         1.0,
         noise.model_disturbance_std_m,

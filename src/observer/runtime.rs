@@ -12,7 +12,7 @@ use super::channels::{
 use super::design::{
     ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
     FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
-    StateMatrix, StateVector, force_loading,
+    StateMatrix, StateVector,
 };
 use super::monitor::{
     Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio, window_weight,
@@ -173,16 +173,13 @@ pub struct AxisObserver {
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
     transient_left: u32,
-    /// Whether the running transient is a change of the contact force under a model that holds
-    /// in contact ([`AxisObserverDesign::model_holds_in_contact`]): it raises only the force's
-    /// random walk (`force_change_q`) and the output stays the observer's own.
+    /// Whether the running transient is a change of an established contact force under a model
+    /// that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]): it raises only
+    /// the force's random walk (`force_change_q`) and the output stays the observer's own.
     force_change: bool,
     /// The process noise of such a transient: the steady one with the transient's force
     /// random walk.
     force_change_q: StateMatrix,
-    /// How a step of the contact force within a period loads the state
-    /// ([`force_loading`]).
-    force_loading: StateVector,
     /// Model rest state per newton of contact force where the force acts on the mechanics
     /// ([`AxisObserverDesign::model_holds_in_contact`]); otherwise the force is an equivalent
     /// reference offset `−F/K` and the rest state per input serves.
@@ -237,12 +234,8 @@ impl AxisObserver {
             (steady_l * steady_innovation * steady_l.transpose())[0],
         );
         let transient_model_weight = transient_model_weight(&design);
-        let force_loading = force_loading(&design.a, &design.c);
-        let force_change_q = design.steady.q
-            + force_loading
-                * force_loading.transpose()
-                * (design.transient.q[(FORCE_STATE, FORCE_STATE)]
-                    - design.steady.q[(FORCE_STATE, FORCE_STATE)]);
+        let mut force_change_q = design.steady.q;
+        force_change_q[(FORCE_STATE, FORCE_STATE)] = design.transient.q[(FORCE_STATE, FORCE_STATE)];
         let rest_state_per_force = design
             .model_holds_in_contact
             .then(|| rest_state_per_force(&design))
@@ -251,7 +244,6 @@ impl AxisObserver {
             rest_state_per_force,
             force_change: false,
             force_change_q,
-            force_loading,
             transient_model_weight,
             steady_prediction,
             alpha: window_weight(design.sample_period, monitor.window_s),
@@ -375,13 +367,7 @@ impl AxisObserver {
     #[inline]
     pub fn restore_force(&mut self, force: f64) {
         if self.started && force.is_finite() {
-            // Through the sensor's lag the force sensor's state carries the force: it moves with
-            // it (as the force's own rest state does).
-            let change = force - self.predicted[FORCE_STATE];
             self.predicted[FORCE_STATE] = force;
-            if self.design.contact_force_path().through_sensor_lag() {
-                self.predicted[FORCE_SENSOR_ACC_STATE] += change / self.design.tool_mass;
-            }
             if self.force_excluded {
                 self.held_force = force;
             }
@@ -589,33 +575,27 @@ impl AxisObserver {
         if nu_f.abs()
             > d.transient_threshold_sigma * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt()
         {
-            // With a model that holds in contact and a monitor that finds it consistent (the
-            // naive-fused difference and the position channel within their predicted
-            // variance), the
-            // trigger is a change of the contact force (an impact, the impedance loop's swing
-            // after it), not a failure of the robot model: only the force's random walk is
-            // raised. A trigger inside another transient keeps that one's kind.
+            // In established contact, with a model that holds there and a monitor that finds it
+            // consistent, the trigger is a change of the contact force (the impedance loop's
+            // swing after an impact), not a failure of the robot model: only the force's random
+            // walk is raised. A trigger inside another transient keeps that one's kind.
             let force_change = d.model_holds_in_contact
                 && self.trust >= 1.0
-                && self.position.ratio() <= self.monitor.consistency_ratio
-                && (d.force_through_sensor_lag || self.filtered[FORCE_STATE].abs() > IN_CONTACT_N)
+                && self.filtered[FORCE_STATE].abs() > IN_CONTACT_N
                 && (self.transient_left == 0 || self.force_change);
             self.force_change = force_change;
             self.transient_left = d.transient_hold_samples.max(1);
-            let g = &self.force_loading;
             if force_change {
-                self.covariance += g * g.transpose() * d.transient.q[(FORCE_STATE, FORCE_STATE)];
+                self.covariance[(FORCE_STATE, FORCE_STATE)] +=
+                    d.transient.q[(FORCE_STATE, FORCE_STATE)];
             } else {
                 self.covariance += d.transient.q;
             }
-            // The force step that explains the innovation, loaded as the force loads the state
-            // within a period (through the sensor's lag, the reading sees `C_u g` of it).
             let s_ff = (d.c * self.covariance * d.c.transpose() + self.r)
                 [(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
             let unexplained = nu_f * nu_f - s_ff;
-            let seen = (d.c.row(FORCE_MEASUREMENT) * g)[0];
-            if unexplained > 0.0 && seen.abs() >= MIN_FORCE_SEEN {
-                self.covariance += g * g.transpose() * (unexplained / (seen * seen));
+            if unexplained > 0.0 {
+                self.covariance[(FORCE_STATE, FORCE_STATE)] += unexplained;
             }
             self.covariance_settled = false;
             s = d.c * self.covariance * d.c.transpose() + self.r;
@@ -682,17 +662,12 @@ impl AxisObserver {
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
         let m = d.tool_mass;
         let naive = force - m * acc;
-        let lag_difference = naive_fused_miss(d, &self.predicted);
+        let lag_difference =
+            m * (self.predicted[ACCELEROMETER_ACC_STATE] - self.predicted[FORCE_SENSOR_ACC_STATE]);
         let predicted_variance = lag_difference * lag_difference + l_variance;
         self.difference
             .add(own - naive, predicted_variance, self.alpha);
-        // The position channel's consistency says how far the motion alone could carry the
-        // estimate (a force channel excluded); through a force change the random walk lags the
-        // force's own ramp and the position innovations show that lag, not the model's: as
-        // through a transient (whose inflated covariance explains them), they are not counted.
-        if !(transient && self.force_change) {
-            self.position.add(innovation[0], s[(0, 0)], self.alpha);
-        }
+        self.position.add(innovation[0], s[(0, 0)], self.alpha);
         self.trust = trust_from_ratio(self.difference.ratio(), self.monitor.consistency_ratio);
         // On the quiet path the covariance stays where it is: no work. After a transient it
         // converges back geometrically; once a step moves it by no more than rounding it is
@@ -715,7 +690,8 @@ impl AxisObserver {
         // weighed by the share of the sensors' noise the transient design says it removes;
         // otherwise the observer's own estimate. Both are blended by the trust.
         let model_part = if transient && !self.force_change {
-            let lag = naive_fused_miss(d, &self.filtered);
+            let lag = m
+                * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
             lag + self.transient_model_weight * (own - naive - lag)
         } else {
             own - naive
@@ -767,14 +743,6 @@ impl AxisObserver {
     }
 }
 
-/// What the naive-fused estimate `u' − m â` misses of the contact force in the state `s`, N:
-/// `F + m a_a − (C s)_u`, the two sensors' different lags on the tool's inertia and, through the
-/// force sensor's lag, its lag on the contact force.
-#[inline]
-fn naive_fused_miss(d: &AxisObserverDesign, s: &StateVector) -> f64 {
-    s[FORCE_STATE] + d.tool_mass * s[ACCELEROMETER_ACC_STATE] - (d.c.row(FORCE_MEASUREMENT) * s)[0]
-}
-
 /// Puts the model states of `s` at rest on the reference `r` (m) under the contact force `force`
 /// (N): through the force's own rest state where it acts on the mechanics, otherwise on the
 /// equivalent reference `v = r − F/K`.
@@ -814,10 +782,6 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
         .lu()
         .solve(&column)
 }
-
-/// Smallest share of a force step within a period that the force reading may see for the step to
-/// be sized from the reading's innovation (below it the sensor's lag hides the step).
-const MIN_FORCE_SEEN: f64 = 1e-3;
 
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
 const IN_CONTACT_N: f64 = 5.0;

@@ -145,14 +145,6 @@ const FACTOR: [f64; 3] = [7.0, 4.0, 1.75];
 /// estimate there leans on naive-fused (measured 7.3× from 8 ms, docs/reliability.md).
 const UPSAMPLED_FREE_FACTOR: f64 = 8.0;
 
-/// The contact factor for a log upsampled from a coarser period. Its in-between force readings
-/// are linear interpolations, ramps no sensor produced; where the contact force passes the force
-/// sensor's calibrated lag and the model holds in contact (`docs/observer.md` §2), the observer
-/// keeps its model through the force changes those ramps trigger and follows them (measured
-/// 1.97× from 8 ms, 1.55× on the tree before; `docs/reliability.md`). Open: coast through the
-/// interpolated rows as through dropped samples instead of feeding them as measurements.
-const UPSAMPLED_CONTACT_FACTOR: f64 = 2.25;
-
 fn check_period(ms: u32) {
     let log = log_at(ms);
     // Refused without --resample, nothing written.
@@ -183,10 +175,10 @@ fn check_period(ms: u32) {
     );
     for (i, phase) in ["free", "transition", "contact"].iter().enumerate() {
         let (got, native) = (r[i], native[i]);
-        let factor = match (i, ms > 4) {
-            (0, true) => UPSAMPLED_FREE_FACTOR,
-            (2, true) => UPSAMPLED_CONTACT_FACTOR,
-            _ => FACTOR[i],
+        let factor = if i == 0 && ms > 4 {
+            UPSAMPLED_FREE_FACTOR
+        } else {
+            FACTOR[i]
         };
         assert!(
             got <= factor * native,

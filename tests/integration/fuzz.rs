@@ -277,7 +277,10 @@ fn fuzzed_logs_never_panic_nor_give_non_finite_estimates() {
 fn the_calibrations_that_hung_the_loader_are_refused_at_once() {
     for (entry, key) in [
         // A diagonal entry of transient_q (the Riccati diagnosis's SVD on a NaN matrix).
-        ("0.000000003010399445326615", "transient_gain"),
+        (
+            "0.0000000000000000000000000624306584469683",
+            "transient_gain",
+        ),
         // oe_f[1] of axis y (balancing the companion matrix of the OE polynomial).
         ("1.7962231797160937", "axis.y.oe_f"),
     ] {
