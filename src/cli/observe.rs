@@ -7,7 +7,8 @@ use anyhow::Context;
 use forcefuse::frames::Axis;
 use forcefuse::log::resample::resample;
 use forcefuse::observer::{
-    ESTIMATE_COLUMNS, OfflineError, check_sample_period, estimate_offline, run_observer,
+    ESTIMATE_COLUMNS, OfflineError, check_sample_period, estimate_offline_resampled,
+    run_observer_resampled,
 };
 
 #[derive(clap::Args, Debug)]
@@ -58,6 +59,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     let mut resampled_from = None;
     // The log and truth to write for --resampled-log (after the estimates: nothing is left
     // behind when estimation fails).
+    // Rows whose signals the resampler interpolated (upsampling): the observer coasts through them.
+    let mut interpolated = Vec::new();
     let (log, truth) = match check_sample_period(&log, h) {
         Ok(()) if args.resample => {
             eprintln!(
@@ -81,6 +84,7 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
                 out.method.describe()
             );
             resampled_from = Some(log_s);
+            interpolated = out.interpolated;
             (out.log, out.truth)
         }
         Err(e @ OfflineError::SamplePeriod { .. }) => {
@@ -93,8 +97,8 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             return Err(anyhow::Error::new(e).context(format!("reading {}", args.log.display())));
         }
     };
-    let estimates = estimate_offline(&log, calibration.observer()?)?;
-    let outputs = run_observer(&log, &mut calibration.observer()?)?;
+    let estimates = estimate_offline_resampled(&log, calibration.observer()?, &interpolated)?;
+    let outputs = run_observer_resampled(&log, &mut calibration.observer()?, &interpolated)?;
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {

@@ -59,6 +59,11 @@ pub struct Resampled {
     pub period_s: f64,
     /// How the measured signals were resampled.
     pub method: ResampleMethod,
+    /// Per new row: whether its measured signals are interpolated between two source samples
+    /// (upsampling, a row between the source's instants) rather than sampled. No sensor read
+    /// them: an estimator that can predict should not take them as measurements
+    /// (`observer::estimate_offline_resampled` coasts through them).
+    pub interpolated: Vec<bool>,
 }
 
 /// How the measured signals are taken onto the new grid.
@@ -273,12 +278,17 @@ pub fn resample(
     if let Some(tr) = &truth {
         tr.validate(out.len())?;
     }
+    let interpolated = match method {
+        ResampleMethod::Linear => at_instant.iter().map(|w| w.len() > 1).collect(),
+        ResampleMethod::WindowMean => vec![false; out.len()],
+    };
     Ok(Resampled {
         log: out,
         truth,
         source_period_s,
         period_s,
         method,
+        interpolated,
     })
 }
 
@@ -454,6 +464,19 @@ mod tests {
                 assert!((yaw - 0.5 * tau).abs() < 1e-6, "{yaw} {tau}");
             }
         }
+    }
+
+    #[test]
+    fn upsampled_rows_between_the_source_samples_are_flagged_interpolated() {
+        // 8 ms onto 4 ms: every second new row lies between two source samples.
+        let out = resample(&log_at(grid(0.008, 11), |s| s), None, 0.004).unwrap();
+        assert_eq!(out.interpolated.len(), out.log.len());
+        for (k, &flag) in out.interpolated.iter().enumerate() {
+            assert_eq!(flag, k % 2 == 1, "row {k}");
+        }
+        // Downsampling averages samples: no row is interpolated.
+        let out = resample(&log_at(grid(0.002, 41), |s| s), None, 0.004).unwrap();
+        assert!(out.interpolated.iter().all(|&f| !f));
     }
 
     #[test]

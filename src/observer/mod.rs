@@ -31,7 +31,8 @@ pub use design::{
 pub use monitor::{EstimatorOutput, MonitorSettings, Status};
 pub use offline::{
     ESTIMATE_COLUMNS, NamedEstimates, OfflineError, SAMPLE_PERIOD_TOLERANCE, check_sample_period,
-    estimate_offline, log_row, run_estimator, run_observer,
+    estimate_offline, estimate_offline_resampled, log_row, run_estimator, run_observer,
+    run_observer_resampled,
 };
 pub use runtime::{
     AxisObserver, ContactForceEstimator, EstimatorError, EstimatorInput, ForceObserver, SensorModel,

@@ -84,6 +84,19 @@ pub fn estimate_offline(
     log: &Log,
     observer: ForceObserver,
 ) -> Result<NamedEstimates, OfflineError> {
+    estimate_offline_resampled(log, observer, &[])
+}
+
+/// [`estimate_offline`] over a resampled log whose rows flagged in `interpolated` (one per row,
+/// or empty: none) carry signals interpolated between samples, not sampled
+/// (`log::resample::Resampled::interpolated`): the observer coasts through them while its model
+/// predicts the force ([`ForceObserver::interpolated_output`]); the baselines take them as any
+/// other row.
+pub fn estimate_offline_resampled(
+    log: &Log,
+    observer: ForceObserver,
+    interpolated: &[bool],
+) -> Result<NamedEstimates, OfflineError> {
     let sensors = observer.sensors().clone();
     let expected = sensors.fusion.accelerometers().len();
     if log.accelerometer_count() != expected {
@@ -100,7 +113,10 @@ pub fn estimate_offline(
     }
     let mut out: NamedEstimates = Vec::with_capacity(estimators.len());
     for est in &mut estimators {
-        out.push((est.name(), run_estimator(log, est.as_mut())?));
+        out.push((
+            est.name(),
+            run_estimator_resampled(log, est.as_mut(), interpolated)?,
+        ));
     }
     Ok(out)
 }
@@ -128,10 +144,25 @@ pub fn run_estimator(
     log: &Log,
     estimator: &mut dyn ContactForceEstimator,
 ) -> Result<Vec<Vector3<f64>>, EstimatorError> {
+    run_estimator_resampled(log, estimator, &[])
+}
+
+/// [`run_estimator`] with the rows flagged in `interpolated` (or none, if empty) given to
+/// [`ContactForceEstimator::estimate_interpolated`].
+fn run_estimator_resampled(
+    log: &Log,
+    estimator: &mut dyn ContactForceEstimator,
+    interpolated: &[bool],
+) -> Result<Vec<Vector3<f64>>, EstimatorError> {
     let mut out = Vec::with_capacity(log.len());
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
-        out.push(estimator.estimate(&log_row(log, k, &mut volts))?);
+        let row = log_row(log, k, &mut volts);
+        out.push(if interpolated.get(k).copied().unwrap_or(false) {
+            estimator.estimate_interpolated(&row)?
+        } else {
+            estimator.estimate(&row)?
+        });
     }
     Ok(out)
 }
@@ -143,10 +174,25 @@ pub fn run_observer(
     log: &Log,
     observer: &mut ForceObserver,
 ) -> Result<Vec<EstimatorOutput>, EstimatorError> {
+    run_observer_resampled(log, observer, &[])
+}
+
+/// [`run_observer`] coasting through the rows flagged in `interpolated` (or none, if empty), as
+/// [`estimate_offline_resampled`] does.
+pub fn run_observer_resampled(
+    log: &Log,
+    observer: &mut ForceObserver,
+    interpolated: &[bool],
+) -> Result<Vec<EstimatorOutput>, EstimatorError> {
     let mut out = Vec::with_capacity(log.len());
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
-        out.push(observer.step_output(&log_row(log, k, &mut volts))?);
+        let row = log_row(log, k, &mut volts);
+        out.push(if interpolated.get(k).copied().unwrap_or(false) {
+            observer.interpolated_output(&row)?
+        } else {
+            observer.step_output(&row)?
+        });
     }
     Ok(out)
 }

@@ -91,6 +91,15 @@ pub trait ContactForceEstimator {
     fn estimate(&mut self, input: &EstimatorInput<'_>) -> Result<Vector3<f64>, EstimatorError>;
     /// Forget all state (the next sample starts afresh).
     fn reset(&mut self);
+    /// Contact force estimate (tool frame, N) for a row whose measured signals were interpolated
+    /// between samples by a resampler, not sampled. By default the row is taken as any other;
+    /// the observer coasts through it ([`ForceObserver::coast_output`]).
+    fn estimate_interpolated(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<Vector3<f64>, EstimatorError> {
+        self.estimate(input)
+    }
 }
 
 /// Sensor signals common to every estimator: bias removed, calibrated, fused.
@@ -734,6 +743,16 @@ impl AxisObserver {
         self.predicted = d.a * self.filtered + d.b * r;
     }
 
+    /// A sample that was not measured: the estimate is the model's prediction of the contact
+    /// force (N), then [`coast`](Self::coast) with the reference `r` (m) applied over the coming
+    /// period.
+    #[inline]
+    pub fn coast_estimate(&mut self, r: f64) -> f64 {
+        let force = self.predicted[FORCE_STATE];
+        self.coast(r);
+        force
+    }
+
     /// [`update`](Self::update) then [`propagate`](Self::propagate).
     #[inline]
     pub fn step(&mut self, r: f64, p: f64, acc: f64, force: f64) -> f64 {
@@ -1173,6 +1192,56 @@ impl ForceObserver {
         self.propagated = self.propagated.saturating_add(1);
     }
 
+    /// A row whose measured signals were not sampled (a resampler interpolated them between two
+    /// samples): no measurement update, the model's prediction is the estimate and the model runs
+    /// on with the row's reference applied over the coming period, as through a dropped sample.
+    /// Only the row's time, orientation and reference are read. Its status carries
+    /// [`Status::SAMPLE_GAP`]. Replaces [`step`](Self::step) for that row.
+    pub fn coast_output(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<EstimatorOutput, EstimatorError> {
+        input.check()?;
+        let rot = input.orientation.to_rotation_matrix().into_inner();
+        let mut f_w = Vector3::zeros();
+        let mut trust = Vector3::zeros();
+        let mut status = Status::SAMPLE_GAP;
+        for (i, axis) in self.axes.iter_mut().enumerate() {
+            f_w[i] = axis.coast_estimate(input.position_ref[i]);
+            trust[i] = axis.trust();
+            if axis.in_transient() {
+                status |= Status::transient(i);
+            }
+        }
+        self.previous_reference = self.last_reference;
+        self.last_reference = *input.position_ref;
+        self.propagated = self.propagated.saturating_add(1);
+        self.last_t = input.t;
+        self.output = EstimatorOutput {
+            force_tool: rot.transpose() * f_w,
+            force_world: f_w,
+            trust,
+            status,
+        };
+        Ok(self.output)
+    }
+
+    /// A row a resampler interpolated between two samples: coasted through
+    /// ([`coast_output`](Self::coast_output)) while the model predicts the force (no axis in a
+    /// transient), otherwise taken as a measurement ([`step_output`](Self::step_output)): through
+    /// a transient the force changes faster than the model predicts, and the interpolation of
+    /// the two readings around the row is the best that is known of it.
+    pub fn interpolated_output(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<EstimatorOutput, EstimatorError> {
+        if self.axes.iter().any(|a| a.in_transient()) {
+            self.step_output(input)
+        } else {
+            self.coast_output(input)
+        }
+    }
+
     /// [`update`](Self::update) then [`propagate`](Self::propagate) with the input's reference.
     #[inline]
     pub fn step(
@@ -1204,6 +1273,13 @@ impl ContactForceEstimator for ForceObserver {
 
     fn estimate(&mut self, input: &EstimatorInput<'_>) -> Result<Vector3<f64>, EstimatorError> {
         Ok(self.step(input)?.0)
+    }
+
+    fn estimate_interpolated(
+        &mut self,
+        input: &EstimatorInput<'_>,
+    ) -> Result<Vector3<f64>, EstimatorError> {
+        Ok(self.interpolated_output(input)?.force_tool)
     }
 
     fn reset(&mut self) {

@@ -140,10 +140,13 @@ fn native() -> &'static [f64; 3] {
 /// of the 2 ms log gives 6.6× free and 3.5× in contact.
 const FACTOR: [f64; 3] = [7.0, 4.0, 1.75];
 
-/// The free-motion factor for a log upsampled from a coarser period: its interpolated signals are
-/// not what the calibration's model predicts, the transient test fires in free motion and the
-/// estimate there leans on naive-fused (measured 7.3× from 8 ms, docs/reliability.md).
-const UPSAMPLED_FREE_FACTOR: f64 = 8.0;
+/// The free-motion factor for a log upsampled from a coarser period. Its interpolated rows are
+/// not measurements; the observer coasts through them while its model predicts the force, as
+/// through dropped samples (`ForceObserver::interpolated_output`), and the free motion is then
+/// as good as a calibration at the coarser period gives (measured 1.24× from 8 ms, 0.121 N, the
+/// native 8 ms calibration 0.121 N; 7.4× when the interpolated rows were fed as measurements,
+/// docs/reliability.md).
+const UPSAMPLED_FREE_FACTOR: f64 = 2.0;
 
 fn check_period(ms: u32) {
     let log = log_at(ms);
