@@ -145,7 +145,7 @@ impl SensorModel {
     fn world_signals_with(
         &self,
         input: &EstimatorInput<'_>,
-        rot: &nalgebra::Matrix3<f64>,
+        rot: &Matrix3<f64>,
     ) -> Result<(Vector3<f64>, Vector3<f64>), EstimatorError> {
         let g = gravity_world();
         let acc_w = rot * self.specific_force(input)? + g;
@@ -1167,13 +1167,25 @@ impl ForceObserver {
             self.force_history[slot][k] = axis.state()[FORCE_STATE];
         }
         self.force_history_len += 1;
+        Ok(self.set_output(&rot, f_w, trust, status))
+    }
+
+    /// Records the output of this sample: the world-frame estimate `f_w` (N) in both frames
+    /// (`rot` tool to world), the trust per world axis and the status.
+    fn set_output(
+        &mut self,
+        rot: &Matrix3<f64>,
+        f_w: Vector3<f64>,
+        trust: Vector3<f64>,
+        status: Status,
+    ) -> EstimatorOutput {
         self.output = EstimatorOutput {
             force_tool: rot.transpose() * f_w,
             force_world: f_w,
             trust,
             status,
         };
-        Ok(self.output)
+        self.output
     }
 
     /// Time update with the position reference (world, m) applied over the coming period.
@@ -1182,6 +1194,11 @@ impl ForceObserver {
         for (i, axis) in self.axes.iter_mut().enumerate() {
             axis.propagate(position_ref[i]);
         }
+        self.record_reference(position_ref);
+    }
+
+    /// The last two references the model ran on (a gap continues them).
+    fn record_reference(&mut self, position_ref: &Vector3<f64>) {
         // Before the second propagation both are this one (a held reference).
         self.previous_reference = if self.propagated == 0 {
             *position_ref
@@ -1213,17 +1230,9 @@ impl ForceObserver {
                 status |= Status::transient(i);
             }
         }
-        self.previous_reference = self.last_reference;
-        self.last_reference = *input.position_ref;
-        self.propagated = self.propagated.saturating_add(1);
+        self.record_reference(input.position_ref);
         self.last_t = input.t;
-        self.output = EstimatorOutput {
-            force_tool: rot.transpose() * f_w,
-            force_world: f_w,
-            trust,
-            status,
-        };
-        Ok(self.output)
+        Ok(self.set_output(&rot, f_w, trust, status))
     }
 
     /// A row a resampler interpolated between two samples: coasted through
