@@ -81,7 +81,14 @@ fn step_does_not_allocate() {
                 force: &force,
                 accelerometers: &volts,
             };
-            sum += observer.estimate(&input).unwrap().x;
+            // Every fifth row as a resampler's interpolated one (coasted outside transients).
+            sum += if k % 5 == 4 {
+                observer.estimate_interpolated(&input)
+            } else {
+                observer.estimate(&input)
+            }
+            .unwrap()
+            .x;
             for b in &mut baselines {
                 sum += b.estimate(&input).unwrap().x;
             }
