@@ -43,7 +43,8 @@ impl Status {
     /// The time since the previous sample exceeds the sample period by more than half a period
     /// (a dropped or late sample, bit 8, value 256). The observer has coasted through the
     /// missing samples: a time update each, without measurements, the reference continued
-    /// from the last two propagated.
+    /// from the last two propagated. Also set on a row a resampler interpolated that the
+    /// observer coasted through (`ForceObserver::coast_output`, with the row's reference).
     pub const SAMPLE_GAP: Status = Status(1 << 8);
     /// A force-sensor channel repeats its reading for longer than its quantisation explains
     /// (clipped at the sensor's range, dead or stuck) and is not used: the contact force on the
