@@ -57,10 +57,10 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
     let (log, truth) = super::read_log_arg(&args.log)?;
     let h = calibration.sample_period_s;
     let mut resampled_from = None;
-    // The log and truth to write for --resampled-log (after the estimates: nothing is left
-    // behind when estimation fails).
     // Rows whose signals the resampler interpolated (upsampling): the observer coasts through them.
     let mut interpolated = Vec::new();
+    // The log and truth to write for --resampled-log (after the estimates: nothing is left
+    // behind when estimation fails).
     let (log, truth) = match check_sample_period(&log, h) {
         Ok(()) if args.resample => {
             eprintln!(

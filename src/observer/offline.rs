@@ -154,17 +154,13 @@ fn run_estimator_resampled(
     estimator: &mut dyn ContactForceEstimator,
     interpolated: &[bool],
 ) -> Result<Vec<Vector3<f64>>, EstimatorError> {
-    let mut out = Vec::with_capacity(log.len());
-    let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
-    for k in 0..log.len() {
-        let row = log_row(log, k, &mut volts);
-        out.push(if interpolated.get(k).copied().unwrap_or(false) {
-            estimator.estimate_interpolated(&row)?
+    each_row(log, interpolated, |row, interpolated| {
+        if interpolated {
+            estimator.estimate_interpolated(row)
         } else {
-            estimator.estimate(&row)?
-        });
-    }
-    Ok(out)
+            estimator.estimate(row)
+        }
+    })
 }
 
 /// Runs the observer over every row of a log (from its current state): its whole output per
@@ -184,15 +180,27 @@ pub fn run_observer_resampled(
     observer: &mut ForceObserver,
     interpolated: &[bool],
 ) -> Result<Vec<EstimatorOutput>, EstimatorError> {
+    each_row(log, interpolated, |row, interpolated| {
+        if interpolated {
+            observer.interpolated_output(row)
+        } else {
+            observer.step_output(row)
+        }
+    })
+}
+
+/// `f` on every row of `log` in order, with whether `interpolated` flags it (none if empty):
+/// the results, or the first error.
+fn each_row<T>(
+    log: &Log,
+    interpolated: &[bool],
+    mut f: impl FnMut(&EstimatorInput<'_>, bool) -> Result<T, EstimatorError>,
+) -> Result<Vec<T>, EstimatorError> {
     let mut out = Vec::with_capacity(log.len());
     let mut volts = vec![Vector3::zeros(); log.accelerometer_count()];
     for k in 0..log.len() {
-        let row = log_row(log, k, &mut volts);
-        out.push(if interpolated.get(k).copied().unwrap_or(false) {
-            observer.interpolated_output(&row)?
-        } else {
-            observer.step_output(&row)?
-        });
+        let flagged = interpolated.get(k).copied().unwrap_or(false);
+        out.push(f(&log_row(log, k, &mut volts), flagged)?);
     }
     Ok(out)
 }

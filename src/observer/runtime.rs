@@ -93,7 +93,8 @@ pub trait ContactForceEstimator {
     fn reset(&mut self);
     /// Contact force estimate (tool frame, N) for a row whose measured signals were interpolated
     /// between samples by a resampler, not sampled. By default the row is taken as any other;
-    /// the observer coasts through it ([`ForceObserver::coast_output`]).
+    /// the observer coasts through it while its model predicts the force
+    /// ([`ForceObserver::interpolated_output`]).
     fn estimate_interpolated(
         &mut self,
         input: &EstimatorInput<'_>,
@@ -1230,6 +1231,8 @@ impl ForceObserver {
                 status |= Status::transient(i);
             }
         }
+        // The force history counts measured readings (the force channels' repeat runs are in
+        // readings): a coasted row adds none.
         self.record_reference(input.position_ref);
         self.last_t = input.t;
         Ok(self.set_output(&rot, f_w, trust, status))
