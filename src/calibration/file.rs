@@ -12,7 +12,7 @@ use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
     AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES,
-    STATES, model_holds_in_contact, verify_stored_design,
+    STATES, for_reference_hold, model_holds_in_contact, verify_stored_design,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
@@ -584,6 +584,34 @@ impl Calibration {
                 z.observer.to_design(h, m)?,
             ],
         ))
+    }
+
+    /// The observer for a log recorded every `log_period_s` s and resampled onto this file's
+    /// period. From a shorter period (downsampled: each new reference is the mean of the
+    /// source's over its hold) every axis is redesigned with its sensors' ripple gains shifted
+    /// for the source's shorter reference hold ([`for_reference_hold`]); the sensors sampled the
+    /// servo's ripple under that hold, which the stored model, discretised at this file's
+    /// period, does not predict. Otherwise the stored observer: upsampled, each new row holds
+    /// the source's reference as it was, which the model sees as it is.
+    pub fn observer_for_log_period(
+        &self,
+        log_period_s: f64,
+    ) -> Result<ForceObserver, CalibrationFileError> {
+        if !(log_period_s.is_finite() && log_period_s > 0.0 && log_period_s < self.sample_period_s)
+        {
+            return self.observer();
+        }
+        let design = |axis: Axis| {
+            let a = &self.axis[axis];
+            let model = self.axis_model(axis, a.observer.servo_stiffness_n_per_m);
+            design_axis(
+                &for_reference_hold(&model, log_period_s)?,
+                &a.noise,
+                &self.tuning,
+            )
+        };
+        let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
+        Ok(ForceObserver::new(self.sensor_model()?, designs))
     }
 
     /// An observer redesigned from the calibrated parameters, with every axis's servo

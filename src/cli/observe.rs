@@ -97,8 +97,12 @@ pub fn run(args: &ObserveArgs) -> anyhow::Result<()> {
             return Err(anyhow::Error::new(e).context(format!("reading {}", args.log.display())));
         }
     };
-    let estimates = estimate_offline_resampled(&log, calibration.observer()?, &interpolated)?;
-    let outputs = run_observer_resampled(&log, &mut calibration.observer()?, &interpolated)?;
+    let observer = || match resampled_from {
+        Some(log_s) => calibration.observer_for_log_period(log_s),
+        None => calibration.observer(),
+    };
+    let estimates = estimate_offline_resampled(&log, observer()?, &interpolated)?;
+    let outputs = run_observer_resampled(&log, &mut observer()?, &interpolated)?;
 
     let mut header = vec!["t".to_string()];
     for (name, _) in &estimates {

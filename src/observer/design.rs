@@ -336,6 +336,57 @@ fn sensor_lag_states(model: &AxisModel) -> [(usize, f64, f64); 2] {
     ]
 }
 
+/// What each sensor samples while the robot cruises at constant velocity under a position
+/// reference held for `hold` s (a staircase, one step per hold), per unit velocity, 1/s:
+/// `[force sensor, accelerometers]`, each sampled at the instants the reference steps.
+///
+/// A held reference makes the servo's acceleration ripple within each hold (it averages to
+/// zero); a sensor's lag and the sampling phase leave a constant part of it in the samples,
+/// roughly ∝ `hold²` for a servo of relative degree 3. The identified model, discretised at its
+/// own period `h`, predicts this ripple for a hold of `h` (plus the calibrated ripple gains'
+/// `γ ẏ`). Computed from the continuous augmented model discretised at `hold`: under a ramp of
+/// steps `v·hold` its state settles on `x_k = p + k q`, `q = (I − Φ)⁻¹ Γ v hold`, `p = −(I −
+/// Φ)⁻¹ q`; the sensors' lag states of `p` are the readings.
+pub fn held_reference_ripple(model: &AxisModel, hold: f64) -> Result<[f64; 2], DesignError> {
+    check("reference hold (s)", hold, true)?;
+    let held = continuous_augmented(model)?.c2d_zoh(hold)?;
+    let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - held.a();
+    let lu = i_minus_phi.lu();
+    let per_step = lu
+        .solve(&(held.b() * hold))
+        .ok_or(DesignError::BadParameter {
+            name: "reference hold (s)",
+            value: hold,
+            reason: "the robot model has a pole at rest (an integrator): no cruise ripple",
+        })?;
+    let offset = lu
+        .solve(&per_step)
+        .map(|p| -p)
+        .ok_or(DesignError::BadParameter {
+            name: "reference hold (s)",
+            value: hold,
+            reason: "the robot model has a pole at rest (an integrator): no cruise ripple",
+        })?;
+    let [(u_row, ..), (a_row, ..)] = sensor_lag_states(model);
+    Ok([offset[(u_row, 0)], offset[(a_row, 0)]])
+}
+
+/// The model of an axis whose log was recorded with the reference held `source_hold` s and
+/// resampled onto the model's period `h` (each new reference the mean of the source's over its
+/// hold): the same model, with each sensor's ripple gain shifted by `ρ(source_hold) − ρ(h)`
+/// ([`held_reference_ripple`]), so that the observer, fed a reference held `h`, expects in
+/// cruise what the sensors sampled under the source's shorter hold. Without the shift the
+/// difference reads as a constant force while cruising (0.39 N at 300 mm/s from 2 ms on the
+/// default cell, `docs/reliability.md`).
+pub fn for_reference_hold(model: &AxisModel, source_hold: f64) -> Result<AxisModel, DesignError> {
+    let own = held_reference_ripple(model, model.sample_period)?;
+    let source = held_reference_ripple(model, source_hold)?;
+    let mut shifted = model.clone();
+    shifted.sensors.force_sensor_ripple += source[0] - own[0];
+    shifted.sensors.accelerometer_ripple += source[1] - own[1];
+    Ok(shifted)
+}
+
 /// The contact force's input column of the continuous augmented model where the force acts on
 /// the servo's mechanics rather than through its whole reference response. The identified
 /// `G(s) = n(s) / ((s + a)(s² + b s + c))` with one real pole `a` (the reference's prefilter:

@@ -135,10 +135,12 @@ fn native() -> &'static [f64; 3] {
 }
 
 /// Factors on the native 4 ms run's RMS error, per phase (free, transition, contact), that a
-/// resampled run must stay within. Measured (docs/reliability.md): contact 0.76–1.5×, transition
-/// 1.7–3.4×, free 3.2–5.6× (a free-motion bias of 0.3–0.4 N remains, open); plain decimation
-/// of the 2 ms log gives 6.6× free and 3.5× in contact.
-const FACTOR: [f64; 3] = [7.0, 4.0, 1.75];
+/// resampled run must stay within. Measured (docs/reliability.md): contact 0.71–1.22×,
+/// transition 1.7–3.9×, free 0.67–0.77× from 1 and 2 ms (3.2–3.4× before the observer of a
+/// downsampled log had its ripple gains shifted for the source's shorter reference hold,
+/// `Calibration::observer_for_log_period`: a cruise bias of 0.39–0.42 N); plain decimation of
+/// the 2 ms log gives 6.6× free and 3.5× in contact.
+const FACTOR: [f64; 3] = [1.5, 4.0, 1.75];
 
 /// The free-motion factor for a log upsampled from a coarser period. Its interpolated rows are
 /// not measurements; the observer coasts through them while its model predicts the force, as

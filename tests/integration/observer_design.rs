@@ -274,3 +274,70 @@ fn a_change_of_the_contact_force_keeps_the_model_where_the_servo_is_decoupled() 
     );
     assert!((run[299].2 - 50.0).abs() < 0.01, "estimate {}", run[299].2);
 }
+
+/// The sensors' cruise ripple under a held reference, against a brute-force integration of the
+/// SPEC §7 servo (`ωn²/((s² + 2ζωn s + ωn²)(τs + 1))`, 8 Hz, ζ 0.7, 8 ms) and each sensor's lag
+/// with RK4 at 1/400 of the hold, driven by a staircase at 0.3 m/s, sampled at the steps once
+/// settled. The closed form reads the continuous model back from the OE at 4 ms.
+#[test]
+fn the_cruise_ripple_of_a_held_reference_matches_a_direct_integration() {
+    use forcefuse::observer::design::{for_reference_hold, held_reference_ripple};
+    let m = model(0.004, 13.0);
+    let (wn, zeta, tau) = (2.0 * std::f64::consts::PI * 8.0, 0.7, 0.008);
+    let (a2, a1, a0) = (
+        2.0 * zeta * wn + 1.0 / tau,
+        wn * wn + 2.0 * zeta * wn / tau,
+        wn * wn / tau,
+    );
+    let lags = [m.sensors.force_sensor_lag, m.sensors.accelerometer_lag];
+    let v = 0.3;
+    for hold in [0.001, 0.002, 0.004, 0.008] {
+        // State: controllable canonical x (position a0·x0, acceleration a0·x2) and two lags.
+        let deriv = |x: &[f64; 5], r: f64| {
+            let acc = a0 * x[2];
+            [
+                x[1],
+                x[2],
+                r - a0 * x[0] - a1 * x[1] - a2 * x[2],
+                (acc - x[3]) / lags[0],
+                (acc - x[4]) / lags[1],
+            ]
+        };
+        let sub = 400;
+        let dt = hold / sub as f64;
+        let steps = (1.5 / hold).round() as usize;
+        let mut x = [0.0; 5];
+        for k in 0..steps {
+            let r = v * hold * k as f64;
+            for _ in 0..sub {
+                let add = |x: &[f64; 5], d: &[f64; 5], s: f64| {
+                    std::array::from_fn::<f64, 5, _>(|i| x[i] + s * d[i])
+                };
+                let k1 = deriv(&x, r);
+                let k2 = deriv(&add(&x, &k1, dt / 2.0), r);
+                let k3 = deriv(&add(&x, &k2, dt / 2.0), r);
+                let k4 = deriv(&add(&x, &k3, dt), r);
+                x = std::array::from_fn(|i| {
+                    x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+                });
+            }
+        }
+        let direct = [x[3] / v, x[4] / v];
+        let closed = held_reference_ripple(&m, hold).unwrap();
+        for (chain, (d, c)) in ["force sensor", "accelerometers"]
+            .iter()
+            .zip(direct.iter().zip(closed))
+        {
+            assert!(
+                (d - c).abs() <= 1e-4 * d.abs().max(1e-3),
+                "hold {hold} s, {chain}: direct {d} 1/s, closed form {c} 1/s"
+            );
+        }
+        // The shift for a source held `hold` moves each ripple gain by ρ(hold) − ρ(h).
+        let own = held_reference_ripple(&m, m.sample_period).unwrap();
+        let shifted = for_reference_hold(&m, hold).unwrap();
+        assert!((shifted.sensors.force_sensor_ripple - (closed[0] - own[0])).abs() < 1e-12);
+        assert!((shifted.sensors.accelerometer_ripple - (closed[1] - own[1])).abs() < 1e-12);
+        eprintln!("hold {hold} s: ripple {closed:.5?} 1/s (direct {direct:.5?})");
+    }
+}
