@@ -22,6 +22,17 @@
 //! - **Reference.** Where no other healthy accelerometer is left to compare with, a channel
 //!   that disagrees grossly with the force sensor's specific force `(u − b − F̂⁻) / m` (the
 //!   reading less the predicted contact force; not where the force itself jumps) is excluded.
+//! - **Lone drift.** The force sensor's reference cannot show a slow fault of the last
+//!   accelerometer: the contact force estimate absorbs it. The robot model's predicted specific
+//!   force can: it follows the measured position, which a drifting accelerometer does not move.
+//!   A windowed mean of the last accelerometer's difference from it, normalised by the
+//!   accelerometer's noise and the prediction's own uncertainty (large through a transient,
+//!   where the model does not know the impact), beyond `mean_sigma` of its standard deviations
+//!   is a fault (a drift, an offset). A sample beyond `gross_sigma` does not enter the window
+//!   (the first sample of an impact, before the transient widens the prediction). Only where
+//!   the calibration found the robot model exact and decoupled on every axis: elsewhere the
+//!   model's own error is as large as the drift it would have to find (a second accelerometer
+//!   finds it there).
 //!
 //! An excluded channel is readmitted once it has passed its tests for `readmit_s` (its runs of
 //! repeats as short as a healthy channel's). A tool axis with no accelerometer left takes the
@@ -203,6 +214,9 @@ struct Channel {
     z: f64,
     /// This sample's normalised disagreement with the force sensor's reference (`NaN`: none).
     reference_z: f64,
+    /// Windowed mean of the normalised difference from the robot model's prediction while no
+    /// other accelerometer is healthy (`NaN`: not tested).
+    lone_mean: f64,
     fault: Option<ChannelFault>,
     /// Consecutive samples an excluded channel has passed its tests.
     clean_run: u32,
@@ -216,6 +230,7 @@ impl Channel {
             mean: f64::NAN,
             z: f64::NAN,
             reference_z: f64::NAN,
+            lone_mean: f64::NAN,
             fault: None,
             clean_run: 0,
         }
@@ -287,6 +302,10 @@ pub struct ChannelReferences {
     /// robot does. None where the force changes unexpectedly (an impact, a spike) or in a
     /// transient.
     pub force: Option<SpecificForcePrediction>,
+    /// Whether the robot model is exact and decoupled on every axis (calibrated:
+    /// [`AxisObserverDesign::model_holds_in_contact`](super::AxisObserverDesign)), so that its
+    /// prediction can judge the last accelerometer (the lone-drift test runs only then).
+    pub model_exact: bool,
 }
 
 impl AccelerometerChannels {
@@ -409,6 +428,7 @@ impl AccelerometerChannels {
         }
         self.check_repeats(volts);
         self.check_reference(references.force.as_ref());
+        self.check_lone_drift(references.model.as_ref().filter(|_| references.model_exact));
         if n >= 2 {
             // The robot model's prediction decides between two that disagree: it follows the
             // measured position, so a slow fault does not drag it along (the force sensor's
@@ -465,6 +485,53 @@ impl AccelerometerChannels {
                 let z = e[a] / (own[a] + seen[a]).sqrt();
                 ch.reference_z = z;
                 if lone && ch.fault.is_none() && z.abs() > self.settings.reference_gross_sigma {
+                    ch.fault = Some(ChannelFault::Disagrees);
+                    ch.clean_run = 0;
+                }
+            }
+        }
+    }
+
+    /// The lone-drift test: where at most one accelerometer is healthy, its channels (and those
+    /// of excluded accelerometers, to readmit them) against the robot model's predicted specific
+    /// force; it excludes a healthy channel whose windowed mean drifts beyond `mean_sigma` of
+    /// its standard deviations.
+    fn check_lone_drift(&mut self, model: Option<&SpecificForcePrediction>) {
+        let healthy = self
+            .channels
+            .iter()
+            .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
+            .count();
+        let limit = self.settings.mean_sigma * self.mean_std;
+        for (j, channels) in self.channels.iter_mut().enumerate() {
+            if healthy >= 2 {
+                for ch in channels.iter_mut() {
+                    ch.lone_mean = f64::NAN;
+                }
+                continue;
+            }
+            let Some(model) = model else {
+                continue;
+            };
+            let r = &self.mounting[j];
+            let e = r.transpose() * (self.specific[j] - model.value);
+            let own = rotate_variance(r, &self.variance[j]);
+            let seen = rotate_variance(r, &model.variance);
+            for (a, ch) in channels.iter_mut().enumerate() {
+                let z = e[a] / (own[a] + seen[a]).sqrt();
+                // From zero, as the consensus window: one sample is not a windowed mean. A gross
+                // sample is left to the reference test.
+                let mean = if ch.lone_mean.is_nan() {
+                    0.0
+                } else {
+                    ch.lone_mean
+                };
+                if z.abs() <= self.settings.gross_sigma {
+                    ch.lone_mean = mean + self.alpha * (z - mean);
+                } else {
+                    ch.lone_mean = mean;
+                }
+                if ch.fault.is_none() && ch.lone_mean.abs() > limit {
                     ch.fault = Some(ChannelFault::Disagrees);
                     ch.clean_run = 0;
                 }
@@ -654,7 +721,8 @@ impl AccelerometerChannels {
                 || (ch.z.abs() < gross / 4.0
                     && ch.window.ratio() < ratio / 2.0
                     && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
-                && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit);
+                && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit)
+                && (ch.lone_mean.is_nan() || ch.lone_mean.abs() < mean_limit);
             let clean = passing && consistent;
             ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
             if ch.clean_run >= needed {
@@ -936,6 +1004,7 @@ mod tests {
         let references = ChannelReferences {
             model: Some(p),
             force: None,
+            model_exact: false,
         };
         for k in 0..1000 {
             let v = Vector3::repeat(2.5 + 1e-3 * ((k * 7919 % 101) as f64 - 50.0) / 50.0);

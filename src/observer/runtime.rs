@@ -1038,6 +1038,7 @@ impl ForceObserver {
         ChannelReferences {
             model: model.map(|(v, var)| to_tool(v, var)),
             force: force.map(|(v, var)| to_tool(v, var)),
+            model_exact: self.axes.iter().all(|a| a.design().model_holds_in_contact),
         }
     }
 

@@ -301,6 +301,107 @@ fn a_lone_accelerometer_that_dies_is_replaced_by_the_robot_model() {
     );
 }
 
+/// The free-contact run along `axis` on `scenario` with `faults`.
+fn run_along(scenario: &Scenario, axis: Axis, faults: Vec<Fault>) -> (Log, Truth) {
+    let mut s = scenario.clone();
+    s.fault = faults;
+    s.validate().expect("valid faults");
+    let options = FreeContactOptions::new(axis);
+    let run = simulate(&s, |start, h| FreeContact::new(start, h, &options)).expect("simulate");
+    (run.log, run.truth)
+}
+
+#[test]
+fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
+    let mut scenario = Scenario::paper_default();
+    scenario.accelerometer.truncate(1);
+    let (cal_log, _) = common::calibration_log(&scenario, true);
+    let cal = common::calibrate_default(&cal_log).0;
+    // No false alarm: healthy runs along each axis, two noise draws.
+    for seed in [1, 2] {
+        for axis in Axis::ALL {
+            let mut s = scenario.clone();
+            s.seed = seed;
+            let (log, _) = run_along(&s, axis, vec![]);
+            let (outputs, _) = observe(&cal, &log, None);
+            let flagged = outputs.iter().filter(|o| excluded(o)).count();
+            assert_eq!(
+                flagged, 0,
+                "seed {seed}, along {axis}: {flagged} rows flagged"
+            );
+        }
+    }
+    let (healthy_log, truth) = run(&scenario, vec![]);
+    let (healthy, _) = observe(&cal, &healthy_log, None);
+    let contact = contact_rows(&healthy_log);
+    let clean = rms(&healthy, &truth, contact.iter().copied());
+    let acc = &cal.accelerometer[0];
+    // The accelerometer's own noise per axis, m/s² (the calibrated fusion of one).
+    let sigma = cal
+        .sensor_model()
+        .unwrap()
+        .fusion
+        .fused_variance()
+        .map(f64::sqrt);
+    // From 1.0 s: at rest, then the approach (motion from 1.0 s), the impact and the press.
+    for (a, rate) in [(0, 0.05), (0, 0.01), (2, 0.05), (1, 0.01)] {
+        let channel = format!("accelerometer1_{}", ['x', 'y', 'z'][a]);
+        let mut f = fault(&channel, FaultKind::Drift, 1.0, f64::INFINITY);
+        f.rate_v_per_s = Some(rate);
+        let (log, _) = run(&scenario, vec![f]);
+        let (outputs, faults) = observe(&cal, &log, Some((0, a)));
+        let onset = first_affected(&healthy_log, &log, 0, a, 1);
+        assert!(outputs[..onset].iter().all(|o| !excluded(o)));
+        let flagged = (onset..log.len())
+            .find(|&k| faults[k].is_some())
+            .unwrap_or_else(|| panic!("{channel} drift {rate} V/s: never flagged"));
+        let error = rate * (log.t[flagged] - 1.0) / acc.sensitivity_v_per_mps2[a];
+        let faulty = rms(&outputs, &truth, contact.iter().copied());
+        eprintln!(
+            "lone {channel} drift {rate} V/s: flagged after {:.3} s at {error:.3} m/s² = {:.2} σ; \
+             contact RMS {faulty:.4} N (healthy {clean:.4} N)",
+            log.t[flagged] - 1.0,
+            error / sigma[a]
+        );
+        assert!(
+            error <= 3.0 * sigma[a],
+            "{channel}: flagged at {error:.3} m/s², σ = {:.3}",
+            sigma[a]
+        );
+        // Out for good: a drift does not come back.
+        assert!(
+            contact.iter().all(|&k| faults[k].is_some()),
+            "{channel}: excluded through the contact"
+        );
+        assert!(
+            faulty <= 2.0 * clean,
+            "{channel}: contact RMS {faulty:.4} N, healthy {clean:.4} N"
+        );
+    }
+}
+
+/// Where the calibration finds the robot model coupled (`robot_cross_coupling`: 5 % of each
+/// step on the other axes) or not exact (the flex mode), its prediction errs by more than a
+/// drift it would have to find; the last accelerometer is not judged by it (without that rule
+/// 1 485 of 1 657 rows of the coupled cell's run along x were flagged).
+#[test]
+fn where_the_model_is_not_exact_a_lone_accelerometer_is_not_judged_by_it() {
+    for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("scenarios/keys/{key}.toml"));
+        let mut scenario = Scenario::load(&path).expect("key world");
+        scenario.accelerometer.truncate(1);
+        let (cal_log, _) = common::calibration_log(&scenario, true);
+        let cal = common::calibrate_default(&cal_log).0;
+        for axis in Axis::ALL {
+            let (log, _) = run_along(&scenario, axis, vec![]);
+            let (outputs, _) = observe(&cal, &log, None);
+            let flagged = outputs.iter().filter(|o| excluded(o)).count();
+            assert_eq!(flagged, 0, "{key}, along {axis}: {flagged} rows flagged");
+        }
+    }
+}
+
 #[test]
 fn a_clipped_force_channel_is_excluded_and_the_motion_carries_the_estimate() {
     let cal = default_calibration();
