@@ -208,6 +208,10 @@ fn a_day_at_250_hz_with_faults() {
     eprintln!("healthy RMS error per hour (N): {clean:.4?}");
     eprintln!("RMS error per hour, faults included (N): {all:.4?}");
     eprintln!("worst |error| {worst:.3e} N");
+    eprintln!(
+        "lone-drift exclusions: {}",
+        observer.accelerometer_channels().lone_exclusions()
+    );
     let kinds = [
         "force spike 1e9 N",
         "force clipped ±100 N",

@@ -14,6 +14,7 @@ use super::checks::{
 use super::file::{AccelerometerCalibration, Axes, AxisCalibration, Calibration, ObserverMatrices};
 use super::fusion::{Fusion, fusion};
 use super::lags::lags;
+use super::lone_drift;
 use super::noise::{RestNoise, hold_statistics, noise_at_rest};
 use super::observer_design::{DesignInputs, ObserverDesigns, observer_design};
 use super::offsets::{Offsets, offsets};
@@ -203,7 +204,11 @@ fn calibrate_uniform(
         stiffness,
         designs,
     };
-    let calibration = steps.calibration(log, settings);
+    let mut calibration = steps.calibration(log, settings);
+    let scales = lone_drift::model_disagreement(&calibration, log);
+    for (a, scale) in calibration.accelerometer.iter_mut().zip(scales) {
+        a.model_disagreement_max = scale;
+    }
     let static_poses = seg
         .statics
         .iter()
@@ -254,6 +259,7 @@ impl Steps {
                         [roll, pitch, yaw]
                     },
                     mounting_std_rad: self.sensitivities.mounting_std_rad[j].into(),
+                    model_disagreement_max: None,
                 })
                 .collect(),
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),

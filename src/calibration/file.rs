@@ -74,6 +74,13 @@ pub struct AccelerometerCalibration {
     /// Standard uncertainty of the mounting's small rotation about the tool axes x, y, z, rad.
     #[serde(default)]
     pub mounting_std_rad: [f64; 3],
+    /// The scale of the online lone-drift test per own axis (`docs/observer.md` §10): the
+    /// largest windowed mean of this accelerometer's normalised difference from the robot
+    /// model's predicted specific force over the calibration log, with it alone (standard
+    /// deviations). Absent (a file from before): the test runs only where the model is exact
+    /// and decoupled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_disagreement_max: Option<[f64; 3]>,
 }
 
 impl AccelerometerCalibration {
@@ -514,6 +521,19 @@ impl Calibration {
                     reason: format!("{v} is not a finite angle (rad)"),
                 });
             }
+            if let Some(v) = a
+                .model_disagreement_max
+                .iter()
+                .flatten()
+                .find(|v| !(v.is_finite() && **v >= 0.0))
+            {
+                return Err(CalibrationFileError::Invalid {
+                    key: format!("accelerometer {} model_disagreement_max", j + 1),
+                    reason: format!(
+                        "{v} is not a finite, non-negative number of standard deviations"
+                    ),
+                });
+            }
             accs.push(
                 Accelerometer::new(
                     j + 1,
@@ -576,14 +596,35 @@ impl Calibration {
         let h = self.sample_period_s;
         let m = self.mass_kg;
         let [x, y, z] = self.axis.as_array();
-        Ok(ForceObserver::new(
+        Ok(self.with_channel_scales(ForceObserver::new(
             self.sensor_model()?,
             [
                 x.observer.to_design(h, m)?,
                 y.observer.to_design(h, m)?,
                 z.observer.to_design(h, m)?,
             ],
-        ))
+        )))
+    }
+
+    /// `observer` with this file's lone-drift scales (`model_disagreement_max`), where the servo
+    /// was measured decoupled on every axis. On a coupled servo the per-axis model's prediction
+    /// errs with the other axes' motion, by more than the calibration's steps show (a 300 mm/s
+    /// approach along y moves x by 5 % of it on the coupled cell): the test then runs only as
+    /// on a file without scales, where the model is exact (never, for a coupled servo).
+    fn with_channel_scales(&self, mut observer: ForceObserver) -> ForceObserver {
+        let limit = self.tuning.decoupled_cross_motion_max;
+        let decoupled = self
+            .axis
+            .as_array()
+            .iter()
+            .all(|a| a.cross_axis_motion.is_some_and(|c| c <= limit));
+        let scales: Vec<_> = self
+            .accelerometer
+            .iter()
+            .map(|a| a.model_disagreement_max.filter(|_| decoupled))
+            .collect();
+        observer.set_lone_drift_scales(&scales);
+        observer
     }
 
     /// The observer for a log recorded every `log_period_s` s and resampled onto this file's
@@ -611,7 +652,7 @@ impl Calibration {
             )
         };
         let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
-        Ok(ForceObserver::new(self.sensor_model()?, designs))
+        Ok(self.with_channel_scales(ForceObserver::new(self.sensor_model()?, designs)))
     }
 
     /// An observer redesigned from the calibrated parameters, with every axis's servo
@@ -627,7 +668,7 @@ impl Calibration {
             design_axis(&self.axis_model(axis, k), &a.noise, tuning)
         };
         let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
-        Ok(ForceObserver::new(self.sensor_model()?, designs))
+        Ok(self.with_channel_scales(ForceObserver::new(self.sensor_model()?, designs)))
     }
 }
 

@@ -25,7 +25,9 @@
 //!    the model identified on each whole record (both steps);
 //! 9. ripple (`ripple`): per axis the sensor chains' ripple gains on a constant-velocity sweep;
 //! 10. stiffness (`stiffness`): per axis the servo stiffness from the contact hold (or given);
-//! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`].
+//! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`];
+//! 12. lone drift (`lone_drift`): per accelerometer the scale of the online lone-drift test, the
+//!     designed observer run over the log with that accelerometer alone.
 
 mod checks;
 use crate::frames::Axis;
@@ -37,6 +39,7 @@ mod fusion;
 pub mod information;
 mod lags;
 pub mod live;
+mod lone_drift;
 mod noise;
 mod observer_design;
 mod offsets;

@@ -28,11 +28,12 @@
 //!   A windowed mean of the last accelerometer's difference from it, normalised by the
 //!   accelerometer's noise and the prediction's own uncertainty (large through a transient,
 //!   where the model does not know the impact), beyond `mean_sigma` of its standard deviations
-//!   is a fault (a drift, an offset). A sample beyond `gross_sigma` does not enter the window
-//!   (the first sample of an impact, before the transient widens the prediction). Only where
-//!   the calibration found the robot model exact and decoupled on every axis: elsewhere the
-//!   model's own error is as large as the drift it would have to find (a second accelerometer
-//!   finds it there).
+//!   is a fault (a drift, an offset). A sample beyond `gross_sigma` enters clipped to it (the
+//!   first sample of an impact, before the transient widens the prediction). The bar is
+//!   raised to `lone_scale_margin` times the largest such mean the calibration log gave (its
+//!   `model_disagreement_max`: the model's own error, large where the model misses a mode).
+//!   Without that calibrated scale the test runs only where the calibration found the model
+//!   exact and decoupled on every axis.
 //!
 //! An excluded channel is readmitted once it has passed its tests for `readmit_s` (its runs of
 //! repeats as short as a healthy channel's). A tool axis with no accelerometer left takes the
@@ -69,6 +70,10 @@ pub struct ChannelSettings {
     /// A windowed mean of the normalised disagreement further from zero than this many of its
     /// own standard deviations is a fault (a drift, an offset).
     pub mean_sigma: f64,
+    /// The lone-drift test's bar is at least this many times the accelerometer's calibrated
+    /// `model_disagreement_max` (the largest windowed mean of its normalised difference from the
+    /// robot model that the healthy calibration log gave).
+    pub lone_scale_margin: f64,
     /// An excluded accelerometer channel comes back after passing its tests for this long, s.
     pub readmit_s: f64,
     /// An excluded force channel comes back after passing its repeat test for this long, s:
@@ -93,6 +98,7 @@ impl Default for ChannelSettings {
             window_s: 0.05,
             window_ratio: 9.0,
             mean_sigma: 6.0,
+            lone_scale_margin: 2.0,
             readmit_s: 0.1,
             force_readmit_s: 0.02,
             force_readmit_jump_sigma: 10.0,
@@ -276,6 +282,18 @@ pub struct AccelerometerChannels {
     readmit_samples: u32,
     /// The repeat test before it has learned anything (what a reset starts from).
     unlearned: Repeats,
+    /// Per accelerometer: the calibrated scale of the lone-drift test per own axis (the largest
+    /// windowed mean of its normalised difference from the model over the calibration log);
+    /// `None`: not calibrated.
+    lone_scale: Vec<Option<[f64; 3]>>,
+    /// Whether the lone-drift test records (every accelerometer, however many are healthy,
+    /// never excluding) instead of testing: how the calibration measures its scale.
+    recording: bool,
+    /// Per accelerometer: the largest `|windowed mean|` of the lone-drift test so far, per own
+    /// axis.
+    lone_max: Vec<[f64; 3]>,
+    /// Channels the lone-drift test has excluded since the start.
+    lone_exclusions: u64,
 }
 
 /// The accelerometer noise scale of a tool axis with no accelerometer left: the model's own
@@ -304,8 +322,12 @@ pub struct ChannelReferences {
     pub force: Option<SpecificForcePrediction>,
     /// Whether the robot model is exact and decoupled on every axis (calibrated:
     /// [`AxisObserverDesign::model_holds_in_contact`](super::AxisObserverDesign)), so that its
-    /// prediction can judge the last accelerometer (the lone-drift test runs only then).
+    /// prediction can judge the last accelerometer (without a calibrated scale the lone-drift
+    /// test runs only then).
     pub model_exact: bool,
+    /// Whether any axis runs a transient: the model's prediction does not know the impact, so
+    /// a channel the lone-drift test excluded is not readmitted then.
+    pub transient: bool,
 }
 
 impl AccelerometerChannels {
@@ -350,7 +372,42 @@ impl AccelerometerChannels {
             readmit_samples,
             unlearned,
             settings,
+            lone_scale: vec![None; n],
+            recording: false,
+            lone_max: vec![[0.0; 3]; n],
+            lone_exclusions: 0,
         }
+    }
+
+    /// Sets the calibrated scales of the lone-drift test, one per accelerometer in log order
+    /// (`None`: not calibrated; then the test runs only on an exact, decoupled model). A slice
+    /// of another length leaves the scales as they are and returns `false`.
+    pub fn set_lone_scales(&mut self, scales: &[Option<[f64; 3]>]) -> bool {
+        if scales.len() != self.lone_scale.len() {
+            return false;
+        }
+        self.lone_scale.copy_from_slice(scales);
+        true
+    }
+
+    /// Makes the lone-drift test record the largest windowed mean of every accelerometer
+    /// ([`Self::lone_disagreement_max`]) instead of excluding, however many are healthy: how
+    /// the calibration measures the scale of that test on a healthy log. With two or more
+    /// accelerometers the model's prediction is then informed by all of them, so each one's
+    /// recorded difference is at least what it shows once it is left alone.
+    pub fn record_lone_disagreement(&mut self) {
+        self.recording = true;
+    }
+
+    /// The largest `|windowed mean|` of the lone-drift test so far of accelerometer `index`,
+    /// per own axis, in standard deviations of the windowed mean's one-sample difference.
+    pub fn lone_disagreement_max(&self, index: usize) -> Option<[f64; 3]> {
+        self.lone_max.get(index).copied()
+    }
+
+    /// How many times the lone-drift test has excluded a channel since the start.
+    pub fn lone_exclusions(&self) -> u64 {
+        self.lone_exclusions
     }
 
     /// The settings.
@@ -428,7 +485,7 @@ impl AccelerometerChannels {
         }
         self.check_repeats(volts);
         self.check_reference(references.force.as_ref());
-        self.check_lone_drift(references.model.as_ref().filter(|_| references.model_exact));
+        self.check_lone_drift(references.model.as_ref(), references.model_exact);
         if n >= 2 {
             // The robot model's prediction decides between two that disagree: it follows the
             // measured position, so a slow fault does not drag it along (the force sensor's
@@ -437,7 +494,7 @@ impl AccelerometerChannels {
             let blame = references.model.as_ref().or(references.force.as_ref());
             self.check_consensus(fusion, blame);
         }
-        self.readmit();
+        self.readmit(references);
         self.update_usable();
         Ok(self.fused(fusion, references.model.as_ref()))
     }
@@ -496,15 +553,27 @@ impl AccelerometerChannels {
     /// of excluded accelerometers, to readmit them) against the robot model's predicted specific
     /// force; it excludes a healthy channel whose windowed mean drifts beyond `mean_sigma` of
     /// its standard deviations.
-    fn check_lone_drift(&mut self, model: Option<&SpecificForcePrediction>) {
+    fn check_lone_drift(&mut self, model: Option<&SpecificForcePrediction>, model_exact: bool) {
         let healthy = self
             .channels
             .iter()
             .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
             .count();
-        let limit = self.settings.mean_sigma * self.mean_std;
-        for (j, channels) in self.channels.iter_mut().enumerate() {
-            if healthy >= 2 {
+        let recording = self.recording;
+        for j in 0..self.channels.len() {
+            let bar = self.lone_bar(j, model_exact);
+            let channels = &mut self.channels[j];
+            let limit = match bar {
+                Some(limit) => limit,
+                None if recording => [f64::INFINITY; 3],
+                None => {
+                    for ch in channels.iter_mut() {
+                        ch.lone_mean = f64::NAN;
+                    }
+                    continue;
+                }
+            };
+            if healthy >= 2 && !recording {
                 for ch in channels.iter_mut() {
                     ch.lone_mean = f64::NAN;
                 }
@@ -520,22 +589,37 @@ impl AccelerometerChannels {
             for (a, ch) in channels.iter_mut().enumerate() {
                 let z = e[a] / (own[a] + seen[a]).sqrt();
                 // From zero, as the consensus window: one sample is not a windowed mean. A gross
-                // sample is left to the reference test.
+                // sample enters clipped to `gross_sigma` (one impact sample moves the mean by
+                // at most `α·gross_sigma`; a large lasting difference still drives it out).
                 let mean = if ch.lone_mean.is_nan() {
                     0.0
                 } else {
                     ch.lone_mean
                 };
-                if z.abs() <= self.settings.gross_sigma {
-                    ch.lone_mean = mean + self.alpha * (z - mean);
-                } else {
-                    ch.lone_mean = mean;
-                }
-                if ch.fault.is_none() && ch.lone_mean.abs() > limit {
+                let gross = self.settings.gross_sigma;
+                ch.lone_mean = mean + self.alpha * (z.clamp(-gross, gross) - mean);
+                if recording {
+                    let m = &mut self.lone_max[j][a];
+                    *m = m.max(ch.lone_mean.abs());
+                } else if ch.fault.is_none() && ch.lone_mean.abs() > limit[a] {
                     ch.fault = Some(ChannelFault::Disagrees);
                     ch.clean_run = 0;
+                    self.lone_exclusions += 1;
                 }
             }
+        }
+    }
+
+    /// The lone-drift test's bar per own axis of accelerometer `j`: the white-noise bar
+    /// (`mean_sigma` standard deviations of the windowed mean) raised to `lone_scale_margin`
+    /// times its calibrated scale; without a scale the white-noise bar where the model is exact
+    /// and decoupled, and `None` (no test) elsewhere.
+    fn lone_bar(&self, j: usize, model_exact: bool) -> Option<[f64; 3]> {
+        let white = self.settings.mean_sigma * self.mean_std;
+        let margin = self.settings.lone_scale_margin;
+        match self.lone_scale[j] {
+            Some(scale) => Some(scale.map(|s| white.max(margin * s))),
+            None => model_exact.then_some([white; 3]),
         }
     }
 
@@ -704,30 +788,38 @@ impl AccelerometerChannels {
     }
 
     /// Excluded channels that have passed their tests for `readmit_s` come back.
-    fn readmit(&mut self) {
+    fn readmit(&mut self, references: &ChannelReferences) {
         let gross = self.settings.gross_sigma;
         let ratio = self.settings.window_ratio;
         let mean_limit = self.settings.mean_sigma * self.mean_std / 2.0;
         let reference_limit = self.settings.reference_gross_sigma / 4.0;
         let needed = self.readmit_samples;
-        for ch in self.channels.iter_mut().flatten() {
-            if ch.fault.is_none() {
-                continue;
-            }
-            let passing = ch.repeats.passing();
-            // Without a consensus (no other healthy accelerometer) only the repeats can be
-            // judged.
-            let consistent = (ch.z.is_nan()
-                || (ch.z.abs() < gross / 4.0
-                    && ch.window.ratio() < ratio / 2.0
-                    && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
-                && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit)
-                && (ch.lone_mean.is_nan() || ch.lone_mean.abs() < mean_limit);
-            let clean = passing && consistent;
-            ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
-            if ch.clean_run >= needed {
-                ch.fault = None;
-                ch.clean_run = 0;
+        for j in 0..self.channels.len() {
+            // Half the lone-drift bar (the test's `lone_mean` is `NaN` where it does not run).
+            let lone_limit = self
+                .lone_bar(j, references.model_exact)
+                .map_or([f64::INFINITY; 3], |bar| bar.map(|b| b / 2.0));
+            for (a, ch) in self.channels[j].iter_mut().enumerate() {
+                if ch.fault.is_none() {
+                    continue;
+                }
+                let passing = ch.repeats.passing();
+                // Without a consensus (no other healthy accelerometer) only the repeats can be
+                // judged.
+                let consistent = (ch.z.is_nan()
+                    || (ch.z.abs() < gross / 4.0
+                        && ch.window.ratio() < ratio / 2.0
+                        && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
+                    && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit)
+                    && (ch.lone_mean.is_nan() || ch.lone_mean.abs() < lone_limit[a]);
+                // Through a transient the prediction is wide: a drift would look consistent.
+                let lone_judged = !ch.lone_mean.is_nan();
+                let clean = passing && consistent && !(references.transient && lone_judged);
+                ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
+                if ch.clean_run >= needed {
+                    ch.fault = None;
+                    ch.clean_run = 0;
+                }
             }
         }
     }
@@ -1005,6 +1097,7 @@ mod tests {
             model: Some(p),
             force: None,
             model_exact: false,
+            transient: false,
         };
         for k in 0..1000 {
             let v = Vector3::repeat(2.5 + 1e-3 * ((k * 7919 % 101) as f64 - 50.0) / 50.0);

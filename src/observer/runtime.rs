@@ -1001,6 +1001,20 @@ impl ForceObserver {
         &self.force_channels
     }
 
+    /// Sets the calibrated scales of the lone-drift test, one per accelerometer in log order
+    /// (`model_disagreement_max` of the calibration file; [`AccelerometerChannels`]); `false`
+    /// (and nothing set) for a slice of another length.
+    pub fn set_lone_drift_scales(&mut self, scales: &[Option<[f64; 3]>]) -> bool {
+        self.channels.set_lone_scales(scales)
+    }
+
+    /// Makes the lone-drift test record instead of exclude, for every accelerometer: how the
+    /// calibration measures that test's scale on its own, healthy log
+    /// (`AccelerometerChannels::lone_disagreement_max`).
+    pub fn record_lone_disagreement(&mut self) {
+        self.channels.record_lone_disagreement();
+    }
+
     /// What the accelerometer channels are checked against before this sample's update: the
     /// robot model's predicted specific force and the force sensor's (`R_WTᵀ (u'_W − F̂⁻_W) / m −
     /// R_WTᵀ g_W`, where the force behaves as predicted), tool frame.
@@ -1039,6 +1053,7 @@ impl ForceObserver {
             model: model.map(|(v, var)| to_tool(v, var)),
             force: force.map(|(v, var)| to_tool(v, var)),
             model_exact: self.axes.iter().all(|a| a.design().model_holds_in_contact),
+            transient: self.axes.iter().any(AxisObserver::in_transient),
         }
     }
 

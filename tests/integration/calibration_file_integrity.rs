@@ -160,3 +160,25 @@ fn a_file_from_before_the_cross_axis_motion_was_measured_loads_with_the_force_as
     }
     cal.observer().expect("its observer builds");
 }
+
+#[test]
+fn a_lone_drift_scale_that_is_not_a_finite_non_negative_number_is_refused() {
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let mut t = stored();
+        let acc = t["accelerometer"].as_array_mut().unwrap()[1]
+            .as_table_mut()
+            .unwrap();
+        acc["model_disagreement_max"].as_array_mut().unwrap()[2] = toml::Value::Float(bad);
+        assert_eq!(
+            refused_key(load(&t, "lone.toml")),
+            "accelerometer 2 model_disagreement_max",
+            "{bad}"
+        );
+    }
+    // Absent (a file from before the scale): loads.
+    let mut t = stored();
+    for acc in t["accelerometer"].as_array_mut().unwrap() {
+        acc.as_table_mut().unwrap().remove("model_disagreement_max");
+    }
+    load(&t, "no_scale.toml").expect("a file without the scale loads");
+}

@@ -380,12 +380,15 @@ fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
     }
 }
 
-/// Where the calibration finds the robot model coupled (`robot_cross_coupling`: 5 % of each
-/// step on the other axes) or not exact (the flex mode), its prediction errs by more than a
-/// drift it would have to find; the last accelerometer is not judged by it (without that rule
-/// 1 485 of 1 657 rows of the coupled cell's run along x were flagged).
+/// The lone-drift test's bar comes from the calibration log (`model_disagreement_max`). Where
+/// the servo is coupled (`robot_cross_coupling`: 5 % of each step on the other axes) it does not
+/// run: the per-axis model's prediction errs with the other axes' motion, more than the
+/// calibration's steps show (with the calibrated bar a 300 mm/s approach along y still flagged
+/// 1 138 healthy rows; with the white-noise bar, 1 485 along x). Where the servo is decoupled
+/// but the model misses a mode (`robot_flex_freq_hz`) it runs at the calibrated bar: no false
+/// alarm on healthy runs along each axis, and a 0.05 V/s drift is found.
 #[test]
-fn where_the_model_is_not_exact_a_lone_accelerometer_is_not_judged_by_it() {
+fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_has_none() {
     for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join(format!("scenarios/keys/{key}.toml"));
@@ -393,11 +396,31 @@ fn where_the_model_is_not_exact_a_lone_accelerometer_is_not_judged_by_it() {
         scenario.accelerometer.truncate(1);
         let (cal_log, _) = common::calibration_log(&scenario, true);
         let cal = common::calibrate_default(&cal_log).0;
+        let scale = cal.accelerometer[0]
+            .model_disagreement_max
+            .expect("the calibration measures the scale");
+        eprintln!("{key}: model_disagreement_max {scale:.2?}");
         for axis in Axis::ALL {
             let (log, _) = run_along(&scenario, axis, vec![]);
             let (outputs, _) = observe(&cal, &log, None);
             let flagged = outputs.iter().filter(|o| excluded(o)).count();
             assert_eq!(flagged, 0, "{key}, along {axis}: {flagged} rows flagged");
+        }
+        let mut f = fault("accelerometer1_x", FaultKind::Drift, 1.0, f64::INFINITY);
+        f.rate_v_per_s = Some(0.05);
+        let (log, _) = run(&scenario, vec![f]);
+        let (_, faults) = observe(&cal, &log, Some((0, 0)));
+        let flagged = faults.iter().position(Option::is_some);
+        eprintln!(
+            "{key}: 0.05 V/s drift flagged after {:?} s",
+            flagged.map(|k| log.t[k] - 1.0)
+        );
+        match key {
+            "robot_cross_coupling" => assert!(flagged.is_none(), "{key}: judged by the model"),
+            _ => assert!(
+                flagged.is_some_and(|k| log.t[k] - 1.0 < 1.0),
+                "{key}: the drift is not found within 1 s"
+            ),
         }
     }
 }
