@@ -294,6 +294,8 @@ pub struct AccelerometerChannels {
     lone_max: Vec<[f64; 3]>,
     /// Channels the lone-drift test has excluded since the start.
     lone_exclusions: u64,
+    /// Whether the lone-drift test ran at the last sample (its windows then hold values).
+    lone_active: bool,
 }
 
 /// The accelerometer noise scale of a tool axis with no accelerometer left: the model's own
@@ -376,6 +378,7 @@ impl AccelerometerChannels {
             recording: false,
             lone_max: vec![[0.0; 3]; n],
             lone_exclusions: 0,
+            lone_active: true,
         }
     }
 
@@ -559,6 +562,31 @@ impl AccelerometerChannels {
             .iter()
             .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
             .count();
+        let recording = self.recording;
+        if healthy >= 2 && !recording {
+            // The usual case: the consensus judges; nothing to keep.
+            if self.lone_active {
+                for ch in self.channels.iter_mut().flatten() {
+                    ch.lone_mean = f64::NAN;
+                }
+                self.lone_active = false;
+            }
+            return;
+        }
+        self.lone_active = true;
+        self.check_lone_channels(model, model_exact, healthy);
+    }
+
+    /// [`Self::check_lone_drift`] where it runs (at most one healthy accelerometer, or
+    /// recording).
+    #[cold]
+    #[inline(never)]
+    fn check_lone_channels(
+        &mut self,
+        model: Option<&SpecificForcePrediction>,
+        model_exact: bool,
+        healthy: usize,
+    ) {
         let recording = self.recording;
         for j in 0..self.channels.len() {
             let bar = self.lone_bar(j, model_exact);
