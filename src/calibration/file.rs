@@ -76,9 +76,8 @@ pub struct AccelerometerCalibration {
     pub mounting_std_rad: [f64; 3],
     /// The scale of the online lone-drift test per own axis (`docs/observer.md` §10): the
     /// largest windowed mean of this accelerometer's normalised difference from the robot
-    /// model's predicted specific force over the calibration log, with it alone (standard
-    /// deviations). Absent (a file from before): the test runs only where the model is exact
-    /// and decoupled.
+    /// model's predicted specific force over the calibration log (standard deviations). Absent
+    /// (a file from before): the test runs only where the model is exact and decoupled.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model_disagreement_max: Option<[f64; 3]>,
 }

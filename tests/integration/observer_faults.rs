@@ -24,14 +24,17 @@ fn default_calibration() -> Calibration {
     Calibration::load(&path).expect("example calibration")
 }
 
+/// `scenario` with its first accelerometer only, and the calibration of its calibration program.
+fn with_one_accelerometer(mut scenario: Scenario) -> (Scenario, Calibration) {
+    scenario.accelerometer.truncate(1);
+    let (cal_log, _) = common::calibration_log(&scenario, true);
+    let cal = common::calibrate_default(&cal_log).0;
+    (scenario, cal)
+}
+
 /// The free-contact run along x on `scenario` with `faults`.
 fn run(scenario: &Scenario, faults: Vec<Fault>) -> (Log, Truth) {
-    let mut s = scenario.clone();
-    s.fault = faults;
-    s.validate().expect("valid faults");
-    let options = FreeContactOptions::new(Axis::X);
-    let run = simulate(&s, |start, h| FreeContact::new(start, h, &options)).expect("simulate");
-    (run.log, run.truth)
+    run_along(scenario, Axis::X, faults)
 }
 
 /// The observer's output per row, with the fault of channel (`index`, `axis`) per row.
@@ -245,10 +248,7 @@ fn with_one_of_two_accelerometers_dead_the_contact_error_stays_within_1_5_times_
 
 #[test]
 fn a_lone_accelerometer_that_dies_is_replaced_by_the_robot_model() {
-    let mut scenario = Scenario::paper_default();
-    scenario.accelerometer.truncate(1);
-    let (cal_log, _) = common::calibration_log(&scenario, true);
-    let cal = common::calibrate_default(&cal_log).0;
+    let (scenario, cal) = with_one_accelerometer(Scenario::paper_default());
     let (healthy_log, truth) = run(&scenario, vec![]);
     let (healthy, _) = observe(&cal, &healthy_log, None);
     assert!(
@@ -313,10 +313,7 @@ fn run_along(scenario: &Scenario, axis: Axis, faults: Vec<Fault>) -> (Log, Truth
 
 #[test]
 fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
-    let mut scenario = Scenario::paper_default();
-    scenario.accelerometer.truncate(1);
-    let (cal_log, _) = common::calibration_log(&scenario, true);
-    let cal = common::calibrate_default(&cal_log).0;
+    let (scenario, cal) = with_one_accelerometer(Scenario::paper_default());
     // No false alarm: healthy runs along each axis, two noise draws.
     for seed in [1, 2] {
         for axis in Axis::ALL {
@@ -392,10 +389,7 @@ fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_has_none() {
     for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join(format!("scenarios/keys/{key}.toml"));
-        let mut scenario = Scenario::load(&path).expect("key world");
-        scenario.accelerometer.truncate(1);
-        let (cal_log, _) = common::calibration_log(&scenario, true);
-        let cal = common::calibrate_default(&cal_log).0;
+        let (scenario, cal) = with_one_accelerometer(Scenario::load(&path).expect("key world"));
         let scale = cal.accelerometer[0]
             .model_disagreement_max
             .expect("the calibration measures the scale");
