@@ -352,21 +352,13 @@ pub fn held_reference_ripple(model: &AxisModel, hold: f64) -> Result<[f64; 2], D
     let held = continuous_augmented(model)?.c2d_zoh(hold)?;
     let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - held.a();
     let lu = i_minus_phi.lu();
-    let per_step = lu
-        .solve(&(held.b() * hold))
-        .ok_or(DesignError::BadParameter {
-            name: "reference hold (s)",
-            value: hold,
-            reason: "the robot model has a pole at rest (an integrator): no cruise ripple",
-        })?;
-    let offset = lu
-        .solve(&per_step)
-        .map(|p| -p)
-        .ok_or(DesignError::BadParameter {
-            name: "reference hold (s)",
-            value: hold,
-            reason: "the robot model has a pole at rest (an integrator): no cruise ripple",
-        })?;
+    let integrator = || DesignError::BadParameter {
+        name: "reference hold (s)",
+        value: hold,
+        reason: "the robot model has a pole at rest (an integrator): no cruise ripple",
+    };
+    let per_step = lu.solve(&(held.b() * hold)).ok_or_else(integrator)?;
+    let offset = -lu.solve(&per_step).ok_or_else(integrator)?;
     let [(u_row, ..), (a_row, ..)] = sensor_lag_states(model);
     Ok([offset[(u_row, 0)], offset[(a_row, 0)]])
 }
