@@ -641,17 +641,9 @@ impl Calibration {
         {
             return self.observer();
         }
-        let design = |axis: Axis| {
-            let a = &self.axis[axis];
-            let model = self.axis_model(axis, a.observer.servo_stiffness_n_per_m);
-            design_axis(
-                &for_reference_hold(&model, log_period_s)?,
-                &a.noise,
-                &self.tuning,
-            )
-        };
-        let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
-        Ok(self.with_channel_scales(ForceObserver::new(self.sensor_model()?, designs)))
+        self.designed_observer(&self.tuning, 1.0, |model| {
+            for_reference_hold(model, log_period_s)
+        })
     }
 
     /// An observer redesigned from the calibrated parameters, with every axis's servo
@@ -661,10 +653,21 @@ impl Calibration {
         tuning: &ObserverTuning,
         stiffness_scale: f64,
     ) -> Result<ForceObserver, CalibrationFileError> {
+        self.designed_observer(tuning, stiffness_scale, |model| Ok(model.clone()))
+    }
+
+    /// Every axis designed again with `tuning`, from its calibrated model with the servo
+    /// stiffness scaled by `stiffness_scale` and then changed by `adapt`.
+    fn designed_observer(
+        &self,
+        tuning: &ObserverTuning,
+        stiffness_scale: f64,
+        adapt: impl Fn(&AxisModel) -> Result<AxisModel, DesignError>,
+    ) -> Result<ForceObserver, CalibrationFileError> {
         let design = |axis: Axis| {
             let a = &self.axis[axis];
             let k = a.observer.servo_stiffness_n_per_m * stiffness_scale;
-            design_axis(&self.axis_model(axis, k), &a.noise, tuning)
+            design_axis(&adapt(&self.axis_model(axis, k))?, &a.noise, tuning)
         };
         let designs = [design(Axis::X)?, design(Axis::Y)?, design(Axis::Z)?];
         Ok(self.with_channel_scales(ForceObserver::new(self.sensor_model()?, designs)))

@@ -574,19 +574,14 @@ impl AccelerometerChannels {
             return;
         }
         self.lone_active = true;
-        self.check_lone_channels(model, model_exact, healthy);
+        self.check_lone_channels(model, model_exact);
     }
 
     /// [`Self::check_lone_drift`] where it runs (at most one healthy accelerometer, or
     /// recording).
     #[cold]
     #[inline(never)]
-    fn check_lone_channels(
-        &mut self,
-        model: Option<&SpecificForcePrediction>,
-        model_exact: bool,
-        healthy: usize,
-    ) {
+    fn check_lone_channels(&mut self, model: Option<&SpecificForcePrediction>, model_exact: bool) {
         let recording = self.recording;
         for j in 0..self.channels.len() {
             let bar = self.lone_bar(j, model_exact);
@@ -601,12 +596,6 @@ impl AccelerometerChannels {
                     continue;
                 }
             };
-            if healthy >= 2 && !recording {
-                for ch in channels.iter_mut() {
-                    ch.lone_mean = f64::NAN;
-                }
-                continue;
-            }
             let Some(model) = model else {
                 continue;
             };
