@@ -182,6 +182,10 @@ pub struct AxisObserver {
     /// What the monitor predicts on the settled steady path: the innovation covariance
     /// `C P Cᵀ + R` and the variance `L S Lᵀ` of the innovations' part of `d`.
     steady_prediction: (Matrix3<f64>, f64),
+    /// The innovation signature `g = C e_F` of a contact-force step and, on the settled steady
+    /// path, `S⁻¹ g` and `gᵀ S⁻¹ g` (the force-step test, [`force_step_statistic`]).
+    force_signature: Vector3<f64>,
+    steady_force_step: Option<(Vector3<f64>, f64)>,
     transient_left: u32,
     /// Whether the running transient is a change of an established contact force under a model
     /// that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]): it raises only
@@ -243,6 +247,8 @@ impl AxisObserver {
             steady_innovation,
             (steady_l * steady_innovation * steady_l.transpose())[0],
         );
+        let force_signature: Vector3<f64> = design.c.column(FORCE_STATE).into_owned();
+        let steady_force_step = force_step_weights(&steady_innovation, &force_signature);
         let transient_model_weight = transient_model_weight(&design);
         let mut force_change_q = design.steady.q;
         force_change_q[(FORCE_STATE, FORCE_STATE)] = design.transient.q[(FORCE_STATE, FORCE_STATE)];
@@ -256,6 +262,8 @@ impl AxisObserver {
             force_change_q,
             transient_model_weight,
             steady_prediction,
+            force_signature,
+            steady_force_step,
             alpha: window_weight(design.sample_period, monitor.window_s),
             monitor,
             predicted: StateVector::zeros(),
@@ -581,10 +589,32 @@ impl AxisObserver {
         // process noise enters the covariance at once (as if the last period had been one of
         // the transient), and the force variance takes at least what this innovation shows:
         // the gain computed from it catches the step at this sample.
+        //
+        // In established contact, between transients, on a model whose force is an equivalent
+        // reference offset (not one that holds in contact: there the force acts on the
+        // mechanics and the steady filter follows its changes through the motion), the force
+        // step is also tested on all three channels at once (a generalised likelihood ratio).
+        // Where the steady random walk falls behind a force the impedance loop keeps changing,
+        // the position and acceleration innovations disagree in the way that force error makes
+        // while the force innovation alone stays below its threshold (`docs/observer.md` §3,
+        // "A force change seen on every channel").
         let nu_f = innovation[FORCE_MEASUREMENT];
-        if nu_f.abs()
-            > d.transient_threshold_sigma * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt()
-        {
+        let threshold = d.transient_threshold_sigma;
+        let force_step = !gated
+            && !d.model_holds_in_contact
+            && !self.force_excluded
+            && self.transient_left == 0
+            && self.filtered[FORCE_STATE].abs() > IN_CONTACT_N
+            && {
+                let weights = if quiet {
+                    self.steady_force_step
+                } else {
+                    force_step_weights(&s, &self.force_signature)
+                };
+                weights
+                    .is_some_and(|w| force_step_statistic(w, &innovation) > threshold * threshold)
+            };
+        if force_step || nu_f.abs() > threshold * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt() {
             // In established contact, with a model that holds there and a monitor that finds it
             // consistent, the trigger is a change of the contact force (the impedance loop's
             // swing after an impact), not a failure of the robot model: only the force's random
@@ -818,6 +848,30 @@ fn difference_row(d: &AxisObserverDesign, gain: &GainMatrix, newton: f64) -> Row
     l[FORCE_MEASUREMENT] += newton - 1.0;
     l[1] += d.tool_mass;
     l
+}
+
+/// `S⁻¹ g` and `gᵀ S⁻¹ g` for the force-step test with innovation covariance `S` and the
+/// innovation signature `g` of a contact-force step (`None` if `S` is not positive definite or
+/// `g` carries no information).
+#[inline]
+fn force_step_weights(s: &Matrix3<f64>, g: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let w = s.cholesky()?.solve(g);
+    let information = g.dot(&w);
+    (information.is_finite() && information > 0.0).then_some((w, information))
+}
+
+/// The generalised likelihood-ratio statistic of a step of the contact force at this sample:
+/// with innovations `ν ~ N(g ΔF, S)` the likely step is `ΔF̂ = gᵀS⁻¹ν / gᵀS⁻¹g` and twice its
+/// log-likelihood ratio `(gᵀS⁻¹ν)² / gᵀS⁻¹g` is χ² with one degree of freedom where no step
+/// happened. With `g = e_F` (a step of the last period shows first in the force reading) it is
+/// the force innovation's own test (`ν_F² / S_FF`) made given the other two innovations: the
+/// part of `ν_F` that the position and acceleration innovations do not predict, against its
+/// variance given them. `weights` = `(S⁻¹ g, gᵀ S⁻¹ g)`.
+#[inline]
+fn force_step_statistic(weights: (Vector3<f64>, f64), innovation: &Vector3<f64>) -> f64 {
+    let (w, information) = weights;
+    let projected = w.dot(innovation);
+    projected * projected / information
 }
 
 /// The fraction `1 − P⁺_FF / (m² R_aa + R_uu)` of the naive-fused estimate's error variance that

@@ -402,3 +402,25 @@ fn an_excluded_force_channel_follows_the_motion_only_as_far_as_the_positions_are
         "held near the excluded force: {worst_misread} N"
     );
 }
+
+/// A force change in contact that the force innovation alone misses: on the flex-mode world
+/// (`scenarios/keys/robot_flex_damping_ratio.toml`, a 25 Hz structural mode the model lacks)
+/// the impedance loop's force decays by ≈ 75 N/s after the impact's transient, the steady
+/// random walk falls behind it by up to 4 N while the force innovation stays within 2–4 σ, but
+/// the position innovation runs at 3–7 σ. The force-step test on all three channels restarts the
+/// transient there (`docs/observer.md` §3). Measured: contact 0.33 × naive-fused along z (0.68
+/// with the force innovation's test alone), and no worse than naive-fused.
+#[test]
+fn a_force_change_in_contact_is_tested_on_every_channel() {
+    let scenario = scenario_file("scenarios/keys/robot_flex_damping_ratio.toml");
+    let cal = calibrated(&scenario);
+    let approach = Approach::Axis(Axis::Z);
+    let (log, truth) = free_contact(&scenario, approach);
+    let (rms, _) = phase_rms(&cal, &log, &truth, approach);
+    let (obs, fused) = rms[2];
+    eprintln!("flex world z contact: observer {obs:.3} naive-fused {fused:.3}");
+    assert!(
+        obs <= 0.5 * fused,
+        "contact: observer {obs:.3} N > half of naive-fused {fused:.3} N"
+    );
+}
