@@ -61,6 +61,10 @@ pub struct Accelerometer {
     inverse_sensitivity: Vector3<f64>,
     /// `R_TA` as a matrix, `None` for the identity (precomputed).
     mounting_matrix: Option<Matrix3<f64>>,
+    /// Where it sits on the tool relative to the tool's centre of mass, tool frame, m (its
+    /// lever arm `r`: it reads the rotational specific force `α × r + ω × (ω × r)` on top of the
+    /// centre of mass's, which the force sensor's inertial signal measures).
+    lever_arm: Vector3<f64>,
 }
 
 impl Accelerometer {
@@ -93,6 +97,7 @@ impl Accelerometer {
             mounting: UnitQuaternion::identity(),
             inverse_sensitivity: sensitivity.map(|k| 1.0 / k),
             mounting_matrix: None,
+            lever_arm: Vector3::zeros(),
         })
     }
 
@@ -107,6 +112,17 @@ impl Accelerometer {
         self.mounting_matrix =
             (r_ta.angle() != 0.0).then(|| r_ta.to_rotation_matrix().into_inner());
         self
+    }
+
+    /// The same accelerometer at lever arm `r` from the tool's centre of mass (tool frame, m).
+    pub fn with_lever_arm(mut self, r: Vector3<f64>) -> Self {
+        self.lever_arm = r;
+        self
+    }
+
+    /// Its lever arm from the tool's centre of mass (tool frame, m).
+    pub fn lever_arm(&self) -> Vector3<f64> {
+        self.lever_arm
     }
 
     /// Specific force in the tool frame, m/s², from this accelerometer's output `volts` (V).

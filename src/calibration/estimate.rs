@@ -14,6 +14,7 @@ use super::checks::{
 use super::file::{AccelerometerCalibration, Axes, AxisCalibration, Calibration, ObserverMatrices};
 use super::fusion::{Fusion, fusion};
 use super::lags::lags;
+use super::lever_arm;
 use super::lone_drift;
 use super::noise::{RestNoise, hold_statistics, noise_at_rest};
 use super::observer_design::{DesignInputs, ObserverDesigns, observer_design};
@@ -205,6 +206,11 @@ fn calibrate_uniform(
         designs,
     };
     let mut calibration = steps.calibration(log, settings);
+    let arms = lever_arm::lever_arms(&calibration, log);
+    for (a, arm) in calibration.accelerometer.iter_mut().zip(arms) {
+        a.lever_arm_m = arm.map(|arm| arm.position.into());
+        a.lever_arm_std_m = arm.map(|arm| arm.std.into());
+    }
     let scales = lone_drift::model_disagreement(&calibration, log);
     for (a, scale) in calibration.accelerometer.iter_mut().zip(scales) {
         a.model_disagreement_max = scale;
@@ -260,6 +266,8 @@ impl Steps {
                     },
                     mounting_std_rad: self.sensitivities.mounting_std_rad[j].into(),
                     model_disagreement_max: None,
+                    lever_arm_m: None,
+                    lever_arm_std_m: None,
                 })
                 .collect(),
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),

@@ -48,6 +48,9 @@ pub enum CalibrationFileError {
     Design(#[from] DesignError),
 }
 
+/// Largest lever-arm coordinate a calibration file may give an accelerometer, m.
+const MAX_LEVER_ARM_M: f64 = 2.0;
+
 /// One calibrated accelerometer (paper (8), (28)).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AccelerometerCalibration {
@@ -80,6 +83,17 @@ pub struct AccelerometerCalibration {
     /// (a file from before): the test runs only where the model is exact and decoupled.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model_disagreement_max: Option<[f64; 3]>,
+    /// Where the accelerometer sits on the tool relative to the point whose specific force the
+    /// force sensor's inertial signal measures (the tool's centre of mass), tool frame, m: its
+    /// lever arm, identified from the reorientations of the calibration log
+    /// (`calibration::lever_arm`). Where the centre of mass is at the tool-frame origin (the
+    /// simulator's cells) it is the scenario's `position_m`. Absent: not determined by the log
+    /// (or a file from before), taken as zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever_arm_m: Option<[f64; 3]>,
+    /// Standard uncertainty of the lever arm per tool axis, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lever_arm_std_m: Option<[f64; 3]>,
 }
 
 impl AccelerometerCalibration {
@@ -533,13 +547,27 @@ impl Calibration {
                     ),
                 });
             }
+            if let Some(v) = a
+                .lever_arm_m
+                .iter()
+                .flatten()
+                .find(|v| !(v.is_finite() && v.abs() <= MAX_LEVER_ARM_M))
+            {
+                return Err(CalibrationFileError::Invalid {
+                    key: format!("accelerometer {} lever_arm_m", j + 1),
+                    reason: format!(
+                        "{v} is not a finite coordinate within {MAX_LEVER_ARM_M} m of the centre of mass"
+                    ),
+                });
+            }
             accs.push(
                 Accelerometer::new(
                     j + 1,
                     Vector3::from(a.sensitivity_v_per_mps2),
                     Vector3::from(a.offset_v),
                 )?
-                .with_mounting(a.mounting()),
+                .with_mounting(a.mounting())
+                .with_lever_arm(a.lever_arm_m.map_or_else(Vector3::zeros, Vector3::from)),
             );
             variances.push(Vector3::from(a.fusion_variance));
         }

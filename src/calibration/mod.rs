@@ -26,7 +26,9 @@
 //! 9. ripple (`ripple`): per axis the sensor chains' ripple gains on a constant-velocity sweep;
 //! 10. stiffness (`stiffness`): per axis the servo stiffness from the contact hold (or given);
 //! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`];
-//! 12. lone drift (`lone_drift`): per accelerometer the scale of the online lone-drift test, the
+//! 12. lever arms (`lever_arm`): per accelerometer where it sits on the tool, from the
+//!     rotational specific force of the reorientations;
+//! 13. lone drift (`lone_drift`): per accelerometer the scale of the online lone-drift test, the
 //!     designed observer run over the log with that accelerometer alone.
 
 mod checks;
@@ -38,6 +40,7 @@ pub mod file;
 mod fusion;
 pub mod information;
 mod lags;
+mod lever_arm;
 pub mod live;
 mod lone_drift;
 mod noise;

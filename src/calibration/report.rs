@@ -178,6 +178,27 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
             j + 1
         ));
     }
+    md.line(
+        "\nLever arms (where each accelerometer sits relative to the tool's centre of mass, \
+         tool frame; from the rotational specific force of the reorientations), with their \
+         standard errors:\n",
+    );
+    for (j, a) in cal.accelerometer.iter().enumerate() {
+        match (a.lever_arm_m, a.lever_arm_std_m) {
+            (Some(r), Some(s)) => {
+                let [x, y, z] = r.map(|v| v * 1e3);
+                let [sx, sy, sz] = s.map(|v| v * 1e3);
+                md.line(format!(
+                    "- accelerometer {}: {x:.1}, {y:.1}, {z:.1} mm (± {sx:.1}, {sy:.1}, {sz:.1} mm)",
+                    j + 1
+                ));
+            }
+            _ => md.line(format!(
+                "- accelerometer {}: not determined by this log's reorientations (taken as zero)",
+                j + 1
+            )),
+        }
+    }
     md.line(format!(
         "\nFused specific force noise at rest (tool x, y, z): {:.4}, {:.4}, {:.4} m/s².",
         prov.fused_noise_mps2[0], prov.fused_noise_mps2[1], prov.fused_noise_mps2[2]

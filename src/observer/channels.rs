@@ -257,6 +257,9 @@ pub struct AccelerometerChannels {
     inverse_variance: Vec<Vector3<f64>>,
     /// Per accelerometer: whether its mounting is the identity (no rotation to apply).
     aligned: Vec<bool>,
+    /// Per accelerometer: its lever arm from the tool's centre of mass, tool frame, m (the
+    /// lone-drift test adds its rotational specific force to the model's prediction).
+    lever_arms: Vec<Vector3<f64>>,
     /// Per accelerometer: whether no channel of it is excluded (this sample).
     healthy: Vec<bool>,
     /// Per accelerometer and own axis: `1 / σ` of its difference from the others' fusion, for
@@ -330,6 +333,11 @@ pub struct ChannelReferences {
     /// Whether any axis runs a transient: the model's prediction does not know the impact, so
     /// a channel the lone-drift test excluded is not readmitted then.
     pub transient: bool,
+    /// The tool's body angular velocity (rad/s) and acceleration (rad/s²), tool frame, from the
+    /// measured orientations, where [`AccelerometerChannels::needs_body_rotation`] asks for
+    /// them: an accelerometer at lever arm `r` reads `α × r + ω × (ω × r)` beyond the model's
+    /// prediction.
+    pub body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 impl AccelerometerChannels {
@@ -356,9 +364,15 @@ impl AccelerometerChannels {
             .iter()
             .map(|a| a.mounting().angle() == 0.0)
             .collect();
+        let lever_arms = fusion
+            .accelerometers()
+            .iter()
+            .map(|a| a.lever_arm())
+            .collect();
         Self {
             channels: vec![[Channel::new(unlearned); 3]; n],
             mounting,
+            lever_arms,
             inverse_variance,
             aligned,
             healthy: vec![true; n],
@@ -447,6 +461,19 @@ impl AccelerometerChannels {
         self.channels.len() <= 1 || self.any_excluded()
     }
 
+    /// Whether the lone-drift test will run at this sample with an accelerometer off the
+    /// centre of mass: it then needs [`ChannelReferences::body_rotation`].
+    pub fn needs_body_rotation(&self) -> bool {
+        self.lever_arms.iter().any(|r| *r != Vector3::zeros())
+            && (self.recording
+                || self
+                    .channels
+                    .iter()
+                    .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
+                    .count()
+                    < 2)
+    }
+
     /// Whether any channel is excluded at the last sample.
     pub fn any_excluded(&self) -> bool {
         self.channels
@@ -488,7 +515,11 @@ impl AccelerometerChannels {
         }
         self.check_repeats(volts);
         self.check_reference(references.force.as_ref());
-        self.check_lone_drift(references.model.as_ref(), references.model_exact);
+        self.check_lone_drift(
+            references.model.as_ref(),
+            references.model_exact,
+            references.body_rotation,
+        );
         if n >= 2 {
             // The robot model's prediction decides between two that disagree: it follows the
             // measured position, so a slow fault does not drag it along (the force sensor's
@@ -556,7 +587,12 @@ impl AccelerometerChannels {
     /// of excluded accelerometers, to readmit them) against the robot model's predicted specific
     /// force; it excludes a healthy channel whose windowed mean drifts beyond `mean_sigma` of
     /// its standard deviations.
-    fn check_lone_drift(&mut self, model: Option<&SpecificForcePrediction>, model_exact: bool) {
+    fn check_lone_drift(
+        &mut self,
+        model: Option<&SpecificForcePrediction>,
+        model_exact: bool,
+        body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+    ) {
         let healthy = self
             .channels
             .iter()
@@ -574,14 +610,19 @@ impl AccelerometerChannels {
             return;
         }
         self.lone_active = true;
-        self.check_lone_channels(model, model_exact);
+        self.check_lone_channels(model, model_exact, body_rotation);
     }
 
     /// [`Self::check_lone_drift`] where it runs (at most one healthy accelerometer, or
     /// recording).
     #[cold]
     #[inline(never)]
-    fn check_lone_channels(&mut self, model: Option<&SpecificForcePrediction>, model_exact: bool) {
+    fn check_lone_channels(
+        &mut self,
+        model: Option<&SpecificForcePrediction>,
+        model_exact: bool,
+        body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+    ) {
         let recording = self.recording;
         for j in 0..self.channels.len() {
             let bar = self.lone_bar(j, model_exact);
@@ -599,8 +640,13 @@ impl AccelerometerChannels {
             let Some(model) = model else {
                 continue;
             };
+            // What this accelerometer reads beyond the centre of mass's specific force.
+            let lever = &self.lever_arms[j];
+            let rotational = body_rotation.map_or_else(Vector3::zeros, |(omega, alpha)| {
+                alpha.cross(lever) + omega.cross(&omega.cross(lever))
+            });
             let r = &self.mounting[j];
-            let e = r.transpose() * (self.specific[j] - model.value);
+            let e = r.transpose() * (self.specific[j] - model.value - rotational);
             let own = rotate_variance(r, &self.variance[j]);
             let seen = rotate_variance(r, &model.variance);
             for (a, ch) in channels.iter_mut().enumerate() {
@@ -1115,6 +1161,7 @@ mod tests {
             force: None,
             model_exact: false,
             transient: false,
+            body_rotation: None,
         };
         for k in 0..1000 {
             let v = Vector3::repeat(2.5 + 1e-3 * ((k * 7919 % 101) as f64 - 50.0) / 50.0);

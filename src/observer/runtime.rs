@@ -990,6 +990,71 @@ pub struct ForceObserver {
     propagated: u32,
     /// The output of the last update.
     output: EstimatorOutput,
+    /// The last measured orientations: the tool's body rotation for accelerometers off the
+    /// centre of mass.
+    orientations: OrientationHistory,
+}
+
+/// Most orientations [`OrientationHistory`] keeps (a stencil of up to 16 samples each way).
+const ORIENTATION_HISTORY: usize = 33;
+
+/// Half-width of the body-rotation stencil, s (as the calibration's, `calibration::lever_arm`).
+const ROTATION_STENCIL_S: f64 = 0.01;
+
+/// The tool's body angular velocity and acceleration from the last measured orientations,
+/// causal: differences over `m` samples each, a ring without allocation.
+#[derive(Clone, Debug)]
+struct OrientationHistory {
+    ring: [UnitQuaternion<f64>; ORIENTATION_HISTORY],
+    /// Orientations pushed since the last clear.
+    len: usize,
+    /// Stencil `m`, samples, and its span `m h`, s.
+    stencil: usize,
+    span: f64,
+}
+
+impl OrientationHistory {
+    fn new(h: f64) -> Self {
+        let stencil =
+            ((ROTATION_STENCIL_S / h).round() as usize).clamp(1, (ORIENTATION_HISTORY - 1) / 2);
+        Self {
+            ring: [UnitQuaternion::identity(); ORIENTATION_HISTORY],
+            len: 0,
+            stencil,
+            span: stencil as f64 * h,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, q: &UnitQuaternion<f64>) {
+        self.ring[self.len % ORIENTATION_HISTORY] = *q;
+        self.len += 1;
+    }
+
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Body angular velocity (rad/s, extrapolated to the last sample) and angular acceleration
+    /// (rad/s², at `m` samples back), tool frame of the last sample; `None` until `2m + 1`
+    /// orientations since the last gap.
+    fn motion(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let m = self.stencil;
+        if self.len < 2 * m + 1 {
+            return None;
+        }
+        let at = |back: usize| &self.ring[(self.len - 1 - back) % ORIENTATION_HISTORY];
+        let (first, mid, last) = (at(2 * m), at(m), at(0));
+        // Each rotation vector is the same in the frames at both its ends (a rotation leaves
+        // its axis): both are in the frame of `mid`.
+        let turn_in = first.inverse() * mid;
+        let turn_out = mid.inverse() * last;
+        let w_in = turn_in.scaled_axis() / self.span;
+        let w_out = turn_out.scaled_axis() / self.span;
+        let alpha = turn_out.inverse_transform_vector(&((w_out - w_in) / self.span));
+        let omega = (w_out * 3.0 - w_in) / 2.0;
+        Some((omega, alpha))
+    }
 }
 
 impl ForceObserver {
@@ -1006,6 +1071,7 @@ impl ForceObserver {
         monitor: MonitorSettings,
     ) -> Self {
         let [x, y, z] = axes;
+        let x_period = x.sample_period;
         let settings = ChannelSettings::default();
         let channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
         // The force sensor's noise, from the designs' force-measurement variance (the same
@@ -1032,6 +1098,7 @@ impl ForceObserver {
             previous_reference: Vector3::zeros(),
             propagated: 0,
             output: EstimatorOutput::default(),
+            orientations: OrientationHistory::new(x_period),
         }
     }
 
@@ -1104,6 +1171,11 @@ impl ForceObserver {
             }
         }
         ChannelReferences {
+            body_rotation: if self.channels.needs_body_rotation() {
+                self.orientations.motion()
+            } else {
+                None
+            },
             model: model.map(|(v, var)| to_tool(v, var)),
             force: force.map(|(v, var)| to_tool(v, var)),
             model_exact: self.axes.iter().all(|a| a.design().model_holds_in_contact),
@@ -1144,6 +1216,10 @@ impl ForceObserver {
     ) -> Result<EstimatorOutput, EstimatorError> {
         input.check()?;
         let rot = input.orientation.to_rotation_matrix().into_inner();
+        if input.t - self.last_t > self.axes[0].monitor().gap_periods * self.sample_period() {
+            self.orientations.clear();
+        }
+        self.orientations.push(input.orientation);
         // The accelerometers the channel checks keep, fused; the force as every estimator
         // sees it.
         let g = gravity_world();
@@ -1294,6 +1370,7 @@ impl ForceObserver {
         let mut f_w = Vector3::zeros();
         let mut trust = Vector3::zeros();
         let mut status = Status::SAMPLE_GAP;
+        self.orientations.push(input.orientation);
         for (i, axis) in self.axes.iter_mut().enumerate() {
             f_w[i] = axis.coast_estimate(input.position_ref[i]);
             trust[i] = axis.trust();
@@ -1376,5 +1453,6 @@ impl ContactForceEstimator for ForceObserver {
         self.previous_reference = Vector3::zeros();
         self.propagated = 0;
         self.output = EstimatorOutput::default();
+        self.orientations.clear();
     }
 }

@@ -239,6 +239,75 @@ fn misaligned_accelerometers_are_calibrated_with_their_mounting() {
     }
 }
 
+/// Accelerometers off the centre of mass (`scenarios/keys/accelerometer_position_m.toml`: at
+/// (±0.05, 0, 0.15) m, the centre of mass at the tool-frame origin): the calibration measures
+/// each one's lever arm from the reorientations and keeps the bars. Over 40 noise draws
+/// (`forcefuse simulate --program calibration --seed N`, then `calibrate`; docs/observer.md §10)
+/// the errors were at most 7.7 mm (the good accelerometer) and 12.1 mm (the noisy one, 4× its
+/// noise) in norm, the scatter 0.9–1.3 × the reported standard errors, with a bias of −2.2 and
+/// −1.7 mm along z (1.4 % of the lever arm). On the centred cell the lever arms come out within
+/// their standard errors' reach of zero.
+#[test]
+fn accelerometers_off_the_centre_of_mass_are_calibrated_with_their_lever_arms() {
+    let (scenario, log) = key_world_calibration_log("accelerometer_position_m");
+    let (cal, _) = common::calibrate_default(&log);
+    let e = common::errors(&scenario, &cal);
+    assert_sensor_bars(&e);
+    for (j, (a, bar)) in cal.accelerometer.iter().zip([0.010, 0.015]).enumerate() {
+        let truth = nalgebra::Vector3::from(scenario.accelerometer[j].position_m);
+        let r = nalgebra::Vector3::from(a.lever_arm_m.expect("determined by the reorientations"));
+        let se = a.lever_arm_std_m.expect("with its standard errors");
+        eprintln!(
+            "accelerometer {}: lever arm {r:.4?} m (truth {truth:.3?}), se {se:.4?} m",
+            j + 1
+        );
+        assert!(
+            (r - truth).norm() <= bar,
+            "accelerometer {}: {:.4} m off",
+            j + 1,
+            (r - truth).norm()
+        );
+        assert!(
+            se.iter().all(|&s| s > 1e-4 && s < 0.005),
+            "accelerometer {}: se {se:?}",
+            j + 1
+        );
+    }
+    // The centred cell: no lever arm beyond 4 standard errors plus the bias seen above.
+    let (centred, _) =
+        common::calibrate_default(&common::calibration_log(&Scenario::paper_default(), true).0);
+    for (j, a) in centred.accelerometer.iter().enumerate() {
+        let (r, se) = (a.lever_arm_m.unwrap(), a.lever_arm_std_m.unwrap());
+        for i in 0..3 {
+            assert!(
+                r[i].abs() <= 4.0 * se[i] + 0.0025,
+                "centred accelerometer {}: {r:?} ± {se:?}",
+                j + 1
+            );
+        }
+    }
+    // The file keeps it: the observer's accelerometers read it back; a bad value is refused.
+    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("lever_arms.toml");
+    std::fs::write(&file, cal.to_toml()).unwrap();
+    let back = forcefuse::calibration::Calibration::load(&file).unwrap();
+    let sensors = back.sensor_model().unwrap();
+    for (acc, c) in sensors
+        .fusion
+        .accelerometers()
+        .iter()
+        .zip(&cal.accelerometer)
+    {
+        assert_eq!(
+            acc.lever_arm(),
+            nalgebra::Vector3::from(c.lever_arm_m.unwrap())
+        );
+    }
+    let mut bad = cal.clone();
+    bad.accelerometer[1].lever_arm_m = Some([0.0, f64::NAN, 0.1]);
+    let message = bad.sensor_model().unwrap_err().to_string();
+    assert!(message.contains("accelerometer 2 lever_arm_m"), "{message}");
+}
+
 /// A servo with integral action (`scenarios/keys/robot_integral_gain_per_s.toml`) has no static
 /// deflection under the contact force: the calibration says so per axis and designs the
 /// observer without a static contact coupling (K = ∞), where it used to stop with "no positive

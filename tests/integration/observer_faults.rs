@@ -518,3 +518,52 @@ fn a_clipped_force_channel_is_excluded_and_the_motion_carries_the_estimate() {
         }
     }
 }
+
+/// An accelerometer off the centre of mass (`scenarios/keys/accelerometer_position_m.toml`:
+/// 0.05 m along x, 0.15 m along z) reads the rotational specific force of every reorientation.
+/// The calibration measures its lever arm (`lever_arm_m`) and the lone-drift test adds that
+/// rotational specific force (from the measured orientations) to the model's prediction, so its
+/// calibrated scale stays near the centred cell's (measured: 1.01, 0.80, 0.71 σ; 4.4, 4.3, 10.9
+/// without the lever arm, where the drift along z went unfound) and a drift along either axis is
+/// found: 0.05 V/s along z after 0.16 s, along x after 0.21 s (docs/observer.md §10). No false
+/// alarm on healthy runs along each axis.
+#[test]
+fn a_lone_accelerometer_off_the_centre_of_mass_is_judged_with_its_lever_arm() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios/keys/accelerometer_position_m.toml");
+    let (scenario, cal) = with_one_accelerometer(Scenario::load(&path).expect("key world"));
+    let acc = &cal.accelerometer[0];
+    let lever = acc
+        .lever_arm_m
+        .expect("the calibration measures the lever arm");
+    let scale = acc
+        .model_disagreement_max
+        .expect("the calibration measures the scale");
+    eprintln!("off-centre: lever arm {lever:.4?} m, model_disagreement_max {scale:.2?}");
+    assert!(
+        scale.iter().all(|&s| s < 2.0),
+        "the model's prediction does not explain the rotations: {scale:?}"
+    );
+    for axis in Axis::ALL {
+        let (log, _) = run_along(&scenario, axis, vec![]);
+        let (outputs, _) = observe(&cal, &log, None);
+        let flagged = outputs.iter().filter(|o| excluded(o)).count();
+        assert_eq!(flagged, 0, "along {axis}: {flagged} rows flagged");
+    }
+    for a in [0, 2] {
+        let channel = format!("accelerometer1_{}", ['x', 'y', 'z'][a]);
+        let mut f = fault(&channel, FaultKind::Drift, 1.0, f64::INFINITY);
+        f.rate_v_per_s = Some(0.05);
+        let (log, _) = run(&scenario, vec![f]);
+        let (_, faults) = observe(&cal, &log, Some((0, a)));
+        let flagged = faults.iter().position(Option::is_some);
+        eprintln!(
+            "off-centre {channel}: 0.05 V/s drift flagged after {:?} s",
+            flagged.map(|k| log.t[k] - 1.0)
+        );
+        assert!(
+            flagged.is_some_and(|k| log.t[k] - 1.0 < 0.5),
+            "{channel}: the drift is not found within 0.5 s"
+        );
+    }
+}

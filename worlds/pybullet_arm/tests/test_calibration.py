@@ -63,6 +63,24 @@ def test_each_accelerometer_is_calibrated_with_its_mounting(misaligned, j):
     assert offset.max() <= 0.01
 
 
+@pytest.mark.parametrize("j", [0, 1])
+def test_each_accelerometer_is_calibrated_with_its_lever_arm(misaligned, j):
+    """The lever arm from the tool's centre of mass (`lever_arm_m`, what the force sensor's
+    inertial signal leaves to the rotations), from the reorientations of the arm's program:
+    the accelerometers sit 30 mm beside the centre of mass (`position_m` − `com_offset_m`).
+    Measured 2026-12-24: 5.3 and 3.7 mm off (standard errors 1.0–1.5 mm: the arm's calibrated
+    sensor lags, 4.3 and 4.5 ms where both are 0, leave part of its dynamics in the rotations);
+    the bar is 8 mm, a quarter of the lever arm."""
+    accels, cal = misaligned
+    truth = np.asarray(accels[j]["position_m"]) - np.asarray(DEFAULT_CONFIG["tool"]["com_offset_m"])
+    est = np.asarray(cal["accelerometer"][j]["lever_arm_m"])
+    se = np.asarray(cal["accelerometer"][j]["lever_arm_std_m"])
+    off = float(np.linalg.norm(est - truth))
+    print(f"accelerometer {j + 1}: lever arm {est * 1e3} mm (truth {truth * 1e3}), "
+          f"se {se * 1e3} mm, off by {off * 1e3:.1f} mm")
+    assert off <= 0.008
+
+
 def test_the_compact_program_calibrates_the_arm(tmp_path):
     """`forcefuse plan --program calibration-compact` on the arm's cell: the arm's x model from
     its shorter steps has a small negative real discrete pole, which the calibration mirrors
