@@ -260,6 +260,8 @@ pub struct AccelerometerChannels {
     /// Per accelerometer: its lever arm from the tool's centre of mass, tool frame, m (the
     /// lone-drift test adds its rotational specific force to the model's prediction).
     lever_arms: Vec<Vector3<f64>>,
+    /// Whether any accelerometer has a lever arm.
+    has_lever_arm: bool,
     /// Per accelerometer: whether no channel of it is excluded (this sample).
     healthy: Vec<bool>,
     /// Per accelerometer and own axis: `1 / σ` of its difference from the others' fusion, for
@@ -364,15 +366,17 @@ impl AccelerometerChannels {
             .iter()
             .map(|a| a.mounting().angle() == 0.0)
             .collect();
-        let lever_arms = fusion
+        let lever_arms: Vec<Vector3<f64>> = fusion
             .accelerometers()
             .iter()
             .map(|a| a.lever_arm())
             .collect();
+        let has_lever_arm = lever_arms.iter().any(|r| *r != Vector3::zeros());
         Self {
             channels: vec![[Channel::new(unlearned); 3]; n],
             mounting,
             lever_arms,
+            has_lever_arm,
             inverse_variance,
             aligned,
             healthy: vec![true; n],
@@ -463,15 +467,11 @@ impl AccelerometerChannels {
 
     /// Whether the lone-drift test will run at this sample with an accelerometer off the
     /// centre of mass: it then needs [`ChannelReferences::body_rotation`].
+    #[inline]
     pub fn needs_body_rotation(&self) -> bool {
-        self.lever_arms.iter().any(|r| *r != Vector3::zeros())
-            && (self.recording
-                || self
-                    .channels
-                    .iter()
-                    .filter(|c| c.iter().all(|ch| ch.fault.is_none()))
-                    .count()
-                    < 2)
+        // Healthy as of the last sample's checks: an exclusion found at this sample lets the
+        // test run one sample without the rotational term.
+        self.has_lever_arm && (self.recording || self.healthy.iter().filter(|&&h| h).count() < 2)
     }
 
     /// Whether any channel is excluded at the last sample.
