@@ -74,6 +74,10 @@ pub struct ChannelSettings {
     /// `model_disagreement_max` (the largest windowed mean of its normalised difference from the
     /// robot model that the healthy calibration log gave).
     pub lone_scale_margin: f64,
+    /// Length of the kinematic reference's rectangular window, s: where the robot model's
+    /// prediction cannot judge the last accelerometer (a servo measured coupled), its mean over
+    /// this window is compared with the measured position's mean acceleration over it.
+    pub kinematic_window_s: f64,
     /// An excluded accelerometer channel comes back after passing its tests for this long, s.
     pub readmit_s: f64,
     /// An excluded force channel comes back after passing its repeat test for this long, s:
@@ -99,6 +103,7 @@ impl Default for ChannelSettings {
             window_ratio: 9.0,
             mean_sigma: 6.0,
             lone_scale_margin: 2.0,
+            kinematic_window_s: 0.1,
             readmit_s: 0.1,
             force_readmit_s: 0.02,
             force_readmit_jump_sigma: 10.0,
@@ -223,6 +228,8 @@ struct Channel {
     /// Windowed mean of the normalised difference from the robot model's prediction while no
     /// other accelerometer is healthy (`NaN`: not tested).
     lone_mean: f64,
+    /// This sample's normalised difference from the kinematic reference (`NaN`: not tested).
+    kinematic_z: f64,
     fault: Option<ChannelFault>,
     /// Consecutive samples an excluded channel has passed its tests.
     clean_run: u32,
@@ -237,6 +244,7 @@ impl Channel {
             z: f64::NAN,
             reference_z: f64::NAN,
             lone_mean: f64::NAN,
+            kinematic_z: f64::NAN,
             fault: None,
             clean_run: 0,
         }
@@ -262,6 +270,8 @@ pub struct AccelerometerChannels {
     lever_arms: Vec<Vector3<f64>>,
     /// Whether any accelerometer has a lever arm.
     has_lever_arm: bool,
+    /// The kinematic reference of the lone-drift test where the robot model's does not run.
+    kinematic: KinematicWindow,
     /// Per accelerometer: whether no channel of it is excluded (this sample).
     healthy: Vec<bool>,
     /// Per accelerometer and own axis: `1 / σ` of its difference from the others' fusion, for
@@ -340,6 +350,117 @@ pub struct ChannelReferences {
     /// them: an accelerometer at lever arm `r` reads `α × r + ω × (ω × r)` beyond the model's
     /// prediction.
     pub body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The measured position (world, m) and orientation `R_WT` of this sample, where
+    /// [`AccelerometerChannels::needs_kinematics`] asks for them: the lone-drift test's
+    /// kinematic reference.
+    pub kinematics: Option<(Vector3<f64>, Matrix3<f64>)>,
+}
+
+/// The lone-drift test's kinematic reference: over a rectangular window of `N` samples, the
+/// mean of each accelerometer's reading in the world frame (`R_WT f + g`, its rotational part
+/// taken out) against the mean acceleration of the measured position, which the second
+/// differences give exactly: `(v_k − v_{k−N}) / (N h)`, `v_k = (p_k − p_{k−1}) / h`. It needs no
+/// robot model, so it judges the last accelerometer on a servo the per-axis model does not
+/// predict (coupled). The rings are allocated when the observer is made.
+#[derive(Clone, Debug)]
+struct KinematicWindow {
+    /// Window length `N`, samples, and the sample period `h`, s.
+    len: usize,
+    h: f64,
+    /// The last `N + 3` positions (world, m), a ring; positions pushed since the last reset.
+    positions: Vec<Vector3<f64>>,
+    pushed: usize,
+    /// Per accelerometer: the last `N` world readings (m/s²), a ring, and their sum.
+    readings: Vec<Vec<Vector3<f64>>>,
+    sums: Vec<Vector3<f64>>,
+    /// Consecutive samples without a transient or a turn since the last reset.
+    quiet: usize,
+    /// Variance of one measured position coordinate per world axis, m².
+    position_variance: Vector3<f64>,
+    /// The accelerometers' calibrated lag, s (the mean of the axes').
+    lag: f64,
+    /// Per world axis, what the accelerometers sample beyond the position's acceleration per
+    /// unit of velocity while cruising (the held reference's ripple and the calibrated ripple
+    /// gain), 1/s.
+    ripple: Vector3<f64>,
+}
+
+/// The kinematic reference's allowance for an error of the accelerometers' calibrated lag, s.
+const LAG_UNCERTAINTY_S: f64 = 1e-3;
+
+/// Positions the kinematic window keeps beyond its `N` samples: the second difference at its
+/// far end reaches `N + 2` samples back.
+const POSITION_MARGIN: usize = 3;
+
+/// The kinematic reference judges only while the tool turns slower than this (rad/s) and its
+/// turn accelerates less than this (rad/s²): the lever arms are measured from the centre of
+/// mass, the position at the tool-frame origin.
+const KINEMATIC_MAX_RATE_RAD_PER_S: f64 = 0.05;
+const KINEMATIC_MAX_ANGULAR_ACCELERATION_RAD_PER_S2: f64 = 0.5;
+
+impl KinematicWindow {
+    fn new(accelerometers: usize, h: f64, window_s: f64) -> Self {
+        let len = ((window_s / h).round() as usize).max(2);
+        Self {
+            len,
+            h,
+            positions: vec![Vector3::zeros(); len + POSITION_MARGIN],
+            pushed: 0,
+            readings: vec![vec![Vector3::zeros(); len]; accelerometers],
+            sums: vec![Vector3::zeros(); accelerometers],
+            quiet: 0,
+            position_variance: Vector3::zeros(),
+            lag: 0.0,
+            ripple: Vector3::zeros(),
+        }
+    }
+
+    fn reset(&mut self) {
+        self.pushed = 0;
+        self.quiet = 0;
+        for s in &mut self.sums {
+            *s = Vector3::zeros();
+        }
+    }
+
+    /// The position `back` samples before the last pushed.
+    fn position(&self, back: usize) -> &Vector3<f64> {
+        &self.positions[(self.pushed - 1 - back) % (self.len + POSITION_MARGIN)]
+    }
+
+    /// Whether the window is full of quiet samples.
+    fn ready(&self) -> bool {
+        self.pushed >= self.len + POSITION_MARGIN && self.quiet >= self.len + POSITION_MARGIN
+    }
+
+    /// The measured position's mean acceleration over the `N` samples before the last one
+    /// (world, m/s²), as the accelerometers see it through their lag.
+    fn mean_acceleration(&self) -> Vector3<f64> {
+        let (n, h) = (self.len, self.h);
+        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
+        let second = |back: usize| (v(back) - v(back + 1)) / h;
+        // The second differences at samples k−1 … k−N telescope to the velocities at the ends.
+        let mean = (v(0) - v(n)) / (n as f64 * h);
+        // A lag τ shifts the window: mean a(t − τ) = mean a − τ (a_end − a_start) / (N h); the
+        // sampled ripple adds γ v (the window's mean velocity).
+        let velocity = (self.position(0) - self.position(n)) / (n as f64 * h);
+        mean - (second(1) - second(n)) * (self.lag / (n as f64 * h))
+            + self.ripple.component_mul(&velocity)
+    }
+
+    /// Variance of [`mean_acceleration`](Self::mean_acceleration) per world axis, (m/s²)²: the
+    /// positions' differencing noise (two end velocities, each of two positions) and the lag's
+    /// uncertainty (`τ + 1 ms`: a lag the calibration fitted on a model that does not hold may
+    /// be anything of that order) on the window's change of acceleration, which makes an
+    /// impact's windows wide instead of excluded.
+    fn mean_acceleration_variance(&self) -> Vector3<f64> {
+        let (n, h) = (self.len, self.h);
+        let t = n as f64 * h;
+        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
+        let second = |back: usize| (v(back) - v(back + 1)) / h;
+        let change = (second(1) - second(n)) * ((self.lag + LAG_UNCERTAINTY_S) / t);
+        self.position_variance * (4.0 / (t * t * h * h)) + change.component_mul(&change)
+    }
 }
 
 impl AccelerometerChannels {
@@ -372,7 +493,9 @@ impl AccelerometerChannels {
             .map(|a| a.lever_arm())
             .collect();
         let has_lever_arm = lever_arms.iter().any(|r| *r != Vector3::zeros());
+        let kinematic = KinematicWindow::new(n, h, settings.kinematic_window_s);
         Self {
+            kinematic,
             channels: vec![[Channel::new(unlearned); 3]; n],
             mounting,
             lever_arms,
@@ -474,6 +597,29 @@ impl AccelerometerChannels {
         self.has_lever_arm && (self.recording || self.healthy.iter().filter(|&&h| h).count() < 2)
     }
 
+    /// Whether the lone-drift test's kinematic reference wants this sample's position and
+    /// orientation ([`ChannelReferences::kinematics`]): where some accelerometer has no
+    /// model-based lone-drift test.
+    #[inline]
+    pub fn needs_kinematics(&self, model_exact: bool) -> bool {
+        self.kinematic.position_variance != Vector3::zeros()
+            && (0..self.channels.len()).any(|j| self.lone_bar(j, model_exact).is_none())
+    }
+
+    /// The measured position's noise (variance per world axis, m²) and the accelerometers'
+    /// calibrated lag (s) for the kinematic reference; without them (zero variance) it does
+    /// not run.
+    pub fn set_kinematics(
+        &mut self,
+        position_variance: Vector3<f64>,
+        lag: f64,
+        ripple: Vector3<f64>,
+    ) {
+        self.kinematic.position_variance = position_variance;
+        self.kinematic.lag = lag;
+        self.kinematic.ripple = ripple;
+    }
+
     /// Whether any channel is excluded at the last sample.
     pub fn any_excluded(&self) -> bool {
         self.channels
@@ -493,6 +639,12 @@ impl AccelerometerChannels {
         for m in &mut self.residual_mean {
             *m = Vector3::zeros();
         }
+        self.kinematic.reset();
+    }
+
+    /// A gap in the samples: the kinematic reference starts its window again.
+    pub fn sample_gap(&mut self) {
+        self.kinematic.reset();
     }
 
     /// Checks this sample's readings `volts` (V, log order) and fuses the accelerometers it
@@ -515,11 +667,28 @@ impl AccelerometerChannels {
         }
         self.check_repeats(volts);
         self.check_reference(references.force.as_ref());
+        if let Some((p, _)) = &references.kinematics {
+            // A turn or an unknown rotation spoils the window (the centre of mass's offset from
+            // the tool-frame origin is not in the comparison).
+            let quiet = references.body_rotation.is_some_and(|(w, a)| {
+                w.norm() <= KINEMATIC_MAX_RATE_RAD_PER_S
+                    && a.norm() <= KINEMATIC_MAX_ANGULAR_ACCELERATION_RAD_PER_S2
+            });
+            let k = &mut self.kinematic;
+            let slot = k.pushed % (k.len + POSITION_MARGIN);
+            k.positions[slot] = *p;
+            k.pushed += 1;
+            k.quiet = if quiet { k.quiet + 1 } else { 0 };
+        }
         self.check_lone_drift(
             references.model.as_ref(),
             references.model_exact,
             references.body_rotation,
+            references.kinematics.as_ref(),
         );
+        if let Some((_, rot)) = &references.kinematics {
+            self.push_readings(rot, references.body_rotation);
+        }
         if n >= 2 {
             // The robot model's prediction decides between two that disagree: it follows the
             // measured position, so a slow fault does not drag it along (the force sensor's
@@ -592,6 +761,7 @@ impl AccelerometerChannels {
         model: Option<&SpecificForcePrediction>,
         model_exact: bool,
         body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+        kinematics: Option<&(Vector3<f64>, Matrix3<f64>)>,
     ) {
         let healthy = self
             .channels
@@ -610,7 +780,7 @@ impl AccelerometerChannels {
             return;
         }
         self.lone_active = true;
-        self.check_lone_channels(model, model_exact, body_rotation);
+        self.check_lone_channels(model, model_exact, body_rotation, kinematics);
     }
 
     /// [`Self::check_lone_drift`] where it runs (at most one healthy accelerometer, or
@@ -622,21 +792,25 @@ impl AccelerometerChannels {
         model: Option<&SpecificForcePrediction>,
         model_exact: bool,
         body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+        kinematics: Option<&(Vector3<f64>, Matrix3<f64>)>,
     ) {
         let recording = self.recording;
         for j in 0..self.channels.len() {
             let bar = self.lone_bar(j, model_exact);
-            let channels = &mut self.channels[j];
             let limit = match bar {
                 Some(limit) => limit,
                 None if recording => [f64::INFINITY; 3],
                 None => {
-                    for ch in channels.iter_mut() {
+                    for ch in self.channels[j].iter_mut() {
                         ch.lone_mean = f64::NAN;
+                    }
+                    if let Some((_, rot)) = kinematics {
+                        self.check_kinematic(j, rot);
                     }
                     continue;
                 }
             };
+            let channels = &mut self.channels[j];
             let Some(model) = model else {
                 continue;
             };
@@ -670,6 +844,87 @@ impl AccelerometerChannels {
                     self.lone_exclusions += 1;
                 }
             }
+        }
+    }
+
+    /// The kinematic reference's test of accelerometer `j` (no model-based test for it): over
+    /// the window of the `N` samples before this one, its mean world reading against the
+    /// measured position's mean acceleration, in its own axes, beyond `mean_sigma` standard
+    /// deviations of the difference (the window mean of its noise and the position's
+    /// differencing noise) is a fault. `rot` = `R_WT` of this sample.
+    fn check_kinematic(&mut self, j: usize, rot: &Matrix3<f64>) {
+        let k = &self.kinematic;
+        if !k.ready() {
+            for ch in self.channels[j].iter_mut() {
+                ch.kinematic_z = f64::NAN;
+            }
+            return;
+        }
+        let n = k.len as f64;
+        let difference = k.sums[j] / n - k.mean_acceleration();
+        let to_own = self.mounting[j].transpose() * rot.transpose();
+        let e = to_own * difference;
+        // The accelerometer's variance (tool frame) to its own frame, per window; the
+        // position's (world) likewise.
+        let own = rotate_variance(&self.mounting[j], &self.variance[j]) / n;
+        let seen = rotate_variance(&to_own.transpose(), &k.mean_acceleration_variance());
+        let bar = self.settings.mean_sigma;
+        if std::env::var_os("FF_KDBG").is_some() {
+            let ma = k.mean_acceleration();
+            let my = k.sums[j] / n;
+            eprintln!(
+                "KDBG e {:.4} {:.4} {:.4} sd {:.4} {:.4} {:.4} | {:.4} {:.4} {:.4} | y {:.3} {:.3} {:.3} kin {:.3} {:.3} {:.3} pushed {} quiet {}",
+                e[0],
+                e[1],
+                e[2],
+                own[0].sqrt(),
+                own[1].sqrt(),
+                own[2].sqrt(),
+                seen[0].sqrt(),
+                seen[1].sqrt(),
+                seen[2].sqrt(),
+                my[0],
+                my[1],
+                my[2],
+                ma[0],
+                ma[1],
+                ma[2],
+                k.pushed,
+                k.quiet
+            );
+        }
+        for (a, ch) in self.channels[j].iter_mut().enumerate() {
+            let z = e[a] / (own[a] + seen[a]).sqrt();
+            ch.kinematic_z = z;
+            if ch.fault.is_none() && z.abs() > bar {
+                ch.fault = Some(ChannelFault::Disagrees);
+                ch.clean_run = 0;
+                self.lone_exclusions += 1;
+            }
+        }
+    }
+
+    /// This sample's world readings into the kinematic reference's window.
+    fn push_readings(
+        &mut self,
+        rot: &Matrix3<f64>,
+        body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+    ) {
+        let g = crate::frames::gravity_world();
+        let k = &mut self.kinematic;
+        let slot = (k.pushed - 1) % k.len;
+        let full = k.pushed > k.len;
+        for (j, f) in self.specific.iter().enumerate() {
+            let lever = &self.lever_arms[j];
+            let rotational = body_rotation.map_or_else(Vector3::zeros, |(omega, alpha)| {
+                alpha.cross(lever) + omega.cross(&omega.cross(lever))
+            });
+            let y = rot * (f - rotational) + g;
+            if full {
+                k.sums[j] -= k.readings[j][slot];
+            }
+            k.readings[j][slot] = y;
+            k.sums[j] += y;
         }
     }
 
@@ -874,9 +1129,11 @@ impl AccelerometerChannels {
                         && ch.window.ratio() < ratio / 2.0
                         && (ch.mean.is_nan() || ch.mean.abs() < mean_limit)))
                     && (ch.reference_z.is_nan() || ch.reference_z.abs() < reference_limit)
-                    && (ch.lone_mean.is_nan() || ch.lone_mean.abs() < lone_limit[a]);
+                    && (ch.lone_mean.is_nan() || ch.lone_mean.abs() < lone_limit[a])
+                    && (ch.kinematic_z.is_nan()
+                        || ch.kinematic_z.abs() < self.settings.mean_sigma / 2.0);
                 // Through a transient the prediction is wide: a drift would look consistent.
-                let lone_judged = !ch.lone_mean.is_nan();
+                let lone_judged = !ch.lone_mean.is_nan() || !ch.kinematic_z.is_nan();
                 let clean = passing && consistent && !(references.transient && lone_judged);
                 ch.clean_run = if clean { ch.clean_run + 1 } else { 0 };
                 if ch.clean_run >= needed {
@@ -1162,6 +1419,7 @@ mod tests {
             model_exact: false,
             transient: false,
             body_rotation: None,
+            kinematics: None,
         };
         for k in 0..1000 {
             let v = Vector3::repeat(2.5 + 1e-3 * ((k * 7919 % 101) as f64 - 50.0) / 50.0);

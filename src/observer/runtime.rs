@@ -1,7 +1,7 @@
 //! The real-time observer: per-axis steady-state Kalman filters with a contact-transient mode,
 //! and the 3D estimator that feeds them from the sensors. `step` does no allocation and no I/O.
 
-use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
@@ -833,6 +833,28 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
         .solve(&column)
 }
 
+/// What the accelerometers sample beyond the measured position's acceleration while the robot
+/// cruises, per unit of velocity (1/s): under a reference ramp the design's model and lag states
+/// settle on `x_k = p + k q`, `(I − Φ) q = Γ h v`, `(I − Φ) p = −q`, and the accelerometer's lag
+/// state holds `p_a` (the held reference's ripple and the calibrated ripple gain). 0 where the
+/// model has a pole at rest (no steady cruise).
+fn cruise_ripple(d: &AxisObserverDesign) -> f64 {
+    let phi: SMatrix<f64, MODEL_STATES, MODEL_STATES> =
+        d.a.fixed_view::<MODEL_STATES, MODEL_STATES>(0, 0)
+            .into_owned();
+    let gamma: SVector<f64, MODEL_STATES> = d.b.fixed_rows::<MODEL_STATES>(0).into_owned();
+    let lu = (SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi).lu();
+    let (Some(q), h) = (lu.solve(&(gamma * d.sample_period)), d.sample_period) else {
+        return 0.0;
+    };
+    let Some(p) = lu.solve(&(-q)) else {
+        return 0.0;
+    };
+    let velocity: f64 = (0..MODEL_ORDER).map(|j| d.c[(0, j)] * q[j]).sum::<f64>() / h;
+    let ripple = p[ACCELEROMETER_ACC_STATE] / velocity;
+    if ripple.is_finite() { ripple } else { 0.0 }
+}
+
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
 const IN_CONTACT_N: f64 = 5.0;
 
@@ -1073,7 +1095,26 @@ impl ForceObserver {
         let [x, y, z] = axes;
         let x_period = x.sample_period;
         let settings = ChannelSettings::default();
-        let channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
+        let mut channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
+        // The kinematic reference of the lone-drift test: the measured position's noise per
+        // world axis and the accelerometers' lag (from its state's decay, `e^{−h/τ}`).
+        let lag = [&x, &y, &z]
+            .iter()
+            .map(|d| {
+                let decay = d.a[(ACCELEROMETER_ACC_STATE, ACCELEROMETER_ACC_STATE)];
+                if decay > 0.0 && decay < 1.0 {
+                    -d.sample_period / decay.ln()
+                } else {
+                    0.0
+                }
+            })
+            .sum::<f64>()
+            / 3.0;
+        channels.set_kinematics(
+            Vector3::new(x.r[(0, 0)], y.r[(0, 0)], z.r[(0, 0)]),
+            lag,
+            Vector3::new(cruise_ripple(&x), cruise_ripple(&y), cruise_ripple(&z)),
+        );
         // The force sensor's noise, from the designs' force-measurement variance (the same
         // sensor on every world axis; the largest, so that noise never readmits).
         let force_noise = [&x, &y, &z]
@@ -1140,7 +1181,12 @@ impl ForceObserver {
     /// robot model's predicted specific force and the force sensor's (`R_WTᵀ (u'_W − F̂⁻_W) / m −
     /// R_WTᵀ g_W`, where the force behaves as predicted), tool frame.
     #[inline]
-    fn channel_references(&self, rot: &Matrix3<f64>, force_w: &Vector3<f64>) -> ChannelReferences {
+    fn channel_references(
+        &self,
+        rot: &Matrix3<f64>,
+        force_w: &Vector3<f64>,
+        position: &Vector3<f64>,
+    ) -> ChannelReferences {
         let g = gravity_world();
         let to_tool = |value_w: Vector3<f64>, variance_w: Vector3<f64>| SpecificForcePrediction {
             value: rot.transpose() * (value_w - g),
@@ -1170,12 +1216,15 @@ impl ForceObserver {
                 _ => force = None,
             }
         }
+        let model_exact = self.axes.iter().all(|a| a.design().model_holds_in_contact);
+        let kinematics = self.channels.needs_kinematics(model_exact);
         ChannelReferences {
-            body_rotation: if self.channels.needs_body_rotation() {
+            body_rotation: if kinematics || self.channels.needs_body_rotation() {
                 self.orientations.motion()
             } else {
                 None
             },
+            kinematics: kinematics.then_some((*position, *rot)),
             model: model.map(|(v, var)| to_tool(v, var)),
             force: force.map(|(v, var)| to_tool(v, var)),
             model_exact: self.axes.iter().all(|a| a.design().model_holds_in_contact),
@@ -1218,6 +1267,7 @@ impl ForceObserver {
         let rot = input.orientation.to_rotation_matrix().into_inner();
         if input.t - self.last_t > self.axes[0].monitor().gap_periods * self.sample_period() {
             self.orientations.clear();
+            self.channels.sample_gap();
         }
         self.orientations.push(input.orientation);
         // The accelerometers the channel checks keep, fused; the force as every estimator
@@ -1247,7 +1297,7 @@ impl ForceObserver {
                 }
             }
         }
-        let references = self.channel_references(&rot, &force_w);
+        let references = self.channel_references(&rot, &force_w, input.position);
         let specific =
             self.channels
                 .fuse(&self.sensors.fusion, input.accelerometers, &references)?;
