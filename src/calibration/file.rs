@@ -651,6 +651,15 @@ impl Calibration {
             .map(|a| a.model_disagreement_max.filter(|_| decoupled))
             .collect();
         observer.set_lone_drift_scales(&scales);
+        let bound = 0.99 * super::estimate::MAX_LAG_S;
+        if self
+            .axis
+            .as_array()
+            .iter()
+            .any(|a| a.sensors.force_sensor_lag >= bound || a.sensors.accelerometer_lag >= bound)
+        {
+            observer.without_kinematic_reference();
+        }
         observer
     }
 

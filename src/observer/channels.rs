@@ -383,7 +383,14 @@ struct KinematicWindow {
     /// unit of velocity while cruising (the held reference's ripple and the calibrated ripple
     /// gain), 1/s.
     ripple: Vector3<f64>,
+    /// Samples of the recent acceleration that stands in for an excluded last accelerometer.
+    stand_in_samples: usize,
 }
+
+/// Window of the measured position's recent acceleration that stands in for an excluded last
+/// accelerometer where the model's prediction cannot, s (0.025 m/s² of noise at 1 µm, 4 ms:
+/// 10 ms late).
+const STAND_IN_WINDOW_S: f64 = 0.02;
 
 /// The kinematic reference's allowance for an error of the accelerometers' calibrated lag, s.
 const LAG_UNCERTAINTY_S: f64 = 1e-3;
@@ -412,6 +419,7 @@ impl KinematicWindow {
             position_variance: Vector3::zeros(),
             lag: 0.0,
             ripple: Vector3::zeros(),
+            stand_in_samples: ((STAND_IN_WINDOW_S / h).round() as usize).max(2),
         }
     }
 
@@ -446,6 +454,17 @@ impl KinematicWindow {
         let velocity = (self.position(0) - self.position(n)) / (n as f64 * h);
         mean - (second(1) - second(n)) * (self.lag / (n as f64 * h))
             + self.ripple.component_mul(&velocity)
+    }
+
+    /// The measured position's mean acceleration over the last `m` samples (world, m/s²;
+    /// `m h / 2` late), `None` until `m + 2` positions since the last reset.
+    fn recent_acceleration(&self, m: usize) -> Option<Vector3<f64>> {
+        if self.pushed < m + 2 || m + 1 >= self.len + POSITION_MARGIN {
+            return None;
+        }
+        let h = self.h;
+        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
+        Some((v(0) - v(m)) / (m as f64 * h))
     }
 
     /// Variance of [`mean_acceleration`](Self::mean_acceleration) per world axis, (m/s²)²: the
@@ -699,7 +718,31 @@ impl AccelerometerChannels {
         }
         self.readmit(references);
         self.update_usable();
-        Ok(self.fused(fusion, references.model.as_ref()))
+        // Where the model's prediction cannot judge the accelerometers it does not stand in
+        // for them either: the measured position's recent acceleration does.
+        let stand_in = references.kinematics.as_ref().and_then(|(_, rot)| {
+            let untrusted = (0..self.channels.len())
+                .any(|j| self.lone_bar(j, references.model_exact).is_none());
+            let g = crate::frames::gravity_world();
+            untrusted
+                .then(|| {
+                    self.kinematic
+                        .recent_acceleration(self.kinematic.stand_in_samples)
+                })
+                .flatten()
+                .map(|a| {
+                    let t = self.kinematic.stand_in_samples as f64 * self.kinematic.h;
+                    let world = self.kinematic.position_variance
+                        * (4.0 / (t * t * self.kinematic.h * self.kinematic.h));
+                    SpecificForcePrediction {
+                        value: rot.transpose() * (a - g),
+                        variance: rotate_variance(&rot.transpose(), &world),
+                    }
+                })
+        });
+        let measured = stand_in.is_some();
+        let prediction = stand_in.as_ref().or(references.model.as_ref());
+        Ok(self.fused(fusion, prediction, measured))
     }
 
     /// The repeat test of every channel.
@@ -869,30 +912,6 @@ impl AccelerometerChannels {
         let own = rotate_variance(&self.mounting[j], &self.variance[j]) / n;
         let seen = rotate_variance(&to_own.transpose(), &k.mean_acceleration_variance());
         let bar = self.settings.mean_sigma;
-        if std::env::var_os("FF_KDBG").is_some() {
-            let ma = k.mean_acceleration();
-            let my = k.sums[j] / n;
-            eprintln!(
-                "KDBG e {:.4} {:.4} {:.4} sd {:.4} {:.4} {:.4} | {:.4} {:.4} {:.4} | y {:.3} {:.3} {:.3} kin {:.3} {:.3} {:.3} pushed {} quiet {}",
-                e[0],
-                e[1],
-                e[2],
-                own[0].sqrt(),
-                own[1].sqrt(),
-                own[2].sqrt(),
-                seen[0].sqrt(),
-                seen[1].sqrt(),
-                seen[2].sqrt(),
-                my[0],
-                my[1],
-                my[2],
-                ma[0],
-                ma[1],
-                ma[2],
-                k.pushed,
-                k.quiet
-            );
-        }
         for (a, ch) in self.channels[j].iter_mut().enumerate() {
             let z = e[a] / (own[a] + seen[a]).sqrt();
             ch.kinematic_z = z;
@@ -1172,6 +1191,7 @@ impl AccelerometerChannels {
         &mut self,
         fusion: &AccelerometerFusion,
         prediction: Option<&SpecificForcePrediction>,
+        measured: bool,
     ) -> Vector3<f64> {
         let weights = fusion.weights();
         let mut f = Vector3::zeros();
@@ -1186,12 +1206,20 @@ impl AccelerometerChannels {
             }
             // The normalised weights are `P_fused / P_j`: the kept ones' fused variance is
             // `P_fused / total`.
+            let fused_variance = fusion.fused_variance()[i];
             self.variance_scale[i] = if total >= 1.0 - 1e-12 {
                 1.0
             } else if total > 0.0 {
                 1.0 / total
             } else {
-                IMPUTED_SCALE
+                match prediction {
+                    // The measured position's acceleration is a measurement of its variance;
+                    // the model's own prediction carries no information back to the model.
+                    Some(p) if measured && p.variance[i] > 0.0 && fused_variance > 0.0 => {
+                        (p.variance[i] / fused_variance).max(1.0)
+                    }
+                    _ => IMPUTED_SCALE,
+                }
             };
             f[i] = if total > 0.0 {
                 sum / total

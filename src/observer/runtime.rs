@@ -852,6 +852,7 @@ fn cruise_ripple(d: &AxisObserverDesign) -> f64 {
     };
     let velocity: f64 = (0..MODEL_ORDER).map(|j| d.c[(0, j)] * q[j]).sum::<f64>() / h;
     let ripple = p[ACCELEROMETER_ACC_STATE] / velocity;
+
     if ripple.is_finite() { ripple } else { 0.0 }
 }
 
@@ -1141,6 +1142,14 @@ impl ForceObserver {
             output: EstimatorOutput::default(),
             orientations: OrientationHistory::new(x_period),
         }
+    }
+
+    /// Turns the lone-drift test's kinematic reference off (a calibration whose fitted sensor
+    /// lags sit at their search bound: its model does not explain the sensors, and the cruise
+    /// ripple the reference must take out is not known).
+    pub fn without_kinematic_reference(&mut self) {
+        self.channels
+            .set_kinematics(Vector3::zeros(), 0.0, Vector3::zeros());
     }
 
     /// The per-axis observers.

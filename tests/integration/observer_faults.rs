@@ -378,14 +378,18 @@ fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
 }
 
 /// The lone-drift test's bar comes from the calibration log (`model_disagreement_max`). Where
-/// the servo is coupled (`robot_cross_coupling`: 5 % of each step on the other axes) it does not
-/// run: the per-axis model's prediction errs with the other axes' motion, more than the
-/// calibration's steps show (with the calibrated bar a 300 mm/s approach along y still flagged
-/// 1 138 healthy rows; with the white-noise bar, 1 485 along x). Where the servo is decoupled
-/// but the model misses a mode (`robot_flex_freq_hz`) it runs at the calibrated bar: no false
-/// alarm on healthy runs along each axis, and a 0.05 V/s drift is found.
+/// the servo is coupled (`robot_cross_coupling`: 5 % of each step on the other axes) the model's
+/// test does not run: the per-axis model's prediction errs with the other axes' motion, more
+/// than the calibration's steps show (with the calibrated bar a 300 mm/s approach along y still
+/// flagged 1 138 healthy rows; with the white-noise bar, 1 485 along x). There the kinematic
+/// reference judges instead (the window mean of the accelerometer against the measured
+/// position's mean acceleration, `docs/observer.md` §10), and the position's recent acceleration
+/// stands in for the excluded accelerometer: the estimate holds (measured: found after 0.14 s,
+/// contact RMS 0.48 N; 41.9 N with the drift unfound). Where the servo is decoupled but the model
+/// misses a mode (`robot_flex_freq_hz`) the model's test runs at the calibrated bar. Both: no
+/// false alarm on healthy runs along each axis, and a 0.05 V/s drift is found within 1 s.
 #[test]
-fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_has_none() {
+fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_is_judged_by_its_positions() {
     for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join(format!("scenarios/keys/{key}.toml"));
@@ -400,22 +404,28 @@ fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_has_none() {
             let flagged = outputs.iter().filter(|o| excluded(o)).count();
             assert_eq!(flagged, 0, "{key}, along {axis}: {flagged} rows flagged");
         }
+        let (healthy_log, truth) = run(&scenario, vec![]);
+        let (healthy, _) = observe(&cal, &healthy_log, None);
+        let contact = contact_rows(&healthy_log);
+        let clean = rms(&healthy, &truth, contact.iter().copied());
         let mut f = fault("accelerometer1_x", FaultKind::Drift, 1.0, f64::INFINITY);
         f.rate_v_per_s = Some(0.05);
         let (log, _) = run(&scenario, vec![f]);
-        let (_, faults) = observe(&cal, &log, Some((0, 0)));
+        let (outputs, faults) = observe(&cal, &log, Some((0, 0)));
         let flagged = faults.iter().position(Option::is_some);
+        let faulty = rms(&outputs, &truth, contact.iter().copied());
         eprintln!(
-            "{key}: 0.05 V/s drift flagged after {:?} s",
+            "{key}: 0.05 V/s drift flagged after {:?} s; contact RMS {faulty:.3} N (healthy {clean:.3} N)",
             flagged.map(|k| log.t[k] - 1.0)
         );
-        match key {
-            "robot_cross_coupling" => assert!(flagged.is_none(), "{key}: judged by the model"),
-            _ => assert!(
-                flagged.is_some_and(|k| log.t[k] - 1.0 < 1.0),
-                "{key}: the drift is not found within 1 s"
-            ),
-        }
+        assert!(
+            flagged.is_some_and(|k| log.t[k] - 1.0 < 1.0),
+            "{key}: the drift is not found within 1 s"
+        );
+        assert!(
+            faulty <= 2.0 * clean,
+            "{key}: contact RMS {faulty:.3} N, healthy {clean:.3} N"
+        );
     }
 }
 
