@@ -34,6 +34,11 @@
 //!   `model_disagreement_max`: the model's own error, large where the model misses a mode).
 //!   Without that calibrated scale the test runs only where the calibration found the model
 //!   exact and decoupled on every axis.
+//! - **Kinematic reference.** Where the model cannot judge the last accelerometer (a servo
+//!   measured coupled), its mean over a rectangular window is compared with the measured
+//!   position's mean acceleration over it (the second differences telescope to the end
+//!   velocities), the lag, cruise ripple and lever arm taken out; once it is excluded the
+//!   position's recent acceleration stands in for it, as a measurement of its own variance.
 //!
 //! An excluded channel is readmitted once it has passed its tests for `readmit_s` (its runs of
 //! repeats as short as a healthy channel's). A tool axis with no accelerometer left takes the
