@@ -361,6 +361,18 @@ pub struct ChannelReferences {
     pub kinematics: Option<(Vector3<f64>, Matrix3<f64>)>,
 }
 
+/// What an accelerometer at lever arm `r` reads beyond the centre of mass's specific force,
+/// `α × r + ω × (ω × r)` (tool frame, m/s²; `body_rotation` = `(ω, α)`, zero where unknown).
+#[inline]
+fn rotational_specific_force(
+    body_rotation: Option<(Vector3<f64>, Vector3<f64>)>,
+    r: &Vector3<f64>,
+) -> Vector3<f64> {
+    body_rotation.map_or_else(Vector3::zeros, |(omega, alpha)| {
+        alpha.cross(r) + omega.cross(&omega.cross(r))
+    })
+}
+
 /// The lone-drift test's kinematic reference: over a rectangular window of `N` samples, the
 /// mean of each accelerometer's reading in the world frame (`R_WT f + g`, its rotational part
 /// taken out) against the mean acceleration of the measured position, which the second
@@ -863,10 +875,7 @@ impl AccelerometerChannels {
                 continue;
             };
             // What this accelerometer reads beyond the centre of mass's specific force.
-            let lever = &self.lever_arms[j];
-            let rotational = body_rotation.map_or_else(Vector3::zeros, |(omega, alpha)| {
-                alpha.cross(lever) + omega.cross(&omega.cross(lever))
-            });
+            let rotational = rotational_specific_force(body_rotation, &self.lever_arms[j]);
             let r = &self.mounting[j];
             let e = r.transpose() * (self.specific[j] - model.value - rotational);
             let own = rotate_variance(r, &self.variance[j]);
@@ -939,10 +948,7 @@ impl AccelerometerChannels {
         let slot = (k.pushed - 1) % k.len;
         let full = k.pushed > k.len;
         for (j, f) in self.specific.iter().enumerate() {
-            let lever = &self.lever_arms[j];
-            let rotational = body_rotation.map_or_else(Vector3::zeros, |(omega, alpha)| {
-                alpha.cross(lever) + omega.cross(&omega.cross(lever))
-            });
+            let rotational = rotational_specific_force(body_rotation, &self.lever_arms[j]);
             let y = rot * (f - rotational) + g;
             if full {
                 k.sums[j] -= k.readings[j][slot];

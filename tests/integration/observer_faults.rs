@@ -311,6 +311,22 @@ fn run_along(scenario: &Scenario, axis: Axis, faults: Vec<Fault>) -> (Log, Truth
     (run.log, run.truth)
 }
 
+/// A 0.05 V/s drift of accelerometer 1's axis `a` from 1.0 s on the run along x: when it is
+/// flagged (s after its start), and the observer's outputs.
+fn drift_flagged_after(
+    scenario: &Scenario,
+    cal: &Calibration,
+    a: usize,
+) -> (Option<f64>, Vec<EstimatorOutput>) {
+    let channel = format!("accelerometer1_{}", ['x', 'y', 'z'][a]);
+    let mut f = fault(&channel, FaultKind::Drift, 1.0, f64::INFINITY);
+    f.rate_v_per_s = Some(0.05);
+    let (log, _) = run(scenario, vec![f]);
+    let (outputs, faults) = observe(cal, &log, Some((0, a)));
+    let flagged = faults.iter().position(Option::is_some);
+    (flagged.map(|k| log.t[k] - 1.0), outputs)
+}
+
 #[test]
 fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
     let (scenario, cal) = with_one_accelerometer(Scenario::paper_default());
@@ -408,18 +424,14 @@ fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_is_judged_by_its_positio
         let (healthy, _) = observe(&cal, &healthy_log, None);
         let contact = contact_rows(&healthy_log);
         let clean = rms(&healthy, &truth, contact.iter().copied());
-        let mut f = fault("accelerometer1_x", FaultKind::Drift, 1.0, f64::INFINITY);
-        f.rate_v_per_s = Some(0.05);
-        let (log, _) = run(&scenario, vec![f]);
-        let (outputs, faults) = observe(&cal, &log, Some((0, 0)));
-        let flagged = faults.iter().position(Option::is_some);
+        let (flagged, outputs) = drift_flagged_after(&scenario, &cal, 0);
         let faulty = rms(&outputs, &truth, contact.iter().copied());
         eprintln!(
-            "{key}: 0.05 V/s drift flagged after {:?} s; contact RMS {faulty:.3} N (healthy {clean:.3} N)",
-            flagged.map(|k| log.t[k] - 1.0)
+            "{key}: 0.05 V/s drift flagged after {flagged:?} s; contact RMS {faulty:.3} N \
+             (healthy {clean:.3} N)"
         );
         assert!(
-            flagged.is_some_and(|k| log.t[k] - 1.0 < 1.0),
+            flagged.is_some_and(|t| t < 1.0),
             "{key}: the drift is not found within 1 s"
         );
         assert!(
@@ -561,19 +573,11 @@ fn a_lone_accelerometer_off_the_centre_of_mass_is_judged_with_its_lever_arm() {
         assert_eq!(flagged, 0, "along {axis}: {flagged} rows flagged");
     }
     for a in [0, 2] {
-        let channel = format!("accelerometer1_{}", ['x', 'y', 'z'][a]);
-        let mut f = fault(&channel, FaultKind::Drift, 1.0, f64::INFINITY);
-        f.rate_v_per_s = Some(0.05);
-        let (log, _) = run(&scenario, vec![f]);
-        let (_, faults) = observe(&cal, &log, Some((0, a)));
-        let flagged = faults.iter().position(Option::is_some);
-        eprintln!(
-            "off-centre {channel}: 0.05 V/s drift flagged after {:?} s",
-            flagged.map(|k| log.t[k] - 1.0)
-        );
+        let (flagged, _) = drift_flagged_after(&scenario, &cal, a);
+        eprintln!("off-centre axis {a}: 0.05 V/s drift flagged after {flagged:?} s");
         assert!(
-            flagged.is_some_and(|k| log.t[k] - 1.0 < 0.5),
-            "{channel}: the drift is not found within 0.5 s"
+            flagged.is_some_and(|t| t < 0.5),
+            "axis {a}: the drift is not found within 0.5 s"
         );
     }
 }
