@@ -272,6 +272,31 @@ pub struct AxisObserverDesign {
 }
 
 impl AxisObserverDesign {
+    /// What the accelerometers sample beyond the measured position's acceleration while the
+    /// robot cruises, per unit of velocity (1/s): the held reference's ripple
+    /// ([`held_reference_ripple`], here from the discrete design itself) with the calibrated
+    /// ripple gain. Under a reference ramp the model and lag states settle on `x_k = p + k q`,
+    /// `(I − Φ) q = Γ h v`, `(I − Φ) p = −q`, and the accelerometers' lag state holds `p_a`. 0
+    /// where the model has a pole at rest (no steady cruise).
+    pub fn accelerometer_cruise_ripple(&self) -> f64 {
+        let h = self.sample_period;
+        let phi: SMatrix<f64, MODEL_STATES, MODEL_STATES> = self
+            .a
+            .fixed_view::<MODEL_STATES, MODEL_STATES>(0, 0)
+            .into_owned();
+        let gamma: SVector<f64, MODEL_STATES> = self.b.fixed_rows::<MODEL_STATES>(0).into_owned();
+        let lu = (SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi).lu();
+        let Some(q) = lu.solve(&(gamma * h)) else {
+            return 0.0;
+        };
+        let Some(p) = lu.solve(&(-q)) else {
+            return 0.0;
+        };
+        let velocity: f64 = (0..MODEL_ORDER).map(|j| self.c[(0, j)] * q[j]).sum::<f64>() / h;
+        let ripple = p[ACCELEROMETER_ACC_STATE] / velocity;
+        if ripple.is_finite() { ripple } else { 0.0 }
+    }
+
     /// The identified robot model in the observer's coordinates, `(Φ, Γ, C)` of
     /// `x⁺ = Φ x + Γ r`, `y = C x` (m) over the [`ROBOT_STATES`].
     pub fn robot_model(&self) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {

@@ -1,7 +1,7 @@
 //! The real-time observer: per-axis steady-state Kalman filters with a contact-transient mode,
 //! and the 3D estimator that feeds them from the sensors. `step` does no allocation and no I/O.
 
-use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
@@ -833,29 +833,6 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
         .solve(&column)
 }
 
-/// What the accelerometers sample beyond the measured position's acceleration while the robot
-/// cruises, per unit of velocity (1/s): under a reference ramp the design's model and lag states
-/// settle on `x_k = p + k q`, `(I − Φ) q = Γ h v`, `(I − Φ) p = −q`, and the accelerometer's lag
-/// state holds `p_a` (the held reference's ripple and the calibrated ripple gain). 0 where the
-/// model has a pole at rest (no steady cruise).
-fn cruise_ripple(d: &AxisObserverDesign) -> f64 {
-    let phi: SMatrix<f64, MODEL_STATES, MODEL_STATES> =
-        d.a.fixed_view::<MODEL_STATES, MODEL_STATES>(0, 0)
-            .into_owned();
-    let gamma: SVector<f64, MODEL_STATES> = d.b.fixed_rows::<MODEL_STATES>(0).into_owned();
-    let lu = (SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi).lu();
-    let (Some(q), h) = (lu.solve(&(gamma * d.sample_period)), d.sample_period) else {
-        return 0.0;
-    };
-    let Some(p) = lu.solve(&(-q)) else {
-        return 0.0;
-    };
-    let velocity: f64 = (0..MODEL_ORDER).map(|j| d.c[(0, j)] * q[j]).sum::<f64>() / h;
-    let ripple = p[ACCELEROMETER_ACC_STATE] / velocity;
-
-    if ripple.is_finite() { ripple } else { 0.0 }
-}
-
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
 const IN_CONTACT_N: f64 = 5.0;
 
@@ -1114,7 +1091,11 @@ impl ForceObserver {
         channels.set_kinematics(
             Vector3::new(x.r[(0, 0)], y.r[(0, 0)], z.r[(0, 0)]),
             lag,
-            Vector3::new(cruise_ripple(&x), cruise_ripple(&y), cruise_ripple(&z)),
+            Vector3::new(
+                x.accelerometer_cruise_ripple(),
+                y.accelerometer_cruise_ripple(),
+                z.accelerometer_cruise_ripple(),
+            ),
         );
         // The force sensor's noise, from the designs' force-measurement variance (the same
         // sensor on every world axis; the largest, so that noise never readmits).
