@@ -458,44 +458,62 @@ impl KinematicWindow {
         self.pushed >= self.len + POSITION_MARGIN && self.quiet >= self.len + POSITION_MARGIN
     }
 
+    /// The velocity between the positions `back + 1` and `back` samples before the last (m/s).
+    fn velocity(&self, back: usize) -> Vector3<f64> {
+        (self.position(back) - self.position(back + 1)) / self.h
+    }
+
+    /// The second difference centred `back + 1` samples before the last (m/s²).
+    fn second_difference(&self, back: usize) -> Vector3<f64> {
+        (self.velocity(back) - self.velocity(back + 1)) / self.h
+    }
+
+    /// Variance per world axis of a mean acceleration over `samples` from the positions (two
+    /// end velocities, each of two positions), (m/s²)².
+    fn differencing_variance(&self, samples: usize) -> Vector3<f64> {
+        let t = samples as f64 * self.h;
+        self.position_variance * (4.0 / (t * t * self.h * self.h))
+    }
+
     /// The measured position's mean acceleration over the `N` samples before the last one
     /// (world, m/s²), as the accelerometers see it through their lag.
     fn mean_acceleration(&self) -> Vector3<f64> {
-        let (n, h) = (self.len, self.h);
-        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
-        let second = |back: usize| (v(back) - v(back + 1)) / h;
+        let t = self.len as f64 * self.h;
         // The second differences at samples k−1 … k−N telescope to the velocities at the ends.
-        let mean = (v(0) - v(n)) / (n as f64 * h);
+        let mean = (self.velocity(0) - self.velocity(self.len)) / t;
         // A lag τ shifts the window: mean a(t − τ) = mean a − τ (a_end − a_start) / (N h); the
         // sampled ripple adds γ v (the window's mean velocity).
-        let velocity = (self.position(0) - self.position(n)) / (n as f64 * h);
-        mean - (second(1) - second(n)) * (self.lag / (n as f64 * h))
+        let velocity = (self.position(0) - self.position(self.len)) / t;
+        mean - (self.second_difference(1) - self.second_difference(self.len)) * (self.lag / t)
             + self.ripple.component_mul(&velocity)
     }
 
-    /// The measured position's mean acceleration over the last `m` samples (world, m/s²;
-    /// `m h / 2` late), `None` until `m + 2` positions since the last reset.
-    fn recent_acceleration(&self, m: usize) -> Option<Vector3<f64>> {
+    /// What stands in for an excluded last accelerometer: the measured position's mean
+    /// acceleration over the last `stand_in_samples` (`m h / 2` late) as a specific force, tool
+    /// frame (`rot` = `R_WT`), with its variance; `None` until `m + 2` positions since the last
+    /// reset.
+    fn recent_specific_force(&self, rot: &Matrix3<f64>) -> Option<SpecificForcePrediction> {
+        let m = self.stand_in_samples;
         if self.pushed < m + 2 || m + 1 >= self.len + POSITION_MARGIN {
             return None;
         }
-        let h = self.h;
-        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
-        Some((v(0) - v(m)) / (m as f64 * h))
+        let a = (self.velocity(0) - self.velocity(m)) / (m as f64 * self.h);
+        Some(SpecificForcePrediction {
+            value: rot.transpose() * (a - crate::frames::gravity_world()),
+            variance: rotate_variance(&rot.transpose(), &self.differencing_variance(m)),
+        })
     }
 
     /// Variance of [`mean_acceleration`](Self::mean_acceleration) per world axis, (m/s²)²: the
-    /// positions' differencing noise (two end velocities, each of two positions) and the lag's
-    /// uncertainty (`τ + 1 ms`: a lag the calibration fitted on a model that does not hold may
-    /// be anything of that order) on the window's change of acceleration, which makes an
-    /// impact's windows wide instead of excluded.
+    /// positions' differencing noise and the lag's uncertainty (`τ + 1 ms`: a lag the
+    /// calibration fitted on a model that does not hold may be anything of that order) on the
+    /// window's change of acceleration, which makes an impact's windows wide instead of
+    /// excluded.
     fn mean_acceleration_variance(&self) -> Vector3<f64> {
-        let (n, h) = (self.len, self.h);
-        let t = n as f64 * h;
-        let v = |back: usize| (self.position(back) - self.position(back + 1)) / h;
-        let second = |back: usize| (v(back) - v(back + 1)) / h;
-        let change = (second(1) - second(n)) * ((self.lag + LAG_UNCERTAINTY_S) / t);
-        self.position_variance * (4.0 / (t * t * h * h)) + change.component_mul(&change)
+        let t = self.len as f64 * self.h;
+        let change = (self.second_difference(1) - self.second_difference(self.len))
+            * ((self.lag + LAG_UNCERTAINTY_S) / t);
+        self.differencing_variance(self.len) + change.component_mul(&change)
     }
 }
 
@@ -740,22 +758,9 @@ impl AccelerometerChannels {
         let stand_in = references.kinematics.as_ref().and_then(|(_, rot)| {
             let untrusted = (0..self.channels.len())
                 .any(|j| self.lone_bar(j, references.model_exact).is_none());
-            let g = crate::frames::gravity_world();
             untrusted
-                .then(|| {
-                    self.kinematic
-                        .recent_acceleration(self.kinematic.stand_in_samples)
-                })
+                .then(|| self.kinematic.recent_specific_force(rot))
                 .flatten()
-                .map(|a| {
-                    let t = self.kinematic.stand_in_samples as f64 * self.kinematic.h;
-                    let world = self.kinematic.position_variance
-                        * (4.0 / (t * t * self.kinematic.h * self.kinematic.h));
-                    SpecificForcePrediction {
-                        value: rot.transpose() * (a - g),
-                        variance: rotate_variance(&rot.transpose(), &world),
-                    }
-                })
         });
         let measured = stand_in.is_some();
         let prediction = stand_in.as_ref().or(references.model.as_ref());
@@ -1205,6 +1210,7 @@ impl AccelerometerChannels {
         measured: bool,
     ) -> Vector3<f64> {
         let weights = fusion.weights();
+        let fused_variance = fusion.fused_variance();
         let mut f = Vector3::zeros();
         for i in 0..3 {
             let mut sum = 0.0;
@@ -1217,7 +1223,6 @@ impl AccelerometerChannels {
             }
             // The normalised weights are `P_fused / P_j`: the kept ones' fused variance is
             // `P_fused / total`.
-            let fused_variance = fusion.fused_variance()[i];
             self.variance_scale[i] = if total >= 1.0 - 1e-12 {
                 1.0
             } else if total > 0.0 {
@@ -1226,8 +1231,8 @@ impl AccelerometerChannels {
                 match prediction {
                     // The measured position's acceleration is a measurement of its variance;
                     // the model's own prediction carries no information back to the model.
-                    Some(p) if measured && p.variance[i] > 0.0 && fused_variance > 0.0 => {
-                        (p.variance[i] / fused_variance).max(1.0)
+                    Some(p) if measured && p.variance[i] > 0.0 && fused_variance[i] > 0.0 => {
+                        (p.variance[i] / fused_variance[i]).max(1.0)
                     }
                     _ => IMPUTED_SCALE,
                 }
