@@ -187,12 +187,15 @@ pub struct AxisObserver {
     force_signature: Vector3<f64>,
     steady_force_step: Option<(Vector3<f64>, f64)>,
     transient_left: u32,
-    /// Whether the running transient is a change of an established contact force under a model
-    /// that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]): it raises only
-    /// the force's random walk (`force_change_q`) and the output stays the observer's own.
+    /// Whether the running transient is a change of an established contact force: it keeps the
+    /// calibrated model disturbance and raises the force's random walk (`force_change_q`). Under
+    /// a model that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]) the output
+    /// stays the observer's own; otherwise the output is the transient's blend and the position
+    /// offset follows too (the static deflection of the change is not known).
     force_change: bool,
-    /// The process noise of such a transient: the steady one with the transient's force
-    /// random walk.
+    /// The process noise of such a transient: the steady one with the transient's force random
+    /// walk, and where the model does not hold in contact the position offset's random walk of
+    /// that force over the servo stiffness (`q_FF / K²`).
     force_change_q: StateMatrix,
     /// Model rest state per newton of contact force where the force acts on the mechanics
     /// ([`AxisObserverDesign::model_holds_in_contact`]); otherwise the force is an equivalent
@@ -250,8 +253,7 @@ impl AxisObserver {
         let force_signature: Vector3<f64> = design.c.column(FORCE_STATE).into_owned();
         let steady_force_step = force_step_weights(&steady_innovation, &force_signature);
         let transient_model_weight = transient_model_weight(&design);
-        let mut force_change_q = design.steady.q;
-        force_change_q[(FORCE_STATE, FORCE_STATE)] = design.transient.q[(FORCE_STATE, FORCE_STATE)];
+        let force_change_q = force_change_process_noise(&design);
         let rest_state_per_force = design
             .model_holds_in_contact
             .then(|| rest_state_per_force(&design))
@@ -453,9 +455,9 @@ impl AxisObserver {
         self.transient_left > 0
     }
 
-    /// Whether that transient is a change of an established contact force on a model that holds
-    /// in contact (`docs/observer.md` §3): the calibrated model kept, only the force's random
-    /// walk raised, the output the observer's own.
+    /// Whether that transient is a change of an established contact force (`docs/observer.md`
+    /// §3): the calibrated model disturbance kept, the force's random walk raised (and, where
+    /// the model does not hold in contact, the position offset's with it).
     pub fn in_force_change(&self) -> bool {
         self.transient_left > 0 && self.force_change
     }
@@ -615,19 +617,27 @@ impl AxisObserver {
                     .is_some_and(|w| force_step_statistic(w, &innovation) > threshold * threshold)
             };
         if force_step || nu_f.abs() > threshold * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt() {
-            // In established contact, with a model that holds there and a monitor that finds it
-            // consistent, the trigger is a change of the contact force (the impedance loop's
-            // swing after an impact), not a failure of the robot model: only the force's random
-            // walk is raised. A trigger inside another transient keeps that one's kind.
-            let force_change = d.model_holds_in_contact
-                && self.trust >= 1.0
+            // In established contact the trigger is a change of the contact force (the impedance
+            // loop's swing after an impact, its settling), not a failure of the robot model: the
+            // model disturbance stays the calibrated one and the force's random walk is raised.
+            // Where the model holds in contact this needs a monitor that finds it consistent.
+            // Where it does not, the static deflection a force change makes is not known either
+            // (the stiffness varies over the workspace, the arm sags): the position offset takes
+            // it (`force_change_q`). Otherwise the steady filter sits on a static mismatch it
+            // cannot absorb, its innovations retrigger a transient as soon as one ends, and the
+            // output stays the naive-fused blend through the whole contact (`docs/observer.md`
+            // §3, "A force change frees the static deflection"). A trigger inside another
+            // transient keeps that one's kind.
+            let force_change = (!d.model_holds_in_contact || self.trust >= 1.0)
                 && self.filtered[FORCE_STATE].abs() > IN_CONTACT_N
                 && (self.transient_left == 0 || self.force_change);
             self.force_change = force_change;
             self.transient_left = d.transient_hold_samples.max(1);
             if force_change {
-                self.covariance[(FORCE_STATE, FORCE_STATE)] +=
-                    d.transient.q[(FORCE_STATE, FORCE_STATE)];
+                let q = &self.force_change_q;
+                self.covariance[(FORCE_STATE, FORCE_STATE)] += q[(FORCE_STATE, FORCE_STATE)];
+                self.covariance[(OFFSET_STATE, OFFSET_STATE)] +=
+                    q[(OFFSET_STATE, OFFSET_STATE)] - d.steady.q[(OFFSET_STATE, OFFSET_STATE)];
             } else {
                 self.covariance += d.transient.q;
             }
@@ -729,7 +739,7 @@ impl AxisObserver {
         // add to it (the lag difference of the two sensors), plus the model's own contribution
         // weighed by the share of the sensors' noise the transient design says it removes;
         // otherwise the observer's own estimate. Both are blended by the trust.
-        let model_part = if transient && !self.force_change {
+        let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
             let lag = m
                 * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
             lag + self.transient_model_weight * (own - naive - lag)
@@ -835,6 +845,20 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
 
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
 const IN_CONTACT_N: f64 = 5.0;
+
+/// The process noise of a change of an established contact force: the steady one with the
+/// transient's force random walk; where the model does not hold in contact, with the position
+/// offset's random walk of that force over the servo stiffness, `q_FF / K²` (the change's static
+/// deflection, known no better than the change itself).
+fn force_change_process_noise(design: &AxisObserverDesign) -> StateMatrix {
+    let mut q = design.steady.q;
+    let q_ff = design.transient.q[(FORCE_STATE, FORCE_STATE)];
+    q[(FORCE_STATE, FORCE_STATE)] = q_ff;
+    if !design.model_holds_in_contact {
+        q[(OFFSET_STATE, OFFSET_STATE)] += q_ff / design.servo_stiffness.powi(2);
+    }
+    q
+}
 
 /// Most samples coasted through at one gap (a log allows two missing in a row; a longer
 /// interruption online is coasted this far, then the filter goes on from there).

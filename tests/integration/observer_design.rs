@@ -269,10 +269,64 @@ fn a_change_of_the_contact_force_keeps_the_model_where_the_servo_is_decoupled() 
     let run = run_on_force_steps(&d);
     assert!(run[100].0 && !run[100].1);
     assert!(
-        run[200].0 && !run[200].1,
-        "a coupled servo's model is not trusted through the change"
+        run[200].0 && run[200].1,
+        "on a coupled servo too the change in contact is a force change (with its static \
+         deflection free)"
     );
     assert!((run[299].2 - 50.0).abs() < 0.01, "estimate {}", run[299].2);
+}
+
+/// A servo whose stiffness in contact is not the calibrated one (a real arm's varies over the
+/// workspace): its model does not hold in contact, and a held contact force deflects it by
+/// `F/K_true`, not `F/K`. The observer runs on noise-free measurements of the true servo (a quarter of
+/// the calibrated stiffness) pressed with 60 N from sample 100. Once the impact has passed the
+/// position offset has taken the unexplained deflection: the steady filter runs quiet through
+/// the held contact instead of retriggering a transient whenever one ends (`docs/observer.md`
+/// §3, "A force change frees the static deflection").
+#[test]
+fn a_held_contact_on_a_servo_softer_than_calibrated_settles_to_the_steady_filter() {
+    let h = 0.004;
+    let calibrated = AxisModel {
+        cross_axis_motion: 0.05,
+        ..model(h, 13.0)
+    };
+    let true_servo = AxisModel {
+        servo_stiffness: 0.25 * calibrated.servo_stiffness,
+        ..calibrated.clone()
+    };
+    let tuning = ObserverTuning::default();
+    let d = design_axis(&calibrated, &noise(), &tuning).unwrap();
+    let truth_design = design_axis(&true_servo, &noise(), &tuning).unwrap();
+    assert!(!d.model_holds_in_contact);
+    let mut observer = AxisObserver::new(d.clone());
+    let mut truth = nalgebra::SVector::<f64, { forcefuse::observer::design::STATES }>::zeros();
+    let run: Vec<(bool, f64)> = (0..1000)
+        .map(|k| {
+            truth[FORCE_STATE] = if k < 100 { 0.0 } else { 60.0 };
+            let z = truth_design.c * truth;
+            let f = observer.update(z[0], z[1], z[2]);
+            let out = (observer.in_transient(), f);
+            observer.propagate(0.0);
+            truth = truth_design.a * truth;
+            out
+        })
+        .collect();
+    assert!(run[100].0, "the impact is a transient");
+    let late = &run[500..];
+    let transient = late.iter().filter(|(t, _)| *t).count();
+    assert!(
+        transient == 0,
+        "{transient} of {} samples of the held contact ran a transient",
+        late.len()
+    );
+    let worst = late
+        .iter()
+        .map(|(_, f)| (f - 60.0).abs())
+        .fold(0.0f64, f64::max);
+    assert!(
+        worst < 0.05,
+        "estimate off by {worst:.3} N in the held contact"
+    );
 }
 
 /// The sensors' cruise ripple under a held reference, against a brute-force integration of the
