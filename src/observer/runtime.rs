@@ -742,7 +742,16 @@ impl AxisObserver {
         let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
             let lag = m
                 * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
-            lag + self.transient_model_weight * (own - naive - lag)
+            // The model's contribution counts only as far as its acceleration agrees with the
+            // accelerometers: beyond the trigger's threshold (χ² of the acceleration innovation
+            // above `threshold²`) it is weighed down by `threshold² / χ²`. After an impact's
+            // transient on a model that does not hold in contact the model's states can sit far
+            // from the measurements (60–90 σ), and a force change keeps them there for tens of
+            // milliseconds (`docs/observer.md` §3).
+            let acceleration_chi2 = innovation[1] * innovation[1] / s[(1, 1)];
+            let agreement = (threshold * threshold / acceleration_chi2).min(1.0);
+            let w = self.transient_model_weight * agreement;
+            lag + w * (own - naive - lag)
         } else {
             own - naive
         };

@@ -187,3 +187,25 @@ fn random_worlds_are_never_worse_than_naive_fused() {
         results.join("\n")
     );
 }
+
+/// A world of the recorded stream above where a force change in contact came on the sample an
+/// impact's transient ended, with the model's states 60–90 σ from the accelerometer (mounting,
+/// lever arm, coupling, flex mode, force-sensor latency; `docs/observer.md` §3, "A force change
+/// frees the static deflection"): with the model's contribution at its transient weight
+/// regardless, its oblique contact was 1.75 × naive-fused (13 N of error for 40 ms). Its contact
+/// stays at or below naive-fused on every approach.
+#[test]
+fn a_force_change_on_a_model_far_from_the_accelerometers_keeps_the_contact_never_worse() {
+    const SEED: u64 = 7351937046461937554;
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let (world, _) = (0..WORLDS)
+        .map(|_| random_world(&mut rng))
+        .find(|(s, _)| s.seed == SEED)
+        .expect("the world is in the recorded stream");
+    let (violations, margins) = run_world(&world);
+    let contact: Vec<&String> = violations
+        .iter()
+        .filter(|v| v.contains("contact"))
+        .collect();
+    assert!(contact.is_empty(), "{contact:?}\nmargins: {margins:?}");
+}
