@@ -181,6 +181,12 @@ pub struct ObserverTuning {
     pub transient_disturbance_factor: f64,
     /// Random-walk intensity of the position offset, m²/s.
     pub position_offset_rate_m2_per_s: f64,
+    /// Random-walk intensity of the position offset in steady operation where the robot model
+    /// does not hold in contact ([`model_holds_in_contact`]), m²/s: a real arm's static error
+    /// changes along the path (its payload sag and stiffness vary with the pose), which the
+    /// exact model class's walk cannot follow (`docs/observer.md` §8, "Following a sag that
+    /// changes along the path").
+    pub position_offset_rate_inexact_m2_per_s: f64,
     /// A transient starts when the force innovation exceeds this many standard deviations.
     pub transient_threshold_sigma: f64,
     /// How long a transient lasts after the last innovation above threshold, s.
@@ -203,6 +209,7 @@ impl Default for ObserverTuning {
             force_rate_transient_n2_per_s: 10000.0,
             transient_disturbance_factor: 100.0,
             position_offset_rate_m2_per_s: 2.5e-12,
+            position_offset_rate_inexact_m2_per_s: 2.5e-11,
             transient_threshold_sigma: 5.0,
             transient_hold_s: 0.1,
             decoupled_cross_motion_max: 0.01,
@@ -609,6 +616,11 @@ fn validate(
         true,
     )?;
     check(
+        "position_offset_rate_inexact_m2_per_s",
+        tuning.position_offset_rate_inexact_m2_per_s,
+        true,
+    )?;
+    check(
         "transient_threshold_sigma",
         tuning.transient_threshold_sigma,
         true,
@@ -842,6 +854,18 @@ pub fn model_holds_in_contact(
             .is_some()
 }
 
+/// The position offset's random-walk intensity in steady operation, m²/s: the exact model
+/// class's where the model holds in contact, otherwise the faster one of a real arm's
+/// pose-dependent static error. The transient design keeps the former: with the model
+/// disturbance raised ×100 a free offset on top lets its states drift (`docs/observer.md` §3).
+fn steady_offset_rate(tuning: &ObserverTuning, holds_in_contact: bool) -> f64 {
+    if holds_in_contact {
+        tuning.position_offset_rate_m2_per_s
+    } else {
+        tuning.position_offset_rate_inexact_m2_per_s
+    }
+}
+
 /// Designs the discrete observer of one axis (the design that runs).
 pub fn design_axis(
     model: &AxisModel,
@@ -862,7 +886,7 @@ pub fn design_axis(
         h,
         noise.model_disturbance_std_m,
         tuning.force_rate_steady_n2_per_s,
-        tuning.position_offset_rate_m2_per_s,
+        steady_offset_rate(tuning, holds_in_contact),
     );
     let q_transient = process_noise(
         &b,
@@ -1067,7 +1091,7 @@ pub fn design_axis_continuous(
         1.0,
         noise.model_disturbance_std_m,
         tuning.force_rate_steady_n2_per_s,
-        tuning.position_offset_rate_m2_per_s,
+        steady_offset_rate(tuning, holds_in_contact),
     ));
     // Model disturbance per sample (m of reference over h) → intensity (m² s).
     q.view_mut((0, 0), (MODEL_STATES, MODEL_STATES))

@@ -395,3 +395,52 @@ fn the_cruise_ripple_of_a_held_reference_matches_a_direct_integration() {
         eprintln!("hold {hold} s: ripple {closed:.5?} 1/s (direct {direct:.5?})");
     }
 }
+
+/// The static error of a real arm changes along its path (its payload sag and stiffness vary
+/// with the pose: 1.5 mm/s at 0.3 m/s on the PyBullet arm). Where the model does not hold in
+/// contact the steady filter's position offset walks fast enough to follow such a drift: a
+/// coupled servo at rest, free of contact, whose measured position drifts by 3 mm/s for 2 s
+/// (noise-free), runs no transient (its estimate at most 1.6 N off, 0.16 N at the end: the
+/// walk's lag on the ramp). With the exact model class's offset walk the drift throws the
+/// filter into its transient mode for most of the 2 s (432 of 500 samples, 1.8 N off).
+#[test]
+fn a_static_error_that_drifts_along_the_path_is_followed_where_the_model_does_not_hold() {
+    let h = 0.004;
+    let coupled = AxisModel {
+        cross_axis_motion: 0.05,
+        ..model(h, 13.0)
+    };
+    let run = |tuning: &ObserverTuning| -> (usize, f64) {
+        let d = design_axis(&coupled, &noise(), tuning).unwrap();
+        assert!(!d.model_holds_in_contact);
+        let mut observer = AxisObserver::new(d.clone());
+        let (mut transients, mut worst) = (0, 0.0f64);
+        for k in 0..600 {
+            let drift = if k < 100 {
+                0.0
+            } else {
+                3e-3 * h * (k - 100) as f64
+            };
+            let f = observer.update(drift, 0.0, 0.0);
+            observer.propagate(0.0);
+            if k >= 100 {
+                transients += observer.in_transient() as usize;
+                worst = worst.max(f.abs());
+            }
+        }
+        (transients, worst)
+    };
+    let tuning = ObserverTuning::default();
+    let (transients, worst) = run(&tuning);
+    let exact_class = ObserverTuning {
+        position_offset_rate_inexact_m2_per_s: tuning.position_offset_rate_m2_per_s,
+        ..tuning
+    };
+    let (transients_exact, worst_exact) = run(&exact_class);
+    assert!(transients == 0, "{transients} samples of transient");
+    assert!(
+        transients_exact > 100 && worst < worst_exact,
+        "the exact class's walk: {transients_exact} transient samples, {worst_exact:.3} N \
+         against {worst:.3} N"
+    );
+}
