@@ -17,6 +17,15 @@ fn noise() -> AxisNoise {
     example_noise()
 }
 
+/// The example model measured coupled (its axis moved by 5 % of another's step): its model does
+/// not hold in contact.
+fn coupled_model(h: f64) -> AxisModel {
+    AxisModel {
+        cross_axis_motion: 0.05,
+        ..model(h, 13.0)
+    }
+}
+
 fn to_d<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> DMatrix<f64> {
     DMatrix::from_fn(R, C, |i, j| m[(i, j)])
 }
@@ -278,18 +287,15 @@ fn a_change_of_the_contact_force_keeps_the_model_where_the_servo_is_decoupled() 
 
 /// A servo whose stiffness in contact is not the calibrated one (a real arm's varies over the
 /// workspace): its model does not hold in contact, and a held contact force deflects it by
-/// `F/K_true`, not `F/K`. The observer runs on noise-free measurements of the true servo (a quarter of
-/// the calibrated stiffness) pressed with 60 N from sample 100. Once the impact has passed the
-/// position offset has taken the unexplained deflection: the steady filter runs quiet through
-/// the held contact instead of retriggering a transient whenever one ends (`docs/observer.md`
-/// §3, "A force change frees the static deflection").
+/// `F/K_true`, not `F/K`. The observer runs on noise-free measurements of the true servo (a
+/// quarter of the calibrated stiffness) pressed with 60 N from sample 100. Once the impact has
+/// passed the position offset has taken the unexplained deflection: the steady filter runs quiet
+/// through the held contact instead of retriggering a transient whenever one ends
+/// (`docs/observer.md` §3, "A force change frees the static deflection"). Before: 462 of its 500
+/// held-contact samples ran a transient.
 #[test]
 fn a_held_contact_on_a_servo_softer_than_calibrated_settles_to_the_steady_filter() {
-    let h = 0.004;
-    let calibrated = AxisModel {
-        cross_axis_motion: 0.05,
-        ..model(h, 13.0)
-    };
+    let calibrated = coupled_model(0.004);
     let true_servo = AxisModel {
         servo_stiffness: 0.25 * calibrated.servo_stiffness,
         ..calibrated.clone()
@@ -406,10 +412,7 @@ fn the_cruise_ripple_of_a_held_reference_matches_a_direct_integration() {
 #[test]
 fn a_static_error_that_drifts_along_the_path_is_followed_where_the_model_does_not_hold() {
     let h = 0.004;
-    let coupled = AxisModel {
-        cross_axis_motion: 0.05,
-        ..model(h, 13.0)
-    };
+    let coupled = coupled_model(h);
     let run = |tuning: &ObserverTuning| -> (usize, f64) {
         let d = design_axis(&coupled, &noise(), tuning).unwrap();
         assert!(!d.model_holds_in_contact);
