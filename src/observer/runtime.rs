@@ -734,11 +734,13 @@ impl AxisObserver {
                 next
             };
         }
-        // During a transient the robot model is suspect (the transient's disturbance says so):
-        // the estimate is the naive-fused one corrected by what the calibrated sensor dynamics
-        // add to it (the lag difference of the two sensors), plus the model's own contribution
-        // weighed by the share of the sensors' noise the transient design says it removes;
-        // otherwise the observer's own estimate. Both are blended by the trust.
+        // During a transient the robot model is suspect (the transient's disturbance says so, or,
+        // in a force change, the model does not hold in contact): the estimate is the
+        // naive-fused one corrected by what the calibrated sensor dynamics add to it (the lag
+        // difference of the two sensors), plus the model's own contribution weighed by the share
+        // of the sensors' noise the transient design says it removes; otherwise (and in a force
+        // change on a model that holds in contact) the observer's own estimate. Both are blended
+        // by the trust.
         let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
             let lag = m
                 * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
