@@ -738,22 +738,31 @@ impl AxisObserver {
         // in a force change, the model does not hold in contact): the estimate is the
         // naive-fused one corrected by what the calibrated sensor dynamics add to it (the lag
         // difference of the two sensors), plus the model's own contribution weighed by the share
-        // of the sensors' noise the transient design says it removes; otherwise (and in a force
+        // of the sensors' noise the transient design says it removes, both as far as the model
+        // agrees with the measurements (`docs/observer.md` §3); otherwise (and in a force
         // change on a model that holds in contact) the observer's own estimate. Both are blended
         // by the trust.
         let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
             let lag = m
                 * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
-            // The model's contribution counts only as far as its acceleration agrees with the
-            // accelerometers: beyond the trigger's threshold (χ² of the acceleration innovation
-            // above `threshold²`) it is weighed down by `threshold² / χ²`. After an impact's
-            // transient on a model that does not hold in contact the model's states can sit far
-            // from the measurements (60–90 σ), and a force change keeps them there for tens of
-            // milliseconds (`docs/observer.md` §3).
+            // Both corrections come from the model's states, so both count only as far as its
+            // acceleration agrees with the accelerometers: beyond the trigger's threshold (χ² of
+            // the acceleration innovation above `threshold²`) they are weighed down by
+            // `threshold² / χ²`. After an impact's transient on a model that does not hold in
+            // contact the model's states can sit far from the measurements (60–90 σ), and a
+            // force change keeps them there for tens of milliseconds; on a coupled model whose
+            // transient runs on through the free motion the lag states carry the coupling's
+            // error (`docs/observer.md` §3).
             let acceleration_chi2 = innovation[1] * innovation[1] / s[(1, 1)];
             let agreement = (threshold * threshold / acceleration_chi2).min(1.0);
-            let w = self.transient_model_weight * agreement;
-            lag + w * (own - naive - lag)
+            // The model's own correction beyond the lag counts as far as it stays within the
+            // spread the steady design predicts for the difference `d` (χ² of the deviation
+            // against `L S Lᵀ` of the steady filter): a mode the model misses (a flex mode
+            // ringing after the impact) moves it far beyond that.
+            let deviation = own - naive - lag;
+            let deviation_chi2 = deviation * deviation / self.steady_prediction.1;
+            let consistency = (threshold * threshold / deviation_chi2).min(1.0);
+            agreement * (lag + self.transient_model_weight * consistency * deviation)
         } else {
             own - naive
         };

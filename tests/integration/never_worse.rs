@@ -10,7 +10,10 @@
 //! positions were not explained and readmitted after 0.02 s): 3 of the 40 worlds do not
 //! calibrate (integral action with a flex mode: the deflection does not decay within the hold,
 //! "no positive stiffness"; 18 did before), and of the other 37 worlds' 148 experiments 55
-//! transitions, 18 contacts and 5 free phases are above naive-fused (worst 1.38, 2.62, 1.72).
+//! transitions, 18 contacts and 5 free phases were above naive-fused (worst 1.38, 2.62, 1.72);
+//! after the force changes that free the static deflection, the agreement weighting and the
+//! faster offset walk (`docs/observer.md` §3 and §8) 41 transitions, 5 contacts and 3 free
+//! phases (worst 1.40, 1.18, 1.32), most transitions within 1.000–1.015.
 //! Before the hold and the short readmission, two contacts reached 62.8 and 20.3 × naive-fused
 //! while the force channel was excluded (in the 20.3 case a healthy one, after four equal
 //! readings, −40.300 N, in steady contact) and the estimate followed a deflection the model
@@ -196,16 +199,44 @@ fn random_worlds_are_never_worse_than_naive_fused() {
 /// stays at or below naive-fused on every approach.
 #[test]
 fn a_force_change_on_a_model_far_from_the_accelerometers_keeps_the_contact_never_worse() {
-    const SEED: u64 = 7351937046461937554;
-    let mut rng = ChaCha8Rng::seed_from_u64(2026);
-    let (world, _) = (0..WORLDS)
-        .map(|_| random_world(&mut rng))
-        .find(|(s, _)| s.seed == SEED)
-        .expect("the world is in the recorded stream");
-    let (violations, margins) = run_world(&world);
+    let (violations, margins) = run_world(&recorded_world(7351937046461937554));
     let contact: Vec<&String> = violations
         .iter()
         .filter(|v| v.contains("contact"))
         .collect();
     assert!(contact.is_empty(), "{contact:?}\nmargins: {margins:?}");
+}
+
+/// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
+fn recorded_world(seed: u64) -> Scenario {
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    (0..WORLDS)
+        .map(|_| random_world(&mut rng).0)
+        .find(|s| s.seed == seed)
+        .expect("the world is in the recorded stream")
+}
+
+/// A world of the recorded stream with a coupled servo, accelerometer lever arms and latency
+/// where, on the oblique approach, the transient mode re-triggers through the whole free
+/// motion and contact (the decoupled model does not explain the force there) while the
+/// monitor's trust stays 1: with the lag difference `ℓ` of the model's sensor states added at
+/// full weight whatever the model's acceleration said, the coupling's error went into the
+/// estimate, free motion 1.69 and contact 2.61 × naive-fused. With `ℓ` weighed by the
+/// acceleration's agreement like the rest of the model's part (`docs/observer.md` §3): 1.32 and
+/// 1.18. The bar (1.0) is not met on this world yet; the test holds what is.
+#[test]
+fn a_coupled_model_in_a_long_transient_keeps_its_lag_states_out_of_the_estimate() {
+    let (_, margins) = run_world(&recorded_world(169422317579074903));
+    let oblique = margins
+        .iter()
+        .find(|m| m.starts_with("oblique:"))
+        .expect("the oblique experiment ran");
+    let ratio = |phase: &str| -> f64 {
+        let rest = &oblique[oblique.find(phase).expect("phase scored") + phase.len()..];
+        rest.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    assert!(
+        ratio(" free ") <= 1.4 && ratio(" contact ") <= 1.25,
+        "{oblique}"
+    );
 }
