@@ -240,3 +240,50 @@ fn a_coupled_model_in_a_long_transient_keeps_its_lag_states_out_of_the_estimate(
         "{oblique}"
     );
 }
+
+/// The two structural-mode worlds of `docs/worlds.md` (`scenarios/keys/robot_flex_freq_hz.toml`,
+/// `robot_flex_damping_ratio.toml`: a 25 Hz mode the identified third-order model does not
+/// have), on the worlds table's seeds (calibration 1, experiments 2; position controlled): after
+/// the impact the mode rings in the model's correction of a transient, and with that correction
+/// counted whatever its size the transitions were 1.11 and 1.05 × naive-fused on the worst axis.
+/// Weighed by its consistency with the steady design (`docs/observer.md` §3, "The lag difference
+/// too") every phase of every approach is at or below naive-fused (worst 0.95 and 0.97).
+#[test]
+fn the_flex_mode_worlds_are_never_worse_than_naive_fused() {
+    use forcefuse::program::{FreeContact, FreeContactOptions};
+    use forcefuse::sim::simulate;
+    for key in ["robot_flex_freq_hz", "robot_flex_damping_ratio"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("scenarios/keys/{key}.toml"));
+        let mut s = Scenario::load(&path).unwrap();
+        s.seed = 1;
+        let (log, _) = common::calibration_log(&s, true);
+        let (cal, _) = calibrate(&log, &CalibrationSettings::default()).expect("calibrates");
+        s.seed = 2;
+        for approach in APPROACHES {
+            let options = FreeContactOptions {
+                tool_tip: nalgebra::Vector3::from(s.tool.tip_offset_m),
+                ..FreeContactOptions::approach(approach)
+            };
+            let run = simulate(&s, |start, h| FreeContact::new(start, h, &options)).unwrap();
+            let estimates = estimate_offline(&run.log, cal.observer().expect("observer")).unwrap();
+            let scores = score(&run.log, &run.truth, approach, &estimates).unwrap();
+            let rms = |name: &str, p| {
+                scores
+                    .iter()
+                    .find(|e| e.name == name)
+                    .and_then(|e| e.metrics.rms_n(p))
+                    .unwrap()
+            };
+            for phase in [Phase::Free, Phase::Transition, Phase::Contact] {
+                let ratio = rms("observer", phase) / rms("naive_fused", phase);
+                eprintln!("{key} {}: {phase:?} {ratio:.3}", approach.name());
+                assert!(
+                    ratio <= 1.0,
+                    "{key} {}: {phase:?} {ratio:.3}",
+                    approach.name()
+                );
+            }
+        }
+    }
+}
