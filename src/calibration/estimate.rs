@@ -325,6 +325,15 @@ impl Steps {
                     fit.mirrored_poles, fit.fit_validation
                 ));
             }
+            if !fit.slowed_poles.is_empty() {
+                warnings.push(format!(
+                    "axis {axis}: the identified robot model had a real pole slower than its \
+                     step record ({:?}; a servo with slow integral action leaves such a mode), \
+                     which the record does not determine; moved to the record's time constant \
+                     and the numerator refitted (validation fit {:.3} %)",
+                    fit.slowed_poles, fit.fit_validation
+                ));
+            }
             if fit.fit_validation < FIT_WARNING_PERCENT {
                 warnings.push(format!(
                     "axis {axis}: OE validation fit {:.3} % is below 99.5 %",

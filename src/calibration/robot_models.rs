@@ -40,6 +40,10 @@ pub(super) struct AxisModelFit {
     /// real axis and were mirrored to the positive one, numerator refitted (see
     /// [`admissible`]); empty when none did.
     pub mirrored_poles: Vec<f64>,
+    /// Real poles of the identified models slower than their record (time constant longer than
+    /// it) that were moved to the record's time constant, numerator refitted (see
+    /// [`admissible`]); empty when none were.
+    pub slowed_poles: Vec<f64>,
 }
 
 impl AxisModelFit {
@@ -163,8 +167,8 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let r0 = log.position_ref[s0][i];
     let u: Vec<f64> = (s0..j1).map(|k| log.position_ref[k][i] - r0).collect();
     let y: Vec<f64> = (s0..j1).map(|k| log.position[k][i] - p_pre).collect();
-    let mut mirrored_poles = Vec::new();
-    let oe = admissible(identify(&u, &y)?, &u, &y, &mut mirrored_poles).map_err(ident_err)?;
+    let mut adjusted = PoleAdjustments::default();
+    let oe = admissible(identify(&u, &y)?, &u, &y, &mut adjusted).map_err(ident_err)?;
     // Validation: the step back, from rest on the first step's plateau.
     let v0 = j1 - (j1 - j0) / 2;
     let rv = log.position_ref[v0][i];
@@ -189,9 +193,8 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
     let whole = identify(&reference, &position)?;
-    let whole_record = polynomials(
-        &admissible(whole, &reference, &position, &mut mirrored_poles).map_err(ident_err)?,
-    );
+    let whole_record =
+        polynomials(&admissible(whole, &reference, &position, &mut adjusted).map_err(ident_err)?);
     // The output is referred to the pre-step rest position, itself a mean of noisy samples:
     // its error `e₀` is common to the whole record, outside the OE covariance, and moves the
     // plateau, so the DC gain by `e₀ / A` (`A` the step's amplitude).
@@ -209,7 +212,8 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
         fit_validation,
         residual_rms,
         whole_record,
-        mirrored_poles,
+        mirrored_poles: adjusted.mirrored,
+        slowed_poles: adjusted.slowed,
     })
 }
 
@@ -217,36 +221,53 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
 /// to 10 % within a sample. A larger one is a real alternating mode, not a fitting artefact.
 const MIRROR_MAX: f64 = 0.1;
 
+/// Real poles [`admissible`] moved: mirrored off the negative real axis, or slowed to the
+/// record's time constant.
+#[derive(Debug, Default)]
+struct PoleAdjustments {
+    mirrored: Vec<f64>,
+    slowed: Vec<f64>,
+}
+
 /// `model`, or, when one of its real poles lies on the negative real axis within
-/// [`MIRROR_MAX`] of the origin, the model with that pole mirrored to the positive axis and its
-/// numerator refitted by least squares on `(u, y)` (with the poles fixed the output is linear
-/// in `B`). A discrete real pole `p ≤ 0` is no zero-order-hold discretisation of a
-/// continuous-time system (no real matrix logarithm), and the observer's design works in
-/// continuous time; a pole of magnitude below 0.1 is a mode faster than the sample period,
-/// whose sign the data hardly determine. Mirrored poles are appended to `mirrored`.
+/// [`MIRROR_MAX`] of the origin, or on the positive real axis beyond the record's own time
+/// constant (`p > e^{−1/N}`, `N` samples), the model with that pole moved and its numerator
+/// refitted by least squares on `(u, y)` (with the poles fixed the output is linear in `B`).
+///
+/// A discrete real pole `p ≤ 0` is no zero-order-hold discretisation of a continuous-time
+/// system (no real matrix logarithm), and the observer's design works in continuous time; a
+/// pole of magnitude below 0.1 is a mode faster than the sample period, whose sign the data
+/// hardly determine: it is mirrored to the positive axis. A mode slower than the record is not
+/// determined by it either: a servo with slow integral action (1–2 /s) leaves one with a small
+/// residue that the search can put anywhere up to the unit circle (1 − 1.2·10⁻¹⁰ on one axis
+/// of a never-worse world), where it duplicates the observer's position-offset random walk and
+/// no stabilising observer gain exists; it is moved to the record's time constant. Moved poles
+/// are appended to `adjusted`.
 fn admissible(
     model: OeModel,
     u: &[f64],
     y: &[f64],
-    mirrored: &mut Vec<f64>,
+    adjusted: &mut PoleAdjustments,
 ) -> Result<OeModel, ident::IdentError> {
     let Ok(roots) = crate::lti::poly_roots(&model.f) else {
         return Ok(model);
     };
-    let bad: Vec<f64> = roots
-        .iter()
-        .filter(|r| r.im.abs() <= 1e-12 && r.re <= 0.0 && r.re >= -MIRROR_MAX)
-        .map(|r| r.re)
-        .collect();
-    if bad.is_empty() {
+    let slowest = (-1.0 / u.len().max(1) as f64).exp();
+    let real = |r: &nalgebra::Complex<f64>| r.im.abs() <= 1e-12;
+    let mirror = |r: &nalgebra::Complex<f64>| real(r) && r.re <= 0.0 && r.re >= -MIRROR_MAX;
+    let slow = |r: &nalgebra::Complex<f64>| real(r) && r.re > slowest;
+    if !roots.iter().any(|r| mirror(r) || slow(r)) {
         return Ok(model);
     }
-    // F from the roots, the bad ones mirrored (a pole at 0 moves to a mode of h/10).
+    // F from the roots, the mirrored ones on the positive axis (a pole at 0 moves to a mode of
+    // h/10), the slow ones at the record's time constant.
     let moved: Vec<nalgebra::Complex<f64>> = roots
         .iter()
         .map(|r| {
-            if r.im.abs() <= 1e-12 && bad.contains(&r.re) {
+            if mirror(r) {
                 nalgebra::Complex::new((-r.re).max((-10.0f64).exp()), 0.0)
+            } else if slow(r) {
+                nalgebra::Complex::new(slowest, 0.0)
             } else {
                 *r
             }
@@ -288,7 +309,13 @@ fn admissible(
         .sum::<f64>()
         / y.len() as f64;
     refit.fit_percent = ident::fit_percent(y, &y_hat)?;
-    mirrored.extend(bad);
+    for r in roots.iter().filter(|r| real(r)) {
+        if mirror(r) {
+            adjusted.mirrored.push(r.re);
+        } else if slow(r) {
+            adjusted.slowed.push(r.re);
+        }
+    }
     Ok(refit)
 }
 
@@ -332,9 +359,11 @@ mod tests {
         let (u, y) = record(&b_true, &f_true);
         // A fit that put the fast pole at −0.015, with the numerator that goes with it.
         let f_bad = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(-0.015, 0.0)]);
-        let mut mirrored = Vec::new();
-        let fixed = admissible(model(&b_true, &f_bad), &u, &y, &mut mirrored).unwrap();
+        let mut adjusted = PoleAdjustments::default();
+        let fixed = admissible(model(&b_true, &f_bad), &u, &y, &mut adjusted).unwrap();
+        let mirrored = &adjusted.mirrored;
         assert_eq!(mirrored.len(), 1);
+        assert!(adjusted.slowed.is_empty());
         assert!((mirrored[0] + 0.015).abs() < 1e-9, "{mirrored:?}");
         let roots = poly_roots(&fixed.f).unwrap();
         assert!(
@@ -355,10 +384,39 @@ mod tests {
         for pole in [-0.3, 0.3] {
             let f = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(pole, 0.0)]);
             let (u, y) = record(&b, &f);
-            let mut mirrored = Vec::new();
-            let same = admissible(model(&b, &f), &u, &y, &mut mirrored).unwrap();
-            assert!(mirrored.is_empty());
+            let mut adjusted = PoleAdjustments::default();
+            let same = admissible(model(&b, &f), &u, &y, &mut adjusted).unwrap();
+            assert!(adjusted.mirrored.is_empty() && adjusted.slowed.is_empty());
             assert_eq!(same.f, f);
         }
+    }
+
+    #[test]
+    fn a_pole_slower_than_the_record_is_moved_to_its_time_constant() {
+        let c = |re: f64, im: f64| Complex::new(re, im);
+        // The data: a servo whose slow mode (integral action) has a time constant of 150
+        // samples and a small residue: a zero at 0.99, `B = (0.0028 + 0.0091 q⁻¹)(1 − 0.99 q⁻¹)`.
+        let f_true = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(0.9934, 0.0)]);
+        let b_true = [0.0, 0.0028, 0.0091 - 0.0028 * 0.99, -0.0091 * 0.99];
+        let (u, y) = record(&b_true, &f_true);
+        // A fit that put the slow pole at 1 − 1.2e-10 (the numerator kept).
+        let f_bad = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(1.0 - 1.2e-10, 0.0)]);
+        let mut adjusted = PoleAdjustments::default();
+        let fixed = admissible(model(&b_true, &f_bad), &u, &y, &mut adjusted).unwrap();
+        assert_eq!(adjusted.slowed.len(), 1, "{adjusted:?}");
+        assert!(adjusted.mirrored.is_empty());
+        let slowest = (-1.0 / u.len() as f64).exp();
+        let roots = poly_roots(&fixed.f).unwrap();
+        assert!(
+            roots.iter().all(|r| r.norm() <= slowest + 1e-12),
+            "{roots:?}"
+        );
+        assert!(
+            roots.iter().any(|r| (r.re - slowest).abs() < 1e-9),
+            "{roots:?}"
+        );
+        // With the pole where the record can place it, the refitted model still explains most
+        // of it (97.3 % here; the true mode is slower than the record can show).
+        assert!(fixed.fit_percent > 95.0, "fit {}", fixed.fit_percent);
     }
 }

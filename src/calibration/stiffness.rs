@@ -98,22 +98,43 @@ pub(super) fn stiffness(
 /// in the first part); one with integral action at 5 /s keeps 0.006 of it after the 1.2 s hold.
 const DEFLECTION_DECAY: f64 = 0.25;
 
+/// Decay rate (1/s) of the deflection over the second half of the contact hold above which it
+/// counts as integral action. There the approach's tracking lag has settled and a servo without
+/// integral action holds `F/K` to within the position noise (on the never-worse worlds,
+/// coupled, flex-mode and compliant-mount ones included: |rate| < 0.01 /s); under integral
+/// action the deflection decays at about the integral gain times `K / (K + k_screen)`
+/// (0.98–1.5 /s at a gain of 1.4 /s). A slow integrator leaves more than [`DEFLECTION_DECAY`]
+/// of the start's deflection after the hold, and the left-over deflection gave "no positive
+/// stiffness".
+const INTEGRAL_DECAY_RATE_PER_S: f64 = 0.2;
+
 /// Whether the servo's deflection `r − p` along the record's axis decays over the contact hold
-/// (integral action): the mean over the hold's last fifth is below [`DEFLECTION_DECAY`] of the
-/// mean over its first fifth, which stands at least 5 standard errors of the position noise
-/// clear of zero.
+/// (integral action): either the mean over the hold's last fifth is below [`DEFLECTION_DECAY`]
+/// of the mean over its first fifth, which stands at least 5 standard errors of the position
+/// noise clear of zero (a fast integrator), or from the hold's third fifth to its last the
+/// deflection falls at more than [`INTEGRAL_DECAY_RATE_PER_S`], by at least 5 standard errors
+/// (a slow one).
 fn deflection_decays(log: &Log, c: &ContactRecord) -> bool {
     let i = c.axis.index();
     let n = c.hold.len() / 5;
     if n < 2 {
         return false;
     }
-    let deflection =
-        |rows: std::ops::Range<usize>| mean_var(rows, |k| log.position_ref[k] - log.position[k]);
-    let (start, _) = deflection(c.hold.start..c.hold.start + n);
-    let (end, var) = deflection(c.hold.end - n..c.hold.end);
-    let se = (var[i] / n as f64).sqrt();
-    start[i].abs() > 5.0 * se && end[i].abs() < DEFLECTION_DECAY * start[i].abs()
+    let fifth = |f: usize| {
+        let rows = c.hold.start + f * n..c.hold.start + (f + 1) * n;
+        let (mean, var) = mean_var(rows, |k| log.position_ref[k] - log.position[k]);
+        (mean[i], (var[i] / n as f64).sqrt())
+    };
+    let (start, _) = fifth(0);
+    let (middle, middle_se) = fifth(2);
+    let (end, end_se) = fifth(4);
+    let fast = start.abs() > 5.0 * end_se && end.abs() < DEFLECTION_DECAY * start.abs();
+    let span = log.t[c.hold.start + 4 * n] - log.t[c.hold.start + 2 * n];
+    let fall = (middle - end) * middle.signum();
+    let slow = middle.abs() > 5.0 * middle_se
+        && fall > 5.0 * middle_se.hypot(end_se)
+        && fall > middle.abs() * (1.0 - (-INTEGRAL_DECAY_RATE_PER_S * span).exp());
+    fast || slow
 }
 
 /// Servo stiffness from a contact record, with its standard error from the force's noise, the

@@ -347,6 +347,30 @@ fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
     assert!(cal.axis.as_array().iter().all(|a| !a.servo_integral_action));
 }
 
+/// A slow integrator (1.4 /s on the integral key world): over the 1.2 s contact hold its
+/// deflection decays only to about a quarter of the start's, which the first bar (below 0.25)
+/// missed; the decay rate over the hold's second half (above 0.2 /s, where a PD servo shows
+/// none) finds it on every axis, and the file loads back with its observer. On the never-worse
+/// worlds three such servos stopped the calibration ("no positive stiffness", `docs/worlds.md`).
+#[test]
+fn a_slow_integrator_is_detected_by_the_deflection_decay_rate() {
+    let (mut scenario, _) = key_world_calibration_log("robot_integral_gain_per_s");
+    scenario.robot.integral_gain_per_s = 1.4;
+    let (log, _) = common::calibration_log(&scenario, true);
+    let (cal, _) = common::calibrate_default(&log);
+    for (axis, a) in cal.axis.as_array().iter().enumerate() {
+        assert!(a.servo_integral_action, "axis {axis}");
+        assert_eq!(
+            a.observer.servo_stiffness_n_per_m,
+            f64::INFINITY,
+            "axis {axis}"
+        );
+    }
+    assert_sensor_bars(&common::errors(&scenario, &cal));
+    cal.observer()
+        .expect("an observer without a static contact coupling");
+}
+
 /// The compact program (`Schedule::Compact`) on the default scenario: one contact with the
 /// oblique default screen gives the three stiffnesses, within 15 s of robot time, and the
 /// accuracy bars of the long program hold (offsets at 3 standard errors, 5 here: one fixed

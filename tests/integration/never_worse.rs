@@ -13,7 +13,10 @@
 //! transitions, 18 contacts and 5 free phases were above naive-fused (worst 1.38, 2.62, 1.72);
 //! after the force changes that free the static deflection, the agreement weighting and the
 //! faster offset walk (`docs/observer.md` §3 and §8) 41 transitions, 5 contacts and 3 free
-//! phases (worst 1.40, 1.18, 1.32), most transitions within 1.000–1.015.
+//! phases (worst 1.40, 1.18, 1.32), most transitions within 1.000–1.015. Since slow integral
+//! action is detected (`docs/worlds.md`) all 40 worlds calibrate; of their 160 experiments 45
+//! transitions, 7 contacts and 10 free phases are above naive-fused (worst 2.22, 1.18, 1.32;
+//! the newly calibrated three near naive-fused, 1.00–1.08, but one transition).
 //! Before the hold and the short readmission, two contacts reached 62.8 and 20.3 × naive-fused
 //! while the force channel was excluded (in the 20.3 case a healthy one, after four equal
 //! readings, −40.300 N, in steady contact) and the estimate followed a deflection the model
