@@ -194,9 +194,7 @@ fn live_calibration_drives_the_cell_through_the_same_code() {
 
 /// The key world `scenarios/keys/<key>.toml` and its calibration program's log.
 fn key_world_calibration_log(key: &str) -> (Scenario, forcefuse::log::Log) {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/keys/{key}.toml"));
-    let scenario = Scenario::load(&path).unwrap();
+    let scenario = crate::support::sim_common::key_world(key);
     let (log, _) = common::calibration_log(&scenario, true);
     (scenario, log)
 }
@@ -354,7 +352,7 @@ fn a_servo_with_integral_action_is_calibrated_without_a_static_coupling() {
 /// worlds three such servos stopped the calibration ("no positive stiffness", `docs/worlds.md`).
 #[test]
 fn a_slow_integrator_is_detected_by_the_deflection_decay_rate() {
-    let (mut scenario, _) = key_world_calibration_log("robot_integral_gain_per_s");
+    let mut scenario = crate::support::sim_common::key_world("robot_integral_gain_per_s");
     scenario.robot.integral_gain_per_s = 1.4;
     let (log, _) = common::calibration_log(&scenario, true);
     let (cal, _) = common::calibrate_default(&log);

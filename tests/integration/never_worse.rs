@@ -256,9 +256,7 @@ fn the_flex_mode_worlds_are_never_worse_than_naive_fused() {
     use forcefuse::program::{FreeContact, FreeContactOptions};
     use forcefuse::sim::simulate;
     for key in ["robot_flex_freq_hz", "robot_flex_damping_ratio"] {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join(format!("scenarios/keys/{key}.toml"));
-        let mut s = Scenario::load(&path).unwrap();
+        let mut s = crate::support::sim_common::key_world(key);
         s.seed = 1;
         let (log, _) = common::calibration_log(&s, true);
         let (cal, _) = calibrate(&log, &CalibrationSettings::default()).expect("calibrates");

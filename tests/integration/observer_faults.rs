@@ -407,9 +407,7 @@ fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
 #[test]
 fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_is_judged_by_its_positions() {
     for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join(format!("scenarios/keys/{key}.toml"));
-        let (scenario, cal) = with_one_accelerometer(Scenario::load(&path).expect("key world"));
+        let (scenario, cal) = with_one_accelerometer(crate::support::sim_common::key_world(key));
         let scale = cal.accelerometer[0]
             .model_disagreement_max
             .expect("the calibration measures the scale");

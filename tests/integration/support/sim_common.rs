@@ -20,6 +20,13 @@ pub fn noise_free() -> Scenario {
     s
 }
 
+/// The one-key world `scenarios/keys/<key>.toml` (`docs/worlds.md`).
+pub fn key_world(key: &str) -> Scenario {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/keys/{key}.toml"));
+    Scenario::load(&path).expect("key world")
+}
+
 /// Hold `command` for `steps` samples, collecting each reading and the ground truth.
 pub fn hold(
     sim: &mut Simulator,
