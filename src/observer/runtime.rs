@@ -753,15 +753,14 @@ impl AxisObserver {
             // force change keeps them there for tens of milliseconds; on a coupled model whose
             // transient runs on through the free motion the lag states carry the coupling's
             // error (`docs/observer.md` §3).
-            let acceleration_chi2 = innovation[1] * innovation[1] / s[(1, 1)];
-            let agreement = (threshold * threshold / acceleration_chi2).min(1.0);
+            let agreement = chi2_weight(innovation[1] * innovation[1] / s[(1, 1)], threshold);
             // The model's own correction beyond the lag counts as far as it stays within the
             // spread the steady design predicts for the difference `d` (χ² of the deviation
             // against `L S Lᵀ` of the steady filter): a mode the model misses (a flex mode
             // ringing after the impact) moves it far beyond that.
             let deviation = own - naive - lag;
-            let deviation_chi2 = deviation * deviation / self.steady_prediction.1;
-            let consistency = (threshold * threshold / deviation_chi2).min(1.0);
+            let consistency =
+                chi2_weight(deviation * deviation / self.steady_prediction.1, threshold);
             agreement * (lag + self.transient_model_weight * consistency * deviation)
         } else {
             own - naive
@@ -861,6 +860,14 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
     (nalgebra::SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi)
         .lu()
         .solve(&column)
+}
+
+/// Weight of a correction whose normalised square `chi2` (χ²(1) under the design) is tested at
+/// `threshold` σ: 1 up to the threshold, then `threshold² / χ²` (the correction's contribution
+/// falls as the disagreement grows). NaN (0/0: no correction, no spread) weighs 1.
+#[inline]
+fn chi2_weight(chi2: f64, threshold: f64) -> f64 {
+    (threshold * threshold / chi2).min(1.0)
 }
 
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
