@@ -16,6 +16,11 @@ use serde::{Deserialize, Serialize};
 /// The paper's cell (SPEC §7 values, two accelerometers), embedded from `scenarios/default.toml`.
 pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../scenarios/default.toml");
 
+/// The paper's cell as its Fig. 2 builds it: the default cell with the compliant tool mount
+/// (the Optidrive, `[tool.x_compliance]`) between the wrist sensor and the tool body, embedded
+/// from `scenarios/paper_cell.toml`. The demo runs it beside the rigid default cell.
+pub const PAPER_CELL_SCENARIO_TOML: &str = include_str!("../scenarios/paper_cell.toml");
+
 /// A scenario could not be read or is invalid.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -646,6 +651,12 @@ impl Scenario {
     pub fn paper_default() -> Self {
         // The embedded file is checked by the test suite; failing here is a build defect.
         Self::from_toml_str(DEFAULT_SCENARIO_TOML).expect("embedded default scenario is valid")
+    }
+
+    /// The embedded paper cell with the compliant tool mount ([`PAPER_CELL_SCENARIO_TOML`]).
+    pub fn paper_cell() -> Self {
+        // Checked by the test suite like the default; failing here is a build defect.
+        Self::from_toml_str(PAPER_CELL_SCENARIO_TOML).expect("embedded paper cell is valid")
     }
 
     /// Initial orientation `R_WT` (validated unit quaternion).

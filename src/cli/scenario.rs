@@ -1,9 +1,10 @@
-//! `forcefuse scenario`: print the embedded default scenario, or check a scenario file.
+//! `forcefuse scenario`: print the embedded default scenario or paper cell, or check a scenario
+//! file.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use forcefuse::scenario::{DEFAULT_SCENARIO_TOML, Scenario};
+use forcefuse::scenario::{DEFAULT_SCENARIO_TOML, PAPER_CELL_SCENARIO_TOML, Scenario};
 
 #[derive(clap::Args, Debug)]
 pub struct ScenarioArgs {
@@ -12,8 +13,12 @@ pub struct ScenarioArgs {
     /// defaults.
     #[arg(long)]
     print_default: bool,
+    /// Print the embedded paper cell (the default cell with the compliant tool mount between the
+    /// wrist sensor and the tool body, the one `forcefuse demo` runs beside the default).
+    #[arg(long, conflicts_with = "print_default")]
+    print_paper_cell: bool,
     /// Parse and validate a scenario file.
-    #[arg(long, value_name = "S.toml", conflicts_with = "print_default")]
+    #[arg(long, value_name = "S.toml", conflicts_with_all = ["print_default", "print_paper_cell"])]
     check: Option<PathBuf>,
 }
 
@@ -22,8 +27,12 @@ pub fn run(args: &ScenarioArgs) -> anyhow::Result<()> {
         print!("{DEFAULT_SCENARIO_TOML}");
         return Ok(());
     }
+    if args.print_paper_cell {
+        print!("{PAPER_CELL_SCENARIO_TOML}");
+        return Ok(());
+    }
     let Some(path) = &args.check else {
-        bail!("nothing to do: pass --print-default or --check S.toml");
+        bail!("nothing to do: pass --print-default, --print-paper-cell or --check S.toml");
     };
     let scenario = Scenario::load(path).with_context(|| format!("checking {}", path.display()))?;
     println!(

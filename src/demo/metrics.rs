@@ -102,6 +102,9 @@ pub struct CalibrationMetrics {
     pub mass_std_kg: f64,
     /// Errors against the scenario's truth.
     pub errors: CalibrationErrors,
+    /// The calibration's warnings (as in the calibration file).
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 /// Robot and computation times in `metrics.json`.
@@ -132,6 +135,22 @@ pub struct DemoMetrics {
     pub experiments: Vec<ExperimentMetrics>,
     /// Robot and computation time.
     pub timing: Timing,
+    /// The cell run beside this one (its own directory with the same files), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beside: Option<BesideMetrics>,
+}
+
+/// The cell run beside the main one, in the main `metrics.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BesideMetrics {
+    /// Its directory, relative to the main output directory.
+    pub dir: String,
+    /// Its scenario.
+    pub scenario: String,
+    /// Its `metrics.json` (relative to the main output directory).
+    pub metrics: String,
+    /// Its `report.md` (relative to the main output directory).
+    pub report: String,
 }
 
 impl DemoResults {
@@ -140,11 +159,7 @@ impl DemoResults {
         DemoMetrics {
             forcefuse_version: env!("CARGO_PKG_VERSION").to_string(),
             command: self.request.command(),
-            scenario: self
-                .request
-                .scenario_path
-                .as_ref()
-                .map_or("built-in default".to_string(), |p| p.display().to_string()),
+            scenario: self.request.scenario_name(),
             seed: self.request.scenario.seed,
             calibration: CalibrationMetrics {
                 file: files::CALIBRATION.into(),
@@ -155,6 +170,7 @@ impl DemoResults {
                 mass_kg: self.calibration.calibration.mass_kg,
                 mass_std_kg: self.calibration.calibration.mass_std_kg,
                 errors: self.calibration_errors.clone(),
+                warnings: self.calibration.calibration.warnings.clone(),
             },
             experiments: self
                 .experiments
@@ -175,6 +191,7 @@ impl DemoResults {
                 experiments_robot_time_s: self.experiments.iter().map(|e| e.run.duration_s).sum(),
                 computation: self.times.clone(),
             },
+            beside: None,
         }
     }
 }

@@ -23,9 +23,13 @@ pub mod output;
 pub use calibration::{CalibrationErrors, CalibrationOutcome, calibrate_log};
 pub use experiments::{ExperimentResult, experiment_seed};
 pub use metrics::{
-    CalibrationMetrics, ComputeTimes, DemoMetrics, EstimatorSummary, ExperimentMetrics, Timing,
+    BesideMetrics, CalibrationMetrics, ComputeTimes, DemoMetrics, EstimatorSummary,
+    ExperimentMetrics, Timing,
 };
-pub use output::{OutputDir, files, prepare_output_dir, summary_text, write_outputs};
+pub use output::{
+    OutputDir, beside_summary_text, files, prepare_output_dir, summary_text, write_outputs,
+    write_outputs_beside,
+};
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -158,6 +162,17 @@ impl Tracker<'_> {
     }
 }
 
+/// What the demo was asked to run beside its cell (`--beside`, `--alone`); without either, the
+/// built-in cell is reported beside the built-in paper cell with the compliant mount
+/// ([`Scenario::paper_cell`]) and a `--scenario` file alone.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BesideFlag {
+    /// `--beside S.toml`: this scenario file beside the main cell.
+    Scenario(PathBuf),
+    /// `--alone`: the main cell only.
+    Alone,
+}
+
 /// How the demo was asked to run, for the reproduce command.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DemoRequest {
@@ -167,9 +182,33 @@ pub struct DemoRequest {
     pub scenario: Scenario,
     /// The output directory asked for (before [`prepare_output_dir`] picks a subfolder).
     pub out_dir: PathBuf,
+    /// `--beside` or `--alone` as given (`None`: neither).
+    pub beside: Option<BesideFlag>,
+    /// What `metrics.json` calls the scenario when it is not `scenario_path` (the cell run beside
+    /// the main one: its file, or the built-in paper cell).
+    pub scenario_label: Option<String>,
 }
 
 impl DemoRequest {
+    /// The request for the cell run beside this one: the same command and output directory, the
+    /// other scenario (with this run's seed when `--seed` was given), named by `label`.
+    pub fn beside_cell(&self, scenario: Scenario, label: String) -> Self {
+        Self {
+            scenario,
+            scenario_label: Some(label),
+            ..self.clone()
+        }
+    }
+
+    /// What `metrics.json` calls the scenario.
+    pub fn scenario_name(&self) -> String {
+        match (&self.scenario_label, &self.scenario_path) {
+            (Some(label), _) => label.clone(),
+            (None, Some(p)) => p.display().to_string(),
+            (None, None) => "built-in default".to_string(),
+        }
+    }
+
     /// The command that reproduces this run (into the same requested directory).
     pub fn command(&self) -> String {
         let mut cmd = String::from("forcefuse demo");
@@ -178,6 +217,14 @@ impl DemoRequest {
                 " --scenario {}",
                 shell_word(&p.display().to_string())
             ));
+        }
+        match &self.beside {
+            Some(BesideFlag::Scenario(p)) => cmd.push_str(&format!(
+                " --beside {}",
+                shell_word(&p.display().to_string())
+            )),
+            Some(BesideFlag::Alone) => cmd.push_str(" --alone"),
+            None => {}
         }
         cmd.push_str(&format!(" --seed {}", self.scenario.seed));
         cmd.push_str(&format!(

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
-use super::metrics::DemoMetrics;
+use super::metrics::{BesideMetrics, DemoMetrics};
 use super::{DemoError, DemoResults, ExperimentResult, ProgressSink, Tracker};
 use crate::log::write_log;
 use crate::report::paper_figures::{self, ExperimentView, PaperFigureError};
@@ -198,6 +198,49 @@ pub fn write_outputs(
     out: &OutputDir,
     progress: &ProgressSink<'_>,
 ) -> Result<DemoMetrics, DemoError> {
+    write_cell(results, out, progress, None)
+}
+
+/// Writes the cell run beside the main one into the new subfolder `dir_name` of `out.path`
+/// (every file of [`write_outputs`], its report on its own), then the main cell's outputs into
+/// `out.path`, its report with both cells side by side and its `metrics.json` naming the
+/// subfolder. Returns the main cell's metrics and the beside cell's. The subfolder must not
+/// exist: nothing is overwritten.
+pub fn write_outputs_beside(
+    results: &mut DemoResults,
+    beside: &mut DemoResults,
+    dir_name: &str,
+    out: &OutputDir,
+    progress: &ProgressSink<'_>,
+    beside_progress: &ProgressSink<'_>,
+) -> Result<(DemoMetrics, DemoMetrics), DemoError> {
+    let sub = out.path.join(dir_name);
+    std::fs::create_dir(&sub).map_err(|source| DemoError::Dir {
+        path: sub.display().to_string(),
+        source,
+    })?;
+    let sub_out = OutputDir {
+        path: sub,
+        fresh_subfolder: false,
+    };
+    let other = write_cell(beside, &sub_out, beside_progress, None)?;
+    let place = BesideMetrics {
+        dir: dir_name.to_string(),
+        scenario: other.scenario.clone(),
+        metrics: format!("{dir_name}/{}", files::METRICS),
+        report: format!("{dir_name}/{}", files::REPORT),
+    };
+    let main = write_cell(results, out, progress, Some((&other, place)))?;
+    Ok((main, other))
+}
+
+/// [`write_outputs`], with the cell beside it (its metrics and where they are) for the report.
+fn write_cell(
+    results: &mut DemoResults,
+    out: &OutputDir,
+    progress: &ProgressSink<'_>,
+    beside: Option<(&DemoMetrics, BesideMetrics)>,
+) -> Result<DemoMetrics, DemoError> {
     let tracker = Tracker {
         done: AtomicUsize::new(2 + results.experiments.len()),
         sink: progress,
@@ -248,11 +291,16 @@ pub fn write_outputs(
 
     results.times.write_s = t.elapsed().as_secs_f64();
     results.times.total_s = results.started.elapsed().as_secs_f64();
-    let metrics = results.metrics();
+    let mut metrics = results.metrics();
+    let beside_metrics = beside.map(|(other, place)| {
+        metrics.beside = Some(place);
+        other
+    });
     let report = demo_report::report_markdown(
         &metrics,
         &results.calibration.calibration,
         &results.request.scenario,
+        beside_metrics,
     )?;
     write_text(dir, files::REPORT, &report)?;
     let json = serde_json::to_string_pretty(&metrics).map_err(|source| DemoError::Json {
@@ -267,4 +315,9 @@ pub fn write_outputs(
 /// The one-screen summary printed at the end (the report and the output directory named).
 pub fn summary_text(metrics: &DemoMetrics, out: &OutputDir) -> String {
     demo_report::summary_text(metrics, &out.path, out.fresh_subfolder)
+}
+
+/// The summary's lines for the cell run beside the main one (written into `dir`).
+pub fn beside_summary_text(metrics: &DemoMetrics, other: &DemoMetrics, dir: &Path) -> String {
+    demo_report::beside_summary_text(metrics, other, dir)
 }

@@ -5,8 +5,12 @@ use std::path::Path;
 
 use super::{ReportError, format_value, markdown_table};
 use crate::calibration::Calibration;
-use crate::demo::{CalibrationErrors, DemoMetrics, EstimatorSummary, ExperimentMetrics, files};
+use crate::demo::{
+    BesideMetrics, CalibrationErrors, DemoMetrics, EstimatorSummary, ExperimentMetrics, files,
+};
+use crate::experiment::EstimatorScore;
 use crate::frames::Axis;
+use crate::metrics::Phase;
 use crate::scenario::Scenario;
 
 /// The worst servo-stiffness error as text (`—` without a contact phase).
@@ -135,17 +139,149 @@ fn push(md: &mut String, s: &str) {
 
 /// The text of `report.md`: what was done, the calibration of `calibration` against `scenario`,
 /// the experiments' tables and figures, and the times, from the `metrics.json` content.
+///
+/// With `beside` (the metrics of the cell run beside this one, `metrics.beside` naming its
+/// directory), a section sets the two cells' observer against naive-fused side by side.
 pub fn report_markdown(
     metrics: &DemoMetrics,
     calibration: &Calibration,
     scenario: &Scenario,
+    beside: Option<&DemoMetrics>,
 ) -> Result<String, ReportError> {
     let mut md = String::new();
     push_introduction(&mut md, metrics);
     push_calibration(&mut md, metrics, calibration, scenario)?;
     push_experiments(&mut md, metrics)?;
+    if let (Some(other), Some(place)) = (beside, &metrics.beside) {
+        push_beside(&mut md, metrics, other, place)?;
+    }
     push_times(&mut md, metrics)?;
     Ok(md)
+}
+
+/// One estimator's score in an experiment, by name.
+fn score<'a>(e: &'a ExperimentMetrics, name: &str) -> Option<&'a EstimatorScore> {
+    e.scores.iter().find(|s| s.name == name)
+}
+
+/// The observer's RMS against naive-fused's in `phase` of `e`: on the axis of interest
+/// (observer N, naive-fused N, ratio) and the largest ratio over the three tool axes.
+fn phase_ratio(e: &ExperimentMetrics, phase: Phase) -> Option<(f64, f64, f64, f64)> {
+    let obs = score(e, "observer")?.metrics.phase(phase)?;
+    let nf = score(e, "naive_fused")?.metrics.phase(phase)?;
+    let worst = Axis::ALL
+        .iter()
+        .map(|&a| obs.rms_n.get(a) / nf.rms_n.get(a))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (o, n) = (obs.rms_n.get(e.axis), nf.rms_n.get(e.axis));
+    Some((o, n, o / n, worst))
+}
+
+/// The observer's high-frequency noise in contact below naive-fused's, dB: on the axis of
+/// interest and the least over the three tool axes.
+fn hf_below_db(e: &ExperimentMetrics) -> Option<(f64, f64)> {
+    let obs = score(e, "observer")?.metrics.hf_noise_n?;
+    let nf = score(e, "naive_fused")?.metrics.hf_noise_n?;
+    let db = |a: Axis| 20.0 * (nf.get(a) / obs.get(a)).log10();
+    let least = Axis::ALL
+        .iter()
+        .map(|&a| db(a))
+        .fold(f64::INFINITY, f64::min);
+    Some((db(e.axis), least))
+}
+
+/// One cell's two columns of the side-by-side table for `phase` (`None`: the HF row).
+fn beside_cells(e: Option<&ExperimentMetrics>, phase: Option<Phase>) -> [String; 2] {
+    let dash = || ["—".to_string(), "—".to_string()];
+    let Some(e) = e else { return dash() };
+    match phase {
+        Some(p) => phase_ratio(e, p).map_or_else(dash, |(o, n, r, w)| {
+            [format!("{o:.3} / {n:.3}"), format!("{r:.2} · {w:.2}")]
+        }),
+        None => hf_below_db(e).map_or_else(dash, |(axis, least)| {
+            ["—".to_string(), format!("{axis:.1} dB · {least:.1} dB")]
+        }),
+    }
+}
+
+/// The cell run beside this one: its calibration in one line, then every experiment's
+/// observer/naive-fused on both cells, side by side.
+fn push_beside(
+    md: &mut String,
+    metrics: &DemoMetrics,
+    other: &DemoMetrics,
+    place: &BesideMetrics,
+) -> Result<(), ReportError> {
+    push(
+        md,
+        "## Beside: the same experiments on a second cell
+",
+    );
+    let e = &other.calibration.errors;
+    push(
+        md,
+        &format!(
+            "The same calibration program and experiments, with the same seed, on the \
+             second cell, {} (files in [`{}/`]({}/), report [`{}`]({})). Its calibration against its \
+             scenario: mass error {:+.3} %, worst servo-stiffness error {}, OE validation fit \
+             ≥ {:.2} %.\n\n\
+             Observer against naive-fused (`u − b − m·f̂`, all accelerometers): RMS on the \
+             experiment's axis of interest, observer / naive-fused (N), then the ratio on that \
+             axis · the largest ratio over the three tool axes (the \"never worse\" bar is \
+             ≤ 1 on every axis); the HF row gives how far the observer's noise above 25 Hz in \
+             contact lies below naive-fused's, on the axis · the least over the axes. This \
+             cell: {}.\n",
+            other.scenario,
+            place.dir,
+            place.dir,
+            place.report,
+            place.report,
+            e.mass_relative * 100.0,
+            stiffness_text(e),
+            e.oe_validation_fit_worst_percent,
+            metrics.scenario,
+        ),
+    );
+    let headers = [
+        "experiment".to_string(),
+        "phase".to_string(),
+        "this cell: obs / nf (N)".to_string(),
+        "ratio (axis · worst)".to_string(),
+        format!("{}: obs / nf (N)", place.dir),
+        "ratio (axis · worst)".to_string(),
+    ];
+    let phases = [
+        ("free", Some(Phase::Free)),
+        ("transition", Some(Phase::Transition)),
+        ("contact", Some(Phase::Contact)),
+        ("HF below nf", None),
+    ];
+    let mut rows = Vec::new();
+    for exp in &metrics.experiments {
+        let theirs = other
+            .experiments
+            .iter()
+            .find(|o| o.approach == exp.approach);
+        for (k, (label, phase)) in phases.iter().enumerate() {
+            let [a, b] = beside_cells(Some(exp), *phase);
+            let [c, d] = beside_cells(theirs, *phase);
+            let name = if k == 0 {
+                format!("{} ({})", exp.approach, exp.axis.name())
+            } else {
+                String::new()
+            };
+            rows.push(vec![name, label.to_string(), a, b, c, d]);
+        }
+    }
+    push(md, &markdown_table(&headers, &rows)?);
+    if !other.calibration.warnings.is_empty() {
+        push(md, "\nWarnings of that cell's calibration:\n");
+        for w in &other.calibration.warnings {
+            push(md, &format!("- {w}"));
+        }
+    }
+    push(md, "");
+    Ok(())
 }
 
 /// The title, the reproduce command and what was done.
@@ -410,4 +546,30 @@ pub fn summary_text(metrics: &DemoMetrics, out_dir: &Path, fresh_subfolder: bool
         ));
     }
     s
+}
+
+/// The largest observer/naive-fused ratio over the experiments and tool axes of `metrics`, per
+/// phase (free, transition, contact).
+fn worst_ratios(metrics: &DemoMetrics) -> [Option<f64>; 3] {
+    [Phase::Free, Phase::Transition, Phase::Contact].map(|p| {
+        metrics
+            .experiments
+            .iter()
+            .filter_map(|e| phase_ratio(e, p).map(|r| r.3))
+            .reduce(f64::max)
+    })
+}
+
+/// Two lines for the one-screen summary: the cell run beside (`other`, written into `dir`)
+/// against `metrics`' cell, the worst observer/naive-fused ratio per phase on each.
+pub fn beside_summary_text(metrics: &DemoMetrics, other: &DemoMetrics, dir: &Path) -> String {
+    let three = |r: [Option<f64>; 3]| r.map(|v| format_value(v, 2)).join(" · ");
+    format!(
+        "beside: {}\n  observer / naive-fused, worst axis and experiment, free · transition · \
+         contact: {} (this cell {}); report: {}\n",
+        other.scenario,
+        three(worst_ratios(other)),
+        three(worst_ratios(metrics)),
+        dir.join(files::REPORT).display()
+    )
 }

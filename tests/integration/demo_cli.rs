@@ -24,11 +24,18 @@ fn plain_forcefuse_runs_the_demo_into_out_twice_without_overwriting() {
     let stdout = String::from_utf8_lossy(&first.stdout);
     assert!(first.status.success(), "stderr: {stderr}");
     assert!(cwd.join("out/report.md").exists());
+    // The paper cell with the compliant mount runs beside the rigid one, in its own folder.
+    assert!(cwd.join("out/paper_cell/report.md").exists());
     assert!(
-        stderr.contains("[1/13] simulated the calibration program"),
+        stderr.contains("[1/26] simulated the calibration program"),
         "{stderr}"
     );
-    assert!(stderr.contains("[13/13]"), "{stderr}");
+    assert!(
+        stderr.contains("paper_cell: simulated the calibration program"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("[26/26]"), "{stderr}");
+    assert!(stdout.contains("out/paper_cell/report.md"), "{stdout}");
     assert!(
         stdout.contains("RMS error on the axis of interest"),
         "{stdout}"
@@ -66,6 +73,74 @@ fn demo_subcommand_takes_seed_and_out_and_reports_them() {
         command.starts_with("forcefuse demo --seed 7 --out "),
         "{command}"
     );
+}
+
+#[test]
+fn alone_runs_one_cell_and_beside_names_the_second_cells_folder_after_its_file() {
+    let dir = temp_dir("beside");
+    let out = dir.join("alone");
+    let run = forcefuse()
+        .args(["demo", "--alone", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("[13/13]"), "{stderr}");
+    assert!(!out.join("paper_cell").exists());
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!report.contains("## Beside"));
+
+    // A scenario file beside: the default with a stiffer screen.
+    let scenario = dir.join("stiff screen.toml");
+    let text = forcefuse::scenario::DEFAULT_SCENARIO_TOML.replacen(
+        "stiffness_n_per_m = 5000.0",
+        "stiffness_n_per_m = 20000.0",
+        1,
+    );
+    std::fs::write(&scenario, text).unwrap();
+    let out = dir.join("two");
+    let run = forcefuse()
+        .args(["demo", "--seed", "3", "--beside"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["beside"]["dir"], "stiff_screen");
+    let command = metrics["command"].as_str().unwrap();
+    assert!(command.contains("--beside '"), "{command}");
+    let other: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("stiff_screen/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(other["seed"], 3, "the cell beside takes the run's seed");
+    assert_eq!(other["command"], metrics["command"]);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Beside"), "side-by-side section");
+    assert!(report.contains("stiff_screen: obs / nf (N)"));
+
+    // A bad scenario beside fails before anything is written.
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "seed = 1\n").unwrap();
+    let out = dir.join("bad_out");
+    let run = forcefuse()
+        .args(["demo", "--beside"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("bad.toml"));
+    assert!(!out.exists(), "nothing written for a bad scenario beside");
 }
 
 #[test]

@@ -20,9 +20,24 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// One demo run on the default scenario, shared by the tests of this file.
+/// One demo run on the default scenario, shared by the tests of this file, with the paper cell
+/// run beside it as plain `forcefuse` does.
 fn demo_run() -> &'static (OutputDir, DemoMetrics, Vec<Progress>) {
-    static RUN: OnceLock<(OutputDir, DemoMetrics, Vec<Progress>)> = OnceLock::new();
+    &demo_runs().0
+}
+
+/// The paper cell's metrics from [`demo_run`] and its progress reports.
+fn beside_run() -> &'static (DemoMetrics, Vec<Progress>) {
+    &demo_runs().1
+}
+
+type Runs = (
+    (OutputDir, DemoMetrics, Vec<Progress>),
+    (DemoMetrics, Vec<Progress>),
+);
+
+fn demo_runs() -> &'static Runs {
+    static RUN: OnceLock<Runs> = OnceLock::new();
     RUN.get_or_init(|| {
         let requested = temp_dir("run");
         let out = prepare_output_dir(&requested).expect("output dir");
@@ -30,12 +45,29 @@ fn demo_run() -> &'static (OutputDir, DemoMetrics, Vec<Progress>) {
             scenario_path: None,
             scenario: Scenario::paper_default(),
             out_dir: requested,
+            beside: None,
+            scenario_label: None,
         };
+        let beside_request = request.beside_cell(Scenario::paper_cell(), "paper cell".into());
         let seen = std::sync::Mutex::new(Vec::new());
         let sink = |p: &Progress| seen.lock().unwrap().push(p.clone());
+        let seen_beside = std::sync::Mutex::new(Vec::new());
+        let sink_beside = |p: &Progress| seen_beside.lock().unwrap().push(p.clone());
         let mut results = demo::run(request, &sink).expect("demo runs");
-        let metrics = demo::write_outputs(&mut results, &out, &sink).expect("outputs written");
-        (out, metrics, seen.into_inner().unwrap())
+        let mut beside = demo::run(beside_request, &sink_beside).expect("paper cell runs");
+        let (metrics, other) = demo::write_outputs_beside(
+            &mut results,
+            &mut beside,
+            "paper_cell",
+            &out,
+            &sink,
+            &sink_beside,
+        )
+        .expect("outputs written");
+        (
+            (out, metrics, seen.into_inner().unwrap()),
+            (other, seen_beside.into_inner().unwrap()),
+        )
     })
 }
 
@@ -307,4 +339,107 @@ fn experiment_seeds_differ_from_the_calibrations() {
     seeds.sort_unstable();
     seeds.dedup();
     assert_eq!(seeds.len(), APPROACHES.len() + 1);
+}
+
+/// The paper cell run beside the rigid one (issue 11 item 3): its own complete output folder,
+/// named in the main `metrics.json`; the main report's side-by-side table gives the ratios its
+/// `metrics.json` gives; and on that cell, in the closed loop, the observer is never worse than
+/// naive-fused on any axis of any phase of the four experiments (the issue's bar).
+#[test]
+fn the_paper_cell_runs_beside_the_rigid_cell_and_is_reported_side_by_side() {
+    let (out, metrics, _) = demo_run();
+    let (other, progress) = beside_run();
+    let place = metrics
+        .beside
+        .as_ref()
+        .expect("metrics.json names the cell beside");
+    assert_eq!(place.dir, "paper_cell");
+    assert_eq!(other.scenario, "paper cell");
+    assert_eq!(other.seed, metrics.seed, "the same seed on both cells");
+    let sub = out.path.join(&place.dir);
+    let text = std::fs::read_to_string(out.path.join(&place.metrics)).unwrap();
+    let from_disk: DemoMetrics = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        (
+            &from_disk.scenario,
+            from_disk.seed,
+            from_disk.experiments.len()
+        ),
+        (&other.scenario, other.seed, APPROACHES.len())
+    );
+    for (a, b) in from_disk.experiments.iter().zip(&other.experiments) {
+        for (x, y) in a.summary.iter().zip(&b.summary) {
+            close_opt(x.free_rms_n, y.free_rms_n, "paper cell free");
+            close_opt(x.contact_rms_n, y.contact_rms_n, "paper cell contact");
+        }
+    }
+    for name in [
+        files::CALIBRATION,
+        files::CALIBRATION_REPORT,
+        files::REPORT,
+        files::FIG3,
+    ] {
+        assert!(sub.join(name).exists(), "{name} in {}", sub.display());
+    }
+    for approach in APPROACHES {
+        assert!(sub.join(files::experiment_log(approach.name())).exists());
+    }
+    assert_eq!(progress.len(), demo::PROGRESS_UNITS);
+    // The compliant mount is a different cell: its calibration and experiments differ.
+    assert_ne!(other.experiments[0].scores, metrics.experiments[0].scores);
+
+    let report = std::fs::read_to_string(out.path.join(files::REPORT)).unwrap();
+    let section = &report[report.find("## Beside").expect("the side-by-side section")..];
+    let mut rows = 0;
+    for (exp, theirs) in metrics.experiments.iter().zip(&other.experiments) {
+        assert_eq!(exp.approach, theirs.approach);
+        for (phase, label) in [
+            (forcefuse::metrics::Phase::Free, "free"),
+            (forcefuse::metrics::Phase::Transition, "transition"),
+            (forcefuse::metrics::Phase::Contact, "contact"),
+        ] {
+            let ratios = |e: &forcefuse::demo::ExperimentMetrics| {
+                let get = |n: &str| {
+                    e.scores
+                        .iter()
+                        .find(|s| s.name == n)
+                        .unwrap()
+                        .metrics
+                        .phase(phase)
+                        .unwrap()
+                };
+                let (o, n) = (get("observer").rms_n, get("naive_fused").rms_n);
+                let axis = o.get(e.axis) / n.get(e.axis);
+                let worst = [o.x / n.x, o.y / n.y, o.z / n.z]
+                    .into_iter()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (axis, worst)
+            };
+            let (a, w) = ratios(exp);
+            let (b, v) = ratios(theirs);
+            let cells = format!("{a:.2} · {w:.2}");
+            let theirs_cells = format!("{b:.2} · {v:.2}");
+            let line = section
+                .lines()
+                .find(|l| {
+                    l.contains(&format!("| {label} "))
+                        && l.contains(&cells)
+                        && l.contains(&theirs_cells)
+                })
+                .unwrap_or_else(|| {
+                    panic!(
+                        "{} {label}: no row with {cells} and {theirs_cells}",
+                        exp.approach
+                    )
+                });
+            assert!(!line.is_empty());
+            rows += 1;
+            assert!(
+                v <= 1.0,
+                "paper cell, {} {label}: observer {v:.3} × naive-fused on its worst axis",
+                exp.approach
+            );
+        }
+    }
+    assert_eq!(rows, 3 * APPROACHES.len());
 }

@@ -591,6 +591,11 @@ fn shipped_scenarios_are_the_default_cell_plus_their_key() {
     let mut expected = base.clone();
     expected.tool.x_compliance = paper.tool.x_compliance.clone();
     assert_eq!(paper, expected);
+    assert_eq!(
+        Scenario::paper_cell(),
+        paper,
+        "the embedded paper cell is the shipped file"
+    );
 
     let cases: [(&str, SetKey); 12] = [
         ("robot_integral_gain_per_s", |s| {
