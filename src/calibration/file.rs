@@ -483,7 +483,8 @@ impl Calibration {
             // tuning give. A flag that claims a decoupled, exact servo on an edited robot model
             // is left to the design check, which names the model's key.
             let t = &self.tuning;
-            let decoupled_and_exact = model.cross_axis_motion <= t.decoupled_cross_motion_max
+            let decoupled_and_exact = model.servo_stiffness.is_finite()
+                && model.cross_axis_motion <= t.decoupled_cross_motion_max
                 && model.validation_residual_m
                     <= t.exact_model_residual_max * a.noise.position_std_m;
             let edited = if design.model_holds_in_contact {
@@ -495,11 +496,12 @@ impl Calibration {
                 return Err(CalibrationFileError::Invalid {
                     key: format!("axis.{axis}.observer.model_holds_in_contact"),
                     reason: format!(
-                        "is {} but the axis's cross_axis_motion ({}) and validation_residual_m \
-                         ({} m, position noise {} m) against the tuning's \
-                         decoupled_cross_motion_max ({}) and exact_model_residual_max ({}) \
-                         give {}: the file was edited; calibrate again",
+                        "is {} but the axis's servo stiffness ({} N/m), cross_axis_motion ({}) \
+                         and validation_residual_m ({} m, position noise {} m) against the \
+                         tuning's decoupled_cross_motion_max ({}) and exact_model_residual_max \
+                         ({}) give {}: the file was edited; calibrate again",
                         design.model_holds_in_contact,
+                        model.servo_stiffness,
                         model.cross_axis_motion,
                         model.validation_residual_m,
                         a.noise.position_std_m,

@@ -839,14 +839,18 @@ pub fn apply_newton_constraint(
 /// Whether the per-axis robot model is trusted through a change of an established contact
 /// force: decoupled (its axis moved by no more than `tuning.decoupled_cross_motion_max` of
 /// another axis's identification step), exact (its validation residual within
-/// `tuning.exact_model_residual_max` standard deviations of the position noise), and with the
-/// real pole and complex pair the force acts between (`docs/observer.md` §2).
+/// `tuning.exact_model_residual_max` standard deviations of the position noise), with a static
+/// servo stiffness (the force's column is the static deflection `F/K` spread over the servo's
+/// dynamics; a servo with integral action, `K = ∞`, has none, and its dynamic yield to the
+/// force is not in the model), and with the real pole and complex pair the force acts between
+/// (`docs/observer.md` §2).
 pub fn model_holds_in_contact(
     model: &AxisModel,
     noise: &AxisNoise,
     tuning: &ObserverTuning,
 ) -> bool {
-    model.cross_axis_motion <= tuning.decoupled_cross_motion_max
+    model.servo_stiffness.is_finite()
+        && model.cross_axis_motion <= tuning.decoupled_cross_motion_max
         && model.validation_residual_m <= tuning.exact_model_residual_max * noise.position_std_m
         && continuous_augmented(model)
             .ok()

@@ -143,6 +143,13 @@ fn a_contact_model_that_disagrees_with_the_measured_cross_axis_motion_is_refused
         refused_key(load(&t, "inexact.toml")),
         "axis.z.observer.model_holds_in_contact"
     );
+    // Nor is a servo with integral action (no static stiffness) one the force acts on.
+    let mut t = stored();
+    observer_of(&mut t, "y")["servo_stiffness_n_per_m"] = toml::Value::Float(f64::INFINITY);
+    assert_eq!(
+        refused_key(load(&t, "integral.toml")),
+        "axis.y.observer.model_holds_in_contact"
+    );
 }
 
 #[test]

@@ -209,6 +209,17 @@ fn on_a_decoupled_servo_the_contact_force_acts_on_the_mechanics_not_through_the_
     };
     let d_inexact = design_axis(&inexact, &noise(), &ObserverTuning::default()).unwrap();
     assert!(!d_inexact.model_holds_in_contact);
+    // And so does a decoupled, exact model whose servo has integral action (no static
+    // deflection, `K = ∞`): the force's column is the static deflection spread over the
+    // servo's dynamics, and the integrator's yield to the force is not in the model. (With the
+    // column at `K = ∞` the model said the force does not move the robot; on the integral-action
+    // world measured decoupled its impact transitions came out 3.4 N against 0.72 N.)
+    let integral = AxisModel {
+        servo_stiffness: f64::INFINITY,
+        ..model.clone()
+    };
+    let d_integral = design_axis(&integral, &noise(), &ObserverTuning::default()).unwrap();
+    assert!(!d_integral.model_holds_in_contact);
     assert_eq!(d_inexact.a, d.a);
     let q = position_under_unit_force(&d);
     assert!(
