@@ -11,9 +11,12 @@ use super::checks::{
     check_channel_map, check_dead, check_force_saturation, check_force_spikes, check_log,
     check_saturation, check_time_units,
 };
-use super::file::{AccelerometerCalibration, Axes, AxisCalibration, Calibration, ObserverMatrices};
+use super::file::{
+    AccelerometerCalibration, Axes, AxisCalibration, Calibration, KinematicReference,
+    ObserverMatrices,
+};
 use super::fusion::{Fusion, fusion};
-use super::lags::lags;
+use super::lags::{Lags, lags};
 use super::lever_arm;
 use super::lone_drift;
 use super::noise::{RestNoise, hold_statistics, noise_at_rest};
@@ -201,6 +204,7 @@ fn calibrate_uniform(
         offsets,
         fusion,
         models,
+        lags,
         ripple,
         stiffness,
         designs,
@@ -233,6 +237,7 @@ struct Steps {
     offsets: Offsets,
     fusion: Fusion,
     models: RobotModels,
+    lags: Lags,
     ripple: Ripple,
     stiffness: Stiffness,
     designs: ObserverDesigns,
@@ -271,8 +276,21 @@ impl Steps {
                 })
                 .collect(),
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),
+            kinematic_reference: self.kinematic_reference(),
             warnings: self.warnings(),
         }
+    }
+
+    /// The lone-drift test's kinematic reference, calibrated against the measured position:
+    /// where the accelerometers' lag against it lies inside the search bound and every axis
+    /// has its cruise ripple against it.
+    fn kinematic_reference(&self) -> Option<KinematicReference> {
+        let lag = self.lags.accelerometer_against_position_s?;
+        let [x, y, z] = self.ripple.against_position;
+        Some(KinematicReference {
+            accelerometer_lag_s: lag,
+            accelerometer_ripple_per_s: [x?, y?, z?],
+        })
     }
 
     /// What was calibrated for world axis `i`.

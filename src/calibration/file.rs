@@ -314,9 +314,28 @@ pub struct Calibration {
     pub accelerometer: Vec<AccelerometerCalibration>,
     /// Per world axis.
     pub axis: Axes<AxisCalibration>,
+    /// The lone-drift test's kinematic reference (the accelerometers against the measured
+    /// position), calibrated against the position rather than the robot model; absent in files
+    /// written before it was and where the position does not show the tool's motion (the fit
+    /// ran to its bound).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kinematic_reference: Option<KinematicReference>,
     /// Things a person should know about this calibration.
     #[serde(default)]
     pub warnings: Vec<String>,
+}
+
+/// What the lone-drift test's kinematic reference takes out of the accelerometers before it
+/// compares them with the measured position's acceleration (`docs/observer.md` §10).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KinematicReference {
+    /// The accelerometers' first-order lag against the measured position's acceleration, s
+    /// (fitted on the identification steps).
+    pub accelerometer_lag_s: f64,
+    /// Per world axis, what the accelerometers sample beyond the position's acceleration while
+    /// cruising, per unit of velocity, 1/s (fitted on the sweeps).
+    pub accelerometer_ripple_per_s: [f64; 3],
 }
 
 /// A stored matrix, checked: `R` rows of `C` finite entries.
@@ -468,6 +487,24 @@ impl Calibration {
         }
         if self.accelerometer.is_empty() {
             return bad("accelerometer", "at least one accelerometer is needed");
+        }
+        if let Some(k) = &self.kinematic_reference {
+            let lag = k.accelerometer_lag_s;
+            if !(lag.is_finite() && (0.0..=super::estimate::MAX_LAG_S).contains(&lag)) {
+                return bad(
+                    "kinematic_reference.accelerometer_lag_s",
+                    &format!(
+                        "must be finite, within 0 … {} s (the calibration's lag search)",
+                        super::estimate::MAX_LAG_S
+                    ),
+                );
+            }
+            if k.accelerometer_ripple_per_s.iter().any(|x| !x.is_finite()) {
+                return bad(
+                    "kinematic_reference.accelerometer_ripple_per_s",
+                    "must be finite",
+                );
+            }
         }
         self.sensor_model()?;
         self.verify_observer_designs()
@@ -654,7 +691,12 @@ impl Calibration {
             .collect();
         observer.set_lone_drift_scales(&scales);
         let bound = 0.99 * super::estimate::MAX_LAG_S;
-        if self
+        if let Some(k) = &self.kinematic_reference {
+            observer.set_kinematic_reference(
+                k.accelerometer_lag_s,
+                nalgebra::Vector3::from(k.accelerometer_ripple_per_s),
+            );
+        } else if self
             .axis
             .as_array()
             .iter()

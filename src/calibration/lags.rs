@@ -24,7 +24,16 @@ pub(super) struct Lags {
     pub force_sensor_s: f64,
     /// Lag of the accelerometers' chain.
     pub accelerometer_s: f64,
+    /// Lag of the accelerometers' chain against the measured position's acceleration (not the
+    /// identified model's), where that fit lies inside the search bound: what the lone-drift
+    /// test's kinematic reference compares the accelerometers with.
+    pub accelerometer_against_position_s: Option<f64>,
 }
+
+/// The binomial smoother both signals pass through in the position-referenced fit: the second
+/// difference of the position is noisy, and the same linear smoothing on both sides leaves
+/// their lag as it is.
+const SMOOTHER: [f64; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
 
 /// Measured accelerations of the two sensor chains along one world axis, m/s² (dynamic part).
 pub(super) struct ChainAccelerations {
@@ -69,6 +78,9 @@ struct LagRecord {
     model: OePolynomials,
     reference: Vec<f64>,
     measured: ChainAccelerations,
+    /// The measured position's acceleration, central second difference, m/s² (zero at the
+    /// record's two ends).
+    position_acceleration: Vec<f64>,
 }
 
 /// The lags of the two sensor chains from the step records of `seg`.
@@ -91,13 +103,116 @@ pub(super) fn lags(
                 model: fit.whole_record,
                 reference: (s0..end).map(|k| log.position_ref[k][i] - r0).collect(),
                 measured: dynamic_accelerations(log, &step.pre, s0..end, i, mass, fusion)?,
+                position_acceleration: position_acceleration(log, s0..end, i, h),
             })
         })
         .collect::<Result<Vec<_>, CalibrationError>>()?;
+    let against_position = position_lag(&records, h, |r| &r.measured.accelerometer);
     Ok(Lags {
         force_sensor_s: fit_lag(&records, h, |r| &r.measured.force_sensor)?,
         accelerometer_s: fit_lag(&records, h, |r| &r.measured.accelerometer)?,
+        accelerometer_against_position_s: against_position,
     })
+}
+
+/// Largest RMS residual of the position-referenced lag fit, as a fraction of the RMS of the
+/// smoothed chain acceleration it explains, at which the measured position is taken to show
+/// the tool's motion (a choice). Measured (accelerometer chain): 4.0 % on the default cell,
+/// 3.8 % with servo integral action, 5.3 % with a 2 ms accelerometer latency, 4.9 % with
+/// dropped samples; 12.6 % on the PyBullet arm, 65 % with the compliant tool mount, 73–80 %
+/// with a structural mode between motor and flange (the position is not the tool's there).
+const POSITION_FIT_RESIDUAL_MAX: f64 = 0.1;
+
+/// The measured position's acceleration along world axis `i` over `rows`, m/s²: the central
+/// second difference, zero on the first and last row.
+pub(super) fn position_acceleration(log: &Log, rows: Range<usize>, i: usize, h: f64) -> Vec<f64> {
+    let (start, end) = (rows.start, rows.end);
+    rows.map(|k| {
+        if k == start || k + 1 == end {
+            0.0
+        } else {
+            (log.position[k + 1][i] - 2.0 * log.position[k][i] + log.position[k - 1][i]) / (h * h)
+        }
+    })
+    .collect()
+}
+
+/// The chain lag (s) whose lagged measured-position acceleration best matches the chain's
+/// measured acceleration, both smoothed by [`SMOOTHER`], in least squares over the records
+/// (golden section on `[0, MAX_LAG_S]`). Independent of the identified model: on a rigid tool
+/// the position's acceleration is the tool's whatever the servo does (an integrator the
+/// third-order model misses, say); where the position is not the tool's (a compliant mount, a
+/// structural mode between motor and flange) the fit runs to the bound.
+fn position_lag(
+    records: &[LagRecord],
+    h: f64,
+    measured: impl Fn(&LagRecord) -> &[f64],
+) -> Option<f64> {
+    let len = records.iter().map(|r| r.reference.len()).max().unwrap_or(0);
+    let mut lagged = vec![0.0; len];
+    let lag = golden_section(0.0, MAX_LAG_S, 1e-7, &mut |lag: f64| {
+        position_lag_cost(records, h, lag, &measured, &mut lagged)
+    });
+    let residual = position_lag_cost(records, h, lag, &measured, &mut lagged);
+    let signal: f64 = records
+        .iter()
+        .filter(|r| r.position_acceleration.len() >= 2 * SMOOTHER.len())
+        .map(|r| {
+            let m = measured(r);
+            (3..m.len() - 3)
+                .map(|k| smoothed(m, k).powi(2))
+                .sum::<f64>()
+        })
+        .sum();
+    (lag < 0.99 * MAX_LAG_S && residual <= POSITION_FIT_RESIDUAL_MAX.powi(2) * signal)
+        .then_some(lag)
+}
+
+/// `x` smoothed by [`SMOOTHER`] at row `k` (at least two rows inside `x`).
+fn smoothed(x: &[f64], k: usize) -> f64 {
+    SMOOTHER
+        .iter()
+        .enumerate()
+        .map(|(n, w)| w * x[k + n - 2])
+        .sum()
+}
+
+/// Sum over the records of the squared difference between the smoothed measured chain
+/// acceleration and the smoothed, lagged position acceleration (the first-order lag `lag`
+/// exact for an acceleration linear between samples). Rows whose smoothing window reaches the
+/// record's ends (no second difference there) are left out; `lagged` is scratch of the
+/// longest record's length.
+fn position_lag_cost(
+    records: &[LagRecord],
+    h: f64,
+    lag: f64,
+    measured: &impl Fn(&LagRecord) -> &[f64],
+    lagged: &mut [f64],
+) -> f64 {
+    let (phi, slope_gain) = if lag > 0.0 {
+        let phi = (-h / lag).exp();
+        (phi, 1.0 - (lag / h) * (1.0 - phi))
+    } else {
+        (0.0, 1.0)
+    };
+    let mut total = 0.0;
+    for r in records {
+        let a = &r.position_acceleration;
+        if a.len() < 2 * SMOOTHER.len() {
+            continue;
+        }
+        let y = &mut lagged[..a.len()];
+        y[0] = a[0];
+        for k in 1..a.len() {
+            y[k] = phi * y[k - 1] + (1.0 - phi) * a[k - 1] + slope_gain * (a[k] - a[k - 1]);
+        }
+        let m = measured(r);
+        for k in 3..a.len() - 3 {
+            let e = smoothed(m, k) - smoothed(y, k);
+            total += e * e;
+        }
+    }
+    total
 }
 
 /// Sum over the records (record `i` along world axis `i`) of the squared difference between

@@ -7,7 +7,7 @@ use std::ops::Range;
 
 use super::CalibrationError;
 use super::fusion::Fusion;
-use super::lags::{Lags, dynamic_accelerations};
+use super::lags::{Lags, dynamic_accelerations, position_acceleration};
 use super::robot_models::{OePolynomials, RobotModels};
 use super::segments::Window;
 use crate::frames::Axis;
@@ -32,6 +32,11 @@ pub struct AxisRipple {
 pub(super) struct Ripple {
     /// World x, y, z.
     pub axes: [Option<AxisRipple>; 3],
+    /// Per world axis, what the fused accelerometers sample beyond the measured position's
+    /// acceleration while cruising, per unit of the position's velocity (1/s): the lone-drift
+    /// test's kinematic reference takes it out. From the sweep's cruise against the position,
+    /// not the model; `None` without a sweep.
+    pub against_position: [Option<f64>; 3],
 }
 
 impl Ripple {
@@ -73,6 +78,7 @@ pub(super) fn ripple(
 ) -> Result<Ripple, CalibrationError> {
     let segments = log.segments();
     let mut axes = [None; 3];
+    let mut against_position = [None; 3];
     for (i, fit) in models.axes.iter().enumerate() {
         // The axis's own sweep, else the compact program's diagonal one.
         let Some(sweep) = [Phase::Sweep(Axis::ALL[i]), Phase::SweepAll]
@@ -100,8 +106,12 @@ pub(super) fn ripple(
             force_sensor: sweep.ripple(lags.force_sensor_s, &measured.force_sensor)?,
             accelerometer: sweep.ripple(lags.accelerometer_s, &measured.accelerometer)?,
         });
+        against_position[i] = sweep.ripple_against_position(&measured.accelerometer);
     }
-    Ok(Ripple { axes })
+    Ok(Ripple {
+        axes,
+        against_position,
+    })
 }
 
 /// A constant-velocity sweep along one world axis and the axis's identified model.
@@ -128,6 +138,48 @@ impl SweepRecord<'_> {
             .and_then(|mut sim| sim.run(reference, &mut out))
             .map_err(|e| self.design_err(e.into()))?;
         Ok(out)
+    }
+
+    /// What a chain samples beyond the measured position's acceleration on the sweep's cruise,
+    /// per unit of the position's velocity (1/s): the least-squares slope of `measured` minus
+    /// the position's second difference against its central-difference velocity (with an
+    /// intercept where the cruises go both ways, as [`Self::ripple`]). `None` where the cruise
+    /// is too short or shows no velocity.
+    fn ripple_against_position(&self, measured: &[f64]) -> Option<f64> {
+        let (log, axis, h) = (self.log, self.axis, self.h);
+        let r0 = log.position_ref[self.rows.start][axis];
+        let reference: Vec<f64> = self
+            .rows
+            .clone()
+            .map(|k| log.position_ref[k][axis] - r0)
+            .collect();
+        let acc = position_acceleration(log, self.rows.clone(), axis, h);
+        let cruises = cruise_rows(&reference, h);
+        let (mut n, mut sv, mut svv, mut sr, mut srv) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &i in cruises
+            .rows
+            .iter()
+            .filter(|&&i| i > 0 && i + 1 < reference.len())
+        {
+            let k = self.rows.start + i;
+            let v = (log.position[k + 1][axis] - log.position[k - 1][axis]) / (2.0 * h);
+            let r = measured[i] - acc[i];
+            n += 1.0;
+            sv += v;
+            svv += v * v;
+            sr += r;
+            srv += r * v;
+        }
+        if n < 10.0 {
+            return None;
+        }
+        let gamma = if cruises.both_ways {
+            let det = n * svv - sv * sv;
+            (det > 0.0).then(|| (n * srv - sv * sr) / det)?
+        } else {
+            (svv > 0.0).then(|| srv / svv)?
+        };
+        gamma.is_finite().then_some(gamma)
     }
 
     /// Ripple gain of a chain with lag `lag` (s) whose measured acceleration over the sweep's

@@ -1176,9 +1176,23 @@ impl ForceObserver {
         }
     }
 
+    /// The lone-drift test's kinematic reference calibrated against the measured position: the
+    /// accelerometers' lag `lag` (s) and cruise ripple per world axis `ripple` (1/s) against
+    /// the position's acceleration, in place of the ones the designs give.
+    pub fn set_kinematic_reference(&mut self, lag: f64, ripple: Vector3<f64>) {
+        let [x, y, z] = &self.axes;
+        let variance = Vector3::new(
+            x.design().r[(0, 0)],
+            y.design().r[(0, 0)],
+            z.design().r[(0, 0)],
+        );
+        self.channels.set_kinematics(variance, lag, ripple);
+    }
+
     /// Turns the lone-drift test's kinematic reference off (a calibration whose fitted sensor
-    /// lags sit at their search bound: its model does not explain the sensors, and the cruise
-    /// ripple the reference must take out is not known).
+    /// lags sit at their search bound, without a reference calibrated against the position:
+    /// its model does not explain the sensors, and the cruise ripple the reference must take
+    /// out is not known).
     pub fn without_kinematic_reference(&mut self) {
         self.channels
             .set_kinematics(Vector3::zeros(), 0.0, Vector3::zeros());

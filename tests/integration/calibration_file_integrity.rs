@@ -189,3 +189,28 @@ fn a_lone_drift_scale_that_is_not_a_finite_non_negative_number_is_refused() {
     }
     load(&t, "no_scale.toml").expect("a file without the scale loads");
 }
+
+#[test]
+fn a_kinematic_reference_outside_the_lag_search_or_not_finite_is_refused() {
+    for bad in [-1e-3, 0.5, f64::NAN] {
+        let mut t = stored();
+        t["kinematic_reference"]["accelerometer_lag_s"] = toml::Value::Float(bad);
+        assert_eq!(
+            refused_key(load(&t, "kinematic_lag.toml")),
+            "kinematic_reference.accelerometer_lag_s",
+            "{bad}"
+        );
+    }
+    let mut t = stored();
+    t["kinematic_reference"]["accelerometer_ripple_per_s"]
+        .as_array_mut()
+        .unwrap()[1] = toml::Value::Float(f64::INFINITY);
+    assert_eq!(
+        refused_key(load(&t, "kinematic_ripple.toml")),
+        "kinematic_reference.accelerometer_ripple_per_s"
+    );
+    // Absent (a file from before it, or a cell whose position is not the tool's): loads.
+    let mut t = stored();
+    t.remove("kinematic_reference");
+    load(&t, "no_kinematic.toml").expect("a file without the kinematic reference loads");
+}

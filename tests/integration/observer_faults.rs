@@ -402,11 +402,20 @@ fn a_lone_accelerometer_that_drifts_is_found_against_the_robot_model() {
 /// position's mean acceleration, `docs/observer.md` §10), and the position's recent acceleration
 /// stands in for the excluded accelerometer: the estimate holds (measured: found after 0.14 s,
 /// contact RMS 0.48 N; 41.9 N with the drift unfound). Where the servo is decoupled but the model
-/// misses a mode (`robot_flex_freq_hz`) the model's test runs at the calibrated bar. Both: no
-/// false alarm on healthy runs along each axis, and a 0.05 V/s drift is found within 1 s.
+/// misses a mode (`robot_flex_freq_hz`) the model's test runs at the calibrated bar. With servo
+/// integral action (`robot_integral_gain_per_s`, measured coupled: 2 % cross-axis motion) the
+/// kinematic reference judges with its lag and cruise ripple calibrated against the position
+/// (the model-referenced lags sit at their bound, and before that reference the test did not
+/// run: drift unfound, contact RMS 41.6 N; now found after 0.68 s, 0.52 N against 0.29 N
+/// healthy). All: no false alarm on healthy runs along each axis, and a 0.05 V/s drift is
+/// found within 1 s.
 #[test]
 fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_is_judged_by_its_positions() {
-    for key in ["robot_cross_coupling", "robot_flex_freq_hz"] {
+    for key in [
+        "robot_cross_coupling",
+        "robot_flex_freq_hz",
+        "robot_integral_gain_per_s",
+    ] {
         let (scenario, cal) = with_one_accelerometer(crate::support::sim_common::key_world(key));
         let scale = cal.accelerometer[0]
             .model_disagreement_max
@@ -435,6 +444,65 @@ fn the_lone_drift_bar_is_calibrated_and_a_coupled_servo_is_judged_by_its_positio
         assert!(
             faulty <= 2.0 * clean,
             "{key}: contact RMS {faulty:.3} N, healthy {clean:.3} N"
+        );
+    }
+}
+
+/// The lone-drift test's kinematic reference is calibrated against the measured position,
+/// not the robot model (`kinematic_reference` of the calibration file): on the default cell,
+/// where the model is exact, it agrees with what the design gives (the accelerometers' lag
+/// and their cruise ripple); with servo integral action, whose model-referenced lags sit at
+/// their search bound, it is there all the same (and the drift above is found with it);
+/// where the measured position is not the tool's (the compliant tool mount, a structural mode
+/// between motor and flange) it is absent.
+#[test]
+fn the_kinematic_reference_is_calibrated_against_the_position_where_that_shows_the_tool() {
+    let cal = default_calibration();
+    let k = cal
+        .kinematic_reference
+        .expect("the default cell's kinematic reference");
+    let observer = cal.observer().unwrap();
+    for (i, axis) in observer.axes().iter().enumerate() {
+        let design = axis.design().accelerometer_cruise_ripple();
+        let measured = k.accelerometer_ripple_per_s[i];
+        eprintln!(
+            "axis {i}: cruise ripple {measured:.4} /s against the position, design {design:.4} /s"
+        );
+        assert!(
+            (measured - design).abs() <= 0.1 * design.abs(),
+            "axis {i}: {measured} against {design}"
+        );
+    }
+    let model_lag = cal.axis[Axis::X].sensors.accelerometer_lag;
+    eprintln!(
+        "accelerometer lag {:.3} ms against the position, {:.3} ms against the model",
+        k.accelerometer_lag_s * 1e3,
+        model_lag * 1e3
+    );
+    assert!((k.accelerometer_lag_s - model_lag).abs() <= 0.2e-3);
+
+    let calibrated = |s: Scenario| {
+        let (log, _) = common::calibration_log(&s, true);
+        common::calibrate_default(&log).0
+    };
+    let integral = calibrated(crate::support::sim_common::key_world(
+        "robot_integral_gain_per_s",
+    ));
+    assert!(integral.axis[Axis::X].sensors.accelerometer_lag >= 0.99 * 0.005);
+    let k = integral
+        .kinematic_reference
+        .expect("integral action: the position shows the tool");
+    assert!(k.accelerometer_lag_s < 1e-3, "{}", k.accelerometer_lag_s);
+    for (name, s) in [
+        ("paper cell", Scenario::paper_cell()),
+        (
+            "structural mode",
+            crate::support::sim_common::key_world("robot_flex_freq_hz"),
+        ),
+    ] {
+        assert!(
+            calibrated(s).kinematic_reference.is_none(),
+            "{name}: the position is not the tool's"
         );
     }
 }
