@@ -203,6 +203,23 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
         "\nFused specific force noise at rest (tool x, y, z): {:.4}, {:.4}, {:.4} m/s².",
         prov.fused_noise_mps2[0], prov.fused_noise_mps2[1], prov.fused_noise_mps2[2]
     ));
+    match &cal.kinematic_reference {
+        Some(k) => {
+            let [x, y, z] = k.accelerometer_ripple_per_s;
+            md.line(format!(
+                "\nAgainst the measured position (the lone-drift test's kinematic reference): \
+                 the accelerometers lag it by {:.2} ms and sample {x:.3}, {y:.3}, {z:.3} /s of \
+                 the velocity beyond its acceleration while cruising (world x, y, z).",
+                k.accelerometer_lag_s * 1e3
+            ));
+        }
+        None => md.line(
+            "\nThe lone-drift test's kinematic reference is not calibrated against the \
+             measured position (the accelerometers' lag fit against it ran to its bound or \
+             left more than 10 % of their signal, where the position does not show the tool's \
+             motion; or the log has no sweeps): it uses the robot model's lag and ripple.",
+        ),
+    }
     md.line("");
 }
 
