@@ -140,6 +140,16 @@ impl SweepRecord<'_> {
         Ok(out)
     }
 
+    /// The sweep's position reference along its axis relative to its first row, m.
+    fn reference(&self) -> Vec<f64> {
+        let (log, axis) = (self.log, self.axis);
+        let r0 = log.position_ref[self.rows.start][axis];
+        self.rows
+            .clone()
+            .map(|k| log.position_ref[k][axis] - r0)
+            .collect()
+    }
+
     /// What a chain samples beyond the measured position's acceleration on the sweep's cruise,
     /// per unit of the position's velocity (1/s): the least-squares slope of `measured` minus
     /// the position's second difference against its central-difference velocity (with an
@@ -147,12 +157,7 @@ impl SweepRecord<'_> {
     /// is too short or shows no velocity.
     fn ripple_against_position(&self, measured: &[f64]) -> Option<f64> {
         let (log, axis, h) = (self.log, self.axis, self.h);
-        let r0 = log.position_ref[self.rows.start][axis];
-        let reference: Vec<f64> = self
-            .rows
-            .clone()
-            .map(|k| log.position_ref[k][axis] - r0)
-            .collect();
+        let reference = self.reference();
         let acc = position_acceleration(log, self.rows.clone(), axis, h);
         let cruises = cruise_rows(&reference, h);
         let (mut n, mut sv, mut svv, mut sr, mut srv) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -186,13 +191,8 @@ impl SweepRecord<'_> {
     /// rows is `measured` (m/s², dynamic part).
     fn ripple(&self, lag: f64, measured: &[f64]) -> Result<Estimate, CalibrationError> {
         let (b, f) = self.model;
-        let (log, axis, h) = (self.log, self.axis, self.h);
-        let r0 = log.position_ref[self.rows.start][axis];
-        let reference: Vec<f64> = self
-            .rows
-            .clone()
-            .map(|k| log.position_ref[k][axis] - r0)
-            .collect();
+        let (axis, h) = (self.axis, self.h);
+        let reference = self.reference();
         let model = lagged_acceleration_model(b, f, h, lag).map_err(|e| self.design_err(e))?;
         let acc = self.simulate(model, &reference)?;
         let model = lagged_velocity_model(b, f, h, lag).map_err(|e| self.design_err(e))?;

@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 #[derive(clap::Args, Debug, Default)]
 pub struct DemoArgs {
-    /// Scenario file (default: the embedded paper cell).
+    /// Scenario file (default: the embedded default cell, scenarios/default.toml).
     #[arg(long, value_name = "S.toml")]
     scenario: Option<PathBuf>,
     /// Output directory; if it already holds files, a fresh `run-N` subfolder is used.

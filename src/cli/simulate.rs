@@ -41,7 +41,7 @@ impl ProgramKind {
 
 #[derive(clap::Args, Debug)]
 pub struct SimulateArgs {
-    /// Scenario file (default: the embedded paper cell).
+    /// Scenario file (default: the embedded default cell, scenarios/default.toml).
     #[arg(long, value_name = "S.toml")]
     scenario: Option<PathBuf>,
     /// Motion program.

@@ -17,7 +17,7 @@ pub struct StudyArgs {
     /// override it).
     #[arg(long, value_name = "study.toml")]
     config: Option<PathBuf>,
-    /// Base scenario (default: the embedded paper cell).
+    /// Base scenario (default: the embedded default cell, scenarios/default.toml).
     #[arg(long, value_name = "S.toml")]
     scenario: Option<PathBuf>,
     /// Number of runs in all (default 1000).

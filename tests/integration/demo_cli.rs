@@ -16,6 +16,28 @@ fn forcefuse() -> Command {
     Command::new(env!("CARGO_BIN_EXE_forcefuse"))
 }
 
+/// Runs `forcefuse demo` with `args` then `--out out`, asserts it succeeded, and returns the
+/// `metrics.json` it wrote.
+fn demo_metrics(args: &[&std::ffi::OsStr], out: &std::path::Path) -> serde_json::Value {
+    let run = forcefuse()
+        .arg("demo")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    read_json(&out.join("metrics.json"))
+}
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 #[test]
 fn plain_forcefuse_runs_the_demo_into_out_twice_without_overwriting() {
     let cwd = temp_dir("plain");
@@ -55,18 +77,7 @@ fn plain_forcefuse_runs_the_demo_into_out_twice_without_overwriting() {
 fn demo_subcommand_takes_seed_and_out_and_reports_them() {
     let dir = temp_dir("seed");
     let out = dir.join("result");
-    let run = forcefuse()
-        .args(["demo", "--seed", "7", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let metrics = demo_metrics(&["--seed".as_ref(), "7".as_ref()], &out);
     assert_eq!(metrics["seed"], 7);
     let command = metrics["command"].as_str().unwrap();
     assert!(
@@ -100,27 +111,19 @@ fn alone_runs_one_cell_and_beside_names_the_second_cells_folder_after_its_file()
     );
     std::fs::write(&scenario, text).unwrap();
     let out = dir.join("two");
-    let run = forcefuse()
-        .args(["demo", "--seed", "3", "--beside"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    let metrics = demo_metrics(
+        &[
+            "--seed".as_ref(),
+            "3".as_ref(),
+            "--beside".as_ref(),
+            scenario.as_os_str(),
+        ],
+        &out,
     );
-    let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["beside"]["dir"], "stiff_screen");
     let command = metrics["command"].as_str().unwrap();
     assert!(command.contains("--beside '"), "{command}");
-    let other: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("stiff_screen/metrics.json")).unwrap(),
-    )
-    .unwrap();
+    let other = read_json(&out.join("stiff_screen/metrics.json"));
     assert_eq!(other["seed"], 3, "the cell beside takes the run's seed");
     assert_eq!(other["command"], metrics["command"]);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -175,18 +178,7 @@ fn metrics_json_matches_forcefuse_observe_on_the_written_logs() {
 
     let dir = temp_dir("observe");
     let out = dir.join("demo");
-    let run = forcefuse()
-        .args(["demo", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let metrics = demo_metrics(&[], &out);
     let experiments = metrics["experiments"].as_array().unwrap();
     assert_eq!(experiments.len(), 4);
     let mut compared = 0;
