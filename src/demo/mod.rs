@@ -191,7 +191,8 @@ pub struct DemoRequest {
 
 impl DemoRequest {
     /// The request for the cell run beside this one: the same command and output directory, the
-    /// other scenario (with this run's seed when `--seed` was given), named by `label`.
+    /// other scenario as given (`forcefuse demo` gives it this run's seed, so that the command
+    /// reproduces both), named by `label`.
     pub fn beside_cell(&self, scenario: Scenario, label: String) -> Self {
         Self {
             scenario,
