@@ -34,6 +34,21 @@ fn demo_metrics(args: &[&std::ffi::OsStr], out: &std::path::Path) -> serde_json:
     read_json(&out.join("metrics.json"))
 }
 
+/// Runs `forcefuse demo <flag> <scenario> --out <out>`, asserts it failed and wrote nothing,
+/// and returns its stderr.
+fn demo_refuses(flag: &str, scenario: &std::path::Path, out: &std::path::Path) -> String {
+    let run = forcefuse()
+        .args(["demo", flag])
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(!out.exists(), "nothing written for a bad scenario ({flag})");
+    String::from_utf8_lossy(&run.stderr).into_owned()
+}
+
 fn read_json(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -133,17 +148,8 @@ fn alone_runs_one_cell_and_beside_names_the_second_cells_folder_after_its_file()
     // A bad scenario beside fails before anything is written.
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "seed = 1\n").unwrap();
-    let out = dir.join("bad_out");
-    let run = forcefuse()
-        .args(["demo", "--beside"])
-        .arg(&bad)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    assert!(String::from_utf8_lossy(&run.stderr).contains("bad.toml"));
-    assert!(!out.exists(), "nothing written for a bad scenario beside");
+    let stderr = demo_refuses("--beside", &bad, &dir.join("bad_out"));
+    assert!(stderr.contains("bad.toml"), "{stderr}");
 }
 
 #[test]
@@ -151,21 +157,11 @@ fn a_bad_scenario_fails_with_a_message_and_writes_nothing() {
     let dir = temp_dir("bad");
     let scenario = dir.join("s.toml");
     std::fs::write(&scenario, "seed = 1\nnot_a_key = 3\n").unwrap();
-    let out = dir.join("out");
-    let run = forcefuse()
-        .args(["demo", "--scenario"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stderr = demo_refuses("--scenario", &scenario, &dir.join("out"));
     assert!(
         stderr.contains("error:") && stderr.contains("s.toml"),
         "{stderr}"
     );
-    assert!(!out.exists(), "nothing written for a bad scenario");
 }
 
 /// `metrics.json` agrees with `forcefuse observe` on the demo's own files: the observe CLI's
