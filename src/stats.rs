@@ -128,9 +128,94 @@ pub fn golden_section(mut lo: f64, mut hi: f64, tol: f64, f: &mut impl FnMut(f64
     0.5 * (lo + hi)
 }
 
+/// Nelder–Mead minimum of `f` over `N` parameters from `x0`, the initial simplex spanned by
+/// `step` along each coordinate (reflection 1, expansion 2, contraction and shrink ½). Stops
+/// when the simplex's values agree within `tol` (absolute) and its vertices within `tol` of its
+/// best vertex on every coordinate, or after `max_evals` evaluations. Returns the best vertex
+/// and its value; a non-finite value ranks worst.
+pub fn nelder_mead<const N: usize>(
+    f: &mut impl FnMut(&[f64; N]) -> f64,
+    x0: [f64; N],
+    step: [f64; N],
+    tol: f64,
+    max_evals: usize,
+) -> ([f64; N], f64) {
+    let rank = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+    let mut simplex: Vec<([f64; N], f64)> = Vec::with_capacity(N + 1);
+    simplex.push((x0, rank(f(&x0))));
+    for i in 0..N {
+        let mut x = x0;
+        x[i] += step[i];
+        simplex.push((x, rank(f(&x))));
+    }
+    let mut evals = N + 1;
+    let affine = |a: &[f64; N], b: &[f64; N], t: f64| -> [f64; N] {
+        std::array::from_fn(|i| a[i] + t * (b[i] - a[i]))
+    };
+    while evals < max_evals {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let (best, worst) = (simplex[0], simplex[N]);
+        let spread = simplex
+            .iter()
+            .flat_map(|(x, _)| x.iter().zip(&best.0).map(|(a, b)| (a - b).abs()))
+            .fold(0.0f64, f64::max);
+        if (worst.1 - best.1).abs() <= tol && spread <= tol {
+            break;
+        }
+        let centroid: [f64; N] =
+            std::array::from_fn(|i| simplex[..N].iter().map(|(x, _)| x[i]).sum::<f64>() / N as f64);
+        let reflected = affine(&centroid, &worst.0, -1.0);
+        let fr = rank(f(&reflected));
+        evals += 1;
+        if fr < best.1 {
+            let expanded = affine(&centroid, &worst.0, -2.0);
+            let fe = rank(f(&expanded));
+            evals += 1;
+            simplex[N] = if fe < fr {
+                (expanded, fe)
+            } else {
+                (reflected, fr)
+            };
+        } else if fr < simplex[N - 1].1 {
+            simplex[N] = (reflected, fr);
+        } else {
+            let contracted = if fr < worst.1 {
+                affine(&centroid, &reflected, 0.5)
+            } else {
+                affine(&centroid, &worst.0, 0.5)
+            };
+            let fc = rank(f(&contracted));
+            evals += 1;
+            if fc < worst.1.min(fr) {
+                simplex[N] = (contracted, fc);
+            } else {
+                for v in simplex.iter_mut().skip(1) {
+                    v.0 = affine(&best.0, &v.0, 0.5);
+                    v.1 = rank(f(&v.0));
+                }
+                evals += N;
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    simplex[0]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nelder_mead_finds_the_minimum_of_a_rosenbrock_valley() {
+        let mut rosenbrock =
+            |x: &[f64; 2]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
+        let (x, v) = nelder_mead(&mut rosenbrock, [-1.2, 1.0], [0.1, 0.1], 1e-12, 10_000);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-5 && (x[1] - 1.0).abs() < 1e-5,
+            "{x:?}"
+        );
+        assert!(v < 1e-10, "{v}");
+    }
 
     #[test]
     fn deming_recovers_slope_with_noisy_regressor() {

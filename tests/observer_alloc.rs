@@ -36,6 +36,7 @@ fn step_does_not_allocate() {
         // force change (the paths that allocate nothing either).
         cross_axis_motion: 0.0,
         validation_residual_m: 1e-6,
+        tool_mount: None,
     };
     let noise = AxisNoise {
         position_std_m: 1e-6,

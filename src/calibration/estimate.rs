@@ -13,7 +13,7 @@ use super::checks::{
 };
 use super::file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, KinematicReference,
-    ObserverMatrices,
+    ObserverMatrices, ToolMountCalibration,
 };
 use super::fusion::{Fusion, fusion};
 use super::lags::{Lags, lags};
@@ -28,6 +28,7 @@ use super::segments::{self, Segmentation};
 use super::sensitivities::{Sensitivities, StepPoses, sensitivities};
 use super::statics::{Statics, statics};
 use super::stiffness::{Stiffness, stiffness};
+use super::tool_mount::{MountFit, tool_mounts};
 use super::{CalibrationError, pose_label};
 use crate::frames::Axis;
 use crate::log::Log;
@@ -179,9 +180,15 @@ fn calibrate_uniform(
     let sensitivities = sensitivities(log, &seg, &poses, &holds, &noise, &statics)?;
     let offsets = offsets(&sensitivities);
     let fusion = fusion(log, &seg, &noise, &sensitivities, &offsets, &statics)?;
-    let models = robot_models(log, &seg)?;
+    let mut models = robot_models(log, &seg)?;
     let mass = statics.mass.value;
-    let lags = lags(log, &seg, &models, &fusion, mass, h)?;
+    let mounts = tool_mounts(log, &seg, &models, &fusion, mass, h)?;
+    for (axis, mount) in models.axes.iter_mut().zip(&mounts) {
+        if let Some(mount) = mount {
+            *axis = mount.model.clone();
+        }
+    }
+    let lags = lags(log, &seg, &models, &fusion, mass, h, &mounts)?;
     let ripple = ripple(log, &models, &fusion, &lags, mass, h)?;
     let stiffness = stiffness(log, &seg, &models, &statics, settings)?;
     let inputs = DesignInputs {
@@ -192,6 +199,7 @@ fn calibrate_uniform(
         fusion: &fusion,
         models: &models,
         lags: &lags,
+        mounts: &mounts,
         ripple: &ripple,
         stiffness: &stiffness,
     };
@@ -205,6 +213,7 @@ fn calibrate_uniform(
         fusion,
         models,
         lags,
+        mounts,
         ripple,
         stiffness,
         designs,
@@ -238,6 +247,7 @@ struct Steps {
     fusion: Fusion,
     models: RobotModels,
     lags: Lags,
+    mounts: [Option<MountFit>; 3],
     ripple: Ripple,
     stiffness: Stiffness,
     designs: ObserverDesigns,
@@ -312,6 +322,11 @@ impl Steps {
             sensors: design.model.sensors,
             cross_axis_motion: Some(design.model.cross_axis_motion),
             validation_residual_m: Some(design.model.validation_residual_m),
+            tool_mount: self.mounts[i].as_ref().map(|fit| ToolMountCalibration {
+                natural_freq_hz: fit.mount.natural_freq_hz,
+                damping_ratio: fit.mount.damping_ratio,
+                residual_ratio: fit.residual_ratio,
+            }),
             noise: design.noise,
             observer: ObserverMatrices::from_design(&design.design),
         }

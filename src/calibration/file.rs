@@ -11,8 +11,9 @@ use crate::accel::{AccelError, Accelerometer, AccelerometerFusion};
 use crate::frames::Axis;
 use crate::lti::matrix::{from_rows, to_rows};
 use crate::observer::design::{
-    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, STATE_NAMES,
-    STATES, for_reference_hold, model_holds_in_contact, verify_stored_design,
+    AxisObserverDesign, GainSet, MEASUREMENT_NAMES, MEASUREMENTS, MODEL_STATES, MOUNT_STATE_NAMES,
+    STATE_NAMES, STATES, ToolMount, for_reference_hold, model_holds_in_contact,
+    verify_stored_design,
 };
 use crate::observer::{
     AxisModel, AxisNoise, DesignError, ForceObserver, ObserverTuning, RobotModel, SensorChannels,
@@ -148,6 +149,10 @@ pub struct ObserverMatrices {
     /// (`cross_axis_motion` within the tuning's `decoupled_cross_motion_max`); absent: no.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub model_holds_in_contact: bool,
+    /// Whether states 3 and 4 are a compliant tool mount's deflection and rate (the axis's
+    /// `tool_mount`), not the sensors' lagged accelerations; absent: no.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub tool_mount: bool,
     /// Servo stiffness the design used, N/m.
     pub servo_stiffness_n_per_m: f64,
     /// Model rest state per unit of equivalent reference (first five states).
@@ -155,6 +160,31 @@ pub struct ObserverMatrices {
     /// Relative residual of the steady Riccati solution.
     #[serde(default)]
     pub riccati_residual: f64,
+}
+
+/// A compliant tool mount as calibrated on one world axis ([`ToolMount`]), with the evidence it
+/// was chosen on.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolMountCalibration {
+    /// Natural frequency of the tool body on the mount, Hz.
+    pub natural_freq_hz: f64,
+    /// Damping ratio of the tool body on the mount.
+    pub damping_ratio: f64,
+    /// RMS residual of the sensors' accelerations in the identification steps with the mount,
+    /// as a fraction of the residual with the rigid tool's sensor lags (the model-structure
+    /// choice: a mount is kept below `tool_mount::MOUNT_RESIDUAL_RATIO_MAX`).
+    pub residual_ratio: f64,
+}
+
+impl ToolMountCalibration {
+    /// The mount the observer models.
+    pub fn mount(&self) -> ToolMount {
+        ToolMount {
+            natural_freq_hz: self.natural_freq_hz,
+            damping_ratio: self.damping_ratio,
+        }
+    }
 }
 
 /// Everything calibrated for one world axis. In the file the robot model's and the sensor
@@ -199,6 +229,10 @@ pub struct AxisCalibration {
     /// before it was stored (the model is then not trusted through contact-force changes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub validation_residual_m: Option<f64>,
+    /// A compliant mount between the flange and the tool body along this axis, where the
+    /// calibration found one (`[axis.*.tool_mount]`); absent: the tool is rigid on the flange.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_mount: Option<ToolMountCalibration>,
     /// Noise levels the observer was designed for.
     pub noise: AxisNoise,
     /// The discrete observer design actually used.
@@ -361,7 +395,11 @@ impl ObserverMatrices {
     pub fn from_design(d: &AxisObserverDesign) -> Self {
         Self {
             form: "filter".into(),
-            states: STATE_NAMES.iter().map(|s| s.to_string()).collect(),
+            states: if d.tool_mount {
+                MOUNT_STATE_NAMES.iter().map(|s| s.to_string()).collect()
+            } else {
+                STATE_NAMES.iter().map(|s| s.to_string()).collect()
+            },
             measurements: MEASUREMENT_NAMES.iter().map(|s| s.to_string()).collect(),
             a: to_rows(&d.a),
             b: d.b.iter().copied().collect(),
@@ -378,6 +416,7 @@ impl ObserverMatrices {
             transient_threshold_sigma: d.transient_threshold_sigma,
             transient_hold_samples: d.transient_hold_samples,
             model_holds_in_contact: d.model_holds_in_contact,
+            tool_mount: d.tool_mount,
             servo_stiffness_n_per_m: d.servo_stiffness,
             rest_state_per_input: d.rest_state_per_input.iter().copied().collect(),
             riccati_residual: d.steady.riccati_residual,
@@ -429,6 +468,7 @@ impl ObserverMatrices {
             transient_threshold_sigma: self.transient_threshold_sigma,
             transient_hold_samples: self.transient_hold_samples,
             model_holds_in_contact: self.model_holds_in_contact,
+            tool_mount: self.tool_mount,
             rest_state_per_input: vector::<MODEL_STATES>(
                 "rest_state_per_input",
                 &self.rest_state_per_input,
@@ -654,6 +694,7 @@ impl Calibration {
             sensors: a.sensors,
             cross_axis_motion: a.cross_axis_motion.unwrap_or(f64::INFINITY),
             validation_residual_m: a.validation_residual_m.unwrap_or(f64::INFINITY),
+            tool_mount: a.tool_mount.map(|t| t.mount()),
         }
     }
 

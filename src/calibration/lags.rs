@@ -2,7 +2,8 @@
 //! chain, each fitted by golden section on `[0, MAX_LAG_S]` over the three step records
 //! together: the lag whose lagged model acceleration, driven by each record's reference, best
 //! matches the chain's measured acceleration in least squares. The models are those identified
-//! on each whole record (both steps).
+//! on each whole record (both steps). An axis whose record shows a compliant tool mount
+//! ([`super::tool_mount`]) is left out of the lag fits: its chains see the mount, not a lag.
 
 use std::ops::Range;
 
@@ -11,6 +12,7 @@ use super::estimate::MAX_LAG_S;
 use super::fusion::{Fusion, fused_readings};
 use super::robot_models::{OePolynomials, RobotModels};
 use super::segments::{Segmentation, Window};
+use super::tool_mount::MountFit;
 use crate::frames::Axis;
 use crate::log::Log;
 use crate::lti::SisoSimulator;
@@ -36,6 +38,7 @@ pub(super) struct Lags {
 const SMOOTHER: [f64; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
 
 /// Measured accelerations of the two sensor chains along one world axis, m/s² (dynamic part).
+#[derive(Clone)]
 pub(super) struct ChainAccelerations {
     /// The force sensor's inertial signal `(u − ū)/m`.
     pub force_sensor: Vec<f64>,
@@ -74,16 +77,50 @@ pub(super) fn dynamic_accelerations(
 
 /// One record for the lag fit: the model identified on it, its reference (offset removed) and
 /// the chains' measured accelerations.
-struct LagRecord {
-    model: OePolynomials,
-    reference: Vec<f64>,
-    measured: ChainAccelerations,
+#[derive(Clone)]
+pub(super) struct LagRecord {
+    /// The world axis the record steps.
+    pub axis: Axis,
+    /// The robot model identified on the whole record.
+    pub model: OePolynomials,
+    /// The position reference along the axis, its first value removed, m.
+    pub reference: Vec<f64>,
+    /// The chains' measured accelerations, m/s².
+    pub measured: ChainAccelerations,
     /// The measured position's acceleration, central second difference, m/s² (zero at the
     /// record's two ends).
     position_acceleration: Vec<f64>,
 }
 
-/// The lags of the two sensor chains from the step records of `seg`.
+/// The step records of `seg` with the models of `models` (each identified on its whole
+/// record).
+pub(super) fn step_records(
+    log: &Log,
+    seg: &Segmentation,
+    models: &RobotModels,
+    fusion: &Fusion,
+    mass: f64,
+    h: f64,
+) -> Result<Vec<LagRecord>, CalibrationError> {
+    seg.steps
+        .iter()
+        .zip(&models.axes)
+        .map(|(step, fit)| {
+            let (i, s0, end) = (step.axis.index(), step.record.start, step.record.end);
+            let r0 = log.position_ref[s0][i];
+            Ok(LagRecord {
+                axis: step.axis,
+                model: fit.whole_record,
+                reference: (s0..end).map(|k| log.position_ref[k][i] - r0).collect(),
+                measured: dynamic_accelerations(log, &step.pre, s0..end, i, mass, fusion)?,
+                position_acceleration: position_acceleration(log, s0..end, i, h),
+            })
+        })
+        .collect()
+}
+
+/// The lags of the two sensor chains from the step records of `seg`, leaving out the axes with
+/// a tool mount (`mounts`, by world axis).
 pub(super) fn lags(
     log: &Log,
     seg: &Segmentation,
@@ -91,28 +128,42 @@ pub(super) fn lags(
     fusion: &Fusion,
     mass: f64,
     h: f64,
+    mounts: &[Option<MountFit>; 3],
 ) -> Result<Lags, CalibrationError> {
-    let records = seg
-        .steps
-        .iter()
-        .zip(&models.axes)
-        .map(|(step, fit)| {
-            let (i, s0, end) = (step.axis.index(), step.record.start, step.record.end);
-            let r0 = log.position_ref[s0][i];
-            Ok(LagRecord {
-                model: fit.whole_record,
-                reference: (s0..end).map(|k| log.position_ref[k][i] - r0).collect(),
-                measured: dynamic_accelerations(log, &step.pre, s0..end, i, mass, fusion)?,
-                position_acceleration: position_acceleration(log, s0..end, i, h),
-            })
-        })
-        .collect::<Result<Vec<_>, CalibrationError>>()?;
+    let records = step_records(log, seg, models, fusion, mass, h)?;
     let against_position = position_lag(&records, h, |r| &r.measured.accelerometer);
+    let rigid: Vec<LagRecord> = records
+        .into_iter()
+        .filter(|r| mounts[r.axis.index()].is_none())
+        .collect();
+    let shared_lag = |chain: fn(&LagRecord) -> &[f64]| -> Result<f64, CalibrationError> {
+        if rigid.is_empty() {
+            Ok(0.0)
+        } else {
+            fit_lag(&rigid, h, chain)
+        }
+    };
     Ok(Lags {
-        force_sensor_s: fit_lag(&records, h, |r| &r.measured.force_sensor)?,
-        accelerometer_s: fit_lag(&records, h, |r| &r.measured.accelerometer)?,
+        force_sensor_s: shared_lag(|r| &r.measured.force_sensor)?,
+        accelerometer_s: shared_lag(|r| &r.measured.accelerometer)?,
         accelerometer_against_position_s: against_position,
     })
+}
+
+/// The rigid tool's residual on one record: the sum over both chains of the squared
+/// difference to the lagged model acceleration, each chain at its own best lag on this record.
+pub(super) fn rigid_cost(record: &LagRecord, h: f64) -> Result<f64, CalibrationError> {
+    let one = std::slice::from_ref(record);
+    let mut out = vec![0.0; record.reference.len()];
+    let mut total = 0.0;
+    for chain in [
+        (|r: &LagRecord| r.measured.force_sensor.as_slice()) as fn(&LagRecord) -> &[f64],
+        |r: &LagRecord| r.measured.accelerometer.as_slice(),
+    ] {
+        let lag = fit_lag(one, h, chain)?;
+        total += lag_cost(one, h, lag, &chain, &mut out)?;
+    }
+    Ok(total)
 }
 
 /// Largest RMS residual of the position-referenced lag fit, as a fraction of the RMS of the
@@ -215,7 +266,7 @@ fn position_lag_cost(
     total
 }
 
-/// Sum over the records (record `i` along world axis `i`) of the squared difference between
+/// Sum over the records of the squared difference between
 /// the lagged model acceleration and `measured(record)`; `out` is scratch of the longest
 /// record's length.
 fn lag_cost(
@@ -226,9 +277,9 @@ fn lag_cost(
     out: &mut [f64],
 ) -> Result<f64, CalibrationError> {
     let mut total = 0.0;
-    for (i, r) in records.iter().enumerate() {
+    for r in records {
         let design_err = |source| CalibrationError::Design {
-            axis: Axis::ALL[i],
+            axis: r.axis,
             source,
         };
         let out = &mut out[..r.reference.len()];
@@ -257,10 +308,10 @@ fn fit_lag(
     let len = records.iter().map(|r| r.reference.len()).max().unwrap_or(0);
     let mut out = vec![0.0; len];
     // Check each model once, then record the first failure of the search.
-    for (i, r) in records.iter().enumerate() {
+    for r in records {
         let (b, f) = r.model;
         lagged_acceleration_model(b, f, h, 0.0).map_err(|source| CalibrationError::Design {
-            axis: Axis::ALL[i],
+            axis: r.axis,
             source,
         })?;
     }

@@ -22,7 +22,8 @@
 //!    position (26) on the first step, validated on the step back;
 //! 8. lags (`lags`): the force sensor's and the accelerometers' lags, one per sensor chain,
 //!    each fitted (golden section on `[0, 5 ms]`) over the three step records together, with
-//!    the model identified on each whole record (both steps);
+//!    the model identified on each whole record (both steps); per axis first whether its step
+//!    shows a compliant tool mount (`tool_mount`), whose axis the lag fits then leave out;
 //! 9. ripple (`ripple`): per axis the sensor chains' ripple gains on a constant-velocity sweep;
 //! 10. stiffness (`stiffness`): per axis the servo stiffness from the contact hold (or given);
 //! 11. observer design (`observer_design`): per axis the noise levels and [`design_axis`];
@@ -53,12 +54,13 @@ pub mod segments;
 mod sensitivities;
 mod statics;
 mod stiffness;
+mod tool_mount;
 
 pub use budget::{BudgetAxis, BudgetState, ForceBudget, force_budget};
 pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, CalibrationFileError,
-    KinematicReference, ObserverMatrices,
+    KinematicReference, ObserverMatrices, ToolMountCalibration,
 };
 pub use live::{CalibrationRun, calibrate_cell, run_program_and_calibrate};
 pub use report::render_report;

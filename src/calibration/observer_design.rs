@@ -12,6 +12,7 @@ use super::robot_models::RobotModels;
 use super::sensitivities::StepPoses;
 use super::statics::Statics;
 use super::stiffness::Stiffness;
+use super::tool_mount::MountFit;
 use crate::frames::Axis;
 use crate::observer::design::AxisObserverDesign;
 use crate::observer::{
@@ -50,6 +51,8 @@ pub(super) struct DesignInputs<'a> {
     pub fusion: &'a Fusion,
     pub models: &'a RobotModels,
     pub lags: &'a Lags,
+    /// Per world axis, the compliant tool mount calibration found.
+    pub mounts: &'a [Option<MountFit>; 3],
     pub ripple: &'a Ripple,
     pub stiffness: &'a Stiffness,
 }
@@ -88,7 +91,12 @@ fn design(
             .max(POSITION_NOISE_FLOOR_M),
     };
     let (oe_b, oe_f) = fit.polynomials();
-    let (force_sensor_ripple, accelerometer_ripple) = inputs.ripple.gains(i);
+    let tool_mount = inputs.mounts[i].as_ref().map(|fit| fit.mount);
+    // On a mount the chains see the tool body behind it, not a lag: no ripple gains either.
+    let (force_sensor_ripple, accelerometer_ripple) = match tool_mount {
+        None => inputs.ripple.gains(i),
+        Some(_) => (0.0, 0.0),
+    };
     let model = AxisModel {
         sample_period: inputs.h,
         robot: RobotModel { oe_b, oe_f },
@@ -102,6 +110,7 @@ fn design(
         },
         cross_axis_motion: inputs.models.cross_motion.of_axis(Axis::ALL[i]),
         validation_residual_m: fit.residual_rms,
+        tool_mount,
     };
     let design =
         design_axis(&model, &noise, tuning).map_err(|source| CalibrationError::Design {

@@ -255,11 +255,48 @@ fn robot_model_and_observer(md: &mut Markdown, cal: &Calibration, prov: &Provena
         ));
     }
     md.line("");
+    tool_mounts(md, cal);
     oe_polynomials(md, cal);
     md.line("");
     ripple(md, prov);
     md.line("");
     noise_levels(md, cal);
+}
+
+/// The compliant tool mounts calibration found (`[axis.*.tool_mount]`), if any: on those axes
+/// the observer models the tool body on its mount, not the sensors' lags.
+fn tool_mounts(md: &mut Markdown, cal: &Calibration) {
+    let mounts: Vec<_> = cal
+        .axis
+        .as_array()
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, ax)| ax.tool_mount.map(|t| (i, t)))
+        .collect();
+    if mounts.is_empty() {
+        md.line(
+            "Tool mount: rigid on every axis (no compliant mount in the identification steps).",
+        );
+        md.line("");
+        return;
+    }
+    md.line("Compliant tool mount (the tool body rings on it behind the measured flange; the observer models it on these axes instead of the sensors' lags):");
+    md.line("");
+    md.line("| axis | natural frequency, Hz | damping ratio | stiffness `m ω²`, N/m | damping `2ζωm`, N·s/m | residual / rigid tool's |");
+    md.line("|---|---|---|---|---|---|");
+    for (i, t) in mounts {
+        let mount = t.mount();
+        md.line(format!(
+            "| {} | {:.3} | {:.3} | {:.0} | {:.1} | {:.3} |",
+            Axis::ALL[i],
+            t.natural_freq_hz,
+            t.damping_ratio,
+            mount.stiffness_n_per_m(cal.mass_kg),
+            mount.damping_ns_per_m(cal.mass_kg),
+            t.residual_ratio
+        ));
+    }
+    md.line("");
 }
 
 fn oe_polynomials(md: &mut Markdown, cal: &Calibration) {

@@ -149,6 +149,27 @@ fn dc_gain(model: &OeModel) -> Estimate {
 }
 
 fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, CalibrationError> {
+    identify_axis_with(log, step, |model, _, _| Some(model))
+}
+
+/// The robot model of `step`'s axis as [`identify_axis`], each fit refitted with its
+/// continuous-time realisation of relative degree 3 ([`relative_degree_three`]): the model a
+/// compliant tool mount's axis uses. `None` where that refit fails.
+pub(super) fn smooth_axis_model(log: &Log, step: &StepRecord) -> Option<AxisModelFit> {
+    let h = super::segments::sample_period(log);
+    identify_axis_with(log, step, |model, u, y| {
+        relative_degree_three(&model, u, y, h)
+    })
+    .ok()
+}
+
+/// [`identify_axis`] with each admissible fit passed through `refine` (on the fit's own input
+/// and output); a refinement that gives `None` fails the identification.
+fn identify_axis_with(
+    log: &Log,
+    step: &StepRecord,
+    refine: impl Fn(OeModel, &[f64], &[f64]) -> Option<OeModel>,
+) -> Result<AxisModelFit, CalibrationError> {
     let i = step.axis.index();
     let ident_err = |source| CalibrationError::Ident {
         phase: step.record.phase.clone(),
@@ -157,6 +178,13 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     };
     let identify = |u: &[f64], y: &[f64]| {
         ident::oe(u, y, OeOrders::new(3, 3, 1), &OeOptions::default()).map_err(ident_err)
+    };
+    let refined = |model: OeModel, u: &[f64], y: &[f64]| {
+        refine(model, u, y).ok_or_else(|| {
+            ident_err(ident::IdentError::NotIdentifiable(
+                "no model of relative degree 3 fits the step",
+            ))
+        })
     };
     let (s0, end) = (step.record.start, step.record.end);
     let [j0, j1] = step.jumps;
@@ -168,7 +196,11 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let u: Vec<f64> = (s0..j1).map(|k| log.position_ref[k][i] - r0).collect();
     let y: Vec<f64> = (s0..j1).map(|k| log.position[k][i] - p_pre).collect();
     let mut adjusted = PoleAdjustments::default();
-    let oe = admissible(identify(&u, &y)?, &u, &y, &mut adjusted).map_err(ident_err)?;
+    let oe = refined(
+        admissible(identify(&u, &y)?, &u, &y, &mut adjusted).map_err(ident_err)?,
+        &u,
+        &y,
+    )?;
     // Validation: the step back, from rest on the first step's plateau.
     let v0 = j1 - (j1 - j0) / 2;
     let rv = log.position_ref[v0][i];
@@ -193,8 +225,11 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
     let reference: Vec<f64> = (s0..end).map(|k| log.position_ref[k][i] - r0).collect();
     let position: Vec<f64> = (s0..end).map(|k| log.position[k][i] - p_pre).collect();
     let whole = identify(&reference, &position)?;
-    let whole_record =
-        polynomials(&admissible(whole, &reference, &position, &mut adjusted).map_err(ident_err)?);
+    let whole_record = polynomials(&refined(
+        admissible(whole, &reference, &position, &mut adjusted).map_err(ident_err)?,
+        &reference,
+        &position,
+    )?);
     // The output is referred to the pre-step rest position, itself a mean of noisy samples:
     // its error `e₀` is common to the whole record, outside the OE covariance, and moves the
     // plateau, so the DC gain by `e₀ / A` (`A` the step's amplitude).
@@ -215,6 +250,131 @@ fn identify_axis(log: &Log, step: &StepRecord) -> Result<AxisModelFit, Calibrati
         mirrored_poles: adjusted.mirrored,
         slowed_poles: adjusted.slowed,
     })
+}
+
+/// The numerator direction `n` (`b = g n`) for which the continuous-time realisation of
+/// `n(q)/F(q)` (ZOH) has relative degree 3 (`C B = C A B = 0`): in the controllable canonical
+/// form the continuous `C` is `b` itself, so `n = B_c × A_c B_c`, unit length. `None` where `F`
+/// has no continuous-time image (a pole on the closed negative real axis) or `n` vanishes.
+fn relative_degree_three_numerator(f: &[f64; 3], h: f64) -> Option<[f64; 3]> {
+    let tf =
+        crate::lti::TransferFunction::new(vec![0.0, 1.0, 0.0, 0.0], vec![1.0, f[0], f[1], f[2]], h)
+            .ok()?;
+    let cont = tf.to_state_space().d2c_zoh().ok()?;
+    let b = nalgebra::Vector3::from_iterator(cont.b().iter().copied());
+    let ab = nalgebra::Matrix3::from_iterator(cont.a().iter().copied()) * b;
+    let n = b.cross(&ab);
+    let norm = n.norm();
+    (norm.is_finite() && norm > 0.0).then(|| [n[0] / norm, n[1] / norm, n[2] / norm])
+}
+
+/// `u` filtered by `1/F` and the three regressors `u_f[k − 1 − j]` combined with `n`: the
+/// output of `n(q)/F(q)` (nk = 1) driven by `u`.
+fn unit_response(n: &[f64; 3], f: &[f64; 3], u: &[f64], out: &mut [f64]) -> Option<()> {
+    ident::simulate_tf(&[0.0, n[0], n[1], n[2]], &[1.0, f[0], f[1], f[2]], u, out).ok()
+}
+
+/// `model` refitted with its continuous-time realisation of relative degree 3: a servo whose
+/// position follows a position reference with continuous velocity and acceleration (a
+/// prefilter or interpolator ahead of a mass–spring–damper), as physics has it. The free OE
+/// fit can put part of the response into a numerator whose continuous image has relative
+/// degree 1 (on the paper cell's compliant axis `C B = −8.3 /s`): its samples fit, but its
+/// velocity jumps with every reference step, and a tool body on a compliant mount, whose
+/// damper follows the flange's velocity, would be driven by that artefact. Variable projection:
+/// Nelder–Mead over `F` from `model`'s, the gain `g` of `b = g n(F)` by least squares. The
+/// parameter covariance is `σ̂² (JᵀJ)⁻¹` over `(f1, f2, f3, g)` (numerical Jacobian of the
+/// output) carried to `[b, f]`. `None` where no such model fits (every candidate unstable or
+/// without a continuous image).
+pub(super) fn relative_degree_three(
+    model: &OeModel,
+    u: &[f64],
+    y: &[f64],
+    h: f64,
+) -> Option<OeModel> {
+    let stable = |f: &[f64; 3]| {
+        crate::lti::poly_roots(&[1.0, f[0], f[1], f[2]])
+            .is_ok_and(|r| r.iter().all(|z| z.norm() < 1.0))
+    };
+    let mut out = vec![0.0; u.len()];
+    // Least-squares gain and loss of `g n(F)/F` on (u, y).
+    let fit = |f: &[f64; 3], out: &mut [f64]| -> Option<(f64, [f64; 3], f64)> {
+        if !stable(f) {
+            return None;
+        }
+        let n = relative_degree_three_numerator(f, h)?;
+        unit_response(&n, f, u, out)?;
+        let (yy, yn) = out
+            .iter()
+            .zip(y)
+            .fold((0.0, 0.0), |(a, b), (o, v)| (a + o * o, b + o * v));
+        if yy <= 0.0 {
+            return None;
+        }
+        let g = yn / yy;
+        let loss = out.iter().zip(y).map(|(o, v)| (g * o - v).powi(2)).sum();
+        Some((g, n, loss))
+    };
+    let f0 = [model.f[1], model.f[2], model.f[3]];
+    let (f, loss) = crate::stats::nelder_mead(
+        &mut |f: &[f64; 3]| fit(f, &mut out).map_or(f64::INFINITY, |(_, _, l)| l),
+        f0,
+        [0.01, 0.01, 0.01],
+        1e-14,
+        4000,
+    );
+    if !loss.is_finite() {
+        return None;
+    }
+    let (g, n, loss) = fit(&f, &mut out)?;
+    let b = [g * n[0], g * n[1], g * n[2]];
+    let y_hat: Vec<f64> = out.iter().map(|o| g * o).collect();
+    // Covariance over θ = (f1, f2, f3, g) from the output's Jacobian, then to [b, f].
+    let theta = [f[0], f[1], f[2], g];
+    let output = |t: &[f64; 4], out: &mut [f64]| -> Option<()> {
+        let ft = [t[0], t[1], t[2]];
+        let n = relative_degree_three_numerator(&ft, h)?;
+        unit_response(&n, &ft, u, out)?;
+        out.iter_mut().for_each(|o| *o *= t[3]);
+        Some(())
+    };
+    let params = |t: &[f64; 4]| -> Option<[f64; 6]> {
+        let n = relative_degree_three_numerator(&[t[0], t[1], t[2]], h)?;
+        Some([t[3] * n[0], t[3] * n[1], t[3] * n[2], t[0], t[1], t[2]])
+    };
+    let rows = u.len();
+    let mut jac = nalgebra::DMatrix::<f64>::zeros(rows, 4);
+    let mut dpar = nalgebra::DMatrix::<f64>::zeros(6, 4);
+    let mut plus = vec![0.0; rows];
+    let mut minus = vec![0.0; rows];
+    for i in 0..4 {
+        let d = 1e-6 * theta[i].abs().max(1e-3);
+        let (mut tp, mut tm) = (theta, theta);
+        tp[i] += d;
+        tm[i] -= d;
+        output(&tp, &mut plus)?;
+        output(&tm, &mut minus)?;
+        for k in 0..rows {
+            jac[(k, i)] = (plus[k] - minus[k]) / (2.0 * d);
+        }
+        let (pp, pm) = (params(&tp)?, params(&tm)?);
+        for j in 0..6 {
+            dpar[(j, i)] = (pp[j] - pm[j]) / (2.0 * d);
+        }
+    }
+    let dof = rows.saturating_sub(4).max(1) as f64;
+    let noise_variance = loss / dof;
+    let theta_cov = (jac.transpose() * &jac).try_inverse()? * noise_variance;
+    let covariance = &dpar * theta_cov * dpar.transpose();
+    let std_dev = (0..6).map(|i| covariance[(i, i)].max(0.0).sqrt()).collect();
+    let mut smooth = model.clone();
+    smooth.b = vec![0.0, b[0], b[1], b[2]];
+    smooth.f = vec![1.0, f[0], f[1], f[2]];
+    smooth.covariance = covariance;
+    smooth.std_dev = std_dev;
+    smooth.loss = loss / rows.max(1) as f64;
+    smooth.noise_variance = noise_variance;
+    smooth.fit_percent = ident::fit_percent(y, &y_hat).ok()?;
+    Some(smooth)
 }
 
 /// Largest magnitude of a negative real pole that [`admissible`] mirrors: a mode that decays
@@ -333,6 +493,57 @@ mod tests {
         let mut y = vec![0.0; u.len()];
         ident::simulate_tf(b, f, &u, &mut y).unwrap();
         (u, y)
+    }
+
+    /// The continuous-time `C B` and `C A B` of `b(q)/F(q)` (ZOH image, nk = 1).
+    fn markov(b: &[f64; 3], f: &[f64; 3], h: f64) -> (f64, f64) {
+        let tf = crate::lti::TransferFunction::new(
+            vec![0.0, b[0], b[1], b[2]],
+            vec![1.0, f[0], f[1], f[2]],
+            h,
+        )
+        .unwrap();
+        let c = tf.to_state_space().d2c_zoh().unwrap();
+        ((c.c() * c.b())[(0, 0)], (c.c() * c.a() * c.b())[(0, 0)])
+    }
+
+    /// A servo of relative degree 3 (the SPEC's prefilter and mass–spring–damper) is its own
+    /// relative-degree-3 refit: from a free fit nudged off it (numerator and denominator 1 %
+    /// off), the refit recovers its response to 1e-9 of the step and has `C B = C A B = 0`; the
+    /// perturbed start itself has `C B ≠ 0`.
+    #[test]
+    fn the_relative_degree_three_refit_recovers_a_servo_and_has_no_reference_feedthrough() {
+        let h = 0.004;
+        let (b, f) = crate::observer::design::paper_cell::servo_oe(h, 8.0, 0.7, 0.008);
+        let (u, y) = record(&[0.0, b[0], b[1], b[2]], &[1.0, f[0], f[1], f[2]]);
+        let start = model(
+            &[0.0, 1.01 * b[0], 0.99 * b[1], 1.01 * b[2]],
+            &[1.0, 1.001 * f[0], f[1], f[2]],
+        );
+        let (cb0, _) = markov(
+            &[start.b[1], start.b[2], start.b[3]],
+            &[start.f[1], start.f[2], start.f[3]],
+            h,
+        );
+        assert!(cb0.abs() > 1e-3, "the start has feedthrough: C B = {cb0}");
+        let smooth = relative_degree_three(&start, &u, &y, h).expect("refits");
+        let bs = [smooth.b[1], smooth.b[2], smooth.b[3]];
+        let fs = [smooth.f[1], smooth.f[2], smooth.f[3]];
+        let (cb, cab) = markov(&bs, &fs, h);
+        let scale = (markov(&b, &f, h).1).abs().max(1.0);
+        assert!(
+            cb.abs() < 1e-9 && cab.abs() < 1e-9 * scale,
+            "C B {cb}, C A B {cab}"
+        );
+        let mut y_hat = vec![0.0; u.len()];
+        ident::simulate_tf(&smooth.b, &smooth.f, &u, &mut y_hat).unwrap();
+        let worst = y
+            .iter()
+            .zip(&y_hat)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9 * 0.01, "worst output error {worst:.3e} m");
+        assert!(smooth.std_dev.iter().all(|s| s.is_finite()));
     }
 
     fn model(b: &[f64], f: &[f64]) -> OeModel {

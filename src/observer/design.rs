@@ -12,6 +12,13 @@
 //! (m/s²), gravity-compensated force `u' = m a_u + F` (N).
 //! Input: the position reference `r` (m); the contact force loads the servo as an equivalent
 //! reference offset `v = r − F/K` (`K` the servo stiffness, N/m).
+//!
+//! On an axis with a compliant tool mount ([`ToolMount`], the paper's Optidrive between the
+//! sensor and the tool body) the two lag states are the mount's deflection `s` (m, the measured
+//! flange ahead of the tool body) and its rate `ṡ` (m/s): `s̈ = ÿ − ω² s − 2ζω ṡ + F/m`, the
+//! tool body's acceleration `â = ω² s + 2ζω ṡ − F/m` and the force sensor, on the flange side,
+//! reads the mount's force `u' = m (ω² s + 2ζω ṡ)` (`docs/observer.md` §2, "A compliant tool
+//! mount").
 
 use std::ops::Range;
 
@@ -55,6 +62,21 @@ pub const STATE_NAMES: [&str; STATES] = [
     "contact_force",
     "position_offset",
 ];
+/// Names of the state entries on an axis with a compliant tool mount: the two lag states are
+/// the mount's deflection and rate.
+pub const MOUNT_STATE_NAMES: [&str; STATES] = [
+    "x1",
+    "x2",
+    "x3",
+    "tool_mount_deflection",
+    "tool_mount_rate",
+    "contact_force",
+    "position_offset",
+];
+/// Index of the tool mount's deflection `s` (m) on an axis with a mount.
+pub const MOUNT_DEFLECTION_STATE: usize = 3;
+/// Index of the tool mount's deflection rate `ṡ` (m/s) on an axis with a mount.
+pub const MOUNT_RATE_STATE: usize = 4;
 /// Names of the measurements, in order.
 pub const MEASUREMENT_NAMES: [&str; MEASUREMENTS] = ["position", "acceleration", "force"];
 
@@ -128,6 +150,38 @@ pub struct SensorChannels {
     pub accelerometer_ripple: f64,
 }
 
+/// A compliance between the measured position (the flange) and the tool body along one world
+/// axis: the paper's Optidrive between the wrist sensor and the tool, or any mode that makes the
+/// tool body lag the flange as a mass on a spring–damper. The tool body (mass `m`) on a mount
+/// of stiffness `k = m ω²` and damping `c = 2 ζ ω m` follows the flange's acceleration `ÿ`
+/// through `(2ζω s + ω²) / (s² + 2ζω s + ω²)`. Identified by calibration from the steps
+/// (`src/calibration/tool_mount.rs`); stored under `[axis.*.tool_mount]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolMount {
+    /// Natural frequency of the tool body on the mount, `ω / 2π`, Hz.
+    pub natural_freq_hz: f64,
+    /// Damping ratio `ζ` of the tool body on the mount.
+    pub damping_ratio: f64,
+}
+
+impl ToolMount {
+    /// `ω`, rad/s.
+    pub fn omega(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.natural_freq_hz
+    }
+
+    /// The mount's stiffness `k = m ω²` for a tool of mass `mass` (kg), N/m.
+    pub fn stiffness_n_per_m(&self, mass: f64) -> f64 {
+        mass * self.omega().powi(2)
+    }
+
+    /// The mount's damping `c = 2 ζ ω m`, N·s/m.
+    pub fn damping_ns_per_m(&self, mass: f64) -> f64 {
+        2.0 * self.damping_ratio * self.omega() * mass
+    }
+}
+
 /// What the observer design of one axis starts from: the identified robot model, the sensor
 /// channels, and the cell's sample period, tool mass and servo stiffness.
 #[derive(Clone, Debug, PartialEq)]
@@ -150,6 +204,10 @@ pub struct AxisModel {
     /// RMS output error of the identified robot model on the validation step, m (the step not
     /// used for fitting); `+∞` when not measured.
     pub validation_residual_m: f64,
+    /// A compliant mount between the flange and the tool body along this axis, if calibration
+    /// found one: its states replace the sensors' lag states (the sensor lags and ripple gains
+    /// are then not used on this axis).
+    pub tool_mount: Option<ToolMount>,
 }
 
 /// Noise levels of one axis, measured in calibration (standard deviations per sample).
@@ -273,6 +331,9 @@ pub struct AxisObserverDesign {
     /// contact force acts on the servo's mechanics, and a transient triggered in contact keeps
     /// the calibrated model disturbance and raises only the force's random walk.
     pub model_holds_in_contact: bool,
+    /// Whether the axis models a compliant tool mount ([`ToolMount`]): states 3 and 4 are then
+    /// the mount's deflection and rate, not the sensors' lagged accelerations.
+    pub tool_mount: bool,
     /// Model steady state per unit of equivalent reference `v`: `(I − Φ)⁻¹ Γ` over the first five
     /// states (used to start the observer at rest).
     pub rest_state_per_input: SVector<f64, MODEL_STATES>,
@@ -300,8 +361,35 @@ impl AxisObserverDesign {
             return 0.0;
         };
         let velocity: f64 = (0..MODEL_ORDER).map(|j| self.c[(0, j)] * q[j]).sum::<f64>() / h;
-        let ripple = p[ACCELEROMETER_ACC_STATE] / velocity;
+        let sampled: f64 = (0..MODEL_STATES).map(|j| self.c[(1, j)] * p[j]).sum();
+        let ripple = sampled / velocity;
         if ripple.is_finite() { ripple } else { 0.0 }
+    }
+
+    /// The part of `F̂_obs − F̂_nf` the model predicts from its state `s` before the measurements
+    /// (N): `F − (C_u − m C_a) s`, the force the state holds minus the naive-fused estimate its
+    /// predicted measurements give. With lagged sensors this is their lag difference
+    /// `m (a_a − a_u)`; with a tool mount both sensors see the tool body and it is zero.
+    #[inline]
+    pub fn sensor_lag_difference(&self, s: &StateVector) -> f64 {
+        if self.tool_mount {
+            0.0
+        } else {
+            self.tool_mass * (s[ACCELEROMETER_ACC_STATE] - s[FORCE_SENSOR_ACC_STATE])
+        }
+    }
+
+    /// The row `w` of the innovations that the transient trigger tests, `w ν`: the force
+    /// reading's own innovation with lagged sensors (`w = e_u`); with a tool mount that of the
+    /// naive-fused reading `u' − m â` (`w = e_u − m e_a`), since a contact force's change moves
+    /// the tool body (the accelerometers) at once and the mount's force only as it deflects.
+    /// `w C e_F = 1` either way.
+    pub fn force_innovation_row(&self) -> RowVector3<f64> {
+        if self.tool_mount {
+            RowVector3::new(0.0, -self.tool_mass, 1.0)
+        } else {
+            RowVector3::new(0.0, 0.0, 1.0)
+        }
     }
 
     /// The identified robot model in the observer's coordinates, `(Φ, Γ, C)` of
@@ -336,13 +424,30 @@ fn continuous_augmented(model: &AxisModel) -> Result<StateSpace, DesignError> {
     let mut b = DMatrix::zeros(MODEL_STATES, 1);
     a.view_mut((0, 0), (n, n)).copy_from(ac);
     b.view_mut((0, 0), (n, 1)).copy_from(bc);
-    // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
-    for (row, tau, ripple) in sensor_lag_states(model) {
-        for j in ROBOT_STATES {
-            a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
+    match model.tool_mount {
+        // Each sensor sees ÿ + γ ẏ through its first-order lag τ.
+        None => {
+            for (row, tau, ripple) in sensor_lag_states(model) {
+                for j in ROBOT_STATES {
+                    a[(row, j)] = (ca[(0, j)] + ripple * cv[(0, j)]) / tau;
+                }
+                a[(row, row)] = -1.0 / tau;
+                b[(row, 0)] = (da + ripple * dv) / tau;
+            }
         }
-        a[(row, row)] = -1.0 / tau;
-        b[(row, 0)] = (da + ripple * dv) / tau;
+        // The mount's deflection behind the flange: s̈ = ÿ − ω² s − 2ζω ṡ (+ F/m, the force's
+        // column, `augmented_model`).
+        Some(mount) => {
+            let (w, z) = (mount.omega(), mount.damping_ratio);
+            let (s, rate) = (MOUNT_DEFLECTION_STATE, MOUNT_RATE_STATE);
+            a[(s, rate)] = 1.0;
+            for j in ROBOT_STATES {
+                a[(rate, j)] = ca[(0, j)];
+            }
+            a[(rate, s)] = -w * w;
+            a[(rate, rate)] = -2.0 * z * w;
+            b[(rate, 0)] = da;
+        }
     }
     let mut c = DMatrix::zeros(1, MODEL_STATES);
     c.view_mut((0, 0), (1, n)).copy_from(cc);
@@ -465,8 +570,13 @@ fn contact_force_column(model: &AxisModel, cont: &StateSpace) -> Option<DMatrix<
     }
     let caf = (cc.clone() * &ac * &beta)[(0, 0)];
     let cf = (cc * &beta)[(0, 0)];
-    for (row, tau, ripple) in sensor_lag_states(model) {
-        col[(row, 0)] = (caf + ripple * cf) / tau;
+    match model.tool_mount {
+        None => {
+            for (row, tau, ripple) in sensor_lag_states(model) {
+                col[(row, 0)] = (caf + ripple * cf) / tau;
+            }
+        }
+        Some(_) => col[(MOUNT_RATE_STATE, 0)] = caf + 1.0 / model.tool_mass,
     }
     Some(col)
 }
@@ -481,6 +591,39 @@ pub fn lagged_acceleration_model(
     lag: f64,
 ) -> Result<StateSpace, DesignError> {
     lagged_sensor_model(oe_b, oe_f, h, lag, 0.0)
+}
+
+/// The tool body's acceleration on a compliant mount behind the identified model's flange, in
+/// free motion: a discrete model (period `h`) from the position reference (m) to
+/// `(2ζω s + ω²)/(s² + 2ζω s + ω²) ÿ` (m/s²). Calibration fits the mount with it.
+pub fn mounted_acceleration_model(
+    oe_b: [f64; 3],
+    oe_f: [f64; 3],
+    h: f64,
+    mount: ToolMount,
+) -> Result<StateSpace, DesignError> {
+    let model = AxisModel {
+        sample_period: h,
+        robot: RobotModel { oe_b, oe_f },
+        servo_stiffness: 1.0,
+        tool_mass: 1.0,
+        sensors: SensorChannels {
+            force_sensor_lag: 0.0,
+            accelerometer_lag: 0.0,
+            force_sensor_ripple: 0.0,
+            accelerometer_ripple: 0.0,
+        },
+        cross_axis_motion: f64::INFINITY,
+        validation_residual_m: f64::INFINITY,
+        tool_mount: Some(mount),
+    };
+    let cont = continuous_augmented(&model)?;
+    let (w, z) = (mount.omega(), mount.damping_ratio);
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c[(0, MOUNT_DEFLECTION_STATE)] = w * w;
+    c[(0, MOUNT_RATE_STATE)] = 2.0 * z * w;
+    let body = StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
+    Ok(body.c2d_zoh(h)?)
 }
 
 /// The identified model's velocity through a first-order lag `lag` (s): a discrete model from
@@ -529,6 +672,7 @@ fn lagged_sensor_model(
         },
         cross_axis_motion: f64::INFINITY,
         validation_residual_m: f64::INFINITY,
+        tool_mount: None,
     };
     let cont = continuous_augmented(&model)?;
     let mut c = DMatrix::zeros(1, MODEL_STATES);
@@ -636,6 +780,18 @@ fn validate(
         tuning.exact_model_residual_max,
         false,
     )?;
+    if let Some(mount) = &model.tool_mount {
+        check("tool_mount.natural_freq_hz", mount.natural_freq_hz, true)?;
+        check("tool_mount.damping_ratio", mount.damping_ratio, true)?;
+        // The mount's mode must be one the sampling resolves.
+        if mount.natural_freq_hz >= 0.25 / model.sample_period {
+            return Err(DesignError::BadParameter {
+                name: "tool_mount.natural_freq_hz",
+                value: mount.natural_freq_hz,
+                reason: "must be below a quarter of the sampling rate",
+            });
+        }
+    }
     // +∞: not measured.
     for (name, value) in [
         ("cross_axis_motion", model.cross_axis_motion),
@@ -679,6 +835,16 @@ pub fn augmented_model(
     } else {
         None
     };
+    // With a tool mount the force also pushes the tool body on its mount (`+F/m` on `s̈`): the
+    // equivalent reference offset's column `−B/K` gets that entry, and both discretise together.
+    let force_column = match (force_column, model.tool_mount) {
+        (None, Some(_)) => {
+            let mut col = cont.b() * (-1.0 / model.servo_stiffness);
+            col[(MOUNT_RATE_STATE, 0)] += 1.0 / model.tool_mass;
+            Some(col)
+        }
+        (col, _) => col,
+    };
     let with_force = match &force_column {
         Some(bf) => {
             let mut b2 = DMatrix::zeros(MODEL_STATES, 2);
@@ -711,9 +877,22 @@ pub fn augmented_model(
         c[(0, j)] = cont.c()[(0, j)];
     }
     c[(0, OFFSET_STATE)] = 1.0;
-    c[(1, ACCELEROMETER_ACC_STATE)] = 1.0;
-    c[(FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE)] = model.tool_mass;
-    c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
+    match model.tool_mount {
+        None => {
+            c[(1, ACCELEROMETER_ACC_STATE)] = 1.0;
+            c[(FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE)] = model.tool_mass;
+            c[(FORCE_MEASUREMENT, FORCE_STATE)] = 1.0;
+        }
+        // The tool body's acceleration `(k s + c ṡ − F)/m`; the sensor reads the mount's force.
+        Some(mount) => {
+            let (w, z, m) = (mount.omega(), mount.damping_ratio, model.tool_mass);
+            c[(1, MOUNT_DEFLECTION_STATE)] = w * w;
+            c[(1, MOUNT_RATE_STATE)] = 2.0 * z * w;
+            c[(1, FORCE_STATE)] = -1.0 / m;
+            c[(FORCE_MEASUREMENT, MOUNT_DEFLECTION_STATE)] = m * w * w;
+            c[(FORCE_MEASUREMENT, MOUNT_RATE_STATE)] = 2.0 * z * w * m;
+        }
+    }
     // Rest state of the model for a unit equivalent reference.
     let i_minus_phi = DMatrix::identity(MODEL_STATES, MODEL_STATES) - phi;
     let rest = i_minus_phi
@@ -922,6 +1101,7 @@ pub fn design_axis(
         transient_threshold_sigma: tuning.transient_threshold_sigma,
         transient_hold_samples: (tuning.transient_hold_s / h).round() as u32,
         model_holds_in_contact: holds_in_contact,
+        tool_mount: model.tool_mount.is_some(),
         rest_state_per_input: rest,
     })
 }
@@ -974,6 +1154,12 @@ pub fn verify_stored_design(
         return Err(inconsistent(
             "oe_f",
             format!("the robot model is unstable (pole {root} outside the unit circle)"),
+        ));
+    }
+    if stored.tool_mount != model.tool_mount.is_some() {
+        return Err(inconsistent(
+            "tool_mount",
+            "the observer's states and the axis's tool mount disagree".to_string(),
         ));
     }
     let (a, b, c, rest) = augmented_model(model, stored.model_holds_in_contact)?;
@@ -1157,6 +1343,7 @@ pub mod paper_cell {
             },
             cross_axis_motion: 0.0,
             validation_residual_m: 1e-6,
+            tool_mount: None,
         }
     }
 

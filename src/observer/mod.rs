@@ -26,7 +26,7 @@ pub use baselines::{Baseline, BaselineKind};
 pub use channels::{AccelerometerChannels, ChannelFault, ChannelSettings, ForceChannels};
 pub use design::{
     AxisModel, AxisNoise, AxisObserverDesign, DesignError, GainSet, ObserverTuning, RobotModel,
-    SensorChannels, design_axis, design_axis_continuous,
+    SensorChannels, ToolMount, design_axis, design_axis_continuous,
 };
 pub use monitor::{EstimatorOutput, MonitorSettings, Status};
 pub use offline::{

@@ -10,9 +10,8 @@ use super::channels::{
     SpecificForcePrediction, rotate_variance,
 };
 use super::design::{
-    ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_SENSOR_ACC_STATE,
-    FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
-    StateMatrix, StateVector,
+    ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, GainMatrix,
+    MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES, StateMatrix, StateVector,
 };
 use super::monitor::{
     Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio, window_weight,
@@ -198,9 +197,12 @@ pub struct AxisObserver {
     /// that force over the servo stiffness (`q_FF / K²`).
     force_change_q: StateMatrix,
     /// Model rest state per newton of contact force where the force acts on the mechanics
-    /// ([`AxisObserverDesign::model_holds_in_contact`]); otherwise the force is an equivalent
+    /// ([`AxisObserverDesign::model_holds_in_contact`]) or on a tool mount; otherwise the force is an equivalent
     /// reference offset `−F/K` and the rest state per input serves.
     rest_state_per_force: Option<SVector<f64, MODEL_STATES>>,
+    /// The row of the innovations the transient trigger tests
+    /// ([`AxisObserverDesign::force_innovation_row`]).
+    force_row: RowVector3<f64>,
     /// The sensor noise covariance the filter runs with: the design's `r`, with the
     /// accelerometer variance scaled by `accelerometer_noise_scale` while an accelerometer
     /// channel is excluded (fewer accelerometers fused, more noise).
@@ -254,11 +256,13 @@ impl AxisObserver {
         let steady_force_step = force_step_weights(&steady_innovation, &force_signature);
         let transient_model_weight = transient_model_weight(&design);
         let force_change_q = force_change_process_noise(&design);
-        let rest_state_per_force = design
-            .model_holds_in_contact
+        // Where the force acts on the mechanics, or pushes a tool body on its mount, the rest
+        // under a force is its own; otherwise that of the equivalent reference `r − F/K`.
+        let rest_state_per_force = (design.model_holds_in_contact || design.tool_mount)
             .then(|| rest_state_per_force(&design))
             .flatten();
         Self {
+            force_row: design.force_innovation_row(),
             rest_state_per_force,
             force_change: false,
             force_change_q,
@@ -600,7 +604,10 @@ impl AxisObserver {
         // the position and acceleration innovations disagree in the way that force error makes
         // while the force innovation alone stays below its threshold (`docs/observer.md` §3,
         // "A force change seen on every channel").
-        let nu_f = innovation[FORCE_MEASUREMENT];
+        // The innovation of the force reading (with a tool mount, of the naive-fused reading:
+        // `AxisObserverDesign::force_innovation_row`).
+        let w = &self.force_row;
+        let nu_f = (w * innovation)[0];
         let threshold = d.transient_threshold_sigma;
         let force_step = !gated
             && !d.model_holds_in_contact
@@ -616,7 +623,7 @@ impl AxisObserver {
                 weights
                     .is_some_and(|w| force_step_statistic(w, &innovation) > threshold * threshold)
             };
-        if force_step || nu_f.abs() > threshold * s[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)].sqrt() {
+        if force_step || nu_f.abs() > threshold * (w * s * w.transpose())[0].sqrt() {
             // In established contact the trigger is a change of the contact force (the impedance
             // loop's swing after an impact, its settling), not a failure of the robot model: the
             // model disturbance stays the calibrated one and the force's random walk is raised.
@@ -641,8 +648,7 @@ impl AxisObserver {
             } else {
                 self.covariance += d.transient.q;
             }
-            let s_ff = (d.c * self.covariance * d.c.transpose() + self.r)
-                [(FORCE_MEASUREMENT, FORCE_MEASUREMENT)];
+            let s_ff = (w * (d.c * self.covariance * d.c.transpose() + self.r) * w.transpose())[0];
             let unexplained = nu_f * nu_f - s_ff;
             if unexplained > 0.0 {
                 self.covariance[(FORCE_STATE, FORCE_STATE)] += unexplained;
@@ -712,8 +718,20 @@ impl AxisObserver {
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
         let m = d.tool_mass;
         let naive = force - m * acc;
-        let lag_difference =
-            m * (self.predicted[ACCELEROMETER_ACC_STATE] - self.predicted[FORCE_SENSOR_ACC_STATE]);
+        // The sensors' lag difference counts where the model predicts it. On a model that is
+        // not trusted through contact (cross-coupled, inexact, integral action) a transient in
+        // free motion (no contact force, `F̂_nf` and `F̂` within the contact threshold) was
+        // started by the model's own error, not by a force change: there the lag states carry
+        // that error, pulled onto the measurements by the transient's gains (1–3 N of "lag" on
+        // a cross-coupled servo cruising obliquely at constant velocity, where the true
+        // difference is nil), and the estimate is the naive-fused one. An impact, and every
+        // change of an established contact, keeps it (`docs/observer.md` §8).
+        let free_motion_transient = transient
+            && !d.model_holds_in_contact
+            && naive.abs() <= IN_CONTACT_N
+            && self.filtered[FORCE_STATE].abs() <= IN_CONTACT_N;
+        let lag_weight = if free_motion_transient { 0.0 } else { 1.0 };
+        let lag_difference = lag_weight * d.sensor_lag_difference(&self.predicted);
         let predicted_variance = lag_difference * lag_difference + l_variance;
         self.difference
             .add(own - naive, predicted_variance, self.alpha);
@@ -743,8 +761,7 @@ impl AxisObserver {
         // change on a model that holds in contact) the observer's own estimate. Both are blended
         // by the trust.
         let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
-            let lag = m
-                * (self.filtered[ACCELEROMETER_ACC_STATE] - self.filtered[FORCE_SENSOR_ACC_STATE]);
+            let lag = lag_weight * d.sensor_lag_difference(&self.filtered);
             // Both corrections come from the model's states, so both count only as far as its
             // acceleration agrees with the accelerometers: beyond the trigger's threshold (χ² of
             // the acceleration innovation above `threshold²`) they are weighed down by
@@ -877,15 +894,32 @@ const IN_CONTACT_N: f64 = 5.0;
 /// transient's force random walk; where the model does not hold in contact, with the position
 /// offset's random walk of that force over the servo stiffness, `q_FF / K²` (the change's static
 /// deflection, known no better than the change itself).
+///
+/// On an axis with a compliant tool mount the force's walk is [`MOUNT_FORCE_CHANGE_SHARE`] of
+/// the transient's: a change of the contact force moves the tool body (the accelerometers) at
+/// once and the mount's force (the force sensor) only as the mount deflects, so the
+/// transient's walk, made for a force sensor that reads the change at once, would let the force
+/// follow the accelerometers' noise sample by sample, and the accelerometers could not be
+/// judged against the model through the contact (`docs/observer.md` §2).
 fn force_change_process_noise(design: &AxisObserverDesign) -> StateMatrix {
     let mut q = design.steady.q;
-    let q_ff = design.transient.q[(FORCE_STATE, FORCE_STATE)];
+    let mut q_ff = design.transient.q[(FORCE_STATE, FORCE_STATE)];
+    if design.tool_mount {
+        q_ff *= MOUNT_FORCE_CHANGE_SHARE;
+    }
     q[(FORCE_STATE, FORCE_STATE)] = q_ff;
     if !design.model_holds_in_contact {
         q[(OFFSET_STATE, OFFSET_STATE)] += q_ff / design.servo_stiffness.powi(2);
     }
     q
 }
+
+/// Share of the transient's force random walk that a change of an established contact force
+/// takes on an axis with a compliant tool mount (a choice). Measured on the structural-mode
+/// world with one accelerometer (the mount model on every axis): a 0.05 V/s drift found after
+/// 1.05 s at the full walk, 0.74 s at 0.1, 0.72 s at 0.01; the worlds table and the never-worse
+/// counts the same at 1 and 0.1 (contact phases within ±0.07 of naive-fused).
+const MOUNT_FORCE_CHANGE_SHARE: f64 = 0.1;
 
 /// Most samples coasted through at one gap (a log allows two missing in a row; a longer
 /// interruption online is coasted this far, then the filter goes on from there).
@@ -1127,8 +1161,10 @@ impl ForceObserver {
         let mut channels = AccelerometerChannels::new(&sensors.fusion, x.sample_period, settings);
         // The kinematic reference of the lone-drift test: the measured position's noise per
         // world axis and the accelerometers' lag (from its state's decay, `e^{−h/τ}`).
-        let lag = [&x, &y, &z]
+        // Axes with a tool mount have no lag state.
+        let lagged: Vec<f64> = [&x, &y, &z]
             .iter()
+            .filter(|d| !d.tool_mount)
             .map(|d| {
                 let decay = d.a[(ACCELEROMETER_ACC_STATE, ACCELEROMETER_ACC_STATE)];
                 if decay > 0.0 && decay < 1.0 {
@@ -1137,8 +1173,12 @@ impl ForceObserver {
                     0.0
                 }
             })
-            .sum::<f64>()
-            / 3.0;
+            .collect();
+        let lag = if lagged.is_empty() {
+            0.0
+        } else {
+            lagged.iter().sum::<f64>() / lagged.len() as f64
+        };
         channels.set_kinematics(
             Vector3::new(x.r[(0, 0)], y.r[(0, 0)], z.r[(0, 0)]),
             lag,

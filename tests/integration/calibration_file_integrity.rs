@@ -214,3 +214,42 @@ fn a_kinematic_reference_outside_the_lag_search_or_not_finite_is_refused() {
     t.remove("kinematic_reference");
     load(&t, "no_kinematic.toml").expect("a file without the kinematic reference loads");
 }
+
+/// A compliant tool mount is part of what the stored observer was designed from: the paper
+/// cell's file (mount along x) saves and loads; with its `[axis.x.tool_mount]` removed, or a
+/// mount added to the default cell's rigid axis, the stored observer no longer matches and the
+/// file is refused with the key named; a mount the sampling cannot resolve is refused too.
+#[test]
+fn a_tool_mount_that_disagrees_with_the_stored_observer_is_refused() {
+    let scenario = forcefuse::scenario::Scenario::paper_cell();
+    let (log, _) = crate::support::calibration_common::calibration_log(&scenario, true);
+    let cal = crate::support::calibration_common::calibrate_default(&log).0;
+    assert!(cal.axis.x.tool_mount.is_some());
+    let text = toml::to_string(&cal).expect("serialise");
+    let paper: toml::Table = text.parse().expect("TOML");
+    load(&paper, "paper.toml").expect("the paper cell's calibration loads");
+    let mut removed = paper.clone();
+    removed["axis"]["x"]
+        .as_table_mut()
+        .unwrap()
+        .remove("tool_mount");
+    assert_eq!(
+        refused_key(load(&removed, "removed.toml")),
+        "axis.x.tool_mount"
+    );
+
+    let mut added = stored();
+    let mut mount = toml::Table::new();
+    mount.insert("natural_freq_hz".into(), toml::Value::Float(6.0));
+    mount.insert("damping_ratio".into(), toml::Value::Float(0.3));
+    mount.insert("residual_ratio".into(), toml::Value::Float(0.1));
+    added["axis"]["x"]
+        .as_table_mut()
+        .unwrap()
+        .insert("tool_mount".into(), toml::Value::Table(mount));
+    assert_eq!(refused_key(load(&added, "added.toml")), "axis.x.tool_mount");
+
+    let mut fast = paper.clone();
+    fast["axis"]["x"]["tool_mount"]["natural_freq_hz"] = toml::Value::Float(100.0);
+    assert!(load(&fast, "fast.toml").is_err());
+}

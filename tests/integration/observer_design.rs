@@ -458,3 +458,79 @@ fn a_static_error_that_drifts_along_the_path_is_followed_where_the_model_does_no
          against {worst:.3} N"
     );
 }
+
+/// The paper cell's axis with its compliant tool mount (6.24 Hz, ζ 0.29, the 13 kg tool):
+/// the naive-fused combination of the two measurement rows is the contact force itself
+/// (`u' − m â = F`, the mount's force and the tool body's inertia cancel), at rest under a held
+/// force and reference the tool body does not accelerate and the force sensor reads the force,
+/// the trigger's row sees a force step with unit weight, the static gain from the force reading
+/// is 1 (Newton), and a mount the sampling cannot resolve is refused.
+#[test]
+fn a_tool_mount_axis_reads_the_force_through_the_mount_and_holds_newton() {
+    use forcefuse::observer::ToolMount;
+    use forcefuse::observer::design::{MODEL_STATES, STATES, augmented_model};
+    let h = 0.004;
+    let mount = ToolMount {
+        natural_freq_hz: 6.24,
+        damping_ratio: 0.29,
+    };
+    let m = 13.0;
+    let model = AxisModel {
+        tool_mount: Some(mount),
+        validation_residual_m: 40.0 * noise().position_std_m,
+        ..model(h, m)
+    };
+    let d = design_axis(&model, &noise(), &ObserverTuning::default()).unwrap();
+    assert!(d.tool_mount && !d.model_holds_in_contact);
+    let naive_row = d.c.row(FORCE_MEASUREMENT) - d.c.row(1) * m;
+    for j in 0..STATES {
+        let want = if j == FORCE_STATE { 1.0 } else { 0.0 };
+        assert!(
+            (naive_row[j] - want).abs() < 1e-12,
+            "entry {j}: {}",
+            naive_row[j]
+        );
+    }
+    let w = d.force_innovation_row();
+    assert!(((w * d.c.column(FORCE_STATE))[0] - 1.0).abs() < 1e-12);
+    // Rest under r = 0.01 m and F = 25 N: the fixed point of the model states.
+    let (a, b, c, _) = augmented_model(&model, false).unwrap();
+    let (r, force) = (0.01, 25.0);
+    let phi = DMatrix::from_fn(MODEL_STATES, MODEL_STATES, |i, j| a[(i, j)]);
+    let rhs = DMatrix::from_fn(MODEL_STATES, 1, |i, _| {
+        a[(i, FORCE_STATE)] * force + b[i] * r
+    });
+    let x = (DMatrix::identity(MODEL_STATES, MODEL_STATES) - phi)
+        .lu()
+        .solve(&rhs)
+        .unwrap();
+    let mut s = nalgebra::SVector::<f64, STATES>::zeros();
+    for i in 0..MODEL_STATES {
+        s[i] = x[(i, 0)];
+    }
+    s[FORCE_STATE] = force;
+    let z = c * s;
+    assert!(
+        z[1].abs() < 1e-9,
+        "the tool body accelerates at rest: {} m/s²",
+        z[1]
+    );
+    assert!(
+        (z[2] - force).abs() < 1e-9,
+        "the sensor reads {} N at rest",
+        z[2]
+    );
+    let gains = static_gains(&d.a, &d.b, &d.c, &d.steady).unwrap();
+    assert!(
+        (gains[1 + FORCE_MEASUREMENT] - 1.0).abs() < 1e-9,
+        "{gains:?}"
+    );
+    let unresolved = AxisModel {
+        tool_mount: Some(ToolMount {
+            natural_freq_hz: 0.3 / h,
+            ..mount
+        }),
+        ..model.clone()
+    };
+    assert!(design_axis(&unresolved, &noise(), &ObserverTuning::default()).is_err());
+}

@@ -166,7 +166,87 @@ fn a_force_step_runs_the_transient_and_the_gain_returns_to_the_steady_one() {
     assert!(after > hold, "settled {after} samples after the step");
 }
 
-/// A world whose model is wrong: the paper's cell with the compliant tool mount along x.
+/// The paper's cell: the tool body on the compliant mount along tool x (world x in pose B),
+/// 20 kN/m and 300 N·s/m under a 13 kg tool, rings at `√(k/m)/2π` = 6.24 Hz with `ζ` =
+/// `c/(2√(k m))` = 0.294. Calibration finds that mount along x and nowhere else, from the
+/// identification steps alone (`src/calibration/tool_mount.rs`), with the sensors' own lags on
+/// the rigid axes (200 Hz force-sensor filter 0.80 ms, 500 Hz accelerometers 0.32 ms; before,
+/// the mount's error drove both lags to their 5 ms bound). Modelled, the mount gives the
+/// observer its large gain back along x: free motion and contact within the issue's 0.6 of
+/// naive-fused (measured 0.19 and 0.36; before, with the mount unmodelled, 0.60 and 0.49).
+#[test]
+fn the_calibration_finds_the_paper_cells_compliant_mount_and_the_observer_models_it() {
+    let scenario = scenario_file("scenarios/paper_cell.toml");
+    let compliance = scenario
+        .tool
+        .x_compliance
+        .as_ref()
+        .expect("the paper cell's mount");
+    let m = scenario.tool.mass_kg;
+    let (k, c) = (compliance.stiffness_n_per_m, compliance.damping_ns_per_m);
+    let freq = (k / m).sqrt() / (2.0 * std::f64::consts::PI);
+    let zeta = c / (2.0 * (k * m).sqrt());
+    let cal = calibrated(&scenario);
+    let mount = cal.axis.x.tool_mount.expect("a mount along x");
+    eprintln!(
+        "paper cell mount: {:.3} Hz (truth {freq:.3}), ζ {:.3} (truth {zeta:.3}), residual ratio \
+         {:.3}",
+        mount.natural_freq_hz, mount.damping_ratio, mount.residual_ratio
+    );
+    assert!(
+        (mount.natural_freq_hz - freq).abs() <= 0.05 * freq,
+        "frequency {} Hz against {freq} Hz",
+        mount.natural_freq_hz
+    );
+    assert!(
+        (mount.damping_ratio - zeta).abs() <= 0.15 * zeta,
+        "damping {} against {zeta}",
+        mount.damping_ratio
+    );
+    let stiffness = mount.mount().stiffness_n_per_m(cal.mass_kg);
+    assert!(
+        (stiffness - k).abs() <= 0.1 * k,
+        "stiffness {stiffness} N/m against {k} N/m"
+    );
+    assert!(cal.axis.y.tool_mount.is_none() && cal.axis.z.tool_mount.is_none());
+    let lags = &cal.axis.y.sensors;
+    let (force_lag, accel_lag) = (
+        1.0 / (2.0 * std::f64::consts::PI * scenario.force_sensor.cutoff_hz),
+        1.0 / (2.0 * std::f64::consts::PI * scenario.accelerometer[0].bandwidth_hz),
+    );
+    assert!(
+        (lags.force_sensor_lag - force_lag).abs() <= 2e-4
+            && (lags.accelerometer_lag - accel_lag).abs() <= 2e-4,
+        "lags {:.2e} s and {:.2e} s against {force_lag:.2e} s and {accel_lag:.2e} s",
+        lags.force_sensor_lag,
+        lags.accelerometer_lag
+    );
+    let (log, truth) = free_contact(&scenario, Approach::Axis(Axis::X));
+    let (rms, _) = phase_rms(&cal, &log, &truth, Approach::Axis(Axis::X));
+    for ((obs, fused), (phase, bar)) in
+        rms.iter()
+            .zip([("free", 0.6), ("transition", 1.0), ("contact", 0.6)])
+    {
+        eprintln!("paper cell x {phase}: observer {obs:.3} naive-fused {fused:.3}");
+        assert!(
+            *obs <= bar * fused,
+            "{phase}: observer {obs:.3} N > {bar} × naive-fused {fused:.3} N"
+        );
+    }
+}
+
+/// The default cell has no mount on any axis.
+#[test]
+fn the_default_cell_has_no_tool_mount() {
+    let cal = calibrated(&Scenario::paper_default());
+    assert!(cal.axis.as_array().iter().all(|a| a.tool_mount.is_none()));
+}
+
+/// Where the model is not exact: the paper's cell along x. Its flange model misses the step
+/// back by 40 σ of the position noise even with the mount modelled (the mount's reaction on the
+/// flange is not in the third-order model), and through the impact the model disagrees with the
+/// sensors: the trust falls there and is flagged, and the observer stays no worse than
+/// naive-fused in every phase.
 #[test]
 fn trust_falls_where_the_model_is_wrong_and_the_observer_is_then_no_worse_than_naive_fused() {
     let scenario = scenario_file("scenarios/paper_cell.toml");
