@@ -602,22 +602,7 @@ pub fn mounted_acceleration_model(
     h: f64,
     mount: ToolMount,
 ) -> Result<StateSpace, DesignError> {
-    let model = AxisModel {
-        sample_period: h,
-        robot: RobotModel { oe_b, oe_f },
-        servo_stiffness: 1.0,
-        tool_mass: 1.0,
-        sensors: SensorChannels {
-            force_sensor_lag: 0.0,
-            accelerometer_lag: 0.0,
-            force_sensor_ripple: 0.0,
-            accelerometer_ripple: 0.0,
-        },
-        cross_axis_motion: f64::INFINITY,
-        validation_residual_m: f64::INFINITY,
-        tool_mount: Some(mount),
-    };
-    let cont = continuous_augmented(&model)?;
+    let cont = continuous_augmented(&kinematic_model(oe_b, oe_f, h, 0.0, 0.0, Some(mount)))?;
     let (w, z) = (mount.omega(), mount.damping_ratio);
     let mut c = DMatrix::zeros(1, MODEL_STATES);
     c[(0, MOUNT_DEFLECTION_STATE)] = w * w;
@@ -659,7 +644,26 @@ fn lagged_sensor_model(
     lag: f64,
     ripple: f64,
 ) -> Result<StateSpace, DesignError> {
-    let model = AxisModel {
+    let cont = continuous_augmented(&kinematic_model(oe_b, oe_f, h, lag, ripple, None))?;
+    let mut c = DMatrix::zeros(1, MODEL_STATES);
+    c[(0, FORCE_SENSOR_ACC_STATE)] = 1.0;
+    let lagged =
+        StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
+    Ok(lagged.c2d_zoh(h)?)
+}
+
+/// The axis model of the identified robot model's kinematics alone (unit mass and stiffness,
+/// both sensor chains with lag `lag` and ripple gain `ripple`, or the tool body on `mount`),
+/// for the calibration's models of what the sensors see in free motion.
+fn kinematic_model(
+    oe_b: [f64; 3],
+    oe_f: [f64; 3],
+    h: f64,
+    lag: f64,
+    ripple: f64,
+    mount: Option<ToolMount>,
+) -> AxisModel {
+    AxisModel {
         sample_period: h,
         robot: RobotModel { oe_b, oe_f },
         servo_stiffness: 1.0,
@@ -672,14 +676,8 @@ fn lagged_sensor_model(
         },
         cross_axis_motion: f64::INFINITY,
         validation_residual_m: f64::INFINITY,
-        tool_mount: None,
-    };
-    let cont = continuous_augmented(&model)?;
-    let mut c = DMatrix::zeros(1, MODEL_STATES);
-    c[(0, FORCE_SENSOR_ACC_STATE)] = 1.0;
-    let lagged =
-        StateSpace::continuous(cont.a().clone(), cont.b().clone(), c, DMatrix::zeros(1, 1))?;
-    Ok(lagged.c2d_zoh(h)?)
+        tool_mount: mount,
+    }
 }
 
 /// Smallest sensor lag modelled, s (a lag of zero is a lag too short to matter).
