@@ -24,7 +24,7 @@ use crate::frames::Axis;
 use crate::log::Log;
 use crate::lti::SisoSimulator;
 use crate::observer::design::{ToolMount, mounted_acceleration_model};
-use crate::stats::golden_section;
+use crate::stats::{golden_section, variance_of};
 
 /// Largest RMS residual of the mount's fit as a fraction of the rigid tool's at which the mount
 /// is kept (a choice: the mount must explain the chains four times better). Measured: 0.07
@@ -71,6 +71,14 @@ pub(super) fn tool_mounts(
     let records = step_records(log, seg, models, fusion, mass, h)?;
     for (record, step) in records.iter().zip(&seg.steps) {
         let rigid = rigid_cost(record, h)?;
+        // No fit explains the chains below their noise: where the rigid tool's residual is
+        // within `1 / MOUNT_RESIDUAL_RATIO_MAX²` of the noise floor, no mount can pass (the
+        // default cell: about 1), and the refit and the fit are not run.
+        let rest = step.jumps[0].saturating_sub(step.record.start);
+        let floor = noise_floor(record, rest);
+        if floor.is_finite() && rigid <= floor / MOUNT_RESIDUAL_RATIO_MAX.powi(2) {
+            continue;
+        }
         let Some(smooth) = smooth_axis_model(log, step) else {
             continue;
         };
@@ -175,6 +183,18 @@ fn fit_mount(
         && residual_ratio.is_finite()
         && residual_ratio <= MOUNT_RESIDUAL_RATIO_MAX)
         .then_some((mount, residual_ratio)))
+}
+
+/// The chains' noise floor over `record`: the record's length times the sum of both chains'
+/// variances over its first `rest` rows (at rest before the step); `NaN` with fewer than 10.
+fn noise_floor(record: &LagRecord, rest: usize) -> f64 {
+    let m = &record.measured;
+    if rest < 10 || rest > m.force_sensor.len() {
+        return f64::NAN;
+    }
+    let variance = |x: &[f64]| variance_of(x.iter().copied());
+    record.reference.len() as f64
+        * (variance(&m.force_sensor[..rest]) + variance(&m.accelerometer[..rest]))
 }
 
 /// Sum over both chains of the squared difference between the mount's tool-body acceleration,
