@@ -150,6 +150,28 @@ pub(super) fn lags(
     })
 }
 
+/// Both chains' residual on one record against the model acceleration through the same lag
+/// `lag` (s): an upper bound of [`rigid_cost`] (which takes each chain's best lag).
+pub(super) fn cost_at_lag(record: &LagRecord, h: f64, lag: f64) -> Result<f64, CalibrationError> {
+    let one = std::slice::from_ref(record);
+    let mut out = vec![0.0; record.reference.len()];
+    let force = lag_cost(
+        one,
+        h,
+        lag,
+        &|r: &LagRecord| r.measured.force_sensor.as_slice(),
+        &mut out,
+    )?;
+    let accel = lag_cost(
+        one,
+        h,
+        lag,
+        &|r: &LagRecord| r.measured.accelerometer.as_slice(),
+        &mut out,
+    )?;
+    Ok(force + accel)
+}
+
 /// The rigid tool's residual on one record: the sum over both chains of the squared
 /// difference to the lagged model acceleration, each chain at its own best lag on this record.
 pub(super) fn rigid_cost(record: &LagRecord, h: f64) -> Result<f64, CalibrationError> {

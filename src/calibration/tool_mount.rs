@@ -17,7 +17,7 @@
 
 use super::CalibrationError;
 use super::fusion::Fusion;
-use super::lags::{LagRecord, rigid_cost, step_records};
+use super::lags::{LagRecord, cost_at_lag, rigid_cost, step_records};
 use super::robot_models::{AxisModelFit, RobotModels, smooth_axis_model};
 use super::segments::Segmentation;
 use crate::frames::Axis;
@@ -70,13 +70,18 @@ pub(super) fn tool_mounts(
     let mut mounts = [None, None, None];
     let records = step_records(log, seg, models, fusion, mass, h)?;
     for (record, step) in records.iter().zip(&seg.steps) {
-        let rigid = rigid_cost(record, h)?;
         // No fit explains the chains below their noise: where the rigid tool's residual is
-        // within `1 / MOUNT_RESIDUAL_RATIO_MAX²` of the noise floor, no mount can pass (the
-        // default cell: about 1), and the refit and the fit are not run.
+        // within `1 / MOUNT_RESIDUAL_RATIO_MAX²` of the noise floor, no mount can pass, and the
+        // lag fits, the refit and the mount's fit are not run. The residual without lag bounds
+        // the rigid one from above, so it decides first (the default cell: both within 2 of
+        // the floor).
         let rest = step.jumps[0].saturating_sub(step.record.start);
-        let floor = noise_floor(record, rest);
-        if floor.is_finite() && rigid <= floor / MOUNT_RESIDUAL_RATIO_MAX.powi(2) {
+        let floor = noise_floor(record, rest) / MOUNT_RESIDUAL_RATIO_MAX.powi(2);
+        if floor.is_finite() && cost_at_lag(record, h, 0.0)? <= floor {
+            continue;
+        }
+        let rigid = rigid_cost(record, h)?;
+        if floor.is_finite() && rigid <= floor {
             continue;
         }
         let Some(smooth) = smooth_axis_model(log, step) else {
