@@ -546,6 +546,17 @@ impl Calibration {
                 );
             }
         }
+        for (axis, a) in self.axis.iter() {
+            if let Some(t) = &a.tool_mount {
+                let ok = |v: f64| v.is_finite() && v > 0.0;
+                if !(ok(t.natural_freq_hz) && ok(t.damping_ratio) && ok(t.residual_ratio)) {
+                    return bad(
+                        &format!("axis.{axis}.tool_mount"),
+                        "natural_freq_hz, damping_ratio and residual_ratio must be finite and > 0",
+                    );
+                }
+            }
+        }
         self.sensor_model()?;
         self.verify_observer_designs()
     }

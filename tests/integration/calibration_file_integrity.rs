@@ -249,6 +249,15 @@ fn a_tool_mount_that_disagrees_with_the_stored_observer_is_refused() {
         .insert("tool_mount".into(), toml::Value::Table(mount));
     assert_eq!(refused_key(load(&added, "added.toml")), "axis.x.tool_mount");
 
+    for key in ["natural_freq_hz", "damping_ratio", "residual_ratio"] {
+        let mut bad = paper.clone();
+        bad["axis"]["x"]["tool_mount"][key] = toml::Value::Float(f64::NAN);
+        assert_eq!(
+            refused_key(load(&bad, "nan.toml")),
+            "axis.x.tool_mount",
+            "{key}"
+        );
+    }
     let mut fast = paper.clone();
     fast["axis"]["x"]["tool_mount"]["natural_freq_hz"] = toml::Value::Float(100.0);
     assert!(load(&fast, "fast.toml").is_err());
