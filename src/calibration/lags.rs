@@ -144,32 +144,35 @@ pub(super) fn lags(
         }
     };
     Ok(Lags {
-        force_sensor_s: shared_lag(|r| &r.measured.force_sensor)?,
-        accelerometer_s: shared_lag(|r| &r.measured.accelerometer)?,
+        force_sensor_s: shared_lag(force_sensor_chain)?,
+        accelerometer_s: shared_lag(accelerometer_chain)?,
         accelerometer_against_position_s: against_position,
     })
 }
+
+/// The force sensor's chain of a record.
+fn force_sensor_chain(r: &LagRecord) -> &[f64] {
+    &r.measured.force_sensor
+}
+
+/// The accelerometers' chain of a record.
+fn accelerometer_chain(r: &LagRecord) -> &[f64] {
+    &r.measured.accelerometer
+}
+
+/// The two sensor chains of a record.
+const CHAINS: [fn(&LagRecord) -> &[f64]; 2] = [force_sensor_chain, accelerometer_chain];
 
 /// Both chains' residual on one record against the model acceleration through the same lag
 /// `lag` (s): an upper bound of [`rigid_cost`] (which takes each chain's best lag).
 pub(super) fn cost_at_lag(record: &LagRecord, h: f64, lag: f64) -> Result<f64, CalibrationError> {
     let one = std::slice::from_ref(record);
     let mut out = vec![0.0; record.reference.len()];
-    let force = lag_cost(
-        one,
-        h,
-        lag,
-        &|r: &LagRecord| r.measured.force_sensor.as_slice(),
-        &mut out,
-    )?;
-    let accel = lag_cost(
-        one,
-        h,
-        lag,
-        &|r: &LagRecord| r.measured.accelerometer.as_slice(),
-        &mut out,
-    )?;
-    Ok(force + accel)
+    let mut total = 0.0;
+    for chain in CHAINS {
+        total += lag_cost(one, h, lag, &chain, &mut out)?;
+    }
+    Ok(total)
 }
 
 /// The rigid tool's residual on one record: the sum over both chains of the squared
@@ -178,10 +181,7 @@ pub(super) fn rigid_cost(record: &LagRecord, h: f64) -> Result<f64, CalibrationE
     let one = std::slice::from_ref(record);
     let mut out = vec![0.0; record.reference.len()];
     let mut total = 0.0;
-    for chain in [
-        (|r: &LagRecord| r.measured.force_sensor.as_slice()) as fn(&LagRecord) -> &[f64],
-        |r: &LagRecord| r.measured.accelerometer.as_slice(),
-    ] {
+    for chain in CHAINS {
         let lag = fit_lag(one, h, chain)?;
         total += lag_cost(one, h, lag, &chain, &mut out)?;
     }
