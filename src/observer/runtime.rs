@@ -725,7 +725,8 @@ impl AxisObserver {
         // that error, pulled onto the measurements by the transient's gains (1–3 N of "lag" on
         // a cross-coupled servo cruising obliquely at constant velocity, where the true
         // difference is nil), and the estimate is the naive-fused one. An impact, and every
-        // change of an established contact, keeps it (`docs/observer.md` §8).
+        // change of an established contact, keeps it (`docs/observer.md` §3, "No lag
+        // correction in a free-motion transient").
         let free_motion_transient = transient
             && !d.model_holds_in_contact
             && naive.abs() <= IN_CONTACT_N
