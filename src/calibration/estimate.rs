@@ -16,7 +16,7 @@ use super::file::{
     ObserverMatrices, ToolMountCalibration,
 };
 use super::fusion::{Fusion, fusion};
-use super::lags::{Lags, lags};
+use super::lags::{Lags, lags, step_records};
 use super::lever_arm;
 use super::lone_drift;
 use super::noise::{RestNoise, hold_statistics, noise_at_rest};
@@ -182,13 +182,14 @@ fn calibrate_uniform(
     let fusion = fusion(log, &seg, &noise, &sensitivities, &offsets, &statics)?;
     let mut models = robot_models(log, &seg)?;
     let mass = statics.mass.value;
-    let mounts = tool_mounts(log, &seg, &models, &fusion, mass, h)?;
+    let records = step_records(log, &seg, &models, &fusion, mass, h)?;
+    let mounts = tool_mounts(log, &seg, &records, h)?;
     for (axis, mount) in models.axes.iter_mut().zip(&mounts) {
         if let Some(mount) = mount {
             *axis = mount.model.clone();
         }
     }
-    let lags = lags(log, &seg, &models, &fusion, mass, h, &mounts)?;
+    let lags = lags(&records, h, &mounts)?;
     let ripple = ripple(log, &models, &fusion, &lags, mass, h)?;
     let stiffness = stiffness(log, &seg, &models, &statics, settings)?;
     let inputs = DesignInputs {

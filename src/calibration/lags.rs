@@ -119,22 +119,20 @@ pub(super) fn step_records(
         .collect()
 }
 
-/// The lags of the two sensor chains from the step records of `seg`, leaving out the axes with
-/// a tool mount (`mounts`, by world axis).
+/// The lags of the two sensor chains from the step records ([`step_records`], with the models
+/// identified before the mounts: the rigid axes' are the same), leaving out the axes with a tool
+/// mount (`mounts`, by world axis). The position-referenced fit uses every record (it does not
+/// use the model).
 pub(super) fn lags(
-    log: &Log,
-    seg: &Segmentation,
-    models: &RobotModels,
-    fusion: &Fusion,
-    mass: f64,
+    records: &[LagRecord],
     h: f64,
     mounts: &[Option<MountFit>; 3],
 ) -> Result<Lags, CalibrationError> {
-    let records = step_records(log, seg, models, fusion, mass, h)?;
-    let against_position = position_lag(&records, h, |r| &r.measured.accelerometer);
+    let against_position = position_lag(records, h, |r| &r.measured.accelerometer);
     let rigid: Vec<LagRecord> = records
-        .into_iter()
+        .iter()
         .filter(|r| mounts[r.axis.index()].is_none())
+        .cloned()
         .collect();
     let shared_lag = |chain: fn(&LagRecord) -> &[f64]| -> Result<f64, CalibrationError> {
         if rigid.is_empty() {

@@ -16,9 +16,8 @@
 //! on the data the lags are fitted on, and is reported (`[axis.*.tool_mount]`).
 
 use super::CalibrationError;
-use super::fusion::Fusion;
-use super::lags::{LagRecord, cost_at_lag, rigid_cost, step_records};
-use super::robot_models::{AxisModelFit, RobotModels, smooth_axis_model};
+use super::lags::{LagRecord, cost_at_lag, rigid_cost};
+use super::robot_models::{AxisModelFit, smooth_axis_model};
 use super::segments::Segmentation;
 use crate::frames::Axis;
 use crate::log::Log;
@@ -58,17 +57,15 @@ pub(super) struct MountFit {
     pub model: AxisModelFit,
 }
 
-/// Per world axis, the compliant tool mount its step record shows, if any.
+/// Per world axis, the compliant tool mount its step record (`records`,
+/// [`super::lags::step_records`] of `seg`) shows, if any.
 pub(super) fn tool_mounts(
     log: &Log,
     seg: &Segmentation,
-    models: &RobotModels,
-    fusion: &Fusion,
-    mass: f64,
+    records: &[LagRecord],
     h: f64,
 ) -> Result<[Option<MountFit>; 3], CalibrationError> {
     let mut mounts = [None, None, None];
-    let records = step_records(log, seg, models, fusion, mass, h)?;
     for (record, step) in records.iter().zip(&seg.steps) {
         // No fit explains the chains below their noise: where the rigid tool's residual is
         // within `1 / MOUNT_RESIDUAL_RATIO_MAX²` of the noise floor, no mount can pass, and the
