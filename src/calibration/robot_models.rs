@@ -392,7 +392,8 @@ struct PoleAdjustments {
 /// `model`, or, when one of its real poles lies on the negative real axis within
 /// [`MIRROR_MAX`] of the origin, or on the positive real axis beyond the record's own time
 /// constant (`p > e^{−1/N}`, `N` samples), the model with that pole moved and its numerator
-/// refitted by least squares on `(u, y)` (with the poles fixed the output is linear in `B`).
+/// refitted by least squares on `(u, y)` (with the poles fixed the output is linear in `B`);
+/// where a pole was slowed, with the unit static gain of a servo with integral action.
 ///
 /// A discrete real pole `p ≤ 0` is no zero-order-hold discretisation of a continuous-time
 /// system (no real matrix logarithm), and the observer's design works in continuous time; a
@@ -453,7 +454,27 @@ fn admissible(
             }
         }
     }
-    let Some(b) = ata.lu().solve(&aty) else {
+    // A slowed pole is a servo's integral action, which holds its reference exactly at rest:
+    // the refit keeps the unit static gain, `B(1) = F(1)` (least squares with that one linear
+    // constraint, by its Lagrange system). The record cannot show it (the true mode is slower
+    // than the record), and left free the gain came out 2 % low on never-worse worlds, which
+    // on a robot 0.8 m from its base is a 16 mm static error of the model's absolute position.
+    let slowed = roots.iter().any(slow);
+    let b = if slowed {
+        let mut kkt = nalgebra::DMatrix::<f64>::zeros(nb + 1, nb + 1);
+        kkt.view_mut((0, 0), (nb, nb)).copy_from(&ata);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(nb + 1);
+        rhs.rows_mut(0, nb).copy_from(&aty);
+        for i in 0..nb {
+            kkt[(i, nb)] = 1.0;
+            kkt[(nb, i)] = 1.0;
+        }
+        rhs[nb] = f.iter().sum();
+        kkt.lu().solve(&rhs).map(|x| x.rows(0, nb).into_owned())
+    } else {
+        ata.lu().solve(&aty)
+    };
+    let Some(b) = b else {
         return Ok(model);
     };
     let mut refit = model.clone();
@@ -606,9 +627,14 @@ mod tests {
     fn a_pole_slower_than_the_record_is_moved_to_its_time_constant() {
         let c = |re: f64, im: f64| Complex::new(re, im);
         // The data: a servo whose slow mode (integral action) has a time constant of 150
-        // samples and a small residue: a zero at 0.99, `B = (0.0028 + 0.0091 q⁻¹)(1 − 0.99 q⁻¹)`.
+        // samples and a small residue, 3 % of a step (a zero at `z`, `(1 − 0.9934) / (1 − z)
+        // = 0.97`): `B ∝ (0.0028 + 0.0091 q⁻¹)(1 − z q⁻¹)`, scaled to the unit static gain that
+        // integral action holds.
         let f_true = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(0.9934, 0.0)]);
-        let b_true = [0.0, 0.0028, 0.0091 - 0.0028 * 0.99, -0.0091 * 0.99];
+        let z = 1.0 - (1.0 - 0.9934) / 0.97;
+        let b_shape = [0.0, 0.0028, 0.0091 - 0.0028 * z, -0.0091 * z];
+        let gain = f_true.iter().sum::<f64>() / b_shape.iter().sum::<f64>();
+        let b_true = b_shape.map(|b| b * gain);
         let (u, y) = record(&b_true, &f_true);
         // A fit that put the slow pole at 1 − 1.2e-10 (the numerator kept).
         let f_bad = poly_from_roots(&[c(0.86, 0.075), c(0.86, -0.075), c(1.0 - 1.2e-10, 0.0)]);
@@ -627,7 +653,10 @@ mod tests {
             "{roots:?}"
         );
         // With the pole where the record can place it, the refitted model still explains most
-        // of it (97.3 % here; the true mode is slower than the record can show).
+        // of it (the true mode is slower than the record can show).
         assert!(fixed.fit_percent > 95.0, "fit {}", fixed.fit_percent);
+        // And it keeps the servo's unit static gain, which the record alone does not show.
+        let dc = fixed.b.iter().sum::<f64>() / fixed.f.iter().sum::<f64>();
+        assert!((dc - 1.0).abs() < 1e-9, "static gain {dc}");
     }
 }
