@@ -45,12 +45,10 @@ use super::estimate::Provenance;
 use super::file::Calibration;
 use super::file::CalibrationFileError;
 use crate::frames::gravity_world;
-use crate::observer::design::{AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, StateMatrix};
-
-/// Measurement index of the position in the per-axis observer.
-const POSITION_MEASUREMENT: usize = 0;
-/// Measurement index of the kinematic acceleration in the per-axis observer.
-const ACCELERATION_MEASUREMENT: usize = 1;
+use crate::observer::design::{
+    ACCELERATION_MEASUREMENT, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE,
+    POSITION_MEASUREMENT, StateMatrix,
+};
 
 /// The variance contributions (N²) to the error of one tool axis of the force estimate; they
 /// add up to [`BudgetAxis::total_var_n2`].

@@ -13,7 +13,7 @@ use super::checks::{
 };
 use super::file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, KinematicReference,
-    ObserverMatrices, ToolMountCalibration,
+    ObserverMatrices, SensorLags, ToolMountCalibration,
 };
 use super::fusion::{Fusion, fusion};
 use super::lags::{Lags, lags, step_records};
@@ -288,6 +288,7 @@ impl Steps {
                 .collect(),
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),
             kinematic_reference: self.kinematic_reference(),
+            sensor_lags: self.sensor_lags(),
             warnings: self.warnings(),
         }
     }
@@ -301,6 +302,15 @@ impl Steps {
         Some(KinematicReference {
             accelerometer_lag_s: lag,
             accelerometer_ripple_per_s: [x?, y?, z?],
+        })
+    }
+
+    /// The sensor chains' lags against the measured position, where both fits lie inside the
+    /// search bound and explain their chain.
+    fn sensor_lags(&self) -> Option<SensorLags> {
+        Some(SensorLags {
+            force_sensor_s: self.lags.force_sensor_against_position_s?,
+            accelerometer_s: self.lags.accelerometer_against_position_s?,
         })
     }
 

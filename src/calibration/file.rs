@@ -354,6 +354,12 @@ pub struct Calibration {
     /// ran to its bound).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kinematic_reference: Option<KinematicReference>,
+    /// The sensor chains' own lags, calibrated against the measured position rather than the
+    /// robot model; the observer restores them while a contact changes. Absent in files
+    /// written before they were and where the position does not show the tool's motion (a
+    /// fit ran to its bound or left more than 10 % of the signal).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_lags: Option<SensorLags>,
     /// Things a person should know about this calibration.
     #[serde(default)]
     pub warnings: Vec<String>,
@@ -370,6 +376,18 @@ pub struct KinematicReference {
     /// Per world axis, what the accelerometers sample beyond the position's acceleration while
     /// cruising, per unit of velocity, 1/s (fitted on the sweeps).
     pub accelerometer_ripple_per_s: [f64; 3],
+}
+
+/// The sensor chains' first-order lags against the measured position's acceleration (fitted on
+/// the identification steps, independent of the robot model): the sensors' own, through which
+/// the force sensor also reads the contact force (`docs/observer.md` §3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorLags {
+    /// The force sensor's chain, s.
+    pub force_sensor_s: f64,
+    /// The fused accelerometers' chain, s.
+    pub accelerometer_s: f64,
 }
 
 /// A stored matrix, checked: `R` rows of `C` finite entries.
@@ -528,16 +546,23 @@ impl Calibration {
         if self.accelerometer.is_empty() {
             return bad("accelerometer", "at least one accelerometer is needed");
         }
+        let within_search =
+            |lag: f64| lag.is_finite() && (0.0..=super::estimate::MAX_LAG_S).contains(&lag);
+        let outside_search = format!(
+            "must be finite, within 0 … {} s (the calibration's lag search)",
+            super::estimate::MAX_LAG_S
+        );
+        if let Some(l) = &self.sensor_lags {
+            if !within_search(l.force_sensor_s) {
+                return bad("sensor_lags.force_sensor_s", &outside_search);
+            }
+            if !within_search(l.accelerometer_s) {
+                return bad("sensor_lags.accelerometer_s", &outside_search);
+            }
+        }
         if let Some(k) = &self.kinematic_reference {
-            let lag = k.accelerometer_lag_s;
-            if !(lag.is_finite() && (0.0..=super::estimate::MAX_LAG_S).contains(&lag)) {
-                return bad(
-                    "kinematic_reference.accelerometer_lag_s",
-                    &format!(
-                        "must be finite, within 0 … {} s (the calibration's lag search)",
-                        super::estimate::MAX_LAG_S
-                    ),
-                );
+            if !within_search(k.accelerometer_lag_s) {
+                return bad("kinematic_reference.accelerometer_lag_s", &outside_search);
             }
             if k.accelerometer_ripple_per_s.iter().any(|x| !x.is_finite()) {
                 return bad(
@@ -742,6 +767,9 @@ impl Calibration {
             .map(|a| a.model_disagreement_max.filter(|_| decoupled))
             .collect();
         observer.set_lone_drift_scales(&scales);
+        if let Some(l) = &self.sensor_lags {
+            observer.set_sensor_lags(l.force_sensor_s, l.accelerometer_s);
+        }
         let bound = 0.99 * super::estimate::MAX_LAG_S;
         if let Some(k) = &self.kinematic_reference {
             observer.set_kinematic_reference(

@@ -30,6 +30,10 @@ pub(super) struct Lags {
     /// identified model's), where that fit lies inside the search bound: what the lone-drift
     /// test's kinematic reference compares the accelerometers with.
     pub accelerometer_against_position_s: Option<f64>,
+    /// Lag of the force sensor's chain against the measured position's acceleration, where
+    /// that fit lies inside the search bound: the sensor's own lag, which the contact force
+    /// goes through too (the robot model's errors do not enter it).
+    pub force_sensor_against_position_s: Option<f64>,
 }
 
 /// The binomial smoother both signals pass through in the position-referenced fit: the second
@@ -128,7 +132,8 @@ pub(super) fn lags(
     h: f64,
     mounts: &[Option<MountFit>; 3],
 ) -> Result<Lags, CalibrationError> {
-    let against_position = position_lag(records, h, |r| &r.measured.accelerometer);
+    let against_position = position_lag(records, h, accelerometer_chain);
+    let force_against_position = position_lag(records, h, force_sensor_chain);
     let rigid: Vec<LagRecord> = records
         .iter()
         .filter(|r| mounts[r.axis.index()].is_none())
@@ -145,6 +150,7 @@ pub(super) fn lags(
         force_sensor_s: shared_lag(force_sensor_chain)?,
         accelerometer_s: shared_lag(accelerometer_chain)?,
         accelerometer_against_position_s: against_position,
+        force_sensor_against_position_s: force_against_position,
     })
 }
 

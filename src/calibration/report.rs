@@ -220,6 +220,20 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
              motion; or the log has no sweeps): it uses the robot model's lag and ripple.",
         ),
     }
+    match &cal.sensor_lags {
+        Some(l) => md.line(format!(
+            "\nThe sensors' own lags against the measured position: force sensor {:.2} ms, \
+             accelerometers {:.2} ms. The observer restores them while a contact changes (the \
+             force sensor reads a contact force's ramp that much late).",
+            l.force_sensor_s * 1e3,
+            l.accelerometer_s * 1e3
+        )),
+        None => md.line(
+            "\nThe sensors' own lags are not calibrated against the measured position (a fit \
+             ran to its bound or left more than 10 % of its signal, where the position does not \
+             show the tool's motion): the observer does not restore them through a contact.",
+        ),
+    }
     md.line("");
 }
 

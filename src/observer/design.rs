@@ -49,6 +49,10 @@ pub const MEASUREMENTS: usize = 3;
 pub const FORCE_STATE: usize = 5;
 /// Index of the position offset in the state.
 pub const OFFSET_STATE: usize = 6;
+/// Index of the position measurement in `z`.
+pub const POSITION_MEASUREMENT: usize = 0;
+/// Index of the kinematic acceleration measurement in `z`.
+pub const ACCELERATION_MEASUREMENT: usize = 1;
 /// Index of the force measurement in `z`.
 pub const FORCE_MEASUREMENT: usize = 2;
 

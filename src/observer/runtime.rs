@@ -10,8 +10,9 @@ use super::channels::{
     SpecificForcePrediction, rotate_variance,
 };
 use super::design::{
-    ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT, FORCE_STATE, GainMatrix,
-    MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES, StateMatrix, StateVector,
+    ACCELERATION_MEASUREMENT, ACCELEROMETER_ACC_STATE, AxisObserverDesign, FORCE_MEASUREMENT,
+    FORCE_STATE, GainMatrix, MODEL_ORDER, MODEL_STATES, OFFSET_STATE, ROBOT_STATES, STATES,
+    StateMatrix, StateVector,
 };
 use super::monitor::{
     Consistency, EstimatorOutput, MonitorSettings, Status, trust_from_ratio, window_weight,
@@ -231,6 +232,78 @@ pub struct AxisObserver {
     model_estimate: f64,
     /// Consecutive samples whose force reading was gated, and whether the last one was.
     gated_run: u32,
+    /// The sensors' own lags the estimate restores while a contact changes
+    /// ([`Self::set_sensor_lags`]).
+    contact_lag: SensorLagRestoration,
+    /// The estimates before the sensors' lags are restored (N) and the kinematic accelerations
+    /// (m/s²) of the last measured samples, for their rates.
+    readings: ReadingHistory,
+    accelerations: ReadingHistory,
+}
+
+/// What [`AxisObserver::set_sensor_lags`] restores: the force sensor's lag `τ_u` (s; 0: off),
+/// the inertial lag difference's gain `m (τ_u − τ_a)` (kg·s), and the variances their terms
+/// take from the sensors' white noise through one first difference (N²).
+#[derive(Clone, Copy, Debug, Default)]
+struct SensorLagRestoration {
+    force_sensor: f64,
+    inertial: f64,
+    force_noise: f64,
+    inertial_noise: f64,
+}
+
+/// Readings a rate is taken over: their three first differences must agree (see
+/// [`ReadingHistory::consistent_rate`]).
+const RATE_SAMPLES: usize = 4;
+
+/// The last [`RATE_SAMPLES`] readings of one signal with their ages in sample periods (newest
+/// first), fixed-size: no allocation per sample.
+#[derive(Clone, Debug, Default)]
+struct ReadingHistory {
+    values: [f64; RATE_SAMPLES],
+    ages: [f64; RATE_SAMPLES],
+    len: usize,
+    /// Periods coasted since the newest reading (dropped samples).
+    coasted: u32,
+}
+
+impl ReadingHistory {
+    fn push(&mut self, value: f64) {
+        let gap = 1.0 + f64::from(self.coasted);
+        for i in (1..RATE_SAMPLES).rev() {
+            self.values[i] = self.values[i - 1];
+            self.ages[i] = self.ages[i - 1] + gap;
+        }
+        self.values[0] = value;
+        self.ages[0] = 0.0;
+        self.len = (self.len + 1).min(RATE_SAMPLES);
+        self.coasted = 0;
+    }
+
+    /// The signal's rate where it ramps, per sample period: the smallest of its last three first
+    /// differences where all three have the same sign, else 0 (the "minmod" slope limiter).
+    /// A ramp passes (its differences agree); a step shows in one difference only and noise in
+    /// differences of random sign, and neither is taken for a rate. `None` until the history
+    /// is full.
+    fn consistent_rate(&self) -> Option<f64> {
+        if self.len < RATE_SAMPLES {
+            return None;
+        }
+        let mut rate = f64::NAN;
+        for i in 0..RATE_SAMPLES - 1 {
+            let d = (self.values[i] - self.values[i + 1]) / (self.ages[i + 1] - self.ages[i]);
+            rate = if rate.is_nan() {
+                d
+            } else if rate * d <= 0.0 {
+                return Some(0.0);
+            } else if d.abs() < rate.abs() {
+                d
+            } else {
+                rate
+            };
+        }
+        Some(rate)
+    }
 }
 
 impl AxisObserver {
@@ -290,8 +363,54 @@ impl AxisObserver {
             trust: 1.0,
             model_estimate: 0.0,
             gated_run: 0,
+            contact_lag: SensorLagRestoration::default(),
+            readings: ReadingHistory::default(),
+            accelerations: ReadingHistory::default(),
             design,
         }
+    }
+
+    /// Restores the sensors' own lags while a contact changes: the force sensor's `τ_u` and the
+    /// accelerometers' `τ_a` (s, first-order lags, calibrated against the measured position
+    /// rather than the robot model). A force sensor low-passes the whole wrench, so it reads a
+    /// contact force's ramp `τ_u Ḟ` late, which neither naive-fused nor the observer's lag
+    /// difference of the sensors' inertial signals restores. In a transient in contact the
+    /// estimate gains `c = τ_u dF̂'/dt + (1 − t) m (τ_u − τ_a) dâ/dt`: the rate of the estimate
+    /// before `c` (`F̂'`, naive-fused blended with the model by the trust: with a trusted model
+    /// its rate carries less of the accelerometers' noise) and the kinematic acceleration's,
+    /// each where its last [`RATE_SAMPLES`] samples ramp (a step, as an impact's damper force,
+    /// is over within the sensor's lag at the next sample and is no rate), the second term the
+    /// inertial lag difference for the share
+    /// `1 − t` of it the model's own does not supply (its trust times its agreement). Both are
+    /// shrunk by their noise, `max(0, 1 − σ_c² / c²)` (`docs/observer.md` §3, "The sensors'
+    /// lags through a changing contact"). Not on a tool-mount axis (the force reaches the
+    /// sensor through the mount there); `force_sensor = 0` turns it off.
+    pub fn set_sensor_lags(&mut self, force_sensor: f64, accelerometer: f64) {
+        let d = &self.design;
+        let valid = |l: f64| l.is_finite() && l >= 0.0;
+        if d.tool_mount || !(valid(force_sensor) && valid(accelerometer)) || force_sensor == 0.0 {
+            self.contact_lag = SensorLagRestoration::default();
+            return;
+        }
+        let m = d.tool_mass;
+        let (r_aa, r_uu) = (
+            d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)],
+            d.r[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)],
+        );
+        let h = d.sample_period;
+        let inertial = m * (force_sensor - accelerometer);
+        self.contact_lag = SensorLagRestoration {
+            force_sensor,
+            inertial,
+            force_noise: 2.0 * (force_sensor / h).powi(2) * (r_uu + m * m * r_aa),
+            inertial_noise: 2.0 * (inertial / h).powi(2) * r_aa,
+        };
+    }
+
+    /// The force sensor's lag (s) the estimate restores in a changing contact (0: none; see
+    /// [`Self::set_sensor_lags`]).
+    pub fn restored_force_sensor_lag(&self) -> f64 {
+        self.contact_lag.force_sensor
     }
 
     /// The design it runs.
@@ -514,6 +633,8 @@ impl AxisObserver {
         self.trust = 1.0;
         self.model_estimate = 0.0;
         self.gated_run = 0;
+        self.readings = ReadingHistory::default();
+        self.accelerations = ReadingHistory::default();
     }
 
     /// Start consistent with the first sample: the force `F = u' − m â`, the model at rest on
@@ -562,6 +683,7 @@ impl AxisObserver {
         if !self.started {
             self.start(p, acc, force);
         }
+        self.accelerations.push(acc);
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
         let mut innovation = z - d.c * self.predicted;
@@ -705,8 +827,11 @@ impl AxisObserver {
                 // explained before (its innovations against their predicted variance): where
                 // the coupling model is wrong, the estimate stays near the force it was
                 // excluded at instead of following a deflection the model misreads.
-                return self.held_force + self.motion_trust * (own - self.held_force);
+                let held = self.held_force + self.motion_trust * (own - self.held_force);
+                self.readings.push(held);
+                return held;
             }
+            self.readings.push(own);
             return own;
         }
         let l_variance = if quiet {
@@ -761,7 +886,10 @@ impl AxisObserver {
         // agrees with the measurements (`docs/observer.md` §3); otherwise (and in a force
         // change on a model that holds in contact) the observer's own estimate. Both are blended
         // by the trust.
-        let model_part = if transient && !(self.force_change && d.model_holds_in_contact) {
+        // The share of the model's inertial lag difference the output takes (before the trust).
+        let mut lag_share = 1.0;
+        let naive_based = transient && !(self.force_change && d.model_holds_in_contact);
+        let model_part = if naive_based {
             let lag = lag_weight * d.sensor_lag_difference(&self.filtered);
             // Both corrections come from the model's states, so both count only as far as its
             // acceleration agrees with the accelerometers: beyond the trigger's threshold (χ² of
@@ -779,11 +907,44 @@ impl AxisObserver {
             let deviation = own - naive - lag;
             let consistency =
                 chi2_weight(deviation * deviation / self.steady_prediction.1, threshold);
+            lag_share = agreement;
             agreement * (lag + self.transient_model_weight * consistency * deviation)
         } else {
             own - naive
         };
-        naive + self.trust * model_part
+        // While a contact changes and the estimate is built on naive-fused, the sensors' own lags
+        // restored from the readings' rates (their properties, not the robot model's: not
+        // weighed by the trust): the force sensor's on the contact force, `τ_u dF̂'/dt`, and
+        // the part of the inertial lag difference the model's share above leaves,
+        // `m (τ_u − τ_a) dâ/dt` (naive-fused's two lag errors partly cancel: restoring one alone
+        // would be worse than neither). Where the model holds in contact a force change keeps
+        // the observer's own estimate, which reads the force through the motion as well (the
+        // accelerometers see the deceleration it causes) and so is not the sensor's lagged one.
+        let in_contact =
+            naive.abs() > IN_CONTACT_N || self.filtered[FORCE_STATE].abs() > IN_CONTACT_N;
+        let estimate = naive + self.trust * model_part;
+        self.readings.push(estimate);
+        let sensor_lag = match (
+            self.readings.consistent_rate(),
+            self.accelerations.consistent_rate(),
+        ) {
+            (Some(estimate_rate), Some(acc_rate))
+                if naive_based && in_contact && self.contact_lag.force_sensor > 0.0 =>
+            {
+                let l = &self.contact_lag;
+                let free_share = 1.0 - self.trust * lag_share;
+                let c = (l.force_sensor * estimate_rate + free_share * l.inertial * acc_rate)
+                    / d.sample_period;
+                let noise = l.force_noise + free_share * free_share * l.inertial_noise;
+                if c * c > noise {
+                    c * (1.0 - noise / (c * c))
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        estimate + sensor_lag
     }
 
     /// Time update with the position reference `r` (m) applied over the coming period (after
@@ -817,6 +978,8 @@ impl AxisObserver {
         let next = d.a * self.covariance * d.a.transpose() + q;
         self.covariance = (next + next.transpose()) * 0.5;
         self.covariance_settled = false;
+        self.readings.coasted += 1;
+        self.accelerations.coasted += 1;
         self.filtered = self.predicted;
         self.predicted = d.a * self.filtered + d.b * r;
     }
@@ -1239,6 +1402,15 @@ impl ForceObserver {
             .set_kinematics(Vector3::zeros(), 0.0, Vector3::zeros());
     }
 
+    /// The sensors' own lags (s), restored on every world axis without a tool mount while a
+    /// contact changes ([`AxisObserver::set_sensor_lags`]); a force-sensor lag of 0 turns it
+    /// off.
+    pub fn set_sensor_lags(&mut self, force_sensor: f64, accelerometer: f64) {
+        for axis in &mut self.axes {
+            axis.set_sensor_lags(force_sensor, accelerometer);
+        }
+    }
+
     /// The per-axis observers.
     pub fn axes(&self) -> &[AxisObserver; 3] {
         &self.axes
@@ -1600,5 +1772,40 @@ impl ContactForceEstimator for ForceObserver {
         self.propagated = 0;
         self.output = EstimatorOutput::default();
         self.orientations.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ReadingHistory;
+
+    fn history(values: &[f64]) -> ReadingHistory {
+        let mut h = ReadingHistory::default();
+        for &v in values {
+            h.push(v);
+        }
+        h
+    }
+
+    #[test]
+    fn a_ramp_has_its_rate_and_a_step_or_noise_has_none() {
+        assert_eq!(history(&[0.0, 1.0, 2.0]).consistent_rate(), None);
+        // A ramp of 2 per period (with a little curvature: the smallest difference).
+        assert_eq!(history(&[0.0, 2.0, 4.0, 6.5]).consistent_rate(), Some(2.0));
+        assert_eq!(history(&[6.0, 4.0, 2.0, 0.0]).consistent_rate(), Some(-2.0));
+        // A step of 24 after rest, and one the ramp carries: the step is no rate.
+        assert_eq!(history(&[0.0, 0.0, 0.0, 24.0]).consistent_rate(), Some(0.0));
+        assert_eq!(
+            history(&[0.0, 1.0, 26.0, 27.0]).consistent_rate(),
+            Some(1.0)
+        );
+        // Noise: differences of both signs.
+        assert_eq!(history(&[0.3, -0.2, 0.4, 0.1]).consistent_rate(), Some(0.0));
+        // A dropped sample: the difference across it is per period.
+        let mut h = history(&[0.0, 2.0]);
+        h.coasted = 1;
+        h.push(6.0);
+        h.push(8.0);
+        assert_eq!(h.consistent_rate(), Some(2.0));
     }
 }

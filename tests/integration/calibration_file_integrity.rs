@@ -215,6 +215,43 @@ fn a_kinematic_reference_outside_the_lag_search_or_not_finite_is_refused() {
     load(&t, "no_kinematic.toml").expect("a file without the kinematic reference loads");
 }
 
+#[test]
+fn sensor_lags_outside_the_lag_search_or_not_finite_are_refused() {
+    for key in ["force_sensor_s", "accelerometer_s"] {
+        for bad in [-1e-3, 0.5, f64::NAN] {
+            let mut t = stored();
+            t["sensor_lags"][key] = toml::Value::Float(bad);
+            assert_eq!(
+                refused_key(load(&t, "sensor_lags.toml")),
+                format!("sensor_lags.{key}"),
+                "{bad}"
+            );
+        }
+    }
+    // Absent (a file from before them, or a cell whose position is not the tool's): loads, and
+    // the observer restores no lag.
+    let mut t = stored();
+    t.remove("sensor_lags");
+    let cal = load(&t, "no_sensor_lags.toml").expect("a file without sensor lags loads");
+    let observer = cal.observer().expect("observer");
+    assert!(
+        observer
+            .axes()
+            .iter()
+            .all(|a| a.restored_force_sensor_lag() == 0.0)
+    );
+    let observer = load(&stored(), "stored.toml")
+        .expect("loads")
+        .observer()
+        .expect("observer");
+    assert!(
+        observer
+            .axes()
+            .iter()
+            .all(|a| (a.restored_force_sensor_lag() - 0.000805).abs() < 1e-5)
+    );
+}
+
 /// A compliant tool mount is part of what the stored observer was designed from: the paper
 /// cell's file (mount along x) saves and loads; with its `[axis.x.tool_mount]` removed, or a
 /// mount added to the default cell's rigid axis, the stored observer no longer matches and the

@@ -259,6 +259,72 @@ fn a_heavy_tool_with_one_accelerometer_keeps_its_model_through_the_contact() {
     }
 }
 
+/// The sensors' own lags, calibrated against the measured position (not the robot model), are
+/// the chains' (a 200 Hz force sensor, 500 Hz accelerometers), and restoring them through a
+/// changing contact lowers the observer's transition error on every approach of the default
+/// cell by 3 % at least (measured 0.88–0.95 ×), the free motion untouched and the contact no
+/// worse (the same logs, the observer with and without them; `docs/observer.md` §3, "The
+/// sensors' lags through a changing contact").
+#[test]
+fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_contact() {
+    let scenario = Scenario::paper_default();
+    let cal = calibrated(&scenario);
+    let lags = cal.sensor_lags.expect("sensor lags against the position");
+    let tau = |hz: f64| 1.0 / (2.0 * std::f64::consts::PI * hz);
+    assert!(
+        (lags.force_sensor_s - tau(200.0)).abs() <= 0.05e-3,
+        "force sensor {} s against {} s",
+        lags.force_sensor_s,
+        tau(200.0)
+    );
+    assert!(
+        (lags.accelerometer_s - tau(500.0)).abs() <= 0.1e-3,
+        "accelerometers {} s against {} s",
+        lags.accelerometer_s,
+        tau(500.0)
+    );
+    for approach in APPROACHES {
+        let run = run_simulated(&scenario, &cal, &ExperimentOptions::paper(approach))
+            .expect("experiment runs");
+        let rms = |restored: bool| {
+            let mut observer = cal.observer().unwrap();
+            if !restored {
+                observer.set_sensor_lags(0.0, 0.0);
+            }
+            let estimates = estimate_offline(&run.log, observer).expect("offline");
+            let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
+            let m = &by_name(&scores, "observer").metrics;
+            [Phase::Free, Phase::Transition, Phase::Contact].map(|p| m.rms_n(p).expect("phase"))
+        };
+        let (with, without) = (rms(true), rms(false));
+        eprintln!(
+            "{}: free {:.4} / {:.4}, transition {:.4} / {:.4}, contact {:.4} / {:.4} N",
+            approach.name(),
+            with[0],
+            without[0],
+            with[1],
+            without[1],
+            with[2],
+            without[2]
+        );
+        assert_eq!(with[0], without[0], "{}: free motion", approach.name());
+        assert!(
+            with[1] <= 0.97 * without[1],
+            "{}: transition {} N against {} N",
+            approach.name(),
+            with[1],
+            without[1]
+        );
+        assert!(
+            with[2] <= 1.02 * without[2],
+            "{}: contact {} N against {} N",
+            approach.name(),
+            with[2],
+            without[2]
+        );
+    }
+}
+
 /// A random scenario in the issue's ranges.
 fn random_scenario(rng: &mut ChaCha8Rng) -> Scenario {
     let mut s = Scenario::paper_default();

@@ -188,6 +188,8 @@ fn the_calibration_finds_the_paper_cells_compliant_mount_and_the_observer_models
     let zeta = c / (2.0 * (k * m).sqrt());
     let cal = calibrated(&scenario);
     let mount = cal.axis.x.tool_mount.expect("a mount along x");
+    // The measured flange is not the tool body there: no sensor lags against the position.
+    assert!(cal.sensor_lags.is_none(), "{:?}", cal.sensor_lags);
     eprintln!(
         "paper cell mount: {:.3} Hz (truth {freq:.3}), ζ {:.3} (truth {zeta:.3}), residual ratio \
          {:.3}",
