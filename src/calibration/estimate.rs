@@ -310,7 +310,7 @@ impl Steps {
     fn sensor_lags(&self) -> Option<SensorLags> {
         Some(SensorLags {
             force_sensor_s: self.lags.force_sensor_against_position_s?,
-            accelerometer_s: self.lags.accelerometer_against_position_s?,
+            accelerometer_s: self.lags.accelerometer_on_rigid_axes_against_position_s?,
         })
     }
 

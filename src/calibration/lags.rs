@@ -30,10 +30,14 @@ pub(super) struct Lags {
     /// identified model's), where that fit lies inside the search bound: what the lone-drift
     /// test's kinematic reference compares the accelerometers with.
     pub accelerometer_against_position_s: Option<f64>,
-    /// Lag of the force sensor's chain against the measured position's acceleration, where
-    /// that fit lies inside the search bound: the sensor's own lag, which the contact force
-    /// goes through too (the robot model's errors do not enter it).
+    /// Lag of the force sensor's chain against the measured position's acceleration on the
+    /// rigid axes' records, where that fit lies inside the search bound: the sensor's own lag,
+    /// which the contact force goes through too (the robot model's errors do not enter it).
     pub force_sensor_against_position_s: Option<f64>,
+    /// The accelerometers' chain against the measured position on the rigid axes' records
+    /// alone, where that fit lies inside the bound: the lag the observer restores with the
+    /// force sensor's.
+    pub accelerometer_on_rigid_axes_against_position_s: Option<f64>,
 }
 
 /// The binomial smoother both signals pass through in the position-referenced fit: the second
@@ -125,20 +129,29 @@ pub(super) fn step_records(
 
 /// The lags of the two sensor chains from the step records ([`step_records`], with the models
 /// identified before the mounts: the rigid axes' are the same), leaving out the axes with a tool
-/// mount (`mounts`, by world axis). The position-referenced fit uses every record (it does not
-/// use the model).
+/// mount (`mounts`, by world axis). The position-referenced fit of the lone-drift test's
+/// kinematic reference uses every record (it does not use the model); the sensor lags the
+/// observer restores are fitted against the position on the rigid axes' records (on a mount's
+/// axis the position is the flange's, not the tool body's).
 pub(super) fn lags(
     records: &[LagRecord],
     h: f64,
     mounts: &[Option<MountFit>; 3],
 ) -> Result<Lags, CalibrationError> {
     let against_position = position_lag(records, h, accelerometer_chain);
-    let force_against_position = position_lag(records, h, force_sensor_chain);
     let rigid: Vec<LagRecord> = records
         .iter()
         .filter(|r| mounts[r.axis.index()].is_none())
         .cloned()
         .collect();
+    let (force_against_position, accelerometer_against_position) = if rigid.is_empty() {
+        (None, None)
+    } else {
+        (
+            position_lag(&rigid, h, force_sensor_chain),
+            position_lag(&rigid, h, accelerometer_chain),
+        )
+    };
     let shared_lag = |chain: fn(&LagRecord) -> &[f64]| -> Result<f64, CalibrationError> {
         if rigid.is_empty() {
             Ok(0.0)
@@ -151,6 +164,7 @@ pub(super) fn lags(
         accelerometer_s: shared_lag(accelerometer_chain)?,
         accelerometer_against_position_s: against_position,
         force_sensor_against_position_s: force_against_position,
+        accelerometer_on_rigid_axes_against_position_s: accelerometer_against_position,
     })
 }
 

@@ -188,8 +188,22 @@ fn the_calibration_finds_the_paper_cells_compliant_mount_and_the_observer_models
     let zeta = c / (2.0 * (k * m).sqrt());
     let cal = calibrated(&scenario);
     let mount = cal.axis.x.tool_mount.expect("a mount along x");
-    // The measured flange is not the tool body there: no sensor lags against the position.
-    assert!(cal.sensor_lags.is_none(), "{:?}", cal.sensor_lags);
+    // The sensors' lags against the measured position come from the rigid axes (on x the
+    // position is the flange's, not the tool body's), and the mount's axis restores none.
+    let lags = cal.sensor_lags.expect("sensor lags from the rigid axes");
+    assert!(
+        (lags.force_sensor_s - 0.796e-3).abs() <= 0.05e-3,
+        "{lags:?}"
+    );
+    let observer = cal.observer().expect("observer");
+    let restored = observer
+        .axes()
+        .each_ref()
+        .map(|a| a.restored_force_sensor_lag());
+    assert!(
+        restored[0] == 0.0 && restored[1] > 0.0 && restored[2] > 0.0,
+        "{restored:?}"
+    );
     eprintln!(
         "paper cell mount: {:.3} Hz (truth {freq:.3}), ζ {:.3} (truth {zeta:.3}), residual ratio \
          {:.3}",
