@@ -234,7 +234,7 @@ pub struct AxisObserver {
     gated_run: u32,
     /// The sensors' own lags the estimate restores while a contact changes
     /// ([`Self::set_sensor_lags`]).
-    contact_lag: SensorLagRestoration,
+    lag_restoration: SensorLagRestoration,
     /// The estimates before the sensors' lags are restored (N) and the kinematic accelerations
     /// (m/s²) of the last measured samples, for their rates.
     readings: ReadingHistory,
@@ -289,18 +289,17 @@ impl ReadingHistory {
         if self.len < RATE_SAMPLES {
             return None;
         }
-        let mut rate = f64::NAN;
-        for i in 0..RATE_SAMPLES - 1 {
-            let d = (self.values[i] - self.values[i + 1]) / (self.ages[i + 1] - self.ages[i]);
-            rate = if rate.is_nan() {
-                d
-            } else if rate * d <= 0.0 {
+        let difference =
+            |i: usize| (self.values[i] - self.values[i + 1]) / (self.ages[i + 1] - self.ages[i]);
+        let mut rate = difference(0);
+        for i in 1..RATE_SAMPLES - 1 {
+            let d = difference(i);
+            if rate * d <= 0.0 {
                 return Some(0.0);
-            } else if d.abs() < rate.abs() {
-                d
-            } else {
-                rate
-            };
+            }
+            if d.abs() < rate.abs() {
+                rate = d;
+            }
         }
         Some(rate)
     }
@@ -363,7 +362,7 @@ impl AxisObserver {
             trust: 1.0,
             model_estimate: 0.0,
             gated_run: 0,
-            contact_lag: SensorLagRestoration::default(),
+            lag_restoration: SensorLagRestoration::default(),
             readings: ReadingHistory::default(),
             accelerations: ReadingHistory::default(),
             design,
@@ -379,17 +378,17 @@ impl AxisObserver {
     /// before `c` (`F̂'`, naive-fused blended with the model by the trust: with a trusted model
     /// its rate carries less of the accelerometers' noise) and the kinematic acceleration's,
     /// each where its last [`RATE_SAMPLES`] samples ramp (a step, as an impact's damper force,
-    /// is over within the sensor's lag at the next sample and is no rate), the second term the
-    /// inertial lag difference for the share
-    /// `1 − t` of it the model's own does not supply (its trust times its agreement). Both are
-    /// shrunk by their noise, `max(0, 1 − σ_c² / c²)` (`docs/observer.md` §3, "The sensors'
-    /// lags through a changing contact"). Not on a tool-mount axis (the force reaches the
-    /// sensor through the mount there); `force_sensor = 0` turns it off.
+    /// is over within the sensor's lag at the next sample and is no rate). The second term is
+    /// the inertial lag difference for the share `1 − t` of it that the model's own does not
+    /// supply (its trust times its agreement). Both are shrunk by their noise,
+    /// `max(0, 1 − σ_c² / c²)` (`docs/observer.md` §3, "The sensors' lags through a changing
+    /// contact"). Not on a tool-mount axis (the force reaches the sensor through the mount
+    /// there); `force_sensor = 0` turns it off.
     pub fn set_sensor_lags(&mut self, force_sensor: f64, accelerometer: f64) {
         let d = &self.design;
         let valid = |l: f64| l.is_finite() && l >= 0.0;
         if d.tool_mount || !(valid(force_sensor) && valid(accelerometer)) || force_sensor == 0.0 {
-            self.contact_lag = SensorLagRestoration::default();
+            self.lag_restoration = SensorLagRestoration::default();
             return;
         }
         let m = d.tool_mass;
@@ -399,7 +398,7 @@ impl AxisObserver {
         );
         let h = d.sample_period;
         let inertial = m * (force_sensor - accelerometer);
-        self.contact_lag = SensorLagRestoration {
+        self.lag_restoration = SensorLagRestoration {
             force_sensor,
             inertial,
             force_noise: 2.0 * (force_sensor / h).powi(2) * (r_uu + m * m * r_aa),
@@ -410,7 +409,7 @@ impl AxisObserver {
     /// The force sensor's lag (s) the estimate restores in a changing contact (0: none; see
     /// [`Self::set_sensor_lags`]).
     pub fn restored_force_sensor_lag(&self) -> f64 {
-        self.contact_lag.force_sensor
+        self.lag_restoration.force_sensor
     }
 
     /// The design it runs.
@@ -929,9 +928,9 @@ impl AxisObserver {
             self.accelerations.consistent_rate(),
         ) {
             (Some(estimate_rate), Some(acc_rate))
-                if naive_based && in_contact && self.contact_lag.force_sensor > 0.0 =>
+                if naive_based && in_contact && self.lag_restoration.force_sensor > 0.0 =>
             {
-                let l = &self.contact_lag;
+                let l = &self.lag_restoration;
                 let free_share = 1.0 - self.trust * lag_share;
                 let c = (l.force_sensor * estimate_rate + free_share * l.inertial * acc_rate)
                     / d.sample_period;
