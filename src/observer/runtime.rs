@@ -923,13 +923,16 @@ impl AxisObserver {
             naive.abs() > IN_CONTACT_N || self.filtered[FORCE_STATE].abs() > IN_CONTACT_N;
         let estimate = naive + self.trust * model_part;
         self.readings.push(estimate);
-        let sensor_lag = match (
-            self.readings.consistent_rate(),
-            self.accelerations.consistent_rate(),
-        ) {
-            (Some(estimate_rate), Some(acc_rate))
-                if naive_based && in_contact && self.lag_restoration.force_sensor > 0.0 =>
-            {
+        let restore = naive_based && in_contact && self.lag_restoration.force_sensor > 0.0;
+        let rates = restore
+            .then(|| {
+                self.readings
+                    .consistent_rate()
+                    .zip(self.accelerations.consistent_rate())
+            })
+            .flatten();
+        let sensor_lag = match rates {
+            Some((estimate_rate, acc_rate)) => {
                 let l = &self.lag_restoration;
                 let free_share = 1.0 - self.trust * lag_share;
                 let c = (l.force_sensor * estimate_rate + free_share * l.inertial * acc_rate)
