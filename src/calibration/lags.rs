@@ -144,8 +144,15 @@ pub(super) fn lags(
         .filter(|r| mounts[r.axis.index()].is_none())
         .cloned()
         .collect();
+    // Without a mount the rigid records are all of them, and the accelerometers' fit is the
+    // kinematic reference's.
     let (force_against_position, accelerometer_against_position) = if rigid.is_empty() {
         (None, None)
+    } else if rigid.len() == records.len() {
+        (
+            position_lag(records, h, force_sensor_chain),
+            against_position,
+        )
     } else {
         (
             position_lag(&rigid, h, force_sensor_chain),
