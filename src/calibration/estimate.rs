@@ -12,8 +12,8 @@ use super::checks::{
     check_saturation, check_time_units,
 };
 use super::file::{
-    AccelerometerCalibration, Axes, AxisCalibration, Calibration, KinematicReference,
-    ObserverMatrices, SensorLags, ToolMountCalibration,
+    AccelerometerCalibration, Axes, AxisCalibration, Calibration, ChainAlignmentCalibration,
+    KinematicReference, ObserverMatrices, SensorLags, ToolMountCalibration,
 };
 use super::fusion::{Fusion, fusion};
 use super::lags::{Lags, lags, step_records};
@@ -289,6 +289,10 @@ impl Steps {
             axis: Axes::from_fn(|axis| self.axis_calibration(axis.index())),
             kinematic_reference: self.kinematic_reference(),
             sensor_lags: self.sensor_lags(),
+            chain_alignment: self.lags.relative_delay.map(|d| ChainAlignmentCalibration {
+                accelerometers_after_force_sensor_s: d.delay_s,
+                residual_fraction: d.residual_fraction,
+            }),
             warnings: self.warnings(),
         }
     }

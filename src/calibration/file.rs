@@ -360,6 +360,11 @@ pub struct Calibration {
     /// fit ran to its bound or left more than 10 % of the signal).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor_lags: Option<SensorLags>,
+    /// The accelerometers' chain's delay after the force sensor's, which the observer aligns out
+    /// of contact. Absent in files written before it was and where the fit did not explain the
+    /// chains (it ran to its bound or left more than 10 % of the signal).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chain_alignment: Option<ChainAlignmentCalibration>,
     /// Things a person should know about this calibration.
     #[serde(default)]
     pub warnings: Vec<String>,
@@ -388,6 +393,19 @@ pub struct SensorLags {
     pub force_sensor_s: f64,
     /// The fused accelerometers' chain, s.
     pub accelerometer_s: f64,
+}
+
+/// The sensor chains' relative delay (fitted on the identification steps, where both sensors
+/// read the same free motion; independent of the robot model and of the measured position): the
+/// observer reads the earlier chain that much late out of contact (`docs/observer.md` §3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainAlignmentCalibration {
+    /// How much later the fused accelerometers read the tool's motion than the force sensor,
+    /// s (negative: earlier).
+    pub accelerometers_after_force_sensor_s: f64,
+    /// The fit's RMS residual over the RMS of the accelerometers' smoothed signal.
+    pub residual_fraction: f64,
 }
 
 /// A stored matrix, checked: `R` rows of `C` finite entries.
@@ -558,6 +576,26 @@ impl Calibration {
             }
             if !within_search(l.accelerometer_s) {
                 return bad("sensor_lags.accelerometer_s", &outside_search);
+            }
+        }
+        if let Some(c) = &self.chain_alignment {
+            let bound = super::lags::relative_delay_bound(self.sample_period_s);
+            let d = c.accelerometers_after_force_sensor_s;
+            if !(d.is_finite() && d.abs() <= bound) {
+                return bad(
+                    "chain_alignment.accelerometers_after_force_sensor_s",
+                    &format!(
+                        "must be finite, within ±{bound} s (the calibration's search at this \
+                         sample period)"
+                    ),
+                );
+            }
+            let r = c.residual_fraction;
+            if !(r.is_finite() && r >= 0.0) {
+                return bad(
+                    "chain_alignment.residual_fraction",
+                    "must be finite and not negative",
+                );
             }
         }
         if let Some(k) = &self.kinematic_reference {
@@ -769,6 +807,9 @@ impl Calibration {
         observer.set_lone_drift_scales(&scales);
         if let Some(l) = &self.sensor_lags {
             observer.set_sensor_lags(l.force_sensor_s, l.accelerometer_s);
+        }
+        if let Some(c) = &self.chain_alignment {
+            observer.set_chain_alignment(c.accelerometers_after_force_sensor_s);
         }
         let bound = 0.99 * super::estimate::MAX_LAG_S;
         if let Some(k) = &self.kinematic_reference {

@@ -38,6 +38,9 @@ pub(super) struct Lags {
     /// alone, where that fit lies inside the bound: the lag the observer restores with the
     /// force sensor's.
     pub accelerometer_on_rigid_axes_against_position_s: Option<f64>,
+    /// The accelerometers' chain's delay after the force sensor's, where the fit explains the
+    /// chains ([`relative_delay`]): what the observer aligns out of contact.
+    pub relative_delay: Option<RelativeDelay>,
 }
 
 /// The binomial smoother both signals pass through in the position-referenced fit: the second
@@ -172,7 +175,111 @@ pub(super) fn lags(
         accelerometer_against_position_s: against_position,
         force_sensor_against_position_s: force_against_position,
         accelerometer_on_rigid_axes_against_position_s: accelerometer_against_position,
+        relative_delay: relative_delay(records, h),
     })
+}
+
+/// The accelerometers' chain's delay after the force sensor's, fitted on the step records
+/// (s; negative: the accelerometers read first), with the RMS residual of the fit as a fraction
+/// of the RMS of the chain it explains.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct RelativeDelay {
+    /// `Δ = τ_a − τ_u`, s.
+    pub delay_s: f64,
+    /// RMS residual over RMS signal.
+    pub residual_fraction: f64,
+}
+
+/// Largest RMS residual of the relative-delay fit, as a fraction of the smoothed accelerometer
+/// chain's RMS, at which the two chains are taken to read the same motion (a choice): both
+/// read the tool body's acceleration in free motion whatever the robot does, so only noise,
+/// the chains' filters and the calibration's scale errors are left. Measured: see
+/// `docs/observer.md` §3.
+pub(super) const RELATIVE_DELAY_RESIDUAL_MAX: f64 = 0.1;
+
+/// The bound of the relative-delay search, s: two sample periods of latency and a millisecond
+/// of filtering on either chain, at least 10 ms, within the history the observer's alignment
+/// holds.
+pub(crate) fn relative_delay_bound(h: f64) -> f64 {
+    (2.0 * h + 2e-3)
+        .max(10e-3)
+        .min(crate::observer::alignment::ALIGNMENT_MAX_SAMPLES as f64 * h)
+}
+
+/// The accelerometers' delay after the force sensor on the step records: the shift `Δ` (s)
+/// that best lays the force sensor's inertial signal `(u − ū)/m` over the fused accelerometers'
+/// `f̂ − f̄`, both smoothed by [`SMOOTHER`], in least squares over all records (a grid of an
+/// eighth of a sample over `± relative_delay_bound`, then golden section around its best).
+/// Model-free and position-free: in free motion both sensors read the tool body's acceleration
+/// (on a compliant mount too: the sensor carries the tool body), so a structural mode, an
+/// integrator or an arm's coupling does not enter it. `None` where the records are too short,
+/// the fit runs to the bound or leaves more than [`RELATIVE_DELAY_RESIDUAL_MAX`] of the signal.
+pub(super) fn relative_delay(records: &[LagRecord], h: f64) -> Option<RelativeDelay> {
+    let smoothed_chains: Vec<(Vec<f64>, Vec<f64>)> = records
+        .iter()
+        .filter(|r| r.measured.force_sensor.len() >= 4 * SMOOTHER.len())
+        .map(|r| {
+            let smooth = |x: &[f64]| (2..x.len() - 2).map(|k| smoothed(x, k)).collect();
+            (
+                smooth(&r.measured.force_sensor),
+                smooth(&r.measured.accelerometer),
+            )
+        })
+        .collect();
+    if smoothed_chains.is_empty() {
+        return None;
+    }
+    let bound = relative_delay_bound(h);
+    let margin = (bound / h).ceil() as usize + 2;
+    let cost = |delay: f64| -> f64 {
+        let shift = delay / h;
+        smoothed_chains
+            .iter()
+            .filter(|(u, _)| u.len() > 2 * margin + 1)
+            .map(|(u, a)| {
+                (margin..a.len() - margin)
+                    .map(|k| {
+                        // The force chain at t − Δ, linear between samples.
+                        let x = k as f64 - shift;
+                        let i = x.floor();
+                        let f = x - i;
+                        let i = i as usize;
+                        let e = a[k] - ((1.0 - f) * u[i] + f * u[i + 1]);
+                        e * e
+                    })
+                    .sum::<f64>()
+            })
+            .sum()
+    };
+    let step = h / 8.0;
+    let steps = (bound / step).floor() as i64;
+    let best = (-steps..=steps)
+        .map(|n| n as f64 * step)
+        .min_by(|x, y| cost(*x).total_cmp(&cost(*y)))?;
+    let delay = golden_section(
+        (best - step).max(-bound),
+        (best + step).min(bound),
+        1e-7,
+        &mut |d: f64| cost(d),
+    );
+    let signal: f64 = smoothed_chains
+        .iter()
+        .filter(|(u, _)| u.len() > 2 * margin + 1)
+        .map(|(_, a)| {
+            a[margin..a.len() - margin]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>()
+        })
+        .sum();
+    let residual_fraction = (cost(delay) / signal).sqrt();
+    (delay.abs() < 0.99 * bound
+        && residual_fraction.is_finite()
+        && residual_fraction <= RELATIVE_DELAY_RESIDUAL_MAX)
+        .then_some(RelativeDelay {
+            delay_s: delay,
+            residual_fraction,
+        })
 }
 
 /// The force sensor's chain of a record.

@@ -60,7 +60,8 @@ pub use budget::{BudgetAxis, BudgetState, ForceBudget, force_budget};
 pub use estimate::{CalibrationSettings, Provenance, StiffnessSource, calibrate};
 pub use file::{
     AccelerometerCalibration, Axes, AxisCalibration, Calibration, CalibrationFileError,
-    KinematicReference, ObserverMatrices, SensorLags, ToolMountCalibration,
+    ChainAlignmentCalibration, KinematicReference, ObserverMatrices, SensorLags,
+    ToolMountCalibration,
 };
 pub use live::{CalibrationRun, calibrate_cell, run_program_and_calibrate};
 pub use report::render_report;

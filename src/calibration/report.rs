@@ -234,6 +234,28 @@ fn accelerometers(md: &mut Markdown, cal: &Calibration, prov: &Provenance) {
              show the tool's motion): the observer does not restore them through a contact.",
         ),
     }
+    match &cal.chain_alignment {
+        Some(c) => {
+            let d = c.accelerometers_after_force_sensor_s;
+            md.line(format!(
+                "\nThe accelerometers read the tool's motion {:.2} ms {} the force sensor (fitted \
+                 on the steps, {:.1} % of the signal left): out of contact the observer reads the \
+                 {} chain that much late, so that naive-fused is exact in free motion.",
+                d.abs() * 1e3,
+                if d >= 0.0 { "after" } else { "before" },
+                c.residual_fraction * 100.0,
+                if d >= 0.0 {
+                    "force sensor's"
+                } else {
+                    "accelerometers'"
+                },
+            ));
+        }
+        None => md.line(
+            "\nThe chains' relative delay is not calibrated (its fit ran to its bound or left \
+             more than 10 % of the signal): the observer does not align them.",
+        ),
+    }
     md.line("");
 }
 

@@ -15,6 +15,7 @@
 //!
 //! The derivation is written down in `docs/observer.md`.
 
+pub mod alignment;
 pub mod baselines;
 pub mod channels;
 pub mod design;

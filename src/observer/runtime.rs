@@ -5,6 +5,7 @@ use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
 use nalgebra::RowVector3;
 
+use super::alignment::ChainAlignment;
 use super::channels::{
     AccelerometerChannels, ChannelReferences, ChannelSettings, ForceChannels,
     SpecificForcePrediction, rotate_variance,
@@ -239,6 +240,8 @@ pub struct AxisObserver {
     /// (m/s²) of the last measured samples, for their rates.
     readings: ReadingHistory,
     accelerations: ReadingHistory,
+    /// The sensor chains' alignment out of contact ([`Self::set_chain_alignment`]).
+    alignment: ChainAlignment,
 }
 
 /// What [`AxisObserver::set_sensor_lags`] restores: the force sensor's lag `τ_u` (s; 0: off),
@@ -365,6 +368,7 @@ impl AxisObserver {
             lag_restoration: SensorLagRestoration::default(),
             readings: ReadingHistory::default(),
             accelerations: ReadingHistory::default(),
+            alignment: ChainAlignment::default(),
             design,
         }
     }
@@ -404,6 +408,26 @@ impl AxisObserver {
             force_noise: 2.0 * (force_sensor / h).powi(2) * (r_uu + m * m * r_aa),
             inertial_noise: 2.0 * (inertial / h).powi(2) * r_aa,
         };
+    }
+
+    /// Aligns the sensor chains out of contact: the accelerometers read the tool's motion
+    /// `relative_delay` (s) after the force sensor (negative: before it; calibrated on the
+    /// identification steps, where both read the same free motion). Out of contact the
+    /// naive-fused part of the estimate (what the trust leaves to it, and what the model's own
+    /// lag difference does not supply in a transient) is `u'(t − Δ) − m â` (or `u' − m â(t + Δ)`),
+    /// exact in free motion whatever the robot does; in contact the contact force is read
+    /// undelayed (`docs/observer.md` §3, "The sensor chains' alignment in free motion"). 0
+    /// turns it off; a delay longer than
+    /// [`ALIGNMENT_MAX_SAMPLES`](super::alignment::ALIGNMENT_MAX_SAMPLES) sample periods, or not
+    /// finite, too.
+    pub fn set_chain_alignment(&mut self, relative_delay: f64) {
+        self.alignment = ChainAlignment::new(relative_delay, self.design.sample_period);
+    }
+
+    /// The relative delay of the chains the estimate aligns out of contact, s (0: none; see
+    /// [`Self::set_chain_alignment`]).
+    pub fn chain_alignment(&self) -> f64 {
+        self.alignment.relative_delay(self.design.sample_period)
     }
 
     /// The force sensor's lag (s) the estimate restores in a changing contact (0: none; see
@@ -634,6 +658,7 @@ impl AxisObserver {
         self.gated_run = 0;
         self.readings = ReadingHistory::default();
         self.accelerations = ReadingHistory::default();
+        self.alignment.reset();
     }
 
     /// Start consistent with the first sample: the force `F = u' − m â`, the model at rest on
@@ -921,7 +946,31 @@ impl AxisObserver {
         // accelerometers see the deceleration it causes) and so is not the sensor's lagged one.
         let in_contact =
             naive.abs() > IN_CONTACT_N || self.filtered[FORCE_STATE].abs() > IN_CONTACT_N;
-        let estimate = naive + self.trust * model_part;
+        // Out of contact the naive-fused part of the estimate (the share the trust and, in a
+        // transient, the model's agreement leave to it) is read with the chains aligned.
+        let free_share = 1.0 - self.trust * lag_share;
+        let aligned = self.alignment.naive(force, acc, m);
+        let alignment = if self.alignment.is_active() {
+            let weight = self.alignment.weight(
+                self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)],
+                m,
+                self.monitor.consistency_ratio,
+            );
+            // The windows learn outside transients (an impact's first samples are no chain
+            // mismatch); in contact the contact force is read undelayed.
+            if !transient {
+                self.alignment.observe(self.alpha);
+            }
+            let term = free_share * weight * (aligned - naive);
+            if aligned.abs() > IN_CONTACT_N || !term.is_finite() {
+                0.0
+            } else {
+                term
+            }
+        } else {
+            0.0
+        };
+        let estimate = naive + self.trust * model_part + alignment;
         self.readings.push(estimate);
         let restore = naive_based && in_contact && self.lag_restoration.force_sensor > 0.0;
         let rates = restore
@@ -934,7 +983,6 @@ impl AxisObserver {
         let sensor_lag = match rates {
             Some((estimate_rate, acc_rate)) => {
                 let l = &self.lag_restoration;
-                let free_share = 1.0 - self.trust * lag_share;
                 let c = (l.force_sensor * estimate_rate + free_share * l.inertial * acc_rate)
                     / d.sample_period;
                 let noise = l.force_noise + free_share * free_share * l.inertial_noise;
@@ -982,6 +1030,7 @@ impl AxisObserver {
         self.covariance_settled = false;
         self.readings.coasted += 1;
         self.accelerations.coasted += 1;
+        self.alignment.coast();
         self.filtered = self.predicted;
         self.predicted = d.a * self.filtered + d.b * r;
     }
@@ -1402,6 +1451,15 @@ impl ForceObserver {
     pub fn without_kinematic_reference(&mut self) {
         self.channels
             .set_kinematics(Vector3::zeros(), 0.0, Vector3::zeros());
+    }
+
+    /// Aligns the sensor chains out of contact on every world axis: the accelerometers read
+    /// `relative_delay` (s) after the force sensor ([`AxisObserver::set_chain_alignment`]); 0
+    /// turns it off.
+    pub fn set_chain_alignment(&mut self, relative_delay: f64) {
+        for axis in &mut self.axes {
+            axis.set_chain_alignment(relative_delay);
+        }
     }
 
     /// The sensors' own lags (s), restored on every world axis without a tool mount while a

@@ -252,6 +252,47 @@ fn sensor_lags_outside_the_lag_search_or_not_finite_are_refused() {
     );
 }
 
+/// The chains' relative delay: outside the search the calibration runs at the file's sample
+/// period (±10 ms at 4 ms), or not finite, is refused with its key named; absent (a file from
+/// before it, or chains whose fit did not explain them), the file loads and nothing is aligned;
+/// the stored one reaches every axis of the observer.
+#[test]
+fn a_chain_alignment_outside_the_search_or_not_finite_is_refused() {
+    let key = "accelerometers_after_force_sensor_s";
+    for bad in [-0.011, 0.011, f64::NAN, f64::INFINITY] {
+        let mut t = stored();
+        t["chain_alignment"][key] = toml::Value::Float(bad);
+        assert_eq!(
+            refused_key(load(&t, "chain_alignment.toml")),
+            format!("chain_alignment.{key}"),
+            "{bad}"
+        );
+    }
+    let mut t = stored();
+    t["chain_alignment"]["residual_fraction"] = toml::Value::Float(-0.1);
+    assert_eq!(
+        refused_key(load(&t, "chain_alignment_residual.toml")),
+        "chain_alignment.residual_fraction"
+    );
+    let mut t = stored();
+    t.remove("chain_alignment");
+    let cal = load(&t, "no_chain_alignment.toml").expect("a file without it loads");
+    let observer = cal.observer().expect("observer");
+    assert!(observer.axes().iter().all(|a| a.chain_alignment() == 0.0));
+    let stored_cal = load(&stored(), "stored.toml").expect("loads");
+    let delay = stored_cal
+        .chain_alignment
+        .expect("the example calibration has it")
+        .accelerometers_after_force_sensor_s;
+    let observer = stored_cal.observer().expect("observer");
+    assert!(
+        observer
+            .axes()
+            .iter()
+            .all(|a| (a.chain_alignment() - delay).abs() < 1e-12)
+    );
+}
+
 /// A compliant tool mount is part of what the stored observer was designed from: the paper
 /// cell's file (mount along x) saves and loads; with its `[axis.x.tool_mount]` removed, or a
 /// mount added to the default cell's rigid axis, the stored observer no longer matches and the

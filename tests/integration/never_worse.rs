@@ -123,6 +123,36 @@ fn run_world(s: &Scenario) -> (Vec<String>, Vec<String>) {
     };
     let mut violations = Vec::new();
     let mut margins = Vec::new();
+    // The chains' relative delay the observer aligns (issue 11: latency within 0.5 ms): the
+    // accelerometers' first-order filters and latencies against the force sensor's.
+    let lag = |hz: f64| 1.0 / (2.0 * std::f64::consts::PI * hz);
+    let accelerometers = s
+        .accelerometer
+        .iter()
+        .map(|a| lag(a.bandwidth_hz) + a.latency_s)
+        .sum::<f64>()
+        / s.accelerometer.len() as f64;
+    let chains = accelerometers - (lag(s.force_sensor.cutoff_hz) + s.force_sensor.latency_s);
+    if let Some(c) = &cal.chain_alignment {
+        eprintln!(
+            "chain delay: seed {} fitted {:.3} ms, chains {:.3} ms",
+            s.seed,
+            c.accelerometers_after_force_sensor_s * 1e3,
+            chains * 1e3
+        );
+    }
+    match cal.chain_alignment {
+        Some(c) if (c.accelerometers_after_force_sensor_s - chains).abs() <= 0.5e-3 => {}
+        Some(c) => violations.push(format!(
+            "chain delay {:.3} ms against the chains' {:.3} ms",
+            c.accelerometers_after_force_sensor_s * 1e3,
+            chains * 1e3
+        )),
+        None => violations.push(format!(
+            "no chain delay calibrated (the chains' {:.3} ms)",
+            chains * 1e3
+        )),
+    }
     for approach in APPROACHES {
         let mut options = ExperimentOptions::paper(approach);
         options.trajectory.tool_tip = nalgebra::Vector3::from(s.tool.tip_offset_m);

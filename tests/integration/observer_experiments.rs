@@ -6,7 +6,7 @@ use forcefuse::calibration::Calibration;
 use forcefuse::experiment::{APPROACHES, EstimatorScore, ExperimentOptions, run_simulated, score};
 use forcefuse::metrics::Phase;
 use forcefuse::observer::{ESTIMATE_COLUMNS, estimate_offline};
-use forcefuse::program::Approach;
+use forcefuse::program::{Approach, FreeContact, FreeContactOptions};
 use forcefuse::scenario::Scenario;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -323,6 +323,111 @@ fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_c
             without[2]
         );
     }
+}
+
+/// The paper's cell with a 6 ms accelerometer latency and a 16 Hz structural mode between the
+/// motor and the flange (and integral action): the robot model misses the mode, and
+/// naive-fused, which the observer falls back on there, reads the ringing tool 60 % wrong at
+/// 16 Hz through the latency. Under impedance control with the estimate in the loop that error
+/// feeds back: without the chains' alignment the loop rang up to ±30 m/s² before the impact.
+fn latent_accelerometers_on_a_ringing_robot() -> Scenario {
+    let mut s = Scenario::paper_default();
+    for a in &mut s.accelerometer {
+        a.latency_s = 6e-3;
+    }
+    s.robot.flex_freq_hz = 16.0;
+    s.robot.flex_damping_ratio = 0.05;
+    s.robot.integral_gain_per_s = 5.0;
+    s.screen.stiffness_n_per_m = 20e3;
+    s
+}
+
+#[test]
+fn the_chains_relative_delay_is_calibrated_and_the_impedance_loop_does_not_ring_in_free_motion() {
+    let scenario = latent_accelerometers_on_a_ringing_robot();
+    let cal = calibrated(&scenario);
+    let alignment = cal.chain_alignment.expect("the chains' relative delay");
+    // First-order chains of 200 Hz and 500 Hz, and the latency: 6 + 0.32 − 0.80 ms.
+    let tau = |hz: f64| 1.0 / (2.0 * std::f64::consts::PI * hz);
+    let truth = 6e-3 + tau(500.0) - tau(200.0);
+    let delay = alignment.accelerometers_after_force_sensor_s;
+    eprintln!(
+        "relative delay {:.3} ms (chains {:.3} ms), residual {:.1} %",
+        delay * 1e3,
+        truth * 1e3,
+        alignment.residual_fraction * 100.0
+    );
+    assert!(
+        (delay - truth).abs() <= 0.25e-3,
+        "{delay} s against {truth} s"
+    );
+    let unaligned = Calibration {
+        chain_alignment: None,
+        ..cal.clone()
+    };
+    let approach = Approach::Axis(forcefuse::frames::Axis::Y);
+    let mut options = ExperimentOptions::paper(approach);
+    options.impedance = forcefuse::control::ImpedanceSettings::for_environments_up_to(
+        scenario.screen.stiffness_n_per_m,
+    );
+    // The tool's largest acceleration over the half second before the impact (the approach,
+    // after the loop's start-up).
+    let peak_before_impact = |log: &forcefuse::log::Log, truth: &forcefuse::log::Truth| {
+        let f = &truth.contact_force;
+        let on = (0..f.len()).find(|&k| f[k].norm() > 0.0).expect("impact");
+        let a: Vec<&[f64]> = ["true_ax", "true_ay", "true_az"]
+            .map(|c| truth.column(c).expect("true acceleration"))
+            .to_vec();
+        let start = log.t.partition_point(|&t| t < log.t[on] - 0.5);
+        let peak = (start..on)
+            .map(|k| (a[0][k].powi(2) + a[1][k].powi(2) + a[2][k].powi(2)).sqrt())
+            .fold(0.0, f64::max);
+        (log.t[on], peak)
+    };
+    // The robot's own ringing under the same program, position controlled (no force feedback).
+    let free_contact = FreeContactOptions::approach(approach);
+    let position_controlled = forcefuse::sim::simulate(&scenario, |start, h| {
+        FreeContact::new(start, h, &free_contact)
+    })
+    .expect("position-controlled run");
+    let (_, servo_peak) = peak_before_impact(&position_controlled.log, &position_controlled.truth);
+    // Under impedance control: the peak and the free-motion RMS errors.
+    let free_motion = |cal: &Calibration| {
+        let run = run_simulated(&scenario, cal, &options).expect("experiment runs");
+        let (t_on, peak) = peak_before_impact(&run.log, &run.truth);
+        let estimates = estimate_offline(&run.log, cal.observer().unwrap()).expect("offline");
+        let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
+        let rms = |name: &str| {
+            by_name(&scores, name)
+                .metrics
+                .rms_n(Phase::Free)
+                .expect("free")
+        };
+        (t_on, peak, rms("observer"), rms("naive_fused"))
+    };
+    let (t_on, peak, observer, naive_fused) = free_motion(&cal);
+    let (_, peak_unaligned, observer_unaligned, naive_fused_unaligned) = free_motion(&unaligned);
+    eprintln!(
+        "impact at {t_on:.3} s; before it: peak |a| {peak:.2} m/s² ({peak_unaligned:.2} \
+         without the alignment, {servo_peak:.2} position controlled); free-motion RMS \
+         observer {observer:.3} N, naive-fused {naive_fused:.3} N ({observer_unaligned:.3} / \
+         {naive_fused_unaligned:.3} without)"
+    );
+    // Position controlled the approach is a cruise (nil acceleration); under impedance control
+    // the loop's start-up ringing has decayed to a few tenths of a m/s² (0.37 measured) by then.
+    assert!(
+        peak <= 0.5,
+        "the loop rang: {peak} m/s² ({servo_peak} m/s² position controlled)"
+    );
+    assert!(
+        peak_unaligned > 3.0 * peak,
+        "without the alignment the loop should ring (this cell is the test's point): \
+         {peak_unaligned} m/s²"
+    );
+    assert!(
+        observer <= 0.6 * naive_fused,
+        "free motion: observer {observer} N against naive-fused {naive_fused} N"
+    );
 }
 
 /// A random scenario in the issue's ranges.

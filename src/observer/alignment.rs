@@ -1,0 +1,254 @@
+//! The sensor chains' alignment: the force sensor and the accelerometers read the tool's motion
+//! through chains of different delay (filters, latency). In free motion `u' = m a` exactly, so
+//! naive-fused `u' − m â` is wrong by `m (a(t − τ_u) − a(t − τ_a))`: at a 16 Hz structural mode
+//! with a 6 ms accelerometer latency that is 60 % of the tool's inertial force. Delaying the
+//! earlier chain by the calibrated relative delay `Δ = τ_a − τ_u` removes it at every frequency,
+//! model-free; the price is that a contact force is read `|Δ|` late, so the observer uses the
+//! aligned difference only out of contact (`docs/observer.md` §3, "The sensor chains'
+//! alignment in free motion").
+
+/// Longest relative delay the alignment holds, in sample periods (a fixed-size history: no
+/// allocation per sample).
+pub const ALIGNMENT_MAX_SAMPLES: usize = 16;
+
+/// A fixed-size history of one chain's readings, newest at `head` (a ring).
+#[derive(Clone, Copy, Debug, Default)]
+struct History {
+    values: [f64; ALIGNMENT_MAX_SAMPLES + 2],
+    head: usize,
+    len: usize,
+}
+
+impl History {
+    #[inline]
+    fn push(&mut self, value: f64) {
+        let n = self.values.len();
+        self.head = (self.head + 1) % n;
+        self.values[self.head] = value;
+        self.len = (self.len + 1).min(n);
+    }
+
+    /// The reading `delay` samples ago, linear between samples (the oldest where the history
+    /// does not reach back that far; at least one reading pushed).
+    #[inline]
+    fn at(&self, delay: f64) -> f64 {
+        let n = self.values.len();
+        let read = |age: usize| self.values[(self.head + n - age.min(self.len - 1)) % n];
+        let whole = delay.floor();
+        let fraction = delay - whole;
+        let age = whole as usize;
+        (1.0 - fraction) * read(age) + fraction * read(age + 1)
+    }
+
+    fn newest(&self) -> Option<f64> {
+        (self.len > 0).then(|| self.values[self.head])
+    }
+}
+
+/// The chains' histories, the delay the earlier one is read at, and the windows that say how
+/// much of the alignment to apply.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct ChainAlignment {
+    /// The relative delay, in sample periods (0: off).
+    delay: f64,
+    /// Whether the accelerometers' chain is the earlier one (it is then the delayed one).
+    delay_accelerometers: bool,
+    force: History,
+    acceleration: History,
+    /// This sample's mismatch `plain − aligned` (N) and the inertial part of a mismatch, the
+    /// accelerometers' change over the delay times the mass (N).
+    mismatch: f64,
+    inertial: f64,
+    /// Windowed mean squares of the two, N².
+    mismatch_window: f64,
+    inertial_window: f64,
+}
+
+impl ChainAlignment {
+    /// The alignment of chains whose accelerometers read `relative_delay` (s) after the force
+    /// sensor (negative: before it), sampled every `h` (s). Off for a delay that is not finite,
+    /// below a hundredth of a sample, or longer than [`ALIGNMENT_MAX_SAMPLES`] (the calibration
+    /// file's check refuses such a delay before it gets here).
+    pub(crate) fn new(relative_delay: f64, h: f64) -> Self {
+        let delay = (relative_delay / h).abs();
+        if !(delay.is_finite() && h > 0.0) || delay < 0.01 || delay > ALIGNMENT_MAX_SAMPLES as f64 {
+            return Self::default();
+        }
+        Self {
+            delay,
+            delay_accelerometers: relative_delay < 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// Whether it aligns anything.
+    pub(crate) fn is_active(&self) -> bool {
+        self.delay > 0.0
+    }
+
+    /// The relative delay, s (see [`Self::new`]; 0: off), for sample period `h` (s).
+    pub(crate) fn relative_delay(&self, h: f64) -> f64 {
+        if self.delay_accelerometers {
+            -self.delay * h
+        } else {
+            self.delay * h
+        }
+    }
+
+    /// Forget the histories and the windows.
+    pub(crate) fn reset(&mut self) {
+        *self = Self {
+            delay: self.delay,
+            delay_accelerometers: self.delay_accelerometers,
+            ..Self::default()
+        };
+    }
+
+    /// This sample's naive-fused difference with the chains aligned, `u'(t − Δ) − m â` or
+    /// `u' − m â(t + Δ)` (N), from this sample's force `force` (N), kinematic acceleration `acc`
+    /// (m/s²) and tool mass `mass` (kg); keeps the sample's mismatch for
+    /// [`Self::observe`]. Until the histories reach back `Δ` the oldest reading stands in.
+    #[inline]
+    pub(crate) fn naive(&mut self, force: f64, acc: f64, mass: f64) -> f64 {
+        self.force.push(force);
+        self.acceleration.push(acc);
+        let inertial = mass * (acc - self.acceleration.at(self.delay));
+        let aligned = if self.delay_accelerometers {
+            force - mass * self.acceleration.at(self.delay)
+        } else {
+            self.force.at(self.delay) - mass * acc
+        };
+        self.mismatch = force - mass * acc - aligned;
+        self.inertial = inertial;
+        aligned
+    }
+
+    /// Adds this sample's mismatch and its inertial part to their windows (weight `alpha`).
+    #[inline]
+    pub(crate) fn observe(&mut self, alpha: f64) {
+        self.mismatch_window += alpha * (self.mismatch * self.mismatch - self.mismatch_window);
+        self.inertial_window += alpha * (self.inertial * self.inertial - self.inertial_window);
+    }
+
+    /// A sample without readings (dropped): the newest readings are held for it.
+    #[inline]
+    pub(crate) fn coast(&mut self) {
+        if let (Some(f), Some(a)) = (self.force.newest(), self.acceleration.newest()) {
+            self.force.push(f);
+            self.acceleration.push(a);
+        }
+    }
+
+    /// How much of the alignment to apply, `[0, 1]`: the share of the windowed mismatch
+    /// `J = E[(plain − aligned)²]` that the motion's inertia explains, `(J_i − χ₀ σ²) / J`,
+    /// where `J_i` is the windowed square of the accelerometers' change over the delay times
+    /// the mass, `σ² = 2 m² σ_a²` (`acceleration_variance` (m/s²)², `mass` kg) its noise and `χ₀`
+    /// (`room`) the room for the window's scatter. In free motion the mismatch is all inertia
+    /// and this is `1 − χ₀ σ² / J`: in a cruise, where it stays within the noise, the
+    /// alignment has nothing to remove and would read an impact's first samples late (the
+    /// earlier chain sees them first); where the motion makes the chains disagree
+    /// (accelerations, a structural mode ringing) it applies in full. In contact a change of
+    /// the contact force adds to `J` what the delayed force reading would lag by, not to `J_i`:
+    /// the plain difference keeps the slow changes of the contact, the aligned one takes a
+    /// vibration.
+    #[inline]
+    pub(crate) fn weight(&self, acceleration_variance: f64, mass: f64, room: f64) -> f64 {
+        let noise = 2.0 * mass * mass * acceleration_variance;
+        let weight = (self.inertial_window - room * noise) / self.mismatch_window;
+        // No window yet, or readings beyond any sensor's range (an overflowing window): none.
+        if weight.is_finite() {
+            weight.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_delayed_chain_is_read_at_its_delay_between_samples() {
+        let h = 0.004;
+        // Accelerometers 6 ms after the force sensor: the force is read 1.5 samples late.
+        let mut a = ChainAlignment::new(0.006, h);
+        assert!(a.is_active());
+        assert!((a.relative_delay(h) - 0.006).abs() < 1e-15);
+        let mut last = 0.0;
+        for k in 0..10 {
+            last = a.naive(k as f64, 0.0, 2.0);
+        }
+        assert!((last - 7.5).abs() < 1e-12, "{last}");
+        // The other way round: the acceleration is delayed, weighed by the mass.
+        let mut b = ChainAlignment::new(-0.002, h);
+        for k in 0..10 {
+            last = b.naive(0.0, k as f64, 2.0);
+        }
+        assert!((last + 2.0 * 8.5).abs() < 1e-12, "{last}");
+    }
+
+    #[test]
+    fn free_motion_through_mismatched_delays_is_aligned_exactly() {
+        // A 16 Hz oscillation read by a force sensor without delay and accelerometers 6 ms late:
+        // naive-fused is wrong by 56 % of the inertial force; aligned, by the linear
+        // interpolation's error only.
+        let (h, delta, m, w) = (0.004, 0.006, 13.0, 2.0 * std::f64::consts::PI * 16.0);
+        let mut a = ChainAlignment::new(delta, h);
+        let (mut worst_naive, mut worst_aligned) = (0.0_f64, 0.0_f64);
+        for k in 0..500 {
+            let t = k as f64 * h;
+            let (u, acc) = (m * (w * t).sin(), (w * (t - delta)).sin());
+            let aligned = a.naive(u, acc, m);
+            if k > 10 {
+                worst_naive = worst_naive.max((u - m * acc).abs());
+                worst_aligned = worst_aligned.max(aligned.abs());
+            }
+        }
+        assert!(worst_naive > 0.5 * m, "{worst_naive}");
+        assert!(worst_aligned < 0.05 * m, "{worst_aligned}");
+    }
+
+    #[test]
+    fn the_alignment_applies_where_inertia_makes_the_chains_disagree_and_not_in_a_cruise() {
+        let (h, delta, m) = (0.004, 0.006, 13.0);
+        let alpha = 1.0 - (-h / 0.05f64).exp();
+        let (sigma_a, sigma_u) = (0.06, 0.5);
+        // Deterministic stand-ins for white noise (a fixed pseudo-random sequence).
+        let mut state = 0x2545_f491_u64;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state as f64 / u64::MAX as f64 - 0.5) * 12f64.sqrt()
+        };
+        let run = |oscillation: f64, contact_ramp: f64, noise: &mut dyn FnMut() -> f64| {
+            let mut a = ChainAlignment::new(delta, h);
+            let w = 2.0 * std::f64::consts::PI * 16.0;
+            for k in 0..250 {
+                let t = k as f64 * h;
+                let acc = oscillation * (w * (t - delta)).sin() + sigma_a * noise();
+                let u = m * oscillation * (w * t).sin() + contact_ramp * t + sigma_u * noise();
+                a.naive(u, acc, m);
+                a.observe(alpha);
+            }
+            a.weight(sigma_a * sigma_a, m, 2.0)
+        };
+        // A cruise: nothing but noise, nothing to align.
+        assert!(run(0.0, 0.0, &mut noise) < 0.05);
+        // A structural mode ringing at 2 m/s²: the mismatch is the motion's inertia.
+        assert!(run(2.0, 0.0, &mut noise) > 0.9);
+        // A contact force ramping at 2 kN/s: the mismatch is the force's change, which the
+        // plain difference reads undelayed.
+        assert!(run(0.0, 2000.0, &mut noise) < 0.05);
+    }
+
+    #[test]
+    fn no_or_impossible_delays_turn_it_off() {
+        for d in [0.0, 1e-6, f64::NAN, f64::INFINITY, 1.0] {
+            assert!(!ChainAlignment::new(d, 0.004).is_active(), "{d}");
+        }
+        let mut off = ChainAlignment::new(0.0, 0.004);
+        assert_eq!(off.naive(3.0, 1.0, 2.0), 1.0);
+    }
+}
