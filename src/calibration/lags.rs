@@ -208,8 +208,8 @@ pub(crate) fn relative_delay_bound(h: f64) -> f64 {
 
 /// The accelerometers' delay after the force sensor on the step records: the shift `Δ` (s)
 /// that best lays the force sensor's inertial signal `(u − ū)/m` over the fused accelerometers'
-/// `f̂ − f̄`, both smoothed by [`SMOOTHER`], in least squares over all records (a grid of an
-/// eighth of a sample over `± relative_delay_bound`, then golden section around its best).
+/// `f̂ − f̄`, both smoothed by [`SMOOTHER`], in least squares over all records (a grid of half
+/// a sample over `± relative_delay_bound`, then golden section around its best).
 /// Model-free and position-free: in free motion both sensors read the tool body's acceleration
 /// (on a compliant mount too: the sensor carries the tool body), so a structural mode, an
 /// integrator or an arm's coupling does not enter it. `None` where the records are too short,
@@ -251,15 +251,20 @@ pub(super) fn relative_delay(records: &[LagRecord], h: f64) -> Option<RelativeDe
             })
             .sum()
     };
-    let step = h / 8.0;
+    // Half a sample between grid points: the binomial smoother passes a quarter of the signal
+    // at a quarter of the sampling rate and less above, so the cost's minima are wider.
+    let step = h / 2.0;
     let steps = (bound / step).floor() as i64;
-    let best = (-steps..=steps)
-        .map(|n| n as f64 * step)
-        .min_by(|x, y| cost(*x).total_cmp(&cost(*y)))?;
+    let (best, _) = (-steps..=steps)
+        .map(|n| {
+            let d = n as f64 * step;
+            (d, cost(d))
+        })
+        .min_by(|x, y| x.1.total_cmp(&y.1))?;
     let delay = golden_section(
         (best - step).max(-bound),
         (best + step).min(bound),
-        1e-7,
+        1e-6,
         &mut |d: f64| cost(d),
     );
     let signal: f64 = smoothed_chains
