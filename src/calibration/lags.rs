@@ -212,12 +212,18 @@ pub(crate) fn relative_delay_bound(h: f64) -> f64 {
 /// a sample over `± relative_delay_bound`, then golden section around its best).
 /// Model-free and position-free: in free motion both sensors read the tool body's acceleration
 /// (on a compliant mount too: the sensor carries the tool body), so a structural mode, an
-/// integrator or an arm's coupling does not enter it. `None` where the records are too short,
+/// integrator or an arm's coupling does not enter it. `None` where every record is too short,
 /// the fit runs to the bound or leaves more than [`RELATIVE_DELAY_RESIDUAL_MAX`] of the signal.
 pub(super) fn relative_delay(records: &[LagRecord], h: f64) -> Option<RelativeDelay> {
+    let bound = relative_delay_bound(h);
+    // Rows a shift within the bound can reach on both sides.
+    let margin = (bound / h).ceil() as usize + 2;
     let smoothed_chains: Vec<(Vec<f64>, Vec<f64>)> = records
         .iter()
-        .filter(|r| r.measured.force_sensor.len() >= 4 * SMOOTHER.len())
+        .filter(|r| {
+            let n = r.measured.force_sensor.len();
+            n >= 4 * SMOOTHER.len() && n > 2 * margin + 5
+        })
         .map(|r| {
             let smooth = |x: &[f64]| (2..x.len() - 2).map(|k| smoothed(x, k)).collect();
             (
@@ -229,13 +235,10 @@ pub(super) fn relative_delay(records: &[LagRecord], h: f64) -> Option<RelativeDe
     if smoothed_chains.is_empty() {
         return None;
     }
-    let bound = relative_delay_bound(h);
-    let margin = (bound / h).ceil() as usize + 2;
     let cost = |delay: f64| -> f64 {
         let shift = delay / h;
         smoothed_chains
             .iter()
-            .filter(|(u, _)| u.len() > 2 * margin + 1)
             .map(|(u, a)| {
                 (margin..a.len() - margin)
                     .map(|k| {
@@ -269,7 +272,6 @@ pub(super) fn relative_delay(records: &[LagRecord], h: f64) -> Option<RelativeDe
     );
     let signal: f64 = smoothed_chains
         .iter()
-        .filter(|(u, _)| u.len() > 2 * margin + 1)
         .map(|(_, a)| {
             a[margin..a.len() - margin]
                 .iter()

@@ -3,9 +3,10 @@
 //! naive-fused `u' − m â` is wrong by `m (a(t − τ_u) − a(t − τ_a))`: at a 16 Hz structural mode
 //! with a 6 ms accelerometer latency that is 60 % of the tool's inertial force. Delaying the
 //! earlier chain by the calibrated relative delay `Δ = τ_a − τ_u` removes it at every frequency,
-//! model-free; the price is that a contact force is read `|Δ|` late, so the observer uses the
-//! aligned difference only out of contact (`docs/observer.md` §3, "The sensor chains'
-//! alignment in free motion").
+//! model-free. In contact it would cost more than it gains (a force sensor read `Δ` late; early
+//! accelerometers' view of an impact's deceleration given up), so the observer uses the aligned
+//! difference only out of contact (`docs/observer.md` §3, "The sensor chains' alignment in free
+//! motion").
 
 /// Longest relative delay the alignment holds, in sample periods (a fixed-size history: no
 /// allocation per sample).
@@ -112,9 +113,10 @@ impl ChainAlignment {
     pub(crate) fn naive(&mut self, force: f64, acc: f64, mass: f64) -> f64 {
         self.force.push(force);
         self.acceleration.push(acc);
-        let inertial = mass * (acc - self.acceleration.at(self.delay));
+        let delayed_acc = self.acceleration.at(self.delay);
+        let inertial = mass * (acc - delayed_acc);
         let aligned = if self.delay_accelerometers {
-            force - mass * self.acceleration.at(self.delay)
+            force - mass * delayed_acc
         } else {
             self.force.at(self.delay) - mass * acc
         };
@@ -147,10 +149,8 @@ impl ChainAlignment {
     /// and this is `1 − χ₀ σ² / J`: in a cruise, where it stays within the noise, the
     /// alignment has nothing to remove and would read an impact's first samples late (the
     /// earlier chain sees them first); where the motion makes the chains disagree
-    /// (accelerations, a structural mode ringing) it applies in full. In contact a change of
-    /// the contact force adds to `J` what the delayed force reading would lag by, not to `J_i`:
-    /// the plain difference keeps the slow changes of the contact, the aligned one takes a
-    /// vibration.
+    /// (accelerations, a structural mode ringing) it applies in full. A change of the contact
+    /// force adds to `J` and not to `J_i`, so it lowers the weight too.
     #[inline]
     pub(crate) fn weight(&self, acceleration_variance: f64, mass: f64, room: f64) -> f64 {
         let noise = 2.0 * mass * mass * acceleration_variance;

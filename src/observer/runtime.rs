@@ -949,8 +949,8 @@ impl AxisObserver {
         // Out of contact the naive-fused part of the estimate (the share the trust and, in a
         // transient, the model's agreement leave to it) is read with the chains aligned.
         let free_share = 1.0 - self.trust * lag_share;
-        let aligned = self.alignment.naive(force, acc, m);
         let alignment = if self.alignment.is_active() {
+            let aligned = self.alignment.naive(force, acc, m);
             let weight = self.alignment.weight(
                 self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)],
                 m,
