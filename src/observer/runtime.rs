@@ -708,6 +708,12 @@ impl AxisObserver {
             self.start(p, acc, force);
         }
         self.accelerations.push(acc);
+        // Every sample enters the chains' histories, the ones whose force reading is not used
+        // too: the delay is counted in samples.
+        let aligned = self
+            .alignment
+            .is_active()
+            .then(|| self.alignment.naive(force, acc, self.design.tool_mass));
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
         let mut innovation = z - d.c * self.predicted;
@@ -949,8 +955,7 @@ impl AxisObserver {
         // Out of contact the naive-fused part of the estimate (the share the trust and, in a
         // transient, the model's agreement leave to it) is read with the chains aligned.
         let free_share = 1.0 - self.trust * lag_share;
-        let alignment = if self.alignment.is_active() {
-            let aligned = self.alignment.naive(force, acc, m);
+        let alignment = if let Some(aligned) = aligned {
             let weight = self.alignment.weight(
                 self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)],
                 m,
