@@ -63,7 +63,19 @@ pub(crate) struct ChainAlignment {
     /// Windowed mean squares of the two, N².
     mismatch_window: f64,
     inertial_window: f64,
+    /// Windowed mean square of the mismatch over every sample (N²): the jump test's reference
+    /// (the weight's windows learn outside transients only).
+    jump_window: f64,
+    /// Samples, this one included, for which the alignment stands aside after a jump of the
+    /// mismatch ([`Self::suspended`]).
+    suspended_left: usize,
 }
+
+/// A mismatch beyond this many standard deviations of its window (with the accelerometers'
+/// noise) is a jump, not the motion's inertia (a choice, the transient test's default
+/// threshold): a smooth motion's mismatch rises over samples (a sinusoid's peak is √2 of its
+/// RMS), an impact's at once.
+const JUMP_SIGMA: f64 = 5.0;
 
 impl ChainAlignment {
     /// The alignment of chains whose accelerometers read `relative_delay` (s) after the force
@@ -109,8 +121,21 @@ impl ChainAlignment {
     /// `u' − m â(t + Δ)` (N), from this sample's force `force` (N), kinematic acceleration `acc`
     /// (m/s²) and tool mass `mass` (kg); keeps the sample's mismatch for
     /// [`Self::observe`]. Until the histories reach back `Δ` the oldest reading stands in.
+    ///
+    /// A mismatch that jumps beyond [`JUMP_SIGMA`] of its window over every sample (weight
+    /// `alpha`) and the accelerometers' noise (`acceleration_variance`, (m/s²)²) is a contact
+    /// force the earlier chain already reads (an impact: the force sensor's step, or the
+    /// accelerometers' view of its deceleration): aligned, it would be hidden until the later
+    /// chain reads it too, so the alignment stands aside for that long ([`Self::suspended`]).
     #[inline]
-    pub(crate) fn naive(&mut self, force: f64, acc: f64, mass: f64) -> f64 {
+    pub(crate) fn naive(
+        &mut self,
+        force: f64,
+        acc: f64,
+        mass: f64,
+        acceleration_variance: f64,
+        alpha: f64,
+    ) -> f64 {
         self.force.push(force);
         self.acceleration.push(acc);
         let delayed_acc = self.acceleration.at(self.delay);
@@ -122,7 +147,25 @@ impl ChainAlignment {
         };
         self.mismatch = force - mass * acc - aligned;
         self.inertial = inertial;
+        let square = self.mismatch * self.mismatch;
+        let spread = self.jump_window + 2.0 * mass * mass * acceleration_variance;
+        if square > JUMP_SIGMA * JUMP_SIGMA * spread {
+            self.suspended_left = self.delay.ceil() as usize + 1;
+        } else {
+            self.suspended_left = self.suspended_left.saturating_sub(1);
+        }
+        if square.is_finite() {
+            self.jump_window += alpha * (square - self.jump_window);
+        }
         aligned
+    }
+
+    /// Whether the alignment stands aside at this sample: within the relative delay after a
+    /// jump of the mismatch (see [`Self::naive`]), until the later chain reads what the
+    /// earlier one did.
+    #[inline]
+    pub(crate) fn suspended(&self) -> bool {
+        self.suspended_left > 0
     }
 
     /// Adds this sample's mismatch and its inertial part to their windows (weight `alpha`).
@@ -177,13 +220,13 @@ mod tests {
         assert!((a.relative_delay(h) - 0.006).abs() < 1e-15);
         let mut last = 0.0;
         for k in 0..10 {
-            last = a.naive(k as f64, 0.0, 2.0);
+            last = a.naive(k as f64, 0.0, 2.0, 0.0, 0.1);
         }
         assert!((last - 7.5).abs() < 1e-12, "{last}");
         // The other way round: the acceleration is delayed, weighed by the mass.
         let mut b = ChainAlignment::new(-0.002, h);
         for k in 0..10 {
-            last = b.naive(0.0, k as f64, 2.0);
+            last = b.naive(0.0, k as f64, 2.0, 0.0, 0.1);
         }
         assert!((last + 2.0 * 8.5).abs() < 1e-12, "{last}");
     }
@@ -199,7 +242,7 @@ mod tests {
         for k in 0..500 {
             let t = k as f64 * h;
             let (u, acc) = (m * (w * t).sin(), (w * (t - delta)).sin());
-            let aligned = a.naive(u, acc, m);
+            let aligned = a.naive(u, acc, m, 0.0, 0.1);
             if k > 10 {
                 worst_naive = worst_naive.max((u - m * acc).abs());
                 worst_aligned = worst_aligned.max(aligned.abs());
@@ -229,7 +272,7 @@ mod tests {
                 let t = k as f64 * h;
                 let acc = oscillation * (w * (t - delta)).sin() + sigma_a * noise();
                 let u = m * oscillation * (w * t).sin() + contact_ramp * t + sigma_u * noise();
-                a.naive(u, acc, m);
+                a.naive(u, acc, m, sigma_a * sigma_a, alpha);
                 a.observe(alpha);
             }
             a.weight(sigma_a * sigma_a, m, 2.0)
@@ -244,11 +287,50 @@ mod tests {
     }
 
     #[test]
+    fn an_impact_read_by_the_earlier_chain_suspends_the_alignment_until_the_later_reads_it() {
+        let (h, m, sigma_a) = (0.004, 13.0, 0.06);
+        let alpha = 1.0 - (-h / 0.05f64).exp();
+        let w = 2.0 * std::f64::consts::PI * 16.0;
+        // Force sensor first (accelerometers 6 ms late) or accelerometers first (7.2 ms): a
+        // cruise with a 16 Hz mode ringing at 0.3 m/s², then a contact force stepping to
+        // 100 N, which the tool's 60 kg of robot decelerates at 1.7 m/s².
+        for delta in [0.006, -0.0072] {
+            let mut a = ChainAlignment::new(delta, h);
+            let (tau_u, tau_a) = (delta.min(0.0).abs(), delta.max(0.0));
+            let force = |t: f64| if t >= 1.0 { 100.0 } else { 0.0 };
+            let acc = |t: f64| 0.3 * (w * t).sin() - force(t) / 60.0;
+            let mut suspended = Vec::new();
+            for k in 0..300 {
+                let t = k as f64 * h;
+                let u = force(t - tau_u) + m * acc(t - tau_u);
+                a.naive(u, acc(t - tau_a), m, sigma_a * sigma_a, alpha);
+                a.observe(alpha);
+                if a.suspended() {
+                    suspended.push(k);
+                }
+            }
+            let lasting = (delta.abs() / h).ceil() as usize + 1;
+            let first = suspended.first().copied();
+            // The ringing never suspends it; the step does, from the sample the earlier chain
+            // reads it, for as long as the later one takes (no more than the hold after the
+            // last jump it finds).
+            assert!(
+                first.is_some_and(|k| k as f64 * h >= 1.0),
+                "{delta}: {suspended:?}"
+            );
+            let first = first.unwrap();
+            assert!((first as f64 * h) <= 1.0 + h, "{delta}: {suspended:?}");
+            assert!(suspended.len() >= lasting, "{delta}: {suspended:?}");
+            assert!(suspended.len() <= 3 * lasting, "{delta}: {suspended:?}");
+        }
+    }
+
+    #[test]
     fn no_or_impossible_delays_turn_it_off() {
         for d in [0.0, 1e-6, f64::NAN, f64::INFINITY, 1.0] {
             assert!(!ChainAlignment::new(d, 0.004).is_active(), "{d}");
         }
         let mut off = ChainAlignment::new(0.0, 0.004);
-        assert_eq!(off.naive(3.0, 1.0, 2.0), 1.0);
+        assert_eq!(off.naive(3.0, 1.0, 2.0, 0.0, 0.1), 1.0);
     }
 }

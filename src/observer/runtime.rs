@@ -710,10 +710,11 @@ impl AxisObserver {
         self.accelerations.push(acc);
         // Every sample enters the chains' histories, the ones whose force reading is not used
         // too: the delay is counted in samples.
-        let aligned = self
-            .alignment
-            .is_active()
-            .then(|| self.alignment.naive(force, acc, self.design.tool_mass));
+        let aligned = self.alignment.is_active().then(|| {
+            let variance = self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)];
+            self.alignment
+                .naive(force, acc, self.design.tool_mass, variance, self.alpha)
+        });
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
         let mut innovation = z - d.c * self.predicted;
@@ -967,7 +968,7 @@ impl AxisObserver {
                 self.alignment.observe(self.alpha);
             }
             let term = free_share * weight * (aligned - naive);
-            if aligned.abs() > IN_CONTACT_N || !term.is_finite() {
+            if aligned.abs() > IN_CONTACT_N || self.alignment.suspended() || !term.is_finite() {
                 0.0
             } else {
                 term
