@@ -941,7 +941,11 @@ impl AxisObserver {
             lag_share = agreement;
             agreement * (lag + self.transient_model_weight * consistency * deviation)
         } else {
-            own - naive
+            // Outside a transient the model's correction counts as far as it stays within the
+            // spread the design predicts for `d` at this sample: at a contact's first samples,
+            // before the force test starts a transient, the model has not seen the contact yet.
+            let deviation = own - naive;
+            chi2_weight(deviation * deviation / predicted_variance, threshold) * deviation
         };
         // While a contact changes and the estimate is built on naive-fused, the sensors' own lags
         // restored from the readings' rates (their properties, not the robot model's: not

@@ -240,6 +240,22 @@ fn a_force_change_on_a_model_far_from_the_accelerometers_keeps_the_contact_never
     assert!(contact.is_empty(), "{contact:?}\nmargins: {margins:?}");
 }
 
+/// A world of the recorded stream with integral action, a 14 Hz structural mode and a
+/// compliant tool mount, whose model is not trusted through contact: at the impact's first
+/// samples, before the force test starts a transient, the model has not seen the contact yet
+/// and its steady correction held the estimate back (z transition 1.004 × naive-fused). With
+/// that correction weighed by its consistency with the spread the design predicts for it
+/// (`docs/observer.md` §3, "A contact the model has not seen yet"), every phase of every
+/// approach is at or below naive-fused (z transition 0.992).
+#[test]
+fn a_contact_the_model_has_not_seen_yet_is_not_held_back() {
+    let (violations, margins) = run_world(&recorded_world(16420449705925546416));
+    assert!(
+        violations.is_empty(),
+        "{violations:?}\nmargins: {margins:?}"
+    );
+}
+
 /// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
 fn recorded_world(seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
