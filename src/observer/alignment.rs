@@ -66,6 +66,13 @@ pub(crate) struct ChainAlignment {
     /// Windowed mean square of the mismatch over every sample (N²): the jump test's reference
     /// (the weight's windows learn outside transients only).
     jump_window: f64,
+    /// The robot model's sensor lag differences of the last samples (N), for
+    /// [`Self::model_lag_share`].
+    model_lag: History,
+    /// Windowed over every sample: the model's lag difference times the measured one, and its
+    /// square (N²), for [`Self::model_lag_share`].
+    lag_product_window: f64,
+    model_lag_window: f64,
     /// Samples, this one included, for which the alignment stands aside after a jump of the
     /// mismatch ([`Self::suspended`]).
     suspended_left: usize,
@@ -168,6 +175,48 @@ impl ChainAlignment {
         self.suspended_left > 0
     }
 
+    /// How much of the robot model's sensor lag difference `model_lag` (N, this sample's, in
+    /// its filtered states) the measured chains confirm, `[0, 1]`: the least-squares share
+    /// `E[L_m I] / E[L_m²]` (windows of weight `alpha` over every sample) of the model's lag
+    /// difference `L_m` in the one the accelerometers measure, `I`. The true lag difference
+    /// `m (a(t − τ_u) − a(t − τ_a))` is the accelerometers' own change over the relative delay,
+    /// in contact as in free motion: exactly, where they read first (`−m (â(t) − â(t − |Δ|))`);
+    /// one delay later, where they read last (`m (â(t + Δ) − â(t))`, so the model's is taken
+    /// `Δ` back). The accelerometers' noise does not enter the share (it is uncorrelated with
+    /// the model's states). A model that misses the servo's coupling or its contact dynamics
+    /// moves its lag states to explain the innovations it cannot, and reads a lag difference
+    /// the accelerometers do not show: its share falls. Must follow this sample's
+    /// [`Self::naive`]; 1 where the alignment is off.
+    #[inline]
+    pub(crate) fn model_lag_share(&mut self, model_lag: f64, alpha: f64) -> f64 {
+        if !self.is_active() {
+            return 1.0;
+        }
+        let model_lag = if model_lag.is_finite() {
+            model_lag
+        } else {
+            0.0
+        };
+        self.model_lag.push(model_lag);
+        let (lag, measured) = if self.delay_accelerometers {
+            (model_lag, self.inertial)
+        } else {
+            (self.model_lag.at(self.delay), -self.inertial)
+        };
+        let product = lag * measured;
+        if product.is_finite() {
+            self.lag_product_window += alpha * (product - self.lag_product_window);
+            self.model_lag_window += alpha * (lag * lag - self.model_lag_window);
+        }
+        let share = self.lag_product_window / self.model_lag_window;
+        if share.is_finite() {
+            share.clamp(0.0, 1.0)
+        } else {
+            // No model lag yet: nothing to scale.
+            1.0
+        }
+    }
+
     /// Adds this sample's mismatch and its inertial part to their windows (weight `alpha`).
     #[inline]
     pub(crate) fn observe(&mut self, alpha: f64) {
@@ -181,6 +230,9 @@ impl ChainAlignment {
         if let (Some(f), Some(a)) = (self.force.newest(), self.acceleration.newest()) {
             self.force.push(f);
             self.acceleration.push(a);
+        }
+        if let Some(l) = self.model_lag.newest() {
+            self.model_lag.push(l);
         }
     }
 
@@ -323,6 +375,57 @@ mod tests {
             assert!(suspended.len() >= lasting, "{delta}: {suspended:?}");
             assert!(suspended.len() <= 3 * lasting, "{delta}: {suspended:?}");
         }
+    }
+
+    #[test]
+    fn the_models_lag_difference_counts_as_far_as_the_accelerometers_confirm_it() {
+        let (h, m, sigma_a) = (0.004, 13.0, 0.06);
+        let alpha = 1.0 - (-h / 0.2f64).exp();
+        let w = 2.0 * std::f64::consts::PI * 5.0;
+        let mut state = 0x9e37_79b9_u64;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state as f64 / u64::MAX as f64 - 0.5) * 12f64.sqrt()
+        };
+        // Accelerometers 4 ms late, or the force sensor 7.2 ms late, on a tool swinging at
+        // 5 Hz and 3 m/s². The true lag difference the estimate adds to naive-fused is
+        // `m (a(t − τ_a) − a(t − τ_u))`.
+        for delta in [0.004_f64, -0.0072] {
+            let (tau_u, tau_a) = (delta.min(0.0).abs(), delta.max(0.0));
+            let acc = |t: f64| 3.0 * (w * t).sin();
+            let share = |scale: f64, bias: f64, noise: &mut dyn FnMut() -> f64| {
+                let mut a = ChainAlignment::new(delta, h);
+                let mut share = 0.0;
+                for k in 0..500 {
+                    let t = k as f64 * h;
+                    let u = m * acc(t - tau_u);
+                    a.naive(
+                        u,
+                        acc(t - tau_a) + sigma_a * noise(),
+                        m,
+                        sigma_a * sigma_a,
+                        alpha,
+                    );
+                    let truth = m * (acc(t - tau_a) - acc(t - tau_u));
+                    share = a.model_lag_share(scale * truth + bias, alpha);
+                }
+                share
+            };
+            // A model that reads the lag difference as it is, or twice too large, or as a
+            // static 1 N its states carry.
+            let right = share(1.0, 0.0, &mut noise);
+            let double = share(2.0, 0.0, &mut noise);
+            let mut static_part = share(0.0, 1.0, &mut noise);
+            assert!(right > 0.9, "{delta}: {right}");
+            assert!((double - 0.5).abs() < 0.1, "{delta}: {double}");
+            assert!(static_part < 0.2, "{delta}: {static_part}");
+            static_part = share(-1.0, 0.0, &mut noise);
+            assert!(static_part == 0.0, "{delta}: the wrong sign: {static_part}");
+        }
+        // No alignment: the model's lag stands.
+        assert_eq!(ChainAlignment::new(0.0, h).model_lag_share(5.0, alpha), 1.0);
     }
 
     #[test]

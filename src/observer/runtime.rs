@@ -223,6 +223,9 @@ pub struct AxisObserver {
     seated: bool,
     /// Window weight per sample, `1 − exp(−h / window)`.
     alpha: f64,
+    /// Window weight per sample of the model lag's check against the chains,
+    /// `1 − exp(−h / LAG_CHECK_WINDOW_S)`.
+    lag_check_alpha: f64,
     /// Windowed `d = F̂_obs − F̂_nf` against its predicted mean square.
     difference: Consistency,
     /// Windowed position innovation against its predicted variance.
@@ -346,6 +349,7 @@ impl AxisObserver {
             force_signature,
             steady_force_step,
             alpha: window_weight(design.sample_period, monitor.window_s),
+            lag_check_alpha: window_weight(design.sample_period, LAG_CHECK_WINDOW_S),
             monitor,
             predicted: StateVector::zeros(),
             filtered: StateVector::zeros(),
@@ -829,6 +833,17 @@ impl AxisObserver {
             gain.column_mut(FORCE_MEASUREMENT).fill(0.0);
         }
         self.filtered = self.predicted + gain * innovation;
+        // The model's lag difference in the filtered states and, where the model is not trusted
+        // through contact, the share of it the chains' measured delay confirms (its windows take
+        // every sample). Where it is, the lag states are the sensors' calibrated dynamics,
+        // which a pure delay fits less well than they do through an impact.
+        let filtered_lag = d.sensor_lag_difference(&self.filtered);
+        let measured_lag_share = if d.model_holds_in_contact {
+            1.0
+        } else {
+            self.alignment
+                .model_lag_share(filtered_lag, self.lag_check_alpha)
+        };
         let newton = if gated { 0.0 } else { newton };
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         self.model_estimate = own;
@@ -921,7 +936,7 @@ impl AxisObserver {
         let mut lag_share = 1.0;
         let naive_based = transient && !(self.force_change && d.model_holds_in_contact);
         let model_part = if naive_based {
-            let lag = lag_weight * d.sensor_lag_difference(&self.filtered);
+            let lag = lag_weight * measured_lag_share * filtered_lag;
             // Both corrections come from the model's states, so both count only as far as its
             // acceleration agrees with the accelerometers: beyond the trigger's threshold (χ² of
             // the acceleration innovation above `threshold²`) they are weighed down by
@@ -1114,6 +1129,12 @@ fn chi2_weight(chi2: f64, threshold: f64) -> f64 {
 
 /// A force estimate above this (N) is an established contact (the contact threshold of SPEC §9).
 const IN_CONTACT_N: f64 = 5.0;
+
+/// Time constant of the windows that check the model's sensor lag difference against the
+/// chains' measured one, s (a choice): long enough that the accelerometers' noise (about 1 N
+/// of the measured difference on a 13 kg tool) averages out of the share, short against a
+/// contact's settling.
+const LAG_CHECK_WINDOW_S: f64 = 0.2;
 
 /// The process noise of a change of an established contact force: the steady one with the
 /// transient's force random walk; where the model does not hold in contact, with the position

@@ -272,7 +272,9 @@ fn recorded_world(seed: u64) -> Scenario {
 /// full weight whatever the model's acceleration said, the coupling's error went into the
 /// estimate, free motion 1.69 and contact 2.61 × naive-fused. With `ℓ` weighed by the
 /// acceleration's agreement like the rest of the model's part (`docs/observer.md` §3): 1.32 and
-/// 1.18. The bar (1.0) is not met on this world yet; the test holds what is.
+/// 1.18; with `ℓ` also scaled to the share of it the accelerometers' own change over the
+/// chains' relative delay confirms ("The lag difference the chains confirm"): 0.85 and 0.97,
+/// the bar.
 #[test]
 fn a_coupled_model_in_a_long_transient_keeps_its_lag_states_out_of_the_estimate() {
     let (_, margins) = run_world(&recorded_world(169422317579074903));
@@ -285,7 +287,7 @@ fn a_coupled_model_in_a_long_transient_keeps_its_lag_states_out_of_the_estimate(
         rest.split_whitespace().next().unwrap().parse().unwrap()
     };
     assert!(
-        ratio(" free ") <= 1.4 && ratio(" contact ") <= 1.25,
+        ratio(" free ") <= 1.0 && ratio(" contact ") <= 1.0,
         "{oblique}"
     );
 }
