@@ -176,13 +176,14 @@ impl ChainAlignment {
     }
 
     /// How much of the robot model's sensor lag difference `model_lag` (N, this sample's, in
-    /// its filtered states) the measured chains confirm, `[0, 1]`: the least-squares share
-    /// `E[L_m I] / E[L_m²]` (windows of weight `alpha` over every sample) of the model's lag
-    /// difference `L_m` in the one the accelerometers measure, `I`. The true lag difference
-    /// `m (a(t − τ_u) − a(t − τ_a))` is the accelerometers' own change over the relative delay,
-    /// in contact as in free motion: exactly, where they read first (`−m (â(t) − â(t − |Δ|))`);
-    /// one delay later, where they read last (`m (â(t + Δ) − â(t))`, so the model's is taken
-    /// `Δ` back). The accelerometers' noise does not enter the share (it is uncorrelated with
+    /// its filtered states: `ℓ_m = m (â_a − â_u)`, what the estimate adds to naive-fused for
+    /// the sensors' lags) the measured chains confirm, `[0, 1]`: the least-squares share
+    /// `E[ℓ_m ℓ] / E[ℓ_m²]` (windows of weight `alpha` over every sample) of the model's `ℓ_m`
+    /// in the one the accelerometers measure, `ℓ`. The true `ℓ = m (a(t − τ_a) − a(t − τ_u))`
+    /// is the accelerometers' own change over the relative delay, in contact as in free
+    /// motion: exactly `m (â(t) − â(t − |Δ|))` where they read first; one delay later
+    /// `−m (â(t + Δ) − â(t))` where they read last (so the model's is taken `Δ` back). The
+    /// accelerometers' noise does not enter the share's expectation (it is uncorrelated with
     /// the model's states). A model that misses the servo's coupling or its contact dynamics
     /// moves its lag states to explain the innovations it cannot, and reads a lag difference
     /// the accelerometers do not show: its share falls. Must follow this sample's
@@ -244,8 +245,10 @@ impl ChainAlignment {
     /// and this is `1 − χ₀ σ² / J`: in a cruise, where it stays within the noise, the
     /// alignment has nothing to remove and would read an impact's first samples late (the
     /// earlier chain sees them first); where the motion makes the chains disagree
-    /// (accelerations, a structural mode ringing) it applies in full. A change of the contact
-    /// force adds to `J` and not to `J_i`, so it lowers the weight too.
+    /// (accelerations, a structural mode ringing) it applies in full. Where the force sensor
+    /// reads first, a change of the contact force adds to `J` and not to `J_i`, so it lowers
+    /// the weight too; where the accelerometers read first the mismatch is their own change
+    /// (`J = J_i`), and an impact is held off by the jump test instead ([`Self::suspended`]).
     #[inline]
     pub(crate) fn weight(&self, acceleration_variance: f64, mass: f64, room: f64) -> f64 {
         let noise = 2.0 * mass * mass * acceleration_variance;
