@@ -266,6 +266,18 @@ impl ChainAlignment {
 mod tests {
     use super::*;
 
+    /// A deterministic stand-in for white noise of unit variance (a fixed xorshift sequence
+    /// from `seed`, uniform).
+    fn unit_noise(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state as f64 / u64::MAX as f64 - 0.5) * 12f64.sqrt()
+        }
+    }
+
     #[test]
     fn a_delayed_chain_is_read_at_its_delay_between_samples() {
         let h = 0.004;
@@ -312,14 +324,7 @@ mod tests {
         let (h, delta, m) = (0.004, 0.006, 13.0);
         let alpha = 1.0 - (-h / 0.05f64).exp();
         let (sigma_a, sigma_u) = (0.06, 0.5);
-        // Deterministic stand-ins for white noise (a fixed pseudo-random sequence).
-        let mut state = 0x2545_f491_u64;
-        let mut noise = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state as f64 / u64::MAX as f64 - 0.5) * 12f64.sqrt()
-        };
+        let mut noise = unit_noise(0x2545_f491);
         let run = |oscillation: f64, contact_ramp: f64, noise: &mut dyn FnMut() -> f64| {
             let mut a = ChainAlignment::new(delta, h);
             let w = 2.0 * std::f64::consts::PI * 16.0;
@@ -385,13 +390,7 @@ mod tests {
         let (h, m, sigma_a) = (0.004, 13.0, 0.06);
         let alpha = 1.0 - (-h / 0.2f64).exp();
         let w = 2.0 * std::f64::consts::PI * 5.0;
-        let mut state = 0x9e37_79b9_u64;
-        let mut noise = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state as f64 / u64::MAX as f64 - 0.5) * 12f64.sqrt()
-        };
+        let mut noise = unit_noise(0x9e37_79b9);
         // Accelerometers 4 ms late, or the force sensor 7.2 ms late, on a tool swinging at
         // 5 Hz and 3 m/s². The true lag difference the estimate adds to naive-fused is
         // `m (a(t − τ_a) − a(t − τ_u))`.
