@@ -190,6 +190,27 @@ fn run_world(s: &Scenario) -> (Vec<String>, Vec<String>) {
                 ));
             }
         }
+        // The tool's peak acceleration per world axis after the transition window (m/s²): a
+        // contact loop that rings shows on every axis, whichever one the approach scores.
+        let t_after = scores[0].metrics.t_on_s + 0.25;
+        let peak = |name: &str| {
+            run.truth
+                .columns
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(f64::NAN, |(_, a)| {
+                    a.iter()
+                        .zip(&run.log.t)
+                        .filter(|&(_, &t)| t > t_after)
+                        .fold(0.0, |m: f64, (a, _)| m.max(a.abs()))
+                })
+        };
+        line.push_str(&format!(
+            " | peak |a| afterwards (x/y/z) {:.1}/{:.1}/{:.1} m/s²",
+            peak("true_ax"),
+            peak("true_ay"),
+            peak("true_az")
+        ));
         margins.push(line);
     }
     (violations, margins)
