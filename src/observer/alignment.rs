@@ -198,10 +198,11 @@ impl ChainAlignment {
         } else {
             0.0
         };
-        self.model_lag.push(model_lag);
         let (lag, measured) = if self.delay_accelerometers {
             (model_lag, self.inertial)
         } else {
+            // Compared a delay back: only then is the model's history kept.
+            self.model_lag.push(model_lag);
             (self.model_lag.at(self.delay), -self.inertial)
         };
         let product = lag * measured;

@@ -714,10 +714,15 @@ impl AxisObserver {
         self.accelerations.push(acc);
         // Every sample enters the chains' histories, the ones whose force reading is not used
         // too: the delay is counted in samples.
+        let acceleration_variance = self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)];
         let aligned = self.alignment.is_active().then(|| {
-            let variance = self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)];
-            self.alignment
-                .naive(force, acc, self.design.tool_mass, variance, self.alpha)
+            self.alignment.naive(
+                force,
+                acc,
+                self.design.tool_mass,
+                acceleration_variance,
+                self.alpha,
+            )
         });
         let d = &self.design;
         let z = nalgebra::Vector3::new(p, acc, force);
@@ -976,11 +981,9 @@ impl AxisObserver {
         // transient, the model's agreement leave to it) is read with the chains aligned.
         let free_share = 1.0 - self.trust * lag_share;
         let alignment = if let Some(aligned) = aligned {
-            let weight = self.alignment.weight(
-                self.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)],
-                m,
-                self.monitor.consistency_ratio,
-            );
+            let weight =
+                self.alignment
+                    .weight(acceleration_variance, m, self.monitor.consistency_ratio);
             // The windows learn outside transients (an impact's first samples are no chain
             // mismatch); in contact the contact force is read undelayed.
             if !transient {
