@@ -2,8 +2,15 @@
 //!
 //! Per world axis, the command sent to the position-controlled robot is (31)
 //! `r = −L x̂ + l_r (p_d + x_c)`:
-//! - `x̂` the identified model's state (3, from the observer: the model (30) in the observer's
-//!   coordinates);
+//! - `x̂` the state of the controller's reference model: the identified model (30) in the
+//!   observer's coordinates, started at the loop's rest on the first desired position (the
+//!   robot at rest on the reference it holds) and then driven by the command and the estimated
+//!   contact force through the model's contact coupling, `x̂⁺ = Φ x̂ + Γ r + g F̂`. It is the
+//!   observer's model state wherever the model and the estimate hold, but it is not corrected by the measured position or accelerations: whatever the real
+//!   robot does beyond the model (a lightly damped structural mode, a coupling, a latency) is
+//!   not fed back through `L`, a gain designed on a model that lacks it. With the observer's
+//!   state in its place, a 15.7 Hz mode (ζ 0.03) rang up to 60 m/s² under impedance control in
+//!   free motion (`docs/observer.md` §9);
 //! - `L` the discrete LQR gain on that model, cost `Σ (w_y y² + w_r r²)`: it speeds up the
 //!   servo's tracking of the compliant target;
 //! - `l_r = 1 / (C (I − Φ + Γ L)⁻¹ Γ)` the position gain that makes the closed loop's static
@@ -13,7 +20,8 @@
 //!   term `l_r x_c` is the paper's `c_i F̂_i`, filtered by the impedance.
 //!
 //! With the loop closed, the impedance relation `M_d ë + D_d ė + K_d e + F = 0` (`e = y − p_d`)
-//! holds to within the servo-tracking error, which the LQR makes small.
+//! holds to within the servo-tracking error. The LQR makes the model's tracking error small;
+//! what the real servo does beyond the model stays its own (the price of not feeding it back).
 
 use nalgebra::{DMatrix, Matrix2, Matrix3, RowVector3, Vector2, Vector3};
 
@@ -120,10 +128,12 @@ const ENVIRONMENT_GRID: usize = 48;
 const MAX_DAMPING_FACTOR: f64 = 64.0;
 
 /// The contact loop of one axis, linearised in contact with an environment of stiffness
-/// `k_env` (N/m): the identified robot model with its contact coupling (the observer design's
-/// force column), the LQR feedback on its state, the target impedance, and the force estimate
-/// one sample late (a margin for the sensor's and the estimator's lag). Returns the smallest
-/// damping ratio of its poles (≤ 0: unstable); poles at the origin count as fully damped.
+/// `k_env` (N/m): the robot (the identified model with its contact coupling, the observer
+/// design's force column), the controller's reference model (the same model driven by the
+/// command and the estimated force), the LQR feedback on the reference model's state, the target
+/// impedance, and the force estimate one sample late (a margin for the sensor's and the
+/// estimator's lag). Returns the smallest damping ratio of its poles (≤ 0: unstable); poles at
+/// the origin count as fully damped.
 fn contact_loop_damping_ratio(
     design: &AxisObserverDesign,
     lqr_gain: &RowVector3<f64>,
@@ -132,17 +142,31 @@ fn contact_loop_damping_ratio(
     k_env: f64,
 ) -> Result<f64, ControlError> {
     let (phi, gamma, c) = design.robot_model();
-    let coupling = Vector3::from_fn(|i, _| design.a[(i, FORCE_STATE)]);
+    let coupling = force_coupling(design);
     let (adm_a, adm_b) = admittance;
-    // State: robot x (3), compliant [x_c, ẋ_c] (2), the force of the last sample (1).
-    let mut m = DMatrix::<f64>::zeros(6, 6);
-    let robot = phi - gamma * lqr_gain + coupling * c * k_env;
-    m.view_mut((0, 0), (3, 3)).copy_from(&robot);
-    m.view_mut((0, 3), (3, 1))
-        .copy_from(&(gamma * position_gain));
-    m.view_mut((3, 3), (2, 2)).copy_from(adm_a);
-    m.view_mut((3, 5), (2, 1)).copy_from(adm_b);
-    m.view_mut((5, 0), (1, 3)).copy_from(&(c * k_env));
+    // State: robot x (3), reference model x_m (3), compliant [x_c, ẋ_c] (2), the force of the
+    // last sample (1). Command r = −L x_m + l_r x_c (p_d = 0).
+    const ROBOT: usize = 0;
+    const MODEL: usize = 3;
+    const COMPLIANT: usize = 6;
+    const FORCE: usize = 8;
+    let mut m = DMatrix::<f64>::zeros(9, 9);
+    let command_on_model = -(gamma * lqr_gain);
+    let command_on_compliant = gamma * position_gain;
+    m.view_mut((ROBOT, ROBOT), (3, 3))
+        .copy_from(&(phi + coupling * c * k_env));
+    m.view_mut((ROBOT, MODEL), (3, 3))
+        .copy_from(&command_on_model);
+    m.view_mut((ROBOT, COMPLIANT), (3, 1))
+        .copy_from(&command_on_compliant);
+    m.view_mut((MODEL, MODEL), (3, 3))
+        .copy_from(&(phi + command_on_model));
+    m.view_mut((MODEL, COMPLIANT), (3, 1))
+        .copy_from(&command_on_compliant);
+    m.view_mut((MODEL, FORCE), (3, 1)).copy_from(&coupling);
+    m.view_mut((COMPLIANT, COMPLIANT), (2, 2)).copy_from(adm_a);
+    m.view_mut((COMPLIANT, FORCE), (2, 1)).copy_from(adm_b);
+    m.view_mut((FORCE, ROBOT), (1, 3)).copy_from(&(c * k_env));
     let h = design.sample_period;
     let mut worst = f64::INFINITY;
     for z in eigenvalues(&m)? {
@@ -153,6 +177,11 @@ fn contact_loop_damping_ratio(
         worst = worst.min(-s.re / s.norm());
     }
     Ok(worst)
+}
+
+/// The identified model's input from the contact force (the observer design's force column).
+fn force_coupling(design: &AxisObserverDesign) -> Vector3<f64> {
+    Vector3::from_fn(|i, _| design.a[(i, FORCE_STATE)])
 }
 
 /// The smallest damping ratio of the contact loop over the environment grid up to `k_max`.
@@ -304,6 +333,14 @@ pub struct AxisImpedance {
     admittance_a: Matrix2<f64>,
     admittance_b: Vector2<f64>,
     compliant: Vector2<f64>,
+    /// The identified model `(Φ, Γ)` and its contact-force input `g`.
+    model: (Matrix3<f64>, Vector3<f64>, Vector3<f64>),
+    /// The model's deflection at rest per newton of contact force, `(I − Φ)⁻¹ g` (zero where
+    /// `I − Φ` is singular).
+    rest_per_force: Vector3<f64>,
+    /// The reference model's state as a deviation from its rest on the start's reference, and
+    /// that reference (m); `None` until the first command starts them.
+    reference_state: Option<(Vector3<f64>, f64)>,
 }
 
 impl AxisImpedance {
@@ -314,7 +351,8 @@ impl AxisImpedance {
     /// position servo lags: the paper's settings on a 150 kN/m servo with a 36 ms lag go
     /// unstable above ≈ 30 kN/m and bounce on the surface. So the contact loop (the identified
     /// model with its contact coupling, the LQR, the target impedance, the estimate one sample
-    /// late) is checked on environments from `max_environment_stiffness_n_per_m / 1000` up to it;
+    /// late, the LQR acting on the reference model driven by that estimate) is checked on
+    /// environments from `max_environment_stiffness_n_per_m / 1000` up to it;
     /// where a pole's damping ratio is below `min_contact_damping_ratio`, the target damping is
     /// raised to the smallest value that meets it ([`damping_ns_per_m`](Self::damping_ns_per_m)).
     /// The target stiffness, and so the static force, is kept; the price is a slower compliant
@@ -369,6 +407,12 @@ impl AxisImpedance {
         let (k, m) = (settings.stiffness_n_per_m, settings.mass_kg);
         let h = design.sample_period;
         let position_gain = 1.0 / dc;
+        let coupling = force_coupling(design);
+        let rest_per_force = (Matrix3::identity() - phi)
+            .lu()
+            .solve(&coupling)
+            .filter(|x| x.iter().all(|v| v.is_finite()))
+            .unwrap_or_else(Vector3::zeros);
         let damping = contact_damping(design, settings, &lqr_gain, position_gain)?;
         let (admittance_a, admittance_b) = target_impedance(k, damping, m, h)?;
         let damped_up_to = damped_stiffness_limit(
@@ -386,6 +430,9 @@ impl AxisImpedance {
             admittance_a,
             admittance_b,
             compliant: Vector2::zeros(),
+            model: (phi, gamma, coupling),
+            rest_per_force,
+            reference_state: None,
         })
     }
 
@@ -417,20 +464,35 @@ impl AxisImpedance {
         self.compliant[0]
     }
 
-    /// The command for this sample from the model state `x̂` (the observer's robot states), the
-    /// desired position `p_d` (m) and the contact-force estimate `F̂` (N); then advances the
-    /// target impedance by one sample. Allocation-free.
+    /// The command for this sample from the desired position `p_d` (m) and the contact-force
+    /// estimate `F̂` (N); then advances the reference model and the target impedance by one
+    /// sample. Allocation-free.
+    ///
+    /// The first command after construction or [`reset`](Self::reset) starts the reference
+    /// model as the robot is then: at rest on the reference it holds, `p_0 = p_d`, deflected by
+    /// `F̂`. The model runs in deviations from that rest, `r = p_0 − L δ + l_r (p_d + x_c − p_0)`,
+    /// `δ⁺ = Φ δ + Γ (r − p_0) + g F̂`: the identified model's static gain (1 within its fit)
+    /// scales the motion, never the absolute position, so holding still at the start sends
+    /// `p_0` itself and not a step to `p_0 / C (I − Φ)⁻¹ Γ` (0.33 mm on the PyBullet arm at
+    /// z = 0.6 m).
     #[inline]
-    pub fn command(&mut self, model_state: &Vector3<f64>, desired: f64, force: f64) -> f64 {
+    pub fn command(&mut self, desired: f64, force: f64) -> f64 {
         let target = desired + self.compliant[0];
-        let r = -(self.lqr_gain * model_state)[0] + self.position_gain * target;
+        let (x, origin) = *self
+            .reference_state
+            .get_or_insert_with(|| (self.rest_per_force * force, desired));
+        let r = origin - (self.lqr_gain * x)[0] + self.position_gain * (target - origin);
+        let (phi, gamma, coupling) = &self.model;
+        self.reference_state = Some((phi * x + gamma * (r - origin) + coupling * force, origin));
         self.compliant = self.admittance_a * self.compliant + self.admittance_b * force;
         r
     }
 
-    /// Forget the compliant displacement.
+    /// Forget the compliant displacement and the reference model's state (the next command
+    /// starts it again at rest).
     pub fn reset(&mut self) {
         self.compliant = Vector2::zeros();
+        self.reference_state = None;
     }
 }
 
@@ -464,8 +526,7 @@ impl AxisImpedance {
 ///     accelerometers: &accelerometers,
 /// };
 /// let (_, contact_world) = observer.update(&input)?;
-/// let states = observer.axes().each_ref().map(AxisObserver::robot_state);
-/// reference = controller.command(states, &desired, &contact_world);
+/// reference = controller.command(&desired, &contact_world);
 /// observer.propagate(&reference); // and send `reference` to the robot
 /// assert!(reference.iter().all(|r| r.is_finite()));
 /// # Ok(())
@@ -496,16 +557,11 @@ impl ImpedanceController {
         &self.axes
     }
 
-    /// The position reference to send (world, m) from the model states, the desired position
-    /// (world, m) and the contact-force estimate (world, N).
+    /// The position reference to send (world, m) from the desired position (world, m) and the
+    /// contact-force estimate (world, N); see [`AxisImpedance::command`].
     #[inline]
-    pub fn command(
-        &mut self,
-        model_states: [Vector3<f64>; 3],
-        desired: &Vector3<f64>,
-        force_world: &Vector3<f64>,
-    ) -> Vector3<f64> {
-        Vector3::from_fn(|i, _| self.axes[i].command(&model_states[i], desired[i], force_world[i]))
+    pub fn command(&mut self, desired: &Vector3<f64>, force_world: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| self.axes[i].command(desired[i], force_world[i]))
     }
 }
 
@@ -534,29 +590,65 @@ mod tests {
     fn closed_loop_static_gain_is_one_and_compliance_is_one_over_stiffness() {
         let design = crate::observer::design::paper_cell::example_design();
         // The paper's controller and the one whose damping the contact-loop check raised: the
-        // static compliance is 1/K either way (the damping only slows the way there).
+        // static compliance is 1/K (plus the servo's) either way (the damping only slows the
+        // way there).
         for settings in [
             ImpedanceSettings::paper(),
             ImpedanceSettings::for_environments_up_to(1e5),
         ] {
             let mut ctl = AxisImpedance::new(&design, &settings).unwrap();
-            // Run the controller on the nominal model (no observer): x⁺ = Φ x + Γ r.
+            // Run the controller on the nominal model (no observer), started at rest on its
+            // reference 0.1 m (a servo's static gain is 1 about where it rests), the contact
+            // force acting on it through the model's coupling: y = 0.1 + C δ,
+            // δ⁺ = Φ δ + Γ (r − 0.1) + g F.
             let (phi, gamma, c) = design.robot_model();
+            let coupling = force_coupling(&design);
             let mut x = Vector3::zeros();
             let force = 20.0;
             let time_constant = ctl.damping_ns_per_m() / settings.stiffness_n_per_m;
             let steps = (40.0 * time_constant / design.sample_period).ceil() as usize;
             for _ in 0..steps.max(5000) {
-                let r = ctl.command(&x, 0.1, force);
-                x = phi * x + gamma * r;
+                let r = ctl.command(0.1, force);
+                x = phi * x + gamma * (r - 0.1) + coupling * force;
             }
-            let y = (c * x)[0];
-            let expected = 0.1 - force / settings.stiffness_n_per_m;
+            let y = 0.1 + (c * x)[0];
+            // The servo's own static deflection under the force, which the LQR stiffens but
+            // does not remove: `C (I − Φ + Γ L)⁻¹ g F`.
+            let closed = Matrix3::identity() - phi + gamma * ctl.lqr_gain();
+            let servo = (c * closed.lu().solve(&coupling).unwrap())[0] * force;
+            let expected = 0.1 - force / settings.stiffness_n_per_m + servo;
             assert!(
                 (y - expected).abs() < 1e-9,
                 "D {}: y = {y}, expected {expected}",
                 ctl.damping_ns_per_m()
             );
         }
+    }
+
+    #[test]
+    fn the_loop_starts_at_rest_on_the_first_desired_position() {
+        // The robot starts at rest on the reference it holds; the controller's reference model
+        // starts there too, so holding still in free space sends that reference from the first
+        // sample on, whatever the identified model's static gain, never a step to another.
+        // An identified model's static gain is 1 only within its fit: here 1.001.
+        let mut design = crate::observer::design::paper_cell::example_design();
+        for i in 0..crate::observer::design::MODEL_ORDER {
+            design.b[i] *= 1.001;
+        }
+        let (phi, gamma, c) = design.robot_model();
+        let open_loop_gain = (c * (Matrix3::identity() - phi).lu().solve(&gamma).unwrap())[0];
+        assert!((open_loop_gain - 1.001).abs() < 1e-4, "{open_loop_gain}");
+        let rest = 0.6;
+        let mut ctl = AxisImpedance::new(&design, &ImpedanceSettings::paper()).unwrap();
+        for k in 0..2000 {
+            let r = ctl.command(0.6, 0.0);
+            assert!((r - rest).abs() < 1e-12, "sample {k}: {r} against {rest}");
+        }
+        // After a press, a reset starts it at rest again.
+        for _ in 0..500 {
+            ctl.command(0.6, 25.0);
+        }
+        ctl.reset();
+        assert!((ctl.command(0.6, 0.0) - rest).abs() < 1e-12);
     }
 }

@@ -187,14 +187,7 @@ impl MotionProgram for Experiment {
             accelerometers: &last.accelerometers,
         };
         let (f_tool, f_world) = self.observer.update(&input)?;
-        let states = self
-            .observer
-            .axes()
-            .each_ref()
-            .map(AxisObserver::robot_state);
-        let r = self
-            .controller
-            .command(states, &desired.position_ref, &f_world);
+        let r = self.controller.command(&desired.position_ref, &f_world);
         self.observer.propagate(&r);
         self.estimates.push(f_tool);
         self.desired_positions.push(desired.position_ref);

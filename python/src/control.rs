@@ -9,12 +9,12 @@ use pyo3::prelude::*;
 
 use crate::convert::{array, vec3};
 use crate::errors::{bad_input, to_py};
-use crate::observer::PyObserver;
 
 /// Impedance control on the three world axes (paper (31)): per axis `r = −L x̂ + l_r (p_d + x_c)`
-/// with the compliant displacement `x_c` of the target impedance `M ẍ_c + D ẋ_c + K x_c = −F̂`.
+/// with the compliant displacement `x_c` of the target impedance `M ẍ_c + D ẋ_c + K x_c = −F̂`
+/// and `x̂` the state of the identified model driven by `r` and `F̂` (a reference model).
 ///
-/// Per sample: `out = obs.update(...)`, `r = ctl.command(obs, desired, out.force_world)`,
+/// Per sample: `out = obs.update(...)`, `r = ctl.command(desired, out.force_world)`,
 /// `obs.propagate(r)`, and send `r` to the robot.
 #[pyclass(name = "ImpedanceController", module = "forcefuse")]
 pub struct PyImpedanceController {
@@ -36,13 +36,14 @@ impl PyImpedanceController {
 
 #[pymethods]
 impl PyImpedanceController {
-    /// The position reference to send (world, m) at this sample, from the observer's model
-    /// states after its `update`, the desired position `desired` (world, m) and the contact-force
-    /// estimate `force_world` (world, N); then advances the target impedance by one sample.
+    /// The position reference to send (world, m) at this sample, from the desired position
+    /// `desired` (world, m) and the contact-force estimate `force_world` (world, N); then
+    /// advances the reference models and the target impedance by one sample. The first command
+    /// starts the reference models at rest on `desired`; the LQR acts on those models, never
+    /// on the measured motion.
     fn command<'py>(
         &mut self,
         py: Python<'py>,
-        observer: PyRef<'_, PyObserver>,
         desired: &Bound<'_, PyAny>,
         force_world: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -51,7 +52,7 @@ impl PyImpedanceController {
         if !desired.iter().chain(force.iter()).all(|x| x.is_finite()) {
             return Err(bad_input("command: non-finite desired position or force"));
         }
-        let r = self.inner.command(observer.axis_states(), &desired, &force);
+        let r = self.inner.command(&desired, &force);
         Ok(array(py, r.as_slice()))
     }
 

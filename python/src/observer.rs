@@ -29,8 +29,7 @@ impl PyObserver {
         }
     }
 
-    /// The identified robot models' states `x̂` of the three world axes (the state the impedance
-    /// controller feeds back).
+    /// The identified robot models' states `x̂` of the three world axes.
     pub fn axis_states(&self) -> [Vector3<f64>; 3] {
         self.inner.axes().each_ref().map(AxisObserver::robot_state)
     }

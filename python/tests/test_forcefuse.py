@@ -212,7 +212,7 @@ def test_impedance_controller_per_sample(cal):
     reference = desired
     for k in range(3000):
         out = obs.update(k * cal.sample_period_s, desired, q, force, volts)
-        reference = ctl.command(obs, desired, [20.0, 0.0, 0.0])
+        reference = ctl.command(desired, [20.0, 0.0, 0.0])
         obs.propagate(reference)
     # Under a constant 20 N along x the target impedance settles at x_c = −F/K.
     np.testing.assert_allclose(ctl.compliant_displacement, [-0.02, 0.0, 0.0], atol=1e-8)

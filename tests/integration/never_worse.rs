@@ -277,6 +277,33 @@ fn a_contact_the_model_has_not_seen_yet_is_not_held_back() {
     );
 }
 
+/// A world of the recorded stream with a 15.7 Hz structural mode of damping ratio 0.03,
+/// integral action, coupling, a compliant tool mount and 6.6 ms of accelerometer latency. With
+/// the impedance controller's LQR acting on the observer's state, which follows the measured
+/// motion, the mode rang up in free motion and stayed rung through contact: 45–62 m/s² on y in
+/// every experiment, both estimates 230–320 N off, the x contact 1.14 × naive-fused. With the
+/// LQR on the controller's reference model (`docs/observer.md` §9, "The LQR on a reference
+/// model") no axis of any experiment exceeds a few m/s² after the transition window (4.3
+/// measured), and every contact is at or below naive-fused.
+#[test]
+fn a_lightly_damped_mode_does_not_ring_up_under_impedance_control() {
+    let (_, margins) = run_world(&recorded_world(13766524327103498648));
+    assert_eq!(margins.len(), APPROACHES.len(), "{margins:?}");
+    for m in &margins {
+        let after = |key: &str| -> &str {
+            let rest = &m[m.find(key).expect("scored") + key.len()..];
+            rest.split_whitespace().next().unwrap()
+        };
+        let contact: f64 = after(" contact ").parse().unwrap();
+        let peaks: Vec<f64> = after("(x/y/z) ")
+            .split('/')
+            .map(|p| p.parse().unwrap())
+            .collect();
+        assert!(contact <= 1.0, "{m}");
+        assert!(peaks.iter().all(|&p| p <= 10.0), "the loop rang: {m}");
+    }
+}
+
 /// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
 fn recorded_world(seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);

@@ -329,7 +329,9 @@ fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_c
 /// motor and the flange (and integral action): the robot model misses the mode, and
 /// naive-fused, which the observer falls back on there, reads the ringing tool 60 % wrong at
 /// 16 Hz through the latency. Under impedance control with the estimate in the loop that error
-/// feeds back: without the chains' alignment the loop rang up to ±30 m/s² before the impact.
+/// feeds back, and so did the observer's state while the LQR acted on it: without the chains'
+/// alignment the loop rang up to ±30 m/s² before the impact. With the LQR on the controller's
+/// reference model it rings with neither.
 fn latent_accelerometers_on_a_ringing_robot() -> Scenario {
     let mut s = Scenario::paper_default();
     for a in &mut s.accelerometer {
@@ -414,16 +416,16 @@ fn the_chains_relative_delay_is_calibrated_and_the_impedance_loop_does_not_ring_
          {naive_fused_unaligned:.3} without)"
     );
     // Position controlled the approach is a cruise (nil acceleration); under impedance control
-    // the loop's start-up ringing has decayed to a few tenths of a m/s² (0.37 measured) by then.
-    assert!(
-        peak <= 0.5,
-        "the loop rang: {peak} m/s² ({servo_peak} m/s² position controlled)"
-    );
-    assert!(
-        peak_unaligned > 3.0 * peak,
-        "without the alignment the loop should ring (this cell is the test's point): \
-         {peak_unaligned} m/s²"
-    );
+    // the loop's start-up ringing has decayed to hundredths of a m/s² by then (0.02 measured;
+    // 0.37 with the LQR on the observer's state). Without the alignment the estimate reads the
+    // ringing tool wrong, which the loop must not ring up either (±30 m/s² it did with the LQR
+    // on the observer's state).
+    for (peak, what) in [(peak, "aligned"), (peak_unaligned, "unaligned")] {
+        assert!(
+            peak <= 0.1,
+            "the loop rang ({what}): {peak} m/s² ({servo_peak} m/s² position controlled)"
+        );
+    }
     assert!(
         observer <= 0.6 * naive_fused,
         "free motion: observer {observer} N against naive-fused {naive_fused} N"

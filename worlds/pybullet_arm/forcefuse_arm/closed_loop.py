@@ -8,7 +8,7 @@ Per control sample k, as forcefuse's own experiment (src/experiment.rs, `Experim
    wrist force sensor (tool frame, N) and the accelerometers (V), the measured pose (forward
    kinematics of noisy encoders);
 2. `obs.update(t, p, q_wxyz, u, volts)`: the contact-force estimate (tool and world frame, N);
-3. `ctl.command(obs, p_d, F̂_world)`: the position reference r (world, m) of the paper's
+3. `ctl.command(p_d, F̂_world)`: the position reference r (world, m) of the paper's
    impedance control (31);
 4. `obs.propagate(r)`, and send r with the plan's `qref` to the arm's Cartesian servo (inverse
    kinematics, joint PD), which runs one sample period of physics.
@@ -82,7 +82,7 @@ class ClosedLoopRun(ArmRun):
             desired, qref, phase = plan.pref[k], plan.qref[k], plan.phase[k]
             p_meas, q_meas = self._measured_pose(q_true, qref)
             out = obs.update(t, p_meas, q_meas, u, np.asarray(volts))
-            reference = np.asarray(ctl.command(obs, desired, out.force_world), dtype=float)
+            reference = np.asarray(ctl.command(desired, out.force_world), dtype=float)
             obs.propagate(reference)
             q_new, residual = kin.inverse(quat_to_matrix(qref), reference, self.q_ref, self.q_ref)
             if residual > IK_TOLERANCE:

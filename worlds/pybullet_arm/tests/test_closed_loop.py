@@ -168,3 +168,34 @@ def test_run_impedance_command_writes_the_log_and_refuses_a_guarded_plan(calibra
     write_plan(cal_plan, str(plan_path))
     assert main(args[:-2] + ["--force"]) == 1
     assert "guarded plan" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("approach", ["x", "y", "z", "oblique"])
+def test_every_experiment_is_never_worse_than_naive_fused(approach, calibration, tmp_path):
+    """Issue 11's bars in the paper's own experiments (impedance control, the observer in the
+    loop), on the axis of interest: every phase at or below naive-fused, free motion and contact
+    at most 0.6 × it, the HF noise in contact ≥ 6 dB below it. Measured (2026-12-25): worst free
+    0.41, transition 0.96 (oblique), contact 0.51, HF 7.3 dB. With the controller's LQR on the
+    observer's state the first command stepped by the payload's sag: z free motion 0.99,
+    transition 1.01."""
+    _, cal_path = calibration
+    plan, surfaces, _ = make_plan("experiment", approach)
+    cols = run_closed_loop(plan, cal_path, load_config(), surfaces, seed=2)
+    path = tmp_path / f"exp_{approach}.csv"
+    write_log(cols, str(path))
+    ff = forcefuse_binary()
+    est, score = tmp_path / "est.csv", tmp_path / "score.json"
+    subprocess.run([ff, "observe", "--calibration", str(cal_path), str(path), "-o", str(est)],
+                   check=True, capture_output=True)
+    subprocess.run([ff, "score", str(path), str(est), "--approach", approach, "--json", str(score)],
+                   check=True, capture_output=True)
+    report = json.loads(score.read_text())
+    rms = {s["name"]: s["metrics"] for s in report["estimators"]}
+    obs, nf = rms["observer"], rms["naive_fused"]
+    axis = obs["axis"]
+    ratios = {p: obs[p]["rms_n"][axis] / nf[p]["rms_n"][axis] for p in ("free", "transition", "contact")}
+    print(approach, {p: round(r, 3) for p, r in ratios.items()})
+    assert all(r <= 1.0 for r in ratios.values()), ratios
+    assert ratios["free"] <= 0.6 and ratios["contact"] <= 0.6, ratios
+    hf = {e: rms[e]["hf_noise_n"][axis] for e in ("observer", "naive_fused")}
+    assert 20 * np.log10(hf["naive_fused"] / hf["observer"]) >= 6.0, hf
