@@ -99,3 +99,48 @@ fn step_does_not_allocate() {
     assert!(sum.is_finite());
     assert_eq!(allocations, 0, "step allocated {allocations} times");
 }
+
+/// The impedance loop of the paper's experiment, one sample: the observer's update, the
+/// controller's command, the observer's propagation with it. None of it allocates.
+#[test]
+fn the_impedance_loop_does_not_allocate() {
+    use forcefuse::observer::AxisObserver;
+    use forcefuse::{Calibration, ImpedanceController, ImpedanceSettings};
+    let path = std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/data/calibration.toml"
+    ));
+    let cal = Calibration::load(path).unwrap();
+    let mut observer = cal.observer().unwrap();
+    let designs = observer.axes().each_ref().map(AxisObserver::design);
+    let mut controller =
+        ImpedanceController::new(designs, &ImpedanceSettings::for_environments_up_to(5e4)).unwrap();
+    let h = cal.sample_period_s;
+    let q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let volts = vec![Vector3::new(2.5, 2.5, 2.0); cal.accelerometer.len()];
+    let (sum, allocations) = counting_alloc::count_allocations(|| {
+        let mut sum = 0.0;
+        let mut reference = Vector3::new(0.8, 0.0, 0.6);
+        for k in 0..10_000 {
+            let t = k as f64 * h;
+            let desired = Vector3::new(0.8 + 0.3 * t.min(2.0), 0.0, 0.6);
+            let contact = if k >= 2000 { 30.0 } else { 0.0 };
+            let force = Vector3::new(contact + (k % 7) as f64 * 0.1, 0.0, -127.5);
+            let input = EstimatorInput {
+                t,
+                position_ref: &reference,
+                position: &reference,
+                orientation: &q,
+                force: &force,
+                accelerometers: &volts,
+            };
+            let (_, contact_world) = observer.update(&input).unwrap();
+            reference = controller.command(&desired, &contact_world);
+            observer.propagate(&reference);
+            sum += reference.x;
+        }
+        sum
+    });
+    assert!(sum.is_finite());
+    assert_eq!(allocations, 0, "the loop allocated {allocations} times");
+}
