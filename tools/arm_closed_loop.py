@@ -3,10 +3,12 @@
 the loop (issue 11: "never worse" on the arm, in the experiments' own logs).
 
     python3 tools/arm_closed_loop.py [--out DIR] [--forcefuse BIN] [--payload-in-gravity-model]
+                                     [--calibration-program calibration|calibration-compact]
 
 For the arm with arm-only gravity compensation (or, with `--payload-in-gravity-model`, the tool
 in the servo's gravity model): the arm's calibration program (`forcefuse plan` on the arm's
-cell, seed 1), `forcefuse.calibrate` on its log, then the experiment's desired trajectory along
+cell, seed 1; the long program, or `--calibration-program calibration-compact`),
+`forcefuse.calibrate` on its log, then the experiment's desired trajectory along
 x, y, z and oblique (`forcefuse plan --program experiment` on the arm's cell) run closed loop
 (`forcefuse_arm.run_closed_loop`, seed 2: forcefuse's observer and impedance controller in the
 loop), `forcefuse observe` and `forcefuse score` on each log. Prints a Markdown table on stdout:
@@ -33,6 +35,7 @@ from forcefuse_arm.cells import APPROACHES, make_plan, read_cell  # noqa: E402
 from forcefuse_arm.closed_loop import run_closed_loop  # noqa: E402
 from forcefuse_arm.config import load_config  # noqa: E402
 from forcefuse_arm.logfile import write_log  # noqa: E402
+from forcefuse_arm.plan import read_plan  # noqa: E402
 from forcefuse_arm.run import ArmRun  # noqa: E402
 
 CALIBRATION_SEED = 1
@@ -59,6 +62,8 @@ def main() -> int:
     ap.add_argument("--out", help="directory for the logs (default: a temporary one)")
     ap.add_argument("--forcefuse", default=os.path.join(REPO, "target", "release", "forcefuse"))
     ap.add_argument("--payload-in-gravity-model", action="store_true")
+    ap.add_argument("--calibration-program", choices=("calibration", "calibration-compact"),
+                    default="calibration")
     args = ap.parse_args()
     out = args.out or tempfile.mkdtemp(prefix="arm_closed_loop_")
     os.makedirs(out, exist_ok=True)
@@ -66,6 +71,12 @@ def main() -> int:
     cfg = load_config(overrides=overrides)
 
     plan, cell, _ = make_plan(args.forcefuse, out, "calibration", None, cfg)
+    if args.calibration_program != "calibration":
+        # The same cell, the other program.
+        plan_path = os.path.join(out, f"plan_{args.calibration_program}.csv")
+        subprocess.run([args.forcefuse, "plan", "--program", args.calibration_program, "--cell", cell,
+                        "-o", plan_path, "--force"], check=True, capture_output=True)
+        plan = read_plan(plan_path)
     run = ArmRun(cfg, read_cell(cell, cfg), seed=CALIBRATION_SEED)
     try:
         cols = run.run(plan)
@@ -80,7 +91,8 @@ def main() -> int:
           file=sys.stderr)
 
     gravity = "tool in the gravity model" if args.payload_in_gravity_model else "arm-only gravity compensation"
-    print(f"PyBullet arm, {gravity}, closed loop (calibration seed {CALIBRATION_SEED}, "
+    print(f"PyBullet arm, {gravity}, closed loop (`{args.calibration_program}` program, "
+          f"{calibration.robot_time_s:.1f} s of robot time, calibration seed {CALIBRATION_SEED}, "
           f"experiments seed {EXPERIMENT_SEED}):\n")
     print("| experiment | phase | observer (N) | naive-fused (N) | observer / naive-fused |")
     print("|---|---|--:|--:|--:|")
