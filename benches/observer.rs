@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the real-time path (see BENCHMARKS.md): one observer step for three
-//! axes (fusion, frames, three 7-state filters), next to the baselines on the same inputs.
+//! axes (fusion, frames, three 7-state filters), next to the baselines on the same inputs, and
+//! the impedance controller's command.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use forcefuse::accel::{Accelerometer, AccelerometerFusion};
@@ -137,5 +138,23 @@ fn observer_step(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, observer_step);
+/// The impedance controller's command for three axes (reference models, LQR, target
+/// impedances), the step the closed loop adds to the observer's.
+fn impedance_command(c: &mut Criterion) {
+    use forcefuse::{ImpedanceController, ImpedanceSettings};
+    let d = example_design();
+    let mut controller =
+        ImpedanceController::new([&d, &d, &d], &ImpedanceSettings::paper()).expect("controller");
+    let rows = rows();
+    let mut k = 0usize;
+    c.bench_function("impedance command (3 axes)", |b| {
+        b.iter(|| {
+            let r = &rows[k & 4095];
+            k = k.wrapping_add(1);
+            black_box(controller.command(black_box(&r.pref), black_box(&r.force)))
+        })
+    });
+}
+
+criterion_group!(benches, observer_step, impedance_command);
 criterion_main!(benches);
