@@ -1,16 +1,17 @@
 //! Impedance control with the observer in the loop (paper (30)–(31), SPEC §6).
 //!
 //! Per world axis, the command sent to the position-controlled robot is (31)
-//! `r = −L x̂ + l_r (p_d + x_c)`:
+//! `r = −L x̂ + l_r (p_d + x_c)`, run in deviations from the rest at the start (see
+//! [`AxisImpedance::command`]):
 //! - `x̂` the state of the controller's reference model: the identified model (30) in the
-//!   observer's coordinates, started at the loop's rest on the first desired position (the
-//!   robot at rest on the reference it holds) and then driven by the command and the estimated
-//!   contact force through the model's contact coupling, `x̂⁺ = Φ x̂ + Γ r + g F̂`. It is the
-//!   observer's model state wherever the model and the estimate hold, but it is not corrected by the measured position or accelerations: whatever the real
-//!   robot does beyond the model (a lightly damped structural mode, a coupling, a latency) is
-//!   not fed back through `L`, a gain designed on a model that lacks it. With the observer's
-//!   state in its place, a 15.7 Hz mode (ζ 0.03) rang up to 60 m/s² under impedance control in
-//!   free motion (`docs/observer.md` §9);
+//!   observer's coordinates, started as the robot is at the first command (at rest on the
+//!   reference it holds) and then driven by the command and the estimated contact force through
+//!   the model's contact coupling, `x̂⁺ = Φ x̂ + Γ r + g F̂`. It is the observer's model state
+//!   wherever the model and the estimate hold, but it is not corrected by the measured position
+//!   or accelerations: whatever the real robot does beyond the model (a lightly damped
+//!   structural mode, a coupling, a latency) is not fed back through `L`, a gain designed on a
+//!   model that lacks it. With the observer's state in its place, a 15.7 Hz mode (ζ 0.03) rang
+//!   up to 60 m/s² under impedance control in free motion (`docs/observer.md` §9);
 //! - `L` the discrete LQR gain on that model, cost `Σ (w_y y² + w_r r²)`: it speeds up the
 //!   servo's tracking of the compliant target;
 //! - `l_r = 1 / (C (I − Φ + Γ L)⁻¹ Γ)` the position gain that makes the closed loop's static
