@@ -76,6 +76,10 @@ pub(crate) struct ChainAlignment {
     /// Samples, this one included, for which the alignment stands aside after a jump of the
     /// mismatch ([`Self::suspended`]).
     suspended_left: usize,
+    /// Windowed mean square of the force reading's change over one sample out of contact
+    /// (N²), and how many samples it has learned from, for [`Self::force_jump`].
+    force_change_window: f64,
+    force_change_samples: usize,
 }
 
 /// A mismatch beyond this many standard deviations of its window (with the accelerometers'
@@ -165,6 +169,38 @@ impl ChainAlignment {
             self.jump_window += alpha * (square - self.jump_window);
         }
         aligned
+    }
+
+    /// Where the force sensor is the earlier chain (the accelerometers read `Δ` after it),
+    /// whether this sample's force reading changed by more than `threshold` standard deviations
+    /// of its one-sample changes (their window, at least `floor` N², the reading's noise twice):
+    /// the first sight of a contact, which neither the accelerometers nor a model driven by the
+    /// motion have yet. A smooth motion changes the reading over samples, and the window learns
+    /// it (weight `alpha`, while `learn`: out of contact, outside transients, never from a jump
+    /// itself), and tests nothing before it has learned over its own length. Where the
+    /// accelerometers read first they see the impact's deceleration first, and this is
+    /// `false`. Must follow this sample's [`Self::naive`].
+    #[inline]
+    pub(crate) fn force_jump(
+        &mut self,
+        threshold: f64,
+        floor: f64,
+        learn: bool,
+        alpha: f64,
+    ) -> bool {
+        if !self.is_active() || self.delay_accelerometers || self.force.len < 2 {
+            return false;
+        }
+        let change = self.force.at(0.0) - self.force.at(1.0);
+        let square = change * change;
+        // Not before the window has learned over its own length.
+        let learned = self.force_change_samples as f64 * alpha >= 1.0;
+        let jump = learned && square > threshold * threshold * self.force_change_window.max(floor);
+        if learn && !jump && square.is_finite() {
+            self.force_change_window += alpha * (square - self.force_change_window);
+            self.force_change_samples += 1;
+        }
+        jump
     }
 
     /// Whether the alignment stands aside at this sample: within the relative delay after a
@@ -383,6 +419,49 @@ mod tests {
             assert!((first as f64 * h) <= 1.0 + h, "{delta}: {suspended:?}");
             assert!(suspended.len() >= lasting, "{delta}: {suspended:?}");
             assert!(suspended.len() <= 3 * lasting, "{delta}: {suspended:?}");
+        }
+    }
+
+    #[test]
+    fn a_force_reading_that_jumps_where_the_force_sensor_reads_first_is_a_contact() {
+        let (h, m, sigma_u, sigma_a) = (0.004, 13.0, 0.2, 0.06);
+        let alpha = 1.0 - (-h / 0.05f64).exp();
+        let w = 2.0 * std::f64::consts::PI * 16.0;
+        // Accelerometers 1.7 ms after the force sensor, or 1.7 ms before it: the tool speeds up
+        // (a 4 Hz half wave of 2 m/s²) with a 16 Hz mode ringing at 0.3 m/s², then a contact
+        // force steps to 10 N (a stiff screen's first sample through the sensor's filter).
+        for (delta, expected) in [(0.0017, true), (-0.0017, false)] {
+            let mut a = ChainAlignment::new(delta, h);
+            let mut noise = unit_noise(0x2545_f491);
+            let acc = |t: f64| {
+                2.0 * (std::f64::consts::PI * t).sin().max(0.0) * (t < 1.0) as u8 as f64
+                    + 0.3 * (w * t).sin()
+            };
+            let mut jumps = Vec::new();
+            for k in 0..500 {
+                let t = k as f64 * h;
+                let contact = if k >= 400 { 10.0 } else { 0.0 };
+                let u = contact + m * acc(t) + sigma_u * noise();
+                a.naive(
+                    u,
+                    acc(t - delta) + sigma_a * noise(),
+                    m,
+                    sigma_a * sigma_a,
+                    alpha,
+                );
+                let learn = k < 400;
+                if a.force_jump(5.0, 2.0 * sigma_u * sigma_u, learn, alpha) {
+                    jumps.push(k);
+                }
+            }
+            // The motion and the ringing never jump; the contact does at its first sample, and
+            // only where the force sensor reads first.
+            if expected {
+                assert_eq!(jumps.first(), Some(&400), "{delta}: {jumps:?}");
+                assert!(jumps.iter().all(|&k| k >= 400), "{delta}: {jumps:?}");
+            } else {
+                assert!(jumps.is_empty(), "{delta}: {jumps:?}");
+            }
         }
     }
 

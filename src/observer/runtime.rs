@@ -785,7 +785,23 @@ impl AxisObserver {
                 weights
                     .is_some_and(|w| force_step_statistic(w, &innovation) > threshold * threshold)
             };
-        if force_step || nu_f.abs() > threshold * (w * s * w.transpose())[0].sqrt() {
+        // Where the force sensor reads first, a jump of its reading out of contact is a contact's
+        // first sample: neither the accelerometers nor the model have it yet, and the model's
+        // steady correction would hold the estimate back by as much (`docs/observer.md` §3, "A
+        // contact the force sensor reads first").
+        let out_of_contact = self.filtered[FORCE_STATE].abs() <= IN_CONTACT_N;
+        let quiet_free = self.transient_left == 0 && out_of_contact;
+        let force_jump = aligned.is_some()
+            && self.alignment.force_jump(
+                threshold,
+                2.0 * self.r[(FORCE_MEASUREMENT, FORCE_MEASUREMENT)],
+                quiet_free,
+                self.alpha,
+            )
+            && quiet_free
+            && !gated
+            && !self.force_excluded;
+        if force_jump || force_step || nu_f.abs() > threshold * (w * s * w.transpose())[0].sqrt() {
             // In established contact the trigger is a change of the contact force (the impedance
             // loop's swing after an impact, its settling), not a failure of the robot model: the
             // model disturbance stays the calibrated one and the force's random walk is raised.

@@ -304,6 +304,28 @@ fn a_lightly_damped_mode_does_not_ring_up_under_impedance_control() {
     }
 }
 
+/// A world of the recorded stream with a compliant tool mount, integral action and 1.7 ms of
+/// accelerometer latency: its accelerometers read after the force sensor. At the impacts along
+/// z and oblique the force sensor's first contact sample read 5 N of a 21 N step, within 5 σ of
+/// the naive-fused difference's spread, and the model's steady correction toward "no contact"
+/// counted in full (z transition 1.068, oblique 1.081 × naive-fused). With a jump of the force
+/// reading starting the transient where the force sensor reads first (`docs/observer.md` §3, "A
+/// contact the force sensor reads first"): 0.960 and 0.957. (Its x transition, along the
+/// mount, is 1.022: not this.)
+#[test]
+fn a_contact_the_force_sensor_reads_first_is_not_held_back() {
+    let (_, margins) = run_world(&recorded_world(2716986786096273406));
+    for approach in ["z:", "oblique:"] {
+        let m = margins
+            .iter()
+            .find(|m| m.starts_with(approach))
+            .expect("the experiment ran");
+        let rest = &m[m.find(" transition ").expect("scored") + " transition ".len()..];
+        let ratio: f64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+        assert!(ratio <= 1.0, "{m}");
+    }
+}
+
 /// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
 fn recorded_world(seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
