@@ -198,7 +198,7 @@ impl ChainAlignment {
         let jump = learned && square > threshold * threshold * self.force_change_window.max(floor);
         if learn && !jump && square.is_finite() {
             self.force_change_window += alpha * (square - self.force_change_window);
-            self.force_change_samples += 1;
+            self.force_change_samples = self.force_change_samples.saturating_add(1);
         }
         jump
     }
@@ -428,8 +428,9 @@ mod tests {
         let alpha = 1.0 - (-h / 0.05f64).exp();
         let w = 2.0 * std::f64::consts::PI * 16.0;
         // Accelerometers 1.7 ms after the force sensor, or 1.7 ms before it: the tool speeds up
-        // (a 4 Hz half wave of 2 m/s²) with a 16 Hz mode ringing at 0.3 m/s², then a contact
-        // force steps to 10 N (a stiff screen's first sample through the sensor's filter).
+        // (a half sine of 2 m/s² over the first second) with a 16 Hz mode ringing at 0.3 m/s²
+        // throughout, then a contact force steps to 10 N (a stiff screen's first sample through
+        // the sensor's filter).
         for (delta, expected) in [(0.0017, true), (-0.0017, false)] {
             let mut a = ChainAlignment::new(delta, h);
             let mut noise = unit_noise(0x2545_f491);
