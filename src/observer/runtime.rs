@@ -988,9 +988,7 @@ impl AxisObserver {
         // weighed by the trust): the force sensor's on the contact force, `τ_u dF̂'/dt`, and
         // the part of the inertial lag difference the model's share above leaves,
         // `m (τ_u − τ_a) dâ/dt` (naive-fused's two lag errors partly cancel: restoring one alone
-        // would be worse than neither). Where the model holds in contact a force change keeps
-        // the observer's own estimate, which reads the force through the motion as well (the
-        // accelerometers see the deceleration it causes) and so is not the sensor's lagged one.
+        // would be worse than neither).
         let in_contact =
             naive.abs() > IN_CONTACT_N || self.filtered[FORCE_STATE].abs() > IN_CONTACT_N;
         // Out of contact the naive-fused part of the estimate (the share the trust and, in a
@@ -1016,7 +1014,16 @@ impl AxisObserver {
         };
         let estimate = naive + self.trust * model_part + alignment;
         self.readings.push(estimate);
-        let restore = naive_based && in_contact && self.lag_restoration.force_sensor > 0.0;
+        // Where the model holds in contact a force change's estimate is the observer's own, which
+        // reads the force through the motion as well as through the force sensor; the
+        // measurement model takes the sensor to read the contact force itself unlagged
+        // (`u' = F + m a_u`), so through the change the sensor's lag on the force is restored
+        // there too (`docs/observer.md` §3, "The sensors' lags through a changing contact").
+        let force_change_on_exact_model =
+            transient && self.force_change && d.model_holds_in_contact;
+        let restore = (naive_based || force_change_on_exact_model)
+            && in_contact
+            && self.lag_restoration.force_sensor > 0.0;
         let rates = restore
             .then(|| {
                 self.readings
