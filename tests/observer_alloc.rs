@@ -118,18 +118,32 @@ fn the_impedance_loop_does_not_allocate() {
     let h = cal.sample_period_s;
     let q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     let volts = vec![Vector3::new(2.5, 2.5, 2.0); cal.accelerometer.len()];
+    // The robot: each axis its identified model (at rest on the start), pushed back by the
+    // contact force through its static stiffness.
+    let robots = designs
+        .each_ref()
+        .map(|d| (d.robot_model(), d.servo_stiffness));
     let (sum, allocations) = counting_alloc::count_allocations(|| {
         let mut sum = 0.0;
         let mut reference = Vector3::new(0.8, 0.0, 0.6);
+        let mut states = [0usize, 1, 2].map(|i| {
+            let ((phi, gamma, _), _) = &robots[i];
+            let rest = (nalgebra::Matrix3::identity() - phi)
+                .try_inverse()
+                .expect("stable robot model")
+                * gamma;
+            rest * reference[i]
+        });
         for k in 0..10_000 {
             let t = k as f64 * h;
             let desired = Vector3::new(0.8 + 0.3 * t.min(2.0), 0.0, 0.6);
             let contact = if k >= 2000 { 30.0 } else { 0.0 };
             let force = Vector3::new(contact + (k % 7) as f64 * 0.1, 0.0, -127.5);
+            let position = Vector3::from_fn(|i, _| (robots[i].0.2 * states[i])[0]);
             let input = EstimatorInput {
                 t,
                 position_ref: &reference,
-                position: &reference,
+                position: &position,
                 orientation: &q,
                 force: &force,
                 accelerometers: &volts,
@@ -137,6 +151,11 @@ fn the_impedance_loop_does_not_allocate() {
             let (_, contact_world) = observer.update(&input).unwrap();
             reference = controller.command(&desired, &contact_world);
             observer.propagate(&reference);
+            for (i, state) in states.iter_mut().enumerate() {
+                let ((phi, gamma, _), stiffness) = &robots[i];
+                let pushed = if i == 0 { contact / stiffness } else { 0.0 };
+                *state = phi * *state + gamma * (reference[i] - pushed);
+            }
             sum += reference.x;
         }
         sum

@@ -188,6 +188,11 @@ pub struct AxisObserver {
     force_signature: Vector3<f64>,
     steady_force_step: Option<(Vector3<f64>, f64)>,
     transient_left: u32,
+    /// Whether the last update ran a transient (its hold's last sample, or an impact's one
+    /// sample, included).
+    ran_transient: bool,
+    /// Samples since the last impact on a model that holds in contact (saturating).
+    since_exact_impact: u32,
     /// Whether the running transient is a change of an established contact force: it keeps the
     /// calibrated model disturbance and raises the force's random walk (`force_change_q`). Under
     /// a model that holds in contact ([`AxisObserverDesign::model_holds_in_contact`]) the output
@@ -357,6 +362,8 @@ impl AxisObserver {
             steady_covariance,
             covariance_settled: true,
             transient_left: 0,
+            ran_transient: false,
+            since_exact_impact: u32::MAX,
             r: design.r,
             accelerometer_noise_scale: 1.0,
             force_excluded: false,
@@ -516,6 +523,14 @@ impl AxisObserver {
                 self.held_force = self.predicted[FORCE_STATE];
                 self.motion_trust =
                     trust_from_ratio(self.position.ratio(), self.monitor.consistency_ratio);
+                // Within what was an impact's hold on a model found exact and trusted there, the
+                // position's disagreement is the impact's and that of the readings the fault fed
+                // before it was found (a clipped channel repeats for a few samples first), not
+                // the model's: the motion carries the estimate fully (`docs/observer.md` §3, "An
+                // impact on a model that holds in contact").
+                if self.since_exact_impact <= self.design.transient_hold_samples {
+                    self.motion_trust = 1.0;
+                }
                 // The offset is held while the force is out (see `update`): known, not estimated.
                 for j in 0..STATES {
                     self.covariance[(OFFSET_STATE, j)] = 0.0;
@@ -602,14 +617,14 @@ impl AxisObserver {
 
     /// Whether the last step ran the transient mode.
     pub fn in_transient(&self) -> bool {
-        self.transient_left > 0
+        self.ran_transient
     }
 
     /// Whether that transient is a change of an established contact force (`docs/observer.md`
     /// §3): the calibrated model disturbance kept, the force's random walk raised (and, where
     /// the model does not hold in contact, the position offset's with it).
     pub fn in_force_change(&self) -> bool {
-        self.transient_left > 0 && self.force_change
+        self.ran_transient && self.force_change
     }
 
     /// Trust in the robot model at the last step, `[0, 1]` (1: the observer's estimate, 0: the
@@ -645,6 +660,8 @@ impl AxisObserver {
         self.started = false;
         self.seated = false;
         self.transient_left = 0;
+        self.ran_transient = false;
+        self.since_exact_impact = u32::MAX;
         self.force_change = false;
         self.predicted = StateVector::zeros();
         self.filtered = StateVector::zeros();
@@ -816,8 +833,28 @@ impl AxisObserver {
             let force_change = (!d.model_holds_in_contact || self.trust >= 1.0)
                 && self.filtered[FORCE_STATE].abs() > IN_CONTACT_N
                 && (self.transient_left == 0 || self.force_change);
+            // An impact from free motion on a model that holds in contact (decoupled, exact,
+            // trusted): the model misses the impact's own sample only (the contact began within
+            // the last period, and the tool decelerated at once), not what follows, where the
+            // contact force acts on the mechanics the model has. So the impact's transient holds
+            // for that sample alone; the force's swings after it are force changes of the
+            // contact it begins, the model kept (`docs/observer.md` §3, "An impact on a model
+            // that holds in contact").
+            let impact_on_exact_model = !force_change
+                && d.model_holds_in_contact
+                && self.trust >= 1.0
+                && self.transient_left == 0
+                && self.filtered[FORCE_STATE].abs() <= IN_CONTACT_N
+                && (force - d.tool_mass * acc).abs() > IN_CONTACT_N;
             self.force_change = force_change;
-            self.transient_left = d.transient_hold_samples.max(1);
+            if impact_on_exact_model {
+                self.since_exact_impact = 0;
+            }
+            self.transient_left = if impact_on_exact_model {
+                1
+            } else {
+                d.transient_hold_samples.max(1)
+            };
             if force_change {
                 let q = &self.force_change_q;
                 self.covariance[(FORCE_STATE, FORCE_STATE)] += q[(FORCE_STATE, FORCE_STATE)];
@@ -836,6 +873,8 @@ impl AxisObserver {
         }
         let quiet = self.covariance_settled && self.transient_left == 0;
         let transient = self.transient_left > 0;
+        self.ran_transient = transient;
+        self.since_exact_impact = self.since_exact_impact.saturating_add(1);
         if transient {
             self.transient_left -= 1;
         }

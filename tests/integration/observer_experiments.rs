@@ -256,6 +256,39 @@ fn a_heavy_tool_with_one_accelerometer_keeps_its_model_through_the_contact() {
             "{}: contact {ratio:.3} × naive-fused",
             approach.name()
         );
+        let transition = |name| {
+            let (_, estimate) = estimates
+                .iter()
+                .find(|(n, _)| *n == name)
+                .expect("estimator run");
+            transition_rms_without_impact_sample(
+                &run.log.t,
+                estimate,
+                &run.truth.contact_force,
+                scores[0].metrics.t_on_s,
+                forcefuse::experiment::axis_of_interest(approach).index(),
+            )
+        };
+        let (observer, naive_fused, lowpass) = (
+            transition("observer"),
+            transition("naive_fused"),
+            transition("lowpass"),
+        );
+        eprintln!(
+            "{}: transition without the impact sample {observer:.3} N, naive-fused \
+             {naive_fused:.3} N, low-pass {lowpass:.3} N",
+            approach.name()
+        );
+        // The impact holds its transient for its own sample only (the model holds in contact):
+        // the rest of the transition is filtered by the model, not left to the accelerometer's
+        // `m σ_a`. Measured 0.28–0.32 × naive-fused; with the 0.1 s hold of a distrusted model
+        // 0.41–0.48 (1.24–1.36 N).
+        assert!(
+            observer <= 0.36 * naive_fused,
+            "{}: transition without the impact sample {observer:.3} N against naive-fused \
+             {naive_fused:.3} N",
+            approach.name()
+        );
     }
 }
 
