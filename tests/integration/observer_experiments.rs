@@ -57,6 +57,28 @@ fn transition_rms_without_impact_sample(
     (sum / n as f64).sqrt()
 }
 
+/// [`transition_rms_without_impact_sample`] of the estimator `name` on the experiment's axis, at
+/// the contact onset the scores found.
+fn transition_without_impact(
+    run: &forcefuse::experiment::ExperimentRun,
+    estimates: &forcefuse::observer::NamedEstimates,
+    scores: &[EstimatorScore],
+    approach: Approach,
+    name: &str,
+) -> f64 {
+    let (_, estimate) = estimates
+        .iter()
+        .find(|(n, _)| *n == name)
+        .expect("estimator run");
+    transition_rms_without_impact_sample(
+        &run.log.t,
+        estimate,
+        &run.truth.contact_force,
+        scores[0].metrics.t_on_s,
+        forcefuse::experiment::axis_of_interest(approach).index(),
+    )
+}
+
 /// Checks every bar of the issue on one experiment; returns the violations. `static_se`: the
 /// standard error of the calibrated static compensation, N. `transition_without_impact`: the
 /// observer's and the low-pass's [`transition_rms_without_impact_sample`], N.
@@ -154,19 +176,8 @@ fn run_all(scenario: &Scenario) -> Vec<String> {
         let run = run_simulated(scenario, &cal, &options).expect("experiment runs");
         let estimates = estimate_offline(&run.log, cal.observer().unwrap()).expect("offline");
         let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
-        let without_impact = |name| {
-            let (_, estimate) = estimates
-                .iter()
-                .find(|(n, _)| *n == name)
-                .expect("estimator run");
-            transition_rms_without_impact_sample(
-                &run.log.t,
-                estimate,
-                &run.truth.contact_force,
-                scores[0].metrics.t_on_s,
-                forcefuse::experiment::axis_of_interest(approach).index(),
-            )
-        };
+        let without_impact =
+            |name| transition_without_impact(&run, &estimates, &scores, approach, name);
         for v in violations(
             &scores,
             scenario.sample_period_s,
@@ -256,19 +267,8 @@ fn a_heavy_tool_with_one_accelerometer_keeps_its_model_through_the_contact() {
             "{}: contact {ratio:.3} × naive-fused",
             approach.name()
         );
-        let transition = |name| {
-            let (_, estimate) = estimates
-                .iter()
-                .find(|(n, _)| *n == name)
-                .expect("estimator run");
-            transition_rms_without_impact_sample(
-                &run.log.t,
-                estimate,
-                &run.truth.contact_force,
-                scores[0].metrics.t_on_s,
-                forcefuse::experiment::axis_of_interest(approach).index(),
-            )
-        };
+        let transition =
+            |name| transition_without_impact(&run, &estimates, &scores, approach, name);
         let (observer, naive_fused, lowpass) = (
             transition("observer"),
             transition("naive_fused"),
