@@ -244,6 +244,9 @@ pub struct AxisObserver {
     /// The sensors' own lags the estimate restores while a contact changes
     /// ([`Self::set_sensor_lags`]).
     lag_restoration: SensorLagRestoration,
+    /// The restoration's power `c²` (N²) averaged over about [`RATE_SAMPLES`] samples (0 where
+    /// no rate is taken), for its gate beyond an impact's ramp on a model that holds in contact.
+    restoration_power: f64,
     /// The estimates before the sensors' lags are restored (N) and the kinematic accelerations
     /// (m/s²) of the last measured samples, for their rates.
     readings: ReadingHistory,
@@ -377,6 +380,7 @@ impl AxisObserver {
             model_estimate: 0.0,
             gated_run: 0,
             lag_restoration: SensorLagRestoration::default(),
+            restoration_power: 0.0,
             readings: ReadingHistory::default(),
             accelerations: ReadingHistory::default(),
             alignment: ChainAlignment::default(),
@@ -396,8 +400,9 @@ impl AxisObserver {
     /// is over within the sensor's lag at the next sample and is no rate). The second term is
     /// the inertial lag difference for the share `1 − t` of it that the model's own does not
     /// supply (its trust times its agreement). Both are shrunk by their noise,
-    /// `max(0, 1 − σ_c² / c²)` (`docs/observer.md` §3, "The sensors' lags through a changing
-    /// contact"). Not on a tool-mount axis (the force reaches the sensor through the mount
+    /// `max(0, 1 − σ_c² / c²)`; beyond an impact's ramp on a model that holds in contact by
+    /// `max(0, 1 − 2 σ_c² / ⟨c²⟩)` with `⟨c²⟩` the power over about the last [`RATE_SAMPLES`]
+    /// samples (`docs/observer.md` §3, "The sensors' lags through a changing contact"). Not on a tool-mount axis (the force reaches the sensor through the mount
     /// there); `force_sensor = 0` turns it off.
     pub fn set_sensor_lags(&mut self, force_sensor: f64, accelerometer: f64) {
         let d = &self.design;
@@ -678,6 +683,7 @@ impl AxisObserver {
         self.model_estimate = 0.0;
         self.gated_run = 0;
         self.readings = ReadingHistory::default();
+        self.restoration_power = 0.0;
         self.accelerations = ReadingHistory::default();
         self.alignment.reset();
     }
@@ -1070,19 +1076,38 @@ impl AxisObserver {
                     .zip(self.accelerations.consistent_rate())
             })
             .flatten();
-        let sensor_lag = match rates {
+        let (c, noise) = match rates {
             Some((estimate_rate, acc_rate)) => {
                 let l = &self.lag_restoration;
                 let c = (l.force_sensor * estimate_rate + free_share * l.inertial * acc_rate)
                     / d.sample_period;
-                let noise = l.force_noise + free_share * free_share * l.inertial_noise;
-                if c * c > noise {
-                    c * (1.0 - noise / (c * c))
-                } else {
-                    0.0
-                }
+                (
+                    c,
+                    l.force_noise + free_share * free_share * l.inertial_noise,
+                )
             }
-            _ => 0.0,
+            None => (0.0, 0.0),
+        };
+        self.restoration_power += (c * c - self.restoration_power) / RATE_SAMPLES as f64;
+        // Beyond an impact's ramp (what would have been its hold) the force changes on a model
+        // that holds in contact are the controller's, and the estimate's rate is that of the
+        // force-change transient's high gain: a rate at the level of its noise is mostly that
+        // noise. There the restoration counts as far as its power over the last samples
+        // exceeds twice its noise's (a Wiener gain with over-subtraction), so a sustained
+        // ramp (a stiff screen's swings) passes and isolated rates do not (`docs/observer.md`
+        // §3, "The sensors' lags through a changing contact").
+        let beyond_impact_ramp = force_change_on_exact_model
+            && !naive_based
+            && self.since_exact_impact > d.transient_hold_samples;
+        let (power, noise) = if beyond_impact_ramp {
+            (self.restoration_power, 2.0 * noise)
+        } else {
+            (c * c, noise)
+        };
+        let sensor_lag = if power > noise {
+            c * (1.0 - noise / power)
+        } else {
+            0.0
         };
         estimate + sensor_lag
     }

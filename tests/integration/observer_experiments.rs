@@ -295,9 +295,9 @@ fn a_heavy_tool_with_one_accelerometer_keeps_its_model_through_the_contact() {
 /// The sensors' own lags, calibrated against the measured position (not the robot model), are
 /// the chains' (a 200 Hz force sensor, 500 Hz accelerometers), and restoring them through a
 /// changing contact lowers the observer's transition error on every approach of the default
-/// cell by 3 % at least (measured 0.88–0.95 ×), the free motion untouched and the contact no
-/// worse (the same logs, the observer with and without them; `docs/observer.md` §3, "The
-/// sensors' lags through a changing contact").
+/// cell by 3 % at least (measured 0.88–0.95 ×), the free motion untouched, the contact no
+/// worse and no more HF noise in it (the same logs, the observer with and without them;
+/// `docs/observer.md` §3, "The sensors' lags through a changing contact").
 #[test]
 fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_contact() {
     let scenario = Scenario::paper_default();
@@ -327,18 +327,28 @@ fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_c
             let estimates = estimate_offline(&run.log, observer).expect("offline");
             let scores = score(&run.log, &run.truth, approach, &estimates).expect("scored");
             let m = &by_name(&scores, "observer").metrics;
-            [Phase::Free, Phase::Transition, Phase::Contact].map(|p| m.rms_n(p).expect("phase"))
+            let [free, transition, contact] = [Phase::Free, Phase::Transition, Phase::Contact]
+                .map(|p| m.rms_n(p).expect("phase"));
+            [
+                free,
+                transition,
+                contact,
+                m.hf_noise_axis_n().expect("HF noise"),
+            ]
         };
         let (with, without) = (rms(true), rms(false));
         eprintln!(
-            "{}: free {:.4} / {:.4}, transition {:.4} / {:.4}, contact {:.4} / {:.4} N",
+            "{}: free {:.4} / {:.4}, transition {:.4} / {:.4}, contact {:.4} / {:.4}, \
+             HF {:.4} / {:.4} N",
             approach.name(),
             with[0],
             without[0],
             with[1],
             without[1],
             with[2],
-            without[2]
+            without[2],
+            with[3],
+            without[3]
         );
         assert_eq!(with[0], without[0], "{}: free motion", approach.name());
         assert!(
@@ -354,6 +364,13 @@ fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_c
             approach.name(),
             with[2],
             without[2]
+        );
+        assert!(
+            with[3] <= 1.005 * without[3],
+            "{}: HF noise {} N against {} N",
+            approach.name(),
+            with[3],
+            without[3]
         );
     }
 }
