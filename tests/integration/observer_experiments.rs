@@ -351,27 +351,20 @@ fn the_sensors_lags_are_calibrated_against_the_position_and_restored_through_a_c
             without[3]
         );
         assert_eq!(with[0], without[0], "{}: free motion", approach.name());
-        assert!(
-            with[1] <= 0.97 * without[1],
-            "{}: transition {} N against {} N",
-            approach.name(),
-            with[1],
-            without[1]
-        );
-        assert!(
-            with[2] <= 1.02 * without[2],
-            "{}: contact {} N against {} N",
-            approach.name(),
-            with[2],
-            without[2]
-        );
-        assert!(
-            with[3] <= 1.005 * without[3],
-            "{}: HF noise {} N against {} N",
-            approach.name(),
-            with[3],
-            without[3]
-        );
+        // (figure, its index, the largest ratio with / without the restoration)
+        for (what, i, bar) in [
+            ("transition", 1, 0.97),
+            ("contact", 2, 1.02),
+            ("HF noise", 3, 1.005),
+        ] {
+            assert!(
+                with[i] <= bar * without[i],
+                "{}: {what} {} N against {} N",
+                approach.name(),
+                with[i],
+                without[i]
+            );
+        }
     }
 }
 
