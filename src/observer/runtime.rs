@@ -402,8 +402,9 @@ impl AxisObserver {
     /// supply (its trust times its agreement). Both are shrunk by their noise,
     /// `max(0, 1 − σ_c² / c²)`; beyond an impact's ramp on a model that holds in contact by
     /// `max(0, 1 − 2 σ_c² / ⟨c²⟩)` with `⟨c²⟩` the power over about the last [`RATE_SAMPLES`]
-    /// samples (`docs/observer.md` §3, "The sensors' lags through a changing contact"). Not on a tool-mount axis (the force reaches the sensor through the mount
-    /// there); `force_sensor = 0` turns it off.
+    /// samples (`docs/observer.md` §3, "The sensors' lags through a changing contact" and
+    /// "Beyond an impact's ramp"). Not on a tool-mount axis (the force reaches the sensor
+    /// through the mount there); `force_sensor = 0` turns it off.
     pub fn set_sensor_lags(&mut self, force_sensor: f64, accelerometer: f64) {
         let d = &self.design;
         let valid = |l: f64| l.is_finite() && l >= 0.0;
@@ -1095,7 +1096,7 @@ impl AxisObserver {
         // noise. There the restoration counts as far as its power over the last samples
         // exceeds twice its noise's (a Wiener gain with over-subtraction), so a sustained
         // ramp (a stiff screen's swings) passes and isolated rates do not (`docs/observer.md`
-        // §3, "The sensors' lags through a changing contact").
+        // §3, "Beyond an impact's ramp").
         let beyond_impact_ramp = force_change_on_exact_model
             && !naive_based
             && self.since_exact_impact > d.transient_hold_samples;
