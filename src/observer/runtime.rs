@@ -534,7 +534,7 @@ impl AxisObserver {
                 // before it was found (a clipped channel repeats for a few samples first), not
                 // the model's: the motion carries the estimate fully (`docs/observer.md` §3, "An
                 // impact on a model that holds in contact").
-                if self.since_exact_impact <= self.design.transient_hold_samples {
+                if self.within_exact_impact_hold() {
                     self.motion_trust = 1.0;
                 }
                 // The offset is held while the force is out (see `update`): known, not estimated.
@@ -545,6 +545,13 @@ impl AxisObserver {
             }
             self.set_noise();
         }
+    }
+
+    /// Whether the last impact on a model that holds in contact lies within what would have
+    /// been its transient's hold ([`AxisObserverDesign::transient_hold_samples`]): its ramp.
+    #[inline]
+    fn within_exact_impact_hold(&self) -> bool {
+        self.since_exact_impact <= self.design.transient_hold_samples
     }
 
     /// Whether the force reading is excluded.
@@ -1097,9 +1104,8 @@ impl AxisObserver {
         // exceeds twice its noise's (a Wiener gain with over-subtraction), so a sustained
         // ramp (a stiff screen's swings) passes and isolated rates do not (`docs/observer.md`
         // §3, "Beyond an impact's ramp").
-        let beyond_impact_ramp = force_change_on_exact_model
-            && !naive_based
-            && self.since_exact_impact > d.transient_hold_samples;
+        let beyond_impact_ramp =
+            force_change_on_exact_model && !naive_based && !self.within_exact_impact_hold();
         let (power, noise) = if beyond_impact_ramp {
             (self.restoration_power, 2.0 * noise)
         } else {
