@@ -1067,16 +1067,13 @@ impl AxisObserver {
         };
         let estimate = naive + self.trust * model_part + alignment;
         self.readings.push(estimate);
-        // Where the model holds in contact a force change's estimate is the observer's own, which
-        // reads the force through the motion as well as through the force sensor; the
-        // measurement model takes the sensor to read the contact force itself unlagged
-        // (`u' = F + m a_u`), so through the change the sensor's lag on the force is restored
-        // there too (`docs/observer.md` §3, "The sensors' lags through a changing contact").
-        let force_change_on_exact_model =
-            transient && self.force_change && d.model_holds_in_contact;
-        let restore = (naive_based || force_change_on_exact_model)
-            && in_contact
-            && self.lag_restoration.force_sensor > 0.0;
+        // Every transient in contact restores it: one built on naive-fused, and a force change
+        // on a model that holds in contact, whose estimate is the observer's own (it reads the
+        // force through the motion as well as through the force sensor, but the measurement
+        // model takes the sensor to read the contact force itself unlagged, `u' = F + m a_u`;
+        // `docs/observer.md` §3, "The sensors' lags through a changing contact").
+        let force_change_on_exact_model = transient && !naive_based;
+        let restore = transient && in_contact && self.lag_restoration.force_sensor > 0.0;
         let rates = restore
             .then(|| {
                 self.readings
@@ -1104,8 +1101,7 @@ impl AxisObserver {
         // exceeds twice its noise's (a Wiener gain with over-subtraction), so a sustained
         // ramp (a stiff screen's swings) passes and isolated rates do not (`docs/observer.md`
         // §3, "Beyond an impact's ramp").
-        let beyond_impact_ramp =
-            force_change_on_exact_model && !naive_based && !self.within_exact_impact_hold();
+        let beyond_impact_ramp = force_change_on_exact_model && !self.within_exact_impact_hold();
         let (power, noise) = if beyond_impact_ramp {
             (self.restoration_power, 2.0 * noise)
         } else {
