@@ -57,6 +57,8 @@ fn step_does_not_allocate() {
         fusion,
     };
     let mut observer = ForceObserver::new(sensors.clone(), [d.clone(), d.clone(), d]);
+    // The model-bias correction's window runs on every sample (`docs/observer.md` §3).
+    observer.set_bias_reference(0.005, [0.02; 3]);
     let mut baselines: Vec<Baseline> = BaselineKind::ALL
         .iter()
         .map(|&k| Baseline::new(k, sensors.clone(), h).unwrap())

@@ -324,6 +324,8 @@ impl Steps {
         let std = &fit.oe.std_dev;
         let measured = self.stiffness.axes[i].measured;
         let design = &self.designs.axes[i];
+        // On a mount the design has no ripple gains (`observer_design`), nor their errors.
+        let ripple = self.ripple.axes[i].filter(|_| design.model.tool_mount.is_none());
         AxisCalibration {
             robot: design.model.robot,
             oe_b_std: [std[0], std[1], std[2]],
@@ -335,6 +337,8 @@ impl Steps {
             servo_integral_action: self.stiffness.axes[i].source
                 == StiffnessSource::NoStaticCompliance,
             sensors: design.model.sensors,
+            force_sensor_ripple_std_per_s: ripple.map(|r| r.force_sensor.std_err),
+            accelerometer_ripple_std_per_s: ripple.map(|r| r.accelerometer.std_err),
             cross_axis_motion: Some(design.model.cross_axis_motion),
             validation_residual_m: Some(design.model.validation_residual_m),
             tool_mount: self.mounts[i].as_ref().map(|fit| ToolMountCalibration {

@@ -220,6 +220,13 @@ pub struct AxisCalibration {
     /// `force_sensor_ripple_per_s`, `accelerometer_ripple_per_s`).
     #[serde(flatten)]
     pub sensors: SensorChannels,
+    /// Standard uncertainty of `force_sensor_ripple_per_s`, 1/s; absent without a sweep phase,
+    /// on a tool-mount axis, or in files from before it was stored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_sensor_ripple_std_per_s: Option<f64>,
+    /// Standard uncertainty of `accelerometer_ripple_per_s`, 1/s (as the force sensor's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accelerometer_ripple_std_per_s: Option<f64>,
     /// Largest motion of this axis during another axis's identification step, as a fraction of
     /// that step (0 for a decoupled servo); absent in files from before it was measured (the
     /// model is then not trusted through contact-force changes).
@@ -805,6 +812,14 @@ impl Calibration {
             .map(|a| a.model_disagreement_max.filter(|_| decoupled))
             .collect();
         observer.set_lone_drift_scales(&scales);
+        if let Some(std) = self.acceleration_reference_std() {
+            let ripple = self.axis.as_array().map(|a| {
+                let f = a.force_sensor_ripple_std_per_s.unwrap_or(0.0);
+                let g = a.accelerometer_ripple_std_per_s.unwrap_or(0.0);
+                f.hypot(g)
+            });
+            observer.set_bias_reference(std, ripple);
+        }
         if let Some(l) = &self.sensor_lags {
             observer.set_sensor_lags(l.force_sensor_s, l.accelerometer_s);
         }
@@ -826,6 +841,52 @@ impl Calibration {
             observer.without_kinematic_reference();
         }
         observer
+    }
+
+    /// The fused accelerometers' calibrated error at low frequency, one standard deviation
+    /// (m/s²), bounded over the tool axes and orientations: per tool axis `i` and accelerometer
+    /// `j` the offset's `σ_V0 / K`, the sensitivity's `g σ_K / K` (at most gravity's specific
+    /// force), and the mounting's `g √(σ_θk² + σ_θl²)` (rotations about the two other axes),
+    /// combined with the fusion weights `w_ij = P_ij⁻¹ / Σ_j P_ij⁻¹` as independent errors
+    /// (their correlations within one solve, mostly negative, left out: a bound). The
+    /// observer's correction of a biased model acceleration needs the accelerometers to
+    /// disagree with the model beyond it. `None` where the file has no standard errors.
+    fn acceleration_reference_std(&self) -> Option<f64> {
+        let g = crate::frames::gravity_world().norm();
+        let has_errors = self.accelerometer.iter().any(|a| {
+            a.offset_std_v
+                .iter()
+                .chain(&a.sensitivity_std_v_per_mps2)
+                .any(|&v| v > 0.0)
+        });
+        if !has_errors || self.accelerometer.is_empty() {
+            return None;
+        }
+        let variance = (0..3)
+            .map(|i| {
+                let total: f64 = self
+                    .accelerometer
+                    .iter()
+                    .map(|a| 1.0 / a.fusion_variance[i])
+                    .sum();
+                self.accelerometer
+                    .iter()
+                    .map(|a| {
+                        let w = 1.0 / a.fusion_variance[i] / total;
+                        let k = a.sensitivity_v_per_mps2[i];
+                        let mounting: f64 = (0..3)
+                            .filter(|&l| l != i)
+                            .map(|l| a.mounting_std_rad[l].powi(2))
+                            .sum();
+                        let own = (a.offset_std_v[i] / k).powi(2)
+                            + (g * a.sensitivity_std_v_per_mps2[i] / k).powi(2)
+                            + g * g * mounting;
+                        w * w * own
+                    })
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max);
+        variance.is_finite().then(|| variance.sqrt())
     }
 
     /// The observer for a log recorded every `log_period_s` s and resampled onto this file's

@@ -253,6 +253,22 @@ pub struct AxisObserver {
     accelerations: ReadingHistory,
     /// The sensor chains' alignment out of contact ([`Self::set_chain_alignment`]).
     alignment: ChainAlignment,
+    /// The model's force against naive-fused with the model's lag difference,
+    /// `F̂_obs − (F̂_nf + ℓ)` (N), windowed in steady motion outside transients: its mean and
+    /// mean square ([`Self::model_force_bias`]).
+    force_disagreement: (f64, f64),
+    /// Window weight per sample of `force_disagreement`,
+    /// `1 − exp(−h / FORCE_BIAS_WINDOW_S)`.
+    force_bias_alpha: f64,
+    /// Variance of the fused accelerometers' calibrated error at low frequency along this axis,
+    /// (m/s²)², and the ripple gains' error per unit velocity, 1/s
+    /// ([`Self::set_bias_reference`]; an infinite variance: not known, no correction).
+    acceleration_reference_variance: f64,
+    ripple_reference_std: f64,
+    /// The last measured position (m) and the sample periods since it (for the velocity the
+    /// ripple gains' error scales with).
+    last_position: f64,
+    position_periods: f64,
 }
 
 /// What [`AxisObserver::set_sensor_lags`] restores: the force sensor's lag `τ_u` (s; 0: off),
@@ -384,7 +400,83 @@ impl AxisObserver {
             readings: ReadingHistory::default(),
             accelerations: ReadingHistory::default(),
             alignment: ChainAlignment::default(),
+            force_disagreement: (0.0, 0.0),
+            force_bias_alpha: window_weight(design.sample_period, FORCE_BIAS_WINDOW_S),
+            acceleration_reference_variance: f64::INFINITY,
+            ripple_reference_std: 0.0,
+            last_position: f64::NAN,
+            position_periods: 1.0,
             design,
+        }
+    }
+
+    /// What naive-fused with the model's lag difference may be off by at low frequency, from
+    /// the calibration's standard errors ([`Calibration::observer`] sets it): the fused
+    /// accelerometers' error along this axis, one standard deviation (m/s²; offsets,
+    /// sensitivities and mountings together), and the ripple gains' error per unit velocity
+    /// (1/s; the lag difference's cruise part `m (γ_a − γ_u) v`). Where the model's force
+    /// disagrees with it in steady motion beyond that and the window's noise, the model's
+    /// force is corrected by the disagreement ([`Self::model_force_bias`]). A negative or
+    /// non-finite accelerometer error: not known, no correction (the default).
+    ///
+    /// [`Calibration::observer`]: crate::calibration::Calibration::observer
+    pub fn set_bias_reference(&mut self, accelerometer_std: f64, ripple_std: f64) {
+        let known = accelerometer_std.is_finite() && accelerometer_std >= 0.0;
+        self.acceleration_reference_variance = if known {
+            accelerometer_std * accelerometer_std
+        } else {
+            f64::INFINITY
+        };
+        self.ripple_reference_std = if ripple_std.is_finite() {
+            ripple_std.abs()
+        } else {
+            0.0
+        };
+    }
+
+    /// The bias of the model's force in steady motion, N: the windowed mean `μ` of its
+    /// disagreement `δ = F̂_obs − (F̂_nf + ℓ)` with naive-fused corrected by the model's own lag
+    /// difference `ℓ`, counted by `max(0, 1 − κ v / μ²)` with `v` the window mean's own
+    /// variance plus naive-fused's calibrated error in newtons, `m² (σ_a,ref² + σ_γ² v²)`
+    /// ([`Self::set_bias_reference`]; the force sensor's bias and the mass cancel in `δ`) and
+    /// `κ` = [`FORCE_BIAS_SIGMA`]². Both estimates read the same force sensor, so `δ` is
+    /// `m` times the accelerometers' residual from the model's sensor states, and where the model
+    /// is right it is the accelerometers' calibrated error. A model that mispredicts a cruise
+    /// (an integral action it does not have, a ripple it does not sample the same way) sits off
+    /// the accelerometers by a few hundredths of a m/s² there, each sample within their noise
+    /// but all the same way: on a heavy tool a fraction of a newton. The window learns in steady
+    /// motion only (`steady`: the model's predicted acceleration within [`FORCE_BIAS_SIGMA`]
+    /// of the accelerometers' noise: a cruise, a rest, a steady contact) and restarts outside
+    /// it and with every transient: a speed-up's model error changes sign within the window,
+    /// and an impact changes what the model gets wrong. `learn` false keeps the window (a gated
+    /// or excluded force reading). `docs/observer.md` §3, "A model biased in a cruise".
+    fn model_force_bias(
+        &mut self,
+        disagreement: f64,
+        velocity: f64,
+        steady: bool,
+        learn: bool,
+    ) -> f64 {
+        if !steady || self.accelerometer_noise_scale != 1.0 {
+            self.force_disagreement = (0.0, 0.0);
+            return 0.0;
+        }
+        let alpha = self.force_bias_alpha;
+        let (mean, square) = &mut self.force_disagreement;
+        if learn && disagreement.is_finite() {
+            *mean += alpha * (disagreement - *mean);
+            *square += alpha * (disagreement * disagreement - *square);
+        }
+        let (mean, square) = self.force_disagreement;
+        let m = self.design.tool_mass;
+        let ripple = self.ripple_reference_std * velocity;
+        let v = (square - mean * mean).max(0.0) * alpha / (2.0 - alpha)
+            + m * m * (self.acceleration_reference_variance + ripple * ripple);
+        let kappa = FORCE_BIAS_SIGMA * FORCE_BIAS_SIGMA;
+        if mean * mean > kappa * v {
+            mean * (1.0 - kappa * v / (mean * mean))
+        } else {
+            0.0
         }
     }
 
@@ -694,6 +786,9 @@ impl AxisObserver {
         self.restoration_power = 0.0;
         self.accelerations = ReadingHistory::default();
         self.alignment.reset();
+        self.force_disagreement = (0.0, 0.0);
+        self.last_position = f64::NAN;
+        self.position_periods = 1.0;
     }
 
     /// Start consistent with the first sample: the force `F = u' − m â`, the model at rest on
@@ -919,7 +1014,28 @@ impl AxisObserver {
                 .model_lag_share(filtered_lag, self.lag_check_alpha)
         };
         let newton = if gated { 0.0 } else { newton };
+        // The model's force, corrected for a bias in steady motion beyond what the
+        // accelerometers' calibrated error explains (`docs/observer.md` §3, "A model biased in
+        // a cruise").
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
+        let disagreement = own - (force - d.tool_mass * acc) - filtered_lag;
+        let predicted_acceleration = (d.c.row(ACCELERATION_MEASUREMENT) * self.filtered)[0];
+        let steady = !transient
+            && predicted_acceleration.abs()
+                <= FORCE_BIAS_SIGMA
+                    * d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)].sqrt();
+        let velocity = (p - self.last_position) / (self.position_periods * d.sample_period);
+        self.last_position = p;
+        self.position_periods = 1.0;
+        let velocity = if velocity.is_finite() { velocity } else { 0.0 };
+        let own = own
+            - self.model_force_bias(
+                disagreement,
+                velocity,
+                steady,
+                !gated && !self.force_excluded,
+            );
+        let d = &self.design;
         self.model_estimate = own;
         let q = if transient && self.force_change {
             &self.force_change_q
@@ -1146,6 +1262,7 @@ impl AxisObserver {
         let next = d.a * self.covariance * d.a.transpose() + q;
         self.covariance = (next + next.transpose()) * 0.5;
         self.covariance_settled = false;
+        self.position_periods += 1.0;
         self.readings.coasted += 1;
         self.accelerations.coasted += 1;
         self.alignment.coast();
@@ -1228,6 +1345,18 @@ const IN_CONTACT_N: f64 = 5.0;
 /// of the measured difference on a 13 kg tool) averages out of the share, short against a
 /// contact's settling.
 const LAG_CHECK_WINDOW_S: f64 = 0.2;
+
+/// Window of the model's force disagreement whose mean [`AxisObserver::model_force_bias`]
+/// takes, s (a choice: the mean's noise, ≈ `m σ_a √(h / 2T)`, near the accelerometers'
+/// calibrated error; short against a cruise. Measured on the never-worse worlds: 0.5 s keeps
+/// less of the gain, a second, shorter window that must agree changes nothing).
+const FORCE_BIAS_WINDOW_S: f64 = 0.25;
+
+/// How many standard deviations of its own noise and the accelerometers' calibrated error the
+/// window's mean must clear before the model's force is taken as biased, and how many of the
+/// accelerometers' noise the model's predicted acceleration may reach in steady motion
+/// ([`AxisObserver::model_force_bias`]; choices).
+const FORCE_BIAS_SIGMA: f64 = 3.0;
 
 /// The process noise of a change of an established contact force: the steady one with the
 /// transient's force random walk; where the model does not hold in contact, with the position
@@ -1583,6 +1712,15 @@ impl ForceObserver {
     pub fn set_chain_alignment(&mut self, relative_delay: f64) {
         for axis in &mut self.axes {
             axis.set_chain_alignment(relative_delay);
+        }
+    }
+
+    /// What naive-fused may be off by at low frequency ([`AxisObserver::set_bias_reference`]):
+    /// the calibrated accelerometers' error, one standard deviation (m/s², every world axis),
+    /// and each world axis's ripple gains' error per unit velocity (1/s).
+    pub fn set_bias_reference(&mut self, accelerometer_std: f64, ripple_std: [f64; 3]) {
+        for (axis, ripple) in self.axes.iter_mut().zip(ripple_std) {
+            axis.set_bias_reference(accelerometer_std, ripple);
         }
     }
 
@@ -1961,7 +2099,78 @@ impl ContactForceEstimator for ForceObserver {
 
 #[cfg(test)]
 mod tests {
-    use super::ReadingHistory;
+    use super::{AxisObserver, ReadingHistory};
+    use crate::observer::{
+        AxisModel, AxisNoise, ObserverTuning, RobotModel, SensorChannels, design_axis,
+    };
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// An axis of a plausible identified 8 Hz servo with a 13 kg tool, at 4 ms.
+    fn axis_observer() -> AxisObserver {
+        let model = AxisModel {
+            sample_period: 0.004,
+            robot: RobotModel {
+                oe_b: [0.00428, 0.01298, 0.00236],
+                oe_f: [-2.1458, 1.5424, -0.3773],
+            },
+            servo_stiffness: 1.5e5,
+            tool_mass: 13.0,
+            sensors: SensorChannels {
+                force_sensor_lag: 8e-4,
+                accelerometer_lag: 3e-4,
+                force_sensor_ripple: -0.05,
+                accelerometer_ripple: 0.02,
+            },
+            cross_axis_motion: 0.0,
+            validation_residual_m: 1e-6,
+            tool_mount: None,
+        };
+        let noise = AxisNoise {
+            position_std_m: 1e-6,
+            acceleration_std_mps2: 0.05,
+            force_std_n: 0.2,
+            model_disturbance_std_m: 1e-5,
+        };
+        AxisObserver::new(design_axis(&model, &noise, &ObserverTuning::default()).unwrap())
+    }
+
+    /// The model's force disagreeing with naive-fused by the accelerometers' noise (`m σ_a`,
+    /// 0.65 N) and by `offset` (N), in a 0.3 m/s cruise, for 5 s: the bias found per sample.
+    fn biases(observer: &mut AxisObserver, offset: f64, seed: u64) -> Vec<f64> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 13.0 * 0.05).unwrap();
+        (0..1250)
+            .map(|_| observer.model_force_bias(offset + noise.sample(&mut rng), 0.3, true, true))
+            .collect()
+    }
+
+    #[test]
+    fn a_model_force_bias_counts_only_beyond_the_noise_and_the_calibrated_error() {
+        let mut observer = axis_observer();
+        // Unknown calibrated error: no correction, whatever the disagreement.
+        assert!(biases(&mut observer, 2.0, 1).iter().all(|&b| b == 0.0));
+        // Known (5 mm/s², ripple 0.02 /s): noise alone gives none, or nearly none, on 20 seeds.
+        observer.set_bias_reference(0.005, 0.02);
+        for seed in 0..20 {
+            observer.reset();
+            let b = biases(&mut observer, 0.0, seed);
+            let rms = (b.iter().map(|b| b * b).sum::<f64>() / b.len() as f64).sqrt();
+            assert!(rms < 0.02, "seed {seed}: {rms} N RMS from noise alone");
+        }
+        // A bias of 0.6 N, five standard deviations of the window mean's noise (0.058 N) and
+        // the calibrated error (13 kg × 7.8 mm/s² = 0.10 N) together: found within the
+        // window's length and held, counted by `1 − 9 v / μ²` ≈ 0.66 (0.395 N).
+        observer.reset();
+        let b = biases(&mut observer, 0.6, 3);
+        let settled = &b[250..];
+        let mean = settled.iter().sum::<f64>() / settled.len() as f64;
+        assert!((0.35..=0.44).contains(&mean), "{mean}");
+        // Outside steady motion (and through a transient) the window restarts.
+        assert_eq!(observer.model_force_bias(0.6, 0.3, false, true), 0.0);
+        assert_eq!(observer.force_disagreement, (0.0, 0.0));
+        assert_eq!(observer.model_force_bias(0.6, 0.3, true, true), 0.0);
+    }
 
     fn history(values: &[f64]) -> ReadingHistory {
         let mut h = ReadingHistory::default();

@@ -132,6 +132,8 @@ fn the_file_reads_back_to_the_same_calibration_and_text() {
             "accelerometer_lag_s",
             "force_sensor_ripple_per_s",
             "accelerometer_ripple_per_s",
+            "force_sensor_ripple_std_per_s",
+            "accelerometer_ripple_std_per_s",
             "cross_axis_motion",
             "validation_residual_m",
         ]

@@ -326,6 +326,27 @@ fn a_contact_the_force_sensor_reads_first_is_not_held_back() {
     }
 }
 
+/// A world of the recorded stream whose robot model mispredicts the cruise (integral action,
+/// coupling, a 28 Hz mode; the fitted sensor lags at their bound): its acceleration states sat
+/// 0.05 m/s² off the accelerometers through the approach's cruise, within their noise sample by
+/// sample but all one way, and on its 13 kg tool the estimate carried −0.7 N into the impact's
+/// window (z transition 1.035 × naive-fused, the worst of the stream). With the model's force
+/// corrected for a bias beyond naive-fused's calibrated error (`docs/observer.md` §3, "A model
+/// biased in a cruise") every transition is at or below naive-fused's.
+#[test]
+fn a_model_biased_in_a_cruise_does_not_carry_its_bias_into_the_impact() {
+    let (_, margins) = run_world(&recorded_world(2314747632671692529));
+    for approach in ["x:", "y:", "z:", "oblique:"] {
+        let m = margins
+            .iter()
+            .find(|m| m.starts_with(approach))
+            .expect("the experiment ran");
+        let rest = &m[m.find(" transition ").expect("scored") + " transition ".len()..];
+        let ratio: f64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+        assert!(ratio <= 1.0, "{m}");
+    }
+}
+
 /// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
 fn recorded_world(seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
