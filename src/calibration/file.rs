@@ -813,9 +813,22 @@ impl Calibration {
             .collect();
         observer.set_lone_drift_scales(&scales);
         if let Some(std) = self.acceleration_reference_std() {
+            // A ripple gain without its standard error (a file from before they were stored)
+            // leaves the axis's correction off; an axis without ripple gains has no such error.
+            let error = |gain: f64, std: Option<f64>| match std {
+                Some(std) => std,
+                None if gain == 0.0 => 0.0,
+                None => f64::INFINITY,
+            };
             let ripple = self.axis.as_array().map(|a| {
-                let f = a.force_sensor_ripple_std_per_s.unwrap_or(0.0);
-                let g = a.accelerometer_ripple_std_per_s.unwrap_or(0.0);
+                let f = error(
+                    a.sensors.force_sensor_ripple,
+                    a.force_sensor_ripple_std_per_s,
+                );
+                let g = error(
+                    a.sensors.accelerometer_ripple,
+                    a.accelerometer_ripple_std_per_s,
+                );
                 f.hypot(g)
             });
             observer.set_bias_reference(std, ripple);

@@ -416,22 +416,19 @@ impl AxisObserver {
     /// sensitivities and mountings together), and the ripple gains' error per unit velocity
     /// (1/s; the lag difference's cruise part `m (γ_a − γ_u) v`). Where the model's force
     /// disagrees with it in steady motion beyond that and the window's noise, the model's
-    /// force is corrected by the disagreement ([`Self::model_force_bias`]). A negative or
-    /// non-finite accelerometer error: not known, no correction (the default).
+    /// force is corrected by the disagreement ([`Self::model_force_bias`]). Either error
+    /// negative or not finite: not known, no correction (the default).
     ///
     /// [`Calibration::observer`]: crate::calibration::Calibration::observer
     pub fn set_bias_reference(&mut self, accelerometer_std: f64, ripple_std: f64) {
-        let known = accelerometer_std.is_finite() && accelerometer_std >= 0.0;
-        self.acceleration_reference_variance = if known {
-            accelerometer_std * accelerometer_std
+        let known = |e: f64| e.is_finite() && e >= 0.0;
+        if known(accelerometer_std) && known(ripple_std) {
+            self.acceleration_reference_variance = accelerometer_std * accelerometer_std;
+            self.ripple_reference_std = ripple_std;
         } else {
-            f64::INFINITY
-        };
-        self.ripple_reference_std = if ripple_std.is_finite() {
-            ripple_std.abs()
-        } else {
-            0.0
-        };
+            self.acceleration_reference_variance = f64::INFINITY;
+            self.ripple_reference_std = 0.0;
+        }
     }
 
     /// The bias of the model's force in steady motion, N: the windowed mean `μ` of its
@@ -448,8 +445,12 @@ impl AxisObserver {
     /// motion only (`steady`: the model's predicted acceleration within [`FORCE_BIAS_SIGMA`]
     /// of the accelerometers' noise: a cruise, a rest, a steady contact) and restarts outside
     /// it and with every transient: a speed-up's model error changes sign within the window,
-    /// and an impact changes what the model gets wrong. `learn` false keeps the window (a gated
-    /// or excluded force reading). `docs/observer.md` §3, "A model biased in a cruise".
+    /// and an impact changes what the model gets wrong. Only where the model does not hold in
+    /// contact: where it does (decoupled, exact), the measured position holds its force at low
+    /// frequency and `F̂_nf + ℓ` is the less certain of the two (`ℓ`'s cruise part also carries
+    /// the held reference's ripple, whose error is not in `v`). `learn` false keeps the window
+    /// (a gated or excluded force reading). `docs/observer.md` §3, "A model biased in a
+    /// cruise".
     fn model_force_bias(
         &mut self,
         disagreement: f64,
@@ -1014,13 +1015,14 @@ impl AxisObserver {
                 .model_lag_share(filtered_lag, self.lag_check_alpha)
         };
         let newton = if gated { 0.0 } else { newton };
-        // The model's force, corrected for a bias in steady motion beyond what the
-        // accelerometers' calibrated error explains (`docs/observer.md` §3, "A model biased in
-        // a cruise").
+        // The model's force, where the model does not hold in contact, corrected for a bias in
+        // steady motion beyond naive-fused's calibrated error (`docs/observer.md` §3, "A model
+        // biased in a cruise").
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         let disagreement = own - (force - d.tool_mass * acc) - filtered_lag;
         let predicted_acceleration = (d.c.row(ACCELERATION_MEASUREMENT) * self.filtered)[0];
         let steady = !transient
+            && !d.model_holds_in_contact
             && predicted_acceleration.abs()
                 <= FORCE_BIAS_SIGMA
                     * d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)].sqrt();
@@ -1717,7 +1719,8 @@ impl ForceObserver {
 
     /// What naive-fused may be off by at low frequency ([`AxisObserver::set_bias_reference`]):
     /// the calibrated accelerometers' error, one standard deviation (m/s², every world axis),
-    /// and each world axis's ripple gains' error per unit velocity (1/s).
+    /// and each world axis's ripple gains' error per unit velocity (1/s; not finite: not known,
+    /// that axis's correction off).
     pub fn set_bias_reference(&mut self, accelerometer_std: f64, ripple_std: [f64; 3]) {
         for (axis, ripple) in self.axes.iter_mut().zip(ripple_std) {
             axis.set_bias_reference(accelerometer_std, ripple);
@@ -2150,6 +2153,8 @@ mod tests {
         let mut observer = axis_observer();
         // Unknown calibrated error: no correction, whatever the disagreement.
         assert!(biases(&mut observer, 2.0, 1).iter().all(|&b| b == 0.0));
+        observer.set_bias_reference(0.005, f64::INFINITY);
+        assert!(biases(&mut observer, 2.0, 2).iter().all(|&b| b == 0.0));
         // Known (5 mm/s², ripple 0.02 /s): noise alone gives none, or nearly none, on 20 seeds.
         observer.set_bias_reference(0.005, 0.02);
         for seed in 0..20 {
