@@ -414,7 +414,7 @@ impl AxisObserver {
     /// the calibration's standard errors ([`Calibration::observer`] sets it): the fused
     /// accelerometers' error along this axis, one standard deviation (m/s²; offsets,
     /// sensitivities and mountings together), and the ripple gains' error per unit velocity
-    /// (1/s; the lag difference's cruise part `m (γ_a − γ_u) v`). Where the model's force
+    /// (1/s; the lag difference's cruise part `m (γ_a − γ_u) ẏ`). Where the model's force
     /// disagrees with it in steady motion beyond that and the window's noise, the model's
     /// force is corrected by the disagreement ([`Self::model_force_bias`]). Either error
     /// negative or not finite: not known, no correction (the default).
@@ -434,31 +434,32 @@ impl AxisObserver {
     /// The bias of the model's force in steady motion, N: the windowed mean `μ` of its
     /// disagreement `δ = F̂_obs − (F̂_nf + ℓ)` with naive-fused corrected by the model's own lag
     /// difference `ℓ`, counted by `max(0, 1 − κ v / μ²)` with `v` the window mean's own
-    /// variance plus naive-fused's calibrated error in newtons, `m² (σ_a,ref² + σ_γ² v²)`
-    /// ([`Self::set_bias_reference`]; the force sensor's bias and the mass cancel in `δ`) and
+    /// variance plus naive-fused's calibrated error in newtons, `m² (σ_a,ref² + σ_γ² ẏ²)` at the
+    /// axis's velocity `ẏ` (m/s; [`Self::set_bias_reference`]; the force sensor's bias and the
+    /// mass cancel in `δ`) and
     /// `κ` = [`FORCE_BIAS_SIGMA`]². Both estimates read the same force sensor, so `δ` is
     /// `m` times the accelerometers' residual from the model's sensor states, and where the model
     /// is right it is the accelerometers' calibrated error. A model that mispredicts a cruise
     /// (an integral action it does not have, a ripple it does not sample the same way) sits off
     /// the accelerometers by a few hundredths of a m/s² there, each sample within their noise
-    /// but all the same way: on a heavy tool a fraction of a newton. The window learns in steady
-    /// motion only (`steady`: the model's predicted acceleration within [`FORCE_BIAS_SIGMA`]
-    /// of the accelerometers' noise: a cruise, a rest, a steady contact) and restarts outside
-    /// it and with every transient: a speed-up's model error changes sign within the window,
-    /// and an impact changes what the model gets wrong. Only where the model does not hold in
+    /// but all the same way: on a heavy tool a fraction of a newton. The window runs (`runs`)
+    /// in steady motion only (the model's predicted acceleration within [`FORCE_BIAS_SIGMA`]
+    /// of the accelerometers' noise: a cruise, a rest, a steady contact) outside transients,
+    /// and restarts otherwise: a speed-up's model error changes sign within the window, and an
+    /// impact changes what the model gets wrong. And only where the model does not hold in
     /// contact: where it does (decoupled, exact), the measured position holds its force at low
     /// frequency and `F̂_nf + ℓ` is the less certain of the two (`ℓ`'s cruise part also carries
     /// the held reference's ripple, whose error is not in `v`). `learn` false keeps the window
-    /// (a gated or excluded force reading). `docs/observer.md` §3, "A model biased in a
-    /// cruise".
+    /// as it is (a gated or excluded force reading). `docs/observer.md` §3, "A model biased in
+    /// a cruise".
     fn model_force_bias(
         &mut self,
         disagreement: f64,
         velocity: f64,
-        steady: bool,
+        runs: bool,
         learn: bool,
     ) -> f64 {
-        if !steady || self.accelerometer_noise_scale != 1.0 {
+        if !runs || self.accelerometer_noise_scale != 1.0 {
             self.force_disagreement = (0.0, 0.0);
             return 0.0;
         }
@@ -1021,22 +1022,15 @@ impl AxisObserver {
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
         let disagreement = own - (force - d.tool_mass * acc) - filtered_lag;
         let predicted_acceleration = (d.c.row(ACCELERATION_MEASUREMENT) * self.filtered)[0];
-        let steady = !transient
-            && !d.model_holds_in_contact
-            && predicted_acceleration.abs()
-                <= FORCE_BIAS_SIGMA
-                    * d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)].sqrt();
+        let steady = predicted_acceleration.abs()
+            <= FORCE_BIAS_SIGMA * d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)].sqrt();
+        let runs = steady && !transient && !d.model_holds_in_contact;
         let velocity = (p - self.last_position) / (self.position_periods * d.sample_period);
         self.last_position = p;
         self.position_periods = 1.0;
         let velocity = if velocity.is_finite() { velocity } else { 0.0 };
         let own = own
-            - self.model_force_bias(
-                disagreement,
-                velocity,
-                steady,
-                !gated && !self.force_excluded,
-            );
+            - self.model_force_bias(disagreement, velocity, runs, !gated && !self.force_excluded);
         let d = &self.design;
         self.model_estimate = own;
         let q = if transient && self.force_change {
