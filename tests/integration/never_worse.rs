@@ -20,9 +20,11 @@
 //! Before the hold and the short readmission, two contacts reached 62.8 and 20.3 × naive-fused
 //! while the force channel was excluded (in the 20.3 case a healthy one, after four equal
 //! readings, −40.300 N, in steady contact) and the estimate followed a deflection the model
-//! misread on those worlds (compliant mount, coupling, lever arms). The test is ignored by
-//! default and is the measurement of where the observer
-//! stands, with the margins printed per experiment:
+//! misread on those worlds (compliant mount, coupling, lever arms). Since the correction of a
+//! model biased in a cruise (2026-12-25, `docs/observer.md` §3) 18 phases are above
+//! naive-fused, all transitions, 11 of them at three decimals (the worst 1.022), most by the
+//! impact's first contact sample. The test is ignored by default and is the measurement of
+//! where the observer stands, with the margins printed per experiment:
 //!
 //! ```sh
 //! cargo test --release --test integration never_worse -- --ignored --nocapture
