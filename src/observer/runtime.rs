@@ -2097,39 +2097,13 @@ impl ContactForceEstimator for ForceObserver {
 #[cfg(test)]
 mod tests {
     use super::{AxisObserver, ReadingHistory};
-    use crate::observer::{
-        AxisModel, AxisNoise, ObserverTuning, RobotModel, SensorChannels, design_axis,
-    };
+    use crate::observer::design::paper_cell;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
 
-    /// An axis of a plausible identified 8 Hz servo with a 13 kg tool, at 4 ms.
+    /// An axis of the paper's cell (an 8 Hz servo, a 13 kg tool, 4 ms).
     fn axis_observer() -> AxisObserver {
-        let model = AxisModel {
-            sample_period: 0.004,
-            robot: RobotModel {
-                oe_b: [0.00428, 0.01298, 0.00236],
-                oe_f: [-2.1458, 1.5424, -0.3773],
-            },
-            servo_stiffness: 1.5e5,
-            tool_mass: 13.0,
-            sensors: SensorChannels {
-                force_sensor_lag: 8e-4,
-                accelerometer_lag: 3e-4,
-                force_sensor_ripple: -0.05,
-                accelerometer_ripple: 0.02,
-            },
-            cross_axis_motion: 0.0,
-            validation_residual_m: 1e-6,
-            tool_mount: None,
-        };
-        let noise = AxisNoise {
-            position_std_m: 1e-6,
-            acceleration_std_mps2: 0.05,
-            force_std_n: 0.2,
-            model_disturbance_std_m: 1e-5,
-        };
-        AxisObserver::new(design_axis(&model, &noise, &ObserverTuning::default()).unwrap())
+        AxisObserver::new(paper_cell::example_design())
     }
 
     /// The model's force disagreeing with naive-fused by the accelerometers' noise (`m σ_a`,

@@ -318,12 +318,7 @@ fn a_lightly_damped_mode_does_not_ring_up_under_impedance_control() {
 fn a_contact_the_force_sensor_reads_first_is_not_held_back() {
     let (_, margins) = run_world(&recorded_world(2716986786096273406));
     for approach in ["z:", "oblique:"] {
-        let m = margins
-            .iter()
-            .find(|m| m.starts_with(approach))
-            .expect("the experiment ran");
-        let rest = &m[m.find(" transition ").expect("scored") + " transition ".len()..];
-        let ratio: f64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+        let (m, ratio) = transition_ratio(&margins, approach);
         assert!(ratio <= 1.0, "{m}");
     }
 }
@@ -339,14 +334,19 @@ fn a_contact_the_force_sensor_reads_first_is_not_held_back() {
 fn a_model_biased_in_a_cruise_does_not_carry_its_bias_into_the_impact() {
     let (_, margins) = run_world(&recorded_world(2314747632671692529));
     for approach in ["x:", "y:", "z:", "oblique:"] {
-        let m = margins
-            .iter()
-            .find(|m| m.starts_with(approach))
-            .expect("the experiment ran");
-        let rest = &m[m.find(" transition ").expect("scored") + " transition ".len()..];
-        let ratio: f64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+        let (m, ratio) = transition_ratio(&margins, approach);
         assert!(ratio <= 1.0, "{m}");
     }
+}
+
+/// The margins line of `approach` (`"x:"`, …) and its transition / naive-fused ratio.
+fn transition_ratio<'a>(margins: &'a [String], approach: &str) -> (&'a str, f64) {
+    let m = margins
+        .iter()
+        .find(|m| m.starts_with(approach))
+        .expect("the experiment ran");
+    let rest = &m[m.find(" transition ").expect("scored") + " transition ".len()..];
+    (m, rest.split_whitespace().next().unwrap().parse().unwrap())
 }
 
 /// The world of the recorded stream (seed 2026) whose scenario seed is `seed`.
