@@ -1020,7 +1020,9 @@ impl AxisObserver {
         // steady motion beyond naive-fused's calibrated error (`docs/observer.md` §3, "A model
         // biased in a cruise").
         let own = self.filtered[FORCE_STATE] + newton * innovation[FORCE_MEASUREMENT];
-        let disagreement = own - (force - d.tool_mass * acc) - filtered_lag;
+        let m = d.tool_mass;
+        let naive = force - m * acc;
+        let disagreement = own - naive - filtered_lag;
         let predicted_acceleration = (d.c.row(ACCELERATION_MEASUREMENT) * self.filtered)[0];
         let steady = predicted_acceleration.abs()
             <= FORCE_BIAS_SIGMA * d.r[(ACCELERATION_MEASUREMENT, ACCELERATION_MEASUREMENT)].sqrt();
@@ -1073,8 +1075,6 @@ impl AxisObserver {
             (l * s * l.transpose())[0]
         };
         // d = F̂_obs − F̂_nf = m (â_a − â_u)⁻ + L ν, L = K_F + δ e_u − e_u + m e_a.
-        let m = d.tool_mass;
-        let naive = force - m * acc;
         // The sensors' lag difference counts where the model predicts it. On a model that is
         // not trusted through contact (cross-coupled, inexact, integral action) a transient in
         // free motion (no contact force, `F̂_nf` and `F̂` within the contact threshold) was
