@@ -474,12 +474,7 @@ impl AxisObserver {
         let ripple = self.ripple_reference_std * velocity;
         let v = (square - mean * mean).max(0.0) * alpha / (2.0 - alpha)
             + m * m * (self.acceleration_reference_variance + ripple * ripple);
-        let kappa = FORCE_BIAS_SIGMA * FORCE_BIAS_SIGMA;
-        if mean * mean > kappa * v {
-            mean * (1.0 - kappa * v / (mean * mean))
-        } else {
-            0.0
-        }
+        wiener_shrink(mean, mean * mean, FORCE_BIAS_SIGMA * FORCE_BIAS_SIGMA * v)
     }
 
     /// Restores the sensors' own lags while a contact changes: the force sensor's `τ_u` and the
@@ -1219,12 +1214,7 @@ impl AxisObserver {
         } else {
             (c * c, noise)
         };
-        let sensor_lag = if power > noise {
-            c * (1.0 - noise / power)
-        } else {
-            0.0
-        };
-        estimate + sensor_lag
+        estimate + wiener_shrink(c, power, noise)
     }
 
     /// Time update with the position reference `r` (m) applied over the coming period (after
@@ -1323,6 +1313,17 @@ fn rest_state_per_force(d: &AxisObserverDesign) -> Option<SVector<f64, MODEL_STA
     (nalgebra::SMatrix::<f64, MODEL_STATES, MODEL_STATES>::identity() - phi)
         .lu()
         .solve(&column)
+}
+
+/// `x` counted as far as its `power` clears the `noise` power it carries:
+/// `x · max(0, 1 − noise / power)` (a Wiener gain; an over-subtraction is in `noise`).
+#[inline]
+fn wiener_shrink(x: f64, power: f64, noise: f64) -> f64 {
+    if power > noise {
+        x * (1.0 - noise / power)
+    } else {
+        0.0
+    }
 }
 
 /// Weight of a correction whose normalised square `chi2` (χ²(1) under the design) is tested at
